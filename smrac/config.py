@@ -1,0 +1,220 @@
+"""All user-facing parameters of a simulation, in one frozen dataclass.
+
+Defaults are the paper's (Sec. 5) with the deviations of NOTES.md §1:
+x_d = (0, 0.3) m rather than the singular origin, a bare unit-mass plant
+``A = [[0, 1], [0, 0]]`` with ``K_x,i(0) = 0``, and the horizontal plane.
+Each field is checked at construction; a bad one raises ConfigError naming it.
+Checks that need the arm's geometry or an LMI live in :mod:`smrac.system`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal
+
+import numpy as np
+
+from smrac.errors import ConfigError
+from smrac.reference import Partition, as_matrix
+
+__all__ = ["PAPER_MODELS", "PAPER_P", "ForceKind", "Plane", "SimConfig"]
+
+Matrix2 = tuple[tuple[float, float], tuple[float, float]]
+Plane = Literal["horizontal", "vertical"]
+ForceKind = Literal["paper", "constant", "off"]
+
+#: The paper's compliant (K = 5, D = 9) and stiff (K = 20, D = 25) models, unit virtual mass.
+PAPER_MODELS: tuple[Matrix2, ...] = (((0.0, 1.0), (-5.0, -9.0)), ((0.0, 1.0), (-20.0, -25.0)))
+#: The paper's common Lyapunov matrix for Q = I.
+PAPER_P: Matrix2 = ((8.16, 2.22), (2.22, 3.90))
+_IDENTITY: Matrix2 = ((1.0, 0.0), (0.0, 1.0))
+
+MAX_DT = 0.01  # [s] the loop's RK4 and zero-order holds are made for dt <= 10 ms
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Parameters of the closed loop (symbols as in the README's table).
+
+    Attributes:
+        urdf: path of the arm's URDF (l1, l2, m1, m2 come from it).
+        plane: "horizontal" (G = 0, the paper's case) or "vertical" (g = 9.81 along −y).
+        x_d: desired end-effector location [m] in the base frame.
+        kp, kd: PD gains K_p [1/s²], K_d [1/s] of the Cartesian controller.
+        dt: step [s] in (0, 0.01].
+        duration: simulated time [s] of an offline run.
+        plant_A: the admittance plant's A (B = [0, 1]ᵀ); "unknown" to the controller.
+        models: reference models A_mi, compliant first.
+        Q: Q_mi per model (None: identity).
+        P: common Lyapunov matrix (None: the paper's P for the paper's models and Q,
+            else solved with cvxpy).
+        gamma1, gamma2: adaptation gains, Γ_i = γ_i I (used when ``gammas`` is None).
+        gammas: full Γ_i per model (symmetric positive definite), overriding gamma1/2.
+        limit: safety limit L [m] per axis around x_d.
+        phi: switching margin φ; the threshold is (1−φ)L.
+        velocity_gain: c of the switching surface |Δ_m1 + c Δ_m2| = (1−φ)L [s].
+        partition: a custom partition (None: the symmetric one from phi, limit, velocity_gain).
+        force: the external force source: "paper" (7.5 sin 0.5t, 7.5 cos 0.5t),
+            "constant" (``constant_force`` from ``step_time`` on), or "off".
+            A coupled hand (spring) adds to it.
+        force_amplitude [N], force_omega [rad/s]: of the paper force.
+        constant_force [N], step_time [s]: of the constant/step force.
+        spring_k [N/m], spring_d [N s/m]: the hand's coupling spring and damper.
+        f_max: saturation of the total external force [N] (Assumption 2).
+        elbow: +1 starts with q2 in (0, π), −1 with q2 in (−π, 0).
+    """
+
+    urdf: str | None = None
+    plane: Plane = "horizontal"
+    x_d: tuple[float, float] = (0.0, 0.3)
+    kp: float = 400.0
+    kd: float = 40.0
+    dt: float = 0.001
+    duration: float = 60.0
+    plant_A: Matrix2 = ((0.0, 1.0), (0.0, 0.0))
+    models: tuple[Matrix2, ...] = PAPER_MODELS
+    Q: tuple[Matrix2, ...] | None = None
+    P: Matrix2 | None = None
+    gamma1: float = 200.0
+    gamma2: float = 1000.0
+    gammas: tuple[Matrix2, ...] | None = None
+    limit: float = 1.0
+    phi: float = 0.002
+    velocity_gain: float = 0.0
+    partition: Partition | None = None
+    force: ForceKind = "paper"
+    force_amplitude: float = 7.5
+    force_omega: float = 0.5
+    constant_force: tuple[float, float] = (0.0, 0.0)
+    step_time: float = 0.0
+    spring_k: float = 40.0
+    spring_d: float = 2.0
+    f_max: float = 20.0
+    elbow: float = 1.0
+
+    def __post_init__(self) -> None:
+        _finite(self, "kp", "kd", "dt", "duration", "gamma1", "gamma2", "limit", "phi",
+                "velocity_gain", "force_amplitude", "force_omega", "step_time", "spring_k",
+                "spring_d", "f_max", "elbow")
+        if self.plane not in ("horizontal", "vertical"):
+            raise ConfigError("plane", self.plane, "must be 'horizontal' or 'vertical'")
+        if self.force not in ("paper", "constant", "off"):
+            raise ConfigError("force", self.force, "must be 'paper', 'constant' or 'off'")
+        if not 0.0 < self.dt <= MAX_DT:
+            raise ConfigError("dt", self.dt, f"must lie in (0, {MAX_DT}] s")
+        if self.duration < 0.0:
+            raise ConfigError("duration", self.duration, "must be >= 0 s")
+        if not 0.0 <= self.phi < 0.5:
+            raise ConfigError("phi", self.phi, "must lie in [0, 0.5)")
+        if not self.limit > 0.0:
+            raise ConfigError("limit", self.limit, "must be > 0 m")
+        for name in ("kp", "kd", "f_max"):
+            if not getattr(self, name) > 0.0:
+                raise ConfigError(name, getattr(self, name), "must be > 0")
+        for name in ("spring_k", "spring_d", "force_amplitude", "force_omega", "step_time"):
+            if getattr(self, name) < 0.0:
+                raise ConfigError(name, getattr(self, name), "must be >= 0")
+        if self.elbow not in (1.0, -1.0):
+            raise ConfigError("elbow", self.elbow, "must be +1 or -1")
+        _vector(self.x_d, "x_d")
+        force = _vector(self.constant_force, "constant_force")
+        if float(np.hypot(*force)) > self.f_max:
+            raise ConfigError("constant_force", self.constant_force,
+                              f"exceeds f_max = {self.f_max} N (Assumption 2)")
+        if len(self.models) < 1:
+            raise ConfigError("models", self.models, "needs at least one reference model")
+        A = as_matrix(self.plant_A, "plant_A")
+        for i, A_m in enumerate(self.models):
+            _check_model(as_matrix(A_m, f"models[{i}]"), A, i)
+        for i, Q in enumerate(self.Q_matrices()):
+            _check_spd(Q, f"Q[{i}]")
+        if self.P is not None:
+            _check_spd(as_matrix(self.P, "P"), "P")
+        gammas = self.gamma_matrices()
+        if len(gammas) != len(self.models):
+            raise ConfigError("gammas", len(gammas), f"needs one Γ per model ({len(self.models)})")
+        for i, gamma in enumerate(gammas):
+            name = f"gamma{i + 1}" if self.gammas is None and i < 2 else f"gammas[{i}]"
+            value: object = getattr(self, name) if self.gammas is None and i < 2 else gamma.tolist()
+            if self.gammas is None and i < 2:
+                if not gamma[0, 0] > 0.0:
+                    raise ConfigError(name, value, "must be > 0 (Γ positive definite)")
+            else:
+                _check_spd(gamma, name)
+        if self.partition is None and len(self.models) != 2:
+            raise ConfigError("partition", None,
+                              f"the default partition needs exactly 2 models, not {len(self.models)}")
+
+    # --- derived quantities -------------------------------------------------
+
+    @property
+    def threshold(self) -> float:
+        """Switching threshold (1 − φ) L [m]."""
+        return (1.0 - self.phi) * self.limit
+
+    def resolved_partition(self) -> Partition:
+        """The partition in force: the custom one, or the symmetric one from φ, L and c."""
+        if self.partition is not None:
+            return self.partition
+        return Partition.symmetric(self.threshold, self.velocity_gain)
+
+    def Q_matrices(self) -> list[np.ndarray]:
+        if self.Q is None:
+            return [np.eye(2) for _ in self.models]
+        if len(self.Q) != len(self.models):
+            raise ConfigError("Q", len(self.Q), f"needs one Q per model ({len(self.models)})")
+        return [as_matrix(Q, f"Q[{i}]") for i, Q in enumerate(self.Q)]
+
+    def gamma_matrices(self) -> list[np.ndarray]:
+        if self.gammas is not None:
+            return [as_matrix(g, f"gammas[{i}]") for i, g in enumerate(self.gammas)]
+        scales = [self.gamma1, self.gamma2][: len(self.models)]
+        scales += [self.gamma2] * (len(self.models) - len(scales))
+        return [s * np.eye(2) for s in scales]
+
+    def uses_paper_models(self) -> bool:
+        """True when models and Q are the paper's, so that the paper's P applies."""
+        same_models = np.allclose(np.asarray(self.models, dtype=float), np.asarray(PAPER_MODELS))
+        same_q = all(np.allclose(Q, np.eye(2)) for Q in self.Q_matrices())
+        return len(self.models) == len(PAPER_MODELS) and same_models and same_q
+
+
+def _finite(cfg: SimConfig, *names: str) -> None:
+    for name in names:
+        value = getattr(cfg, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(name, value, "must be a number")
+        if not math.isfinite(value):
+            raise ConfigError(name, value, "must be finite")
+
+
+def _vector(value: object, field: str) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(field, value, "must be two numbers") from exc
+    if v.shape != (2,) or not np.all(np.isfinite(v)):
+        raise ConfigError(field, value, "must be two finite numbers")
+    return v
+
+
+def _check_spd(M: np.ndarray, field: str) -> None:
+    if not np.allclose(M, M.T, rtol=0.0, atol=1e-12):
+        raise ConfigError(field, M.tolist(), "must be symmetric")
+    low = float(np.linalg.eigvalsh(M).min())
+    if not low > 0.0:
+        raise ConfigError(field, M.tolist(), f"must be positive definite (smallest eigenvalue {low:.4g})")
+
+
+def _check_model(A_m: np.ndarray, A: np.ndarray, i: int) -> None:
+    eig = np.linalg.eigvals(A_m)
+    if not np.all(eig.real < 0.0):
+        worst = float(eig.real.max())
+        raise ConfigError(f"models[{i}]", A_m.tolist(),
+                          f"is not Hurwitz (an eigenvalue has real part {worst:.4g})")
+    # Matching (eq. `matching`): A_mi − A must lie in the range of B = [0, 1]ᵀ.
+    if not np.allclose(A_m[0], A[0]):
+        raise ConfigError(f"models[{i}]", A_m.tolist(),
+                          "violates the matching condition A_m = A + B K* (its first row must "
+                          f"equal plant_A's, {A[0].tolist()})")

@@ -1,0 +1,172 @@
+"""The closed-loop step: one function of (model, state, hand) shared by every loop.
+
+Each step of length dt (issue #2, "The closed loop"):
+
+1. the external force F_ext from the source and the hand's spring, saturated at F_max;
+2. per axis, (Δ_m, Δ, active K_x,i) advanced by RK4, the region i fixed from Δ_m
+   at the start of the step (a digital controller);
+3. ``x_r = x_d + Δ_1``, ``ẋ_r = Δ_2``, ``ẍ_r = Δ̇_2`` from the plant's own dynamics;
+4. τ computed once (eq. `controleff`) and held;
+5. the arm advanced by RK4 under τ and ``τ_ext = Jᵀ F_ext``.
+
+A log row records the state at the start of the step together with what was
+applied over it (F_ext, region, τ). Its columns are :data:`LOG_COLUMNS`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from smrac._jit import kernel
+from smrac.arm import _fk, _forward_dynamics, _jacobian
+from smrac.controller import control_torque
+from smrac.model import AXIS0, FORCE_CONSTANT, FORCE_PAPER, N_FIXED, QD1, QD2, Q1, Q2, T, Model
+from smrac.mrac import admittance_rk4, lyapunov
+from smrac.reference import region_of
+
+__all__ = ["CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "step"]
+
+#: The CSV schema of issue #2, in order.
+CSV_COLUMNS: tuple[str, ...] = (
+    "t", "f_x", "f_y",
+    "dm1_x", "dm2_x", "d1_x", "d2_x", "kx1_x", "kx2_x", "region_x",
+    "dm1_y", "dm2_y", "d1_y", "d2_y", "kx1_y", "kx2_y", "region_y",
+    "xr_x", "xr_y", "ee_x", "ee_y", "q1", "q2", "tau1", "tau2", "hand_x", "hand_y",
+)
+#: Log columns: the CSV schema, then the Lyapunov function V per axis.
+LOG_COLUMNS: tuple[str, ...] = (*CSV_COLUMNS, "lyap_x", "lyap_y")
+COL = {name: k for k, name in enumerate(LOG_COLUMNS)}
+_AXIS_COL0 = 3  # column of dm1_x; each axis block has 7 columns
+_XR, _EE, _Q, _TAU, _HAND, _LYAP = 17, 19, 21, 23, 25, 27
+
+OK, NO_REGION, NOT_FINITE = 0, 1, 2
+STATUS = {OK: "ok", NO_REGION: "the reference state lies in no region of the partition",
+          NOT_FINITE: "the state became non-finite"}
+
+
+@kernel
+def external_force(m: Model, t: float, x: float, y: float, vx: float, vy: float,
+                   hand_x: float, hand_y: float) -> tuple[float, float]:
+    """F_ext [N]: the source plus, when a hand is coupled (finite hand point), the spring
+    ``k_s (p_hand − x) − d_s ẋ``; the sum saturated in norm at F_max (Assumption 2)."""
+    fx, fy = 0.0, 0.0
+    if m.force_kind == FORCE_PAPER:
+        fx = m.force_a * math.sin(m.force_b * t)
+        fy = m.force_a * math.cos(m.force_b * t)
+    elif m.force_kind == FORCE_CONSTANT and t >= m.force_t0:
+        fx, fy = m.force_a, m.force_b
+    if math.isfinite(hand_x) and math.isfinite(hand_y):
+        fx += m.spring_k * (hand_x - x) - m.spring_d * vx
+        fy += m.spring_k * (hand_y - y) - m.spring_d * vy
+    norm = math.hypot(fx, fy)
+    if norm > m.f_max:
+        scale = m.f_max / norm
+        fx, fy = fx * scale, fy * scale
+    return fx, fy
+
+
+@kernel
+def _arm_rhs(m: Model, tau1: float, tau2: float, fx: float, fy: float,
+             q1: float, q2: float, qd1: float, qd2: float) -> tuple[float, float, float, float]:
+    qdd1, qdd2 = _forward_dynamics(m.l1, m.l2, m.m1, m.m2, m.g, q1, q2, qd1, qd2,
+                                   tau1, tau2, fx, fy)
+    return qd1, qd2, qdd1, qdd2
+
+
+@kernel
+def _arm_rk4(m: Model, tau1: float, tau2: float, fx: float, fy: float,
+             q1: float, q2: float, qd1: float, qd2: float) -> tuple[float, float, float, float]:
+    """Classic RK4 over dt with τ and F_ext held; τ_ext = Jᵀ(q) F_ext at each stage."""
+    h = m.dt
+    a1, a2, a3, a4 = _arm_rhs(m, tau1, tau2, fx, fy, q1, q2, qd1, qd2)
+    b1, b2, b3, b4 = _arm_rhs(m, tau1, tau2, fx, fy, q1 + 0.5 * h * a1, q2 + 0.5 * h * a2,
+                              qd1 + 0.5 * h * a3, qd2 + 0.5 * h * a4)
+    c1, c2, c3, c4 = _arm_rhs(m, tau1, tau2, fx, fy, q1 + 0.5 * h * b1, q2 + 0.5 * h * b2,
+                              qd1 + 0.5 * h * b3, qd2 + 0.5 * h * b4)
+    d1, d2, d3, d4 = _arm_rhs(m, tau1, tau2, fx, fy, q1 + h * c1, q2 + h * c2,
+                              qd1 + h * c3, qd2 + h * c4)
+    w = h / 6.0
+    return (q1 + w * (a1 + 2.0 * b1 + 2.0 * c1 + d1), q2 + w * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+            qd1 + w * (a3 + 2.0 * b3 + 2.0 * c3 + d3), qd2 + w * (a4 + 2.0 * b4 + 2.0 * c4 + d4))
+
+
+@kernel
+def step(m: Model, s: NDArray[np.float64], hand_x: float, hand_y: float,
+         out: NDArray[np.float64], row: NDArray[np.float64]) -> int:
+    """Advance state ``s`` by one dt into ``out`` and fill the log ``row``; return a status.
+
+    ``hand_x, hand_y`` [m]: the hand point coupled by the spring, NaN for none.
+    ``s`` and ``out`` may not alias. Status: OK, NO_REGION or NOT_FINITE.
+    """
+    n = m.A_m.shape[0]
+    t, q1, q2, qd1, qd2 = s[T], s[Q1], s[Q2], s[QD1], s[QD2]
+    x, y = _fk(m.l1, m.l2, q1, q2)
+    J11, J12, J21, J22 = _jacobian(m.l1, m.l2, q1, q2)
+    vx, vy = J11 * qd1 + J12 * qd2, J21 * qd1 + J22 * qd2
+    # 1. F_ext
+    fx, fy = external_force(m, t, x, y, vx, vy, hand_x, hand_y)
+    for k in range(N_FIXED, out.shape[0]):
+        out[k] = s[k]  # gains of inactive models stay as they are
+    # 2. the admittance, per axis, region held over the step
+    xr_next = np.empty(6)  # per axis: position, velocity, acceleration of x_r after the step
+    for a in range(2):
+        r = fx if a == 0 else fy
+        base = AXIS0 + 4 * a
+        dm1, dm2, d1, d2 = s[base], s[base + 1], s[base + 2], s[base + 3]
+        i = region_of(m.H, m.strict, m.cell_start, m.cell_model, dm1, dm2)
+        if i < 0:
+            return NO_REGION
+        gain0 = N_FIXED + 2 * a * n
+        g = gain0 + 2 * i
+        c = _AXIS_COL0 + 7 * a
+        row[c], row[c + 1], row[c + 2], row[c + 3] = dm1, dm2, d1, d2
+        row[c + 4], row[c + 5], row[c + 6] = s[g], s[g + 1], i + 1.0
+        row[_LYAP + a] = lyapunov(m, s, gain0, dm1, dm2, d1, d2)
+        ndm1, ndm2, nd1, nd2, nk1, nk2 = admittance_rk4(m, i, r, dm1, dm2, d1, d2, s[g], s[g + 1])
+        out[base], out[base + 1], out[base + 2], out[base + 3] = ndm1, ndm2, nd1, nd2
+        out[g], out[g + 1] = nk1, nk2
+        # 3. x_r = x_d + Δ_1, ẋ_r = Δ_2, ẍ_r = Δ̇_2 = (A Δ + B U)_2 with U = K_x,i Δ + r
+        U = nk1 * nd1 + nk2 * nd2 + r
+        xr_next[3 * a] = (m.xd_x if a == 0 else m.xd_y) + nd1
+        xr_next[3 * a + 1] = nd2
+        xr_next[3 * a + 2] = m.A[1, 0] * nd1 + m.A[1, 1] * nd2 + m.B[1] * U
+    # 4. τ, held over the step
+    tau1, tau2 = control_torque(m, q1, q2, qd1, qd2, xr_next[0], xr_next[3], xr_next[1],
+                                xr_next[4], xr_next[2], xr_next[5], fx, fy)
+    # 5. the arm
+    out[Q1], out[Q2], out[QD1], out[QD2] = _arm_rk4(m, tau1, tau2, fx, fy, q1, q2, qd1, qd2)
+    out[T] = t + m.dt
+    row[0], row[1], row[2] = t, fx, fy
+    row[_XR], row[_XR + 1] = m.xd_x + s[AXIS0 + 2], m.xd_y + s[AXIS0 + 6]
+    row[_EE], row[_EE + 1] = x, y
+    row[_Q], row[_Q + 1] = q1, q2
+    row[_TAU], row[_TAU + 1] = tau1, tau2
+    row[_HAND], row[_HAND + 1] = hand_x, hand_y
+    for k in range(out.shape[0]):
+        if not math.isfinite(out[k]):
+            return NOT_FINITE
+    return OK
+
+
+@kernel
+def simulate(m: Model, state: NDArray[np.float64], hands: NDArray[np.float64],
+             log: NDArray[np.float64]) -> tuple[int, int]:
+    """Run ``len(log)`` steps from ``state`` (updated in place), the hand of step k in ``hands[k]``.
+
+    ``hands``: (n, 2) hand points [m] (NaN: no hand) or (1, 2) for one point held
+    throughout; ``log``: (n, len(LOG_COLUMNS)). Returns (steps done, status); on a
+    failure ``state`` is left at the last good state.
+    """
+    n = log.shape[0]
+    buf = np.empty_like(state)
+    held = hands.shape[0] == 1
+    for k in range(n):
+        h = 0 if held else k
+        status = step(m, state, hands[h, 0], hands[h, 1], buf, log[k])
+        if status != OK:
+            return k, status
+        state[:] = buf
+    return n, OK

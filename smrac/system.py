@@ -1,0 +1,160 @@
+"""From a SimConfig to a checked, compiled :class:`~smrac.model.Model` and an initial state.
+
+This is where the checks that need more than one field live: the arm's reach
+around x_d and the safety box, the partition, and the common Lyapunov matrix P
+(eq. `lyapa`): given, the paper's, or solved with cvxpy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import pathlib
+
+import numpy as np
+from numpy.typing import NDArray
+
+from smrac import cqlf
+from smrac.arm import GRAVITY, inverse_kinematics
+from smrac.config import PAPER_P, SimConfig
+from smrac.errors import ConfigError, CqlfError
+from smrac.model import AXIS0, FORCE_CONSTANT, FORCE_OFF, FORCE_PAPER, Model, n_state
+from smrac.reference import as_matrix
+from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
+
+__all__ = ["SINGULAR_CLEARANCE", "System", "build"]
+
+#: x_d must keep this distance [m] from the singular set (|x| = |l1 − l2| or l1 + l2).
+SINGULAR_CLEARANCE = 0.1
+_B = np.array([0.0, 1.0])
+
+
+@dataclasses.dataclass(frozen=True)
+class System:
+    """A validated configuration with everything derived from it.
+
+    Attributes:
+        config: the SimConfig it was built from.
+        arm: geometry read from the URDF.
+        model: the compiled loop's fixed parameters.
+        cqlf: the report on P (verified or solved).
+        P_source: "given", "paper" or "cvxpy".
+    """
+
+    config: SimConfig
+    arm: ArmGeometry
+    model: Model
+    cqlf: cqlf.CqlfReport
+    P_source: str
+
+    def initial_state(self) -> NDArray[np.float64]:
+        """q(0) = IK(x_d), q̇(0) = 0, Δ(0) = Δ_m(0) = 0, K_x,i(0) = 0, t = 0."""
+        s = np.zeros(n_state(self.model.n_models))
+        q = inverse_kinematics(self.arm, np.asarray(self.config.x_d), self.config.elbow)
+        s[1], s[2] = q
+        return s
+
+    @property
+    def n_steps(self) -> int:
+        """Steps in ``config.duration`` (rounded to the nearest whole step)."""
+        return int(round(self.config.duration / self.config.dt))
+
+
+def build(config: SimConfig) -> System:
+    """Check ``config`` against the arm and the LMIs, and compile its Model.
+
+    Raises:
+        ConfigError: an unreachable or near-singular x_d, a safety box beyond the
+            arm's reach, a bad partition, a given P that fails the LMI.
+        CqlfError: no common P exists for the chosen models.
+        UrdfError: the URDF is missing, malformed or not the planar two-link chain.
+    """
+    arm = _arm(config.urdf)
+    _check_workspace(config, arm)
+    partition = config.resolved_partition()
+    partition.check(len(config.models), scale=max(config.limit, 1.0))
+    models = [as_matrix(A_m, f"models[{i}]") for i, A_m in enumerate(config.models)]
+    Q = config.Q_matrices()
+    report, source = _lyapunov_matrix(config, models, Q)
+    A = as_matrix(config.plant_A, "plant_A")
+    gammas = np.array(config.gamma_matrices())
+    H, strict, cell_start, cell_model = partition.arrays()
+    if config.force == "paper":
+        kind, fa, fb = FORCE_PAPER, config.force_amplitude, config.force_omega
+    elif config.force == "constant":
+        kind, fa, fb = FORCE_CONSTANT, config.constant_force[0], config.constant_force[1]
+    else:
+        kind, fa, fb = FORCE_OFF, 0.0, 0.0
+    model = Model(
+        l1=arm.l1, l2=arm.l2, m1=arm.m1, m2=arm.m2,
+        g=GRAVITY if config.plane == "vertical" else 0.0,
+        kp=float(config.kp), kd=float(config.kd), dt=float(config.dt),
+        xd_x=float(config.x_d[0]), xd_y=float(config.x_d[1]),
+        A=A, B=_B.copy(), P=report.P.copy(),
+        A_m=np.array(models), Gamma=gammas, Gamma_inv=np.linalg.inv(gammas),
+        # matching (eq. `matching`): B K*_i = A_mi − A, so K*_i is the second row's difference
+        K_star=np.array([A_m[1] - A[1] for A_m in models]),
+        H=H, strict=strict, cell_start=cell_start, cell_model=cell_model,
+        force_kind=kind, force_a=float(fa), force_b=float(fb), force_t0=float(config.step_time),
+        spring_k=float(config.spring_k), spring_d=float(config.spring_d), f_max=float(config.f_max),
+    )
+    return System(config=config, arm=arm, model=model, cqlf=report, P_source=source)
+
+
+@functools.lru_cache(maxsize=8)
+def _arm_cached(path: str) -> ArmGeometry:
+    return load_arm(path)
+
+
+def _arm(urdf: str | None) -> ArmGeometry:
+    return _arm_cached(str(pathlib.Path(urdf) if urdf else DEFAULT_URDF))
+
+
+def _check_workspace(config: SimConfig, arm: ArmGeometry) -> None:
+    x_d = np.asarray(config.x_d, dtype=float)
+    radius = float(np.hypot(*x_d))
+    inner, outer = abs(arm.l1 - arm.l2), arm.l1 + arm.l2
+    if not inner <= radius <= outer:
+        raise ConfigError("x_d", tuple(config.x_d),
+                          f"is out of reach (|x_d| = {radius:.4g} m, reach {inner:.4g}..{outer:.4g} m)")
+    clearance = min(radius - inner, outer - radius)
+    if clearance < SINGULAR_CLEARANCE:
+        raise ConfigError("x_d", tuple(config.x_d),
+                          f"is {clearance:.3g} m from a singular configuration "
+                          f"(needs >= {SINGULAR_CLEARANCE} m)")
+    L = config.limit
+    corners = [(x_d[0] + sx * L, x_d[1] + sy * L) for sx in (-1, 1) for sy in (-1, 1)]
+    far = max(corners, key=lambda c: math.hypot(*c))
+    if math.hypot(*far) > outer:
+        raise ConfigError("limit", L, f"puts the safety box corner ({far[0]:.3g}, {far[1]:.3g}) m "
+                                      f"beyond the arm's reach {outer:.4g} m")
+
+
+@functools.lru_cache(maxsize=32)
+def _solve_cached(models_key: tuple[float, ...], q_key: tuple[float, ...], n: int) -> cqlf.CqlfReport:
+    models = list(np.array(models_key).reshape(n, 2, 2))
+    Q = list(np.array(q_key).reshape(n, 2, 2))
+    return cqlf.solve(models, Q)
+
+
+def _lyapunov_matrix(config: SimConfig, models: list[np.ndarray],
+                     Q: list[np.ndarray]) -> tuple[cqlf.CqlfReport, str]:
+    if config.P is not None:
+        report = cqlf.verify(models, Q, as_matrix(config.P, "P"))
+        if not report.feasible:
+            raise ConfigError("P", as_matrix(config.P, "P").tolist(), report.message)
+        return report, "given"
+    if config.uses_paper_models():
+        return cqlf.verify(models, Q, np.array(PAPER_P)), "paper"
+    key_m = tuple(np.array(models).ravel().tolist())
+    key_q = tuple(np.array(Q).ravel().tolist())
+    report = _solve_cached(key_m, key_q, len(models))
+    if not report.feasible:
+        raise CqlfError("models", [m.tolist() for m in models], report.message)
+    return report, "cvxpy"
+
+
+def axis_state(state: NDArray[np.float64], a: int) -> NDArray[np.float64]:
+    """(Δ_m1, Δ_m2, Δ_1, Δ_2) of axis a, a view into ``state``."""
+    return state[AXIS0 + 4 * a: AXIS0 + 4 * a + 4]
