@@ -138,7 +138,7 @@ def step(m: Model, s: NDArray[np.float64], hand_x: float, hand_y: float,
                                 xr_next[4], xr_next[2], xr_next[5], fx, fy)
     # 5. the arm
     out[Q1], out[Q2], out[QD1], out[QD2] = _arm_rk4(m, tau1, tau2, fx, fy, q1, q2, qd1, qd2)
-    out[T] = t + m.dt
+    out[T] = (round(t / m.dt) + 1.0) * m.dt  # k dt exactly, no drift from summing dt
     row[0], row[1], row[2] = t, fx, fy
     row[_XR], row[_XR + 1] = m.xd_x + s[AXIS0 + 2], m.xd_y + s[AXIS0 + 6]
     row[_EE], row[_EE + 1] = x, y

@@ -1,0 +1,236 @@
+"""The offline loop: step a System for its duration, summarise the run, read and write CSV logs."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import time
+from collections.abc import Callable
+from typing import TextIO
+
+import numpy as np
+from numpy.typing import NDArray
+
+from smrac.errors import ConfigError, SimulationError
+from smrac.step import COL, CSV_COLUMNS, LOG_COLUMNS, OK, STATUS, simulate
+from smrac.system import System
+
+__all__ = ["RunResult", "Summary", "SummaryAccumulator", "read_hand_csv", "run", "write_csv"]
+
+Arr = NDArray[np.float64]
+_CHUNK = 10_000  # steps per compiled call: a progress update every 10 s of a 1 ms run
+CSV_FORMAT = "%.17g"  # round-trips every float64 exactly, so a replay sees the same hand
+
+
+@dataclasses.dataclass(frozen=True)
+class Summary:
+    """What a run did, measured on its log.
+
+    Per axis (x, y): ``max_abs_d1`` = max |Δ_1| and ``max_abs_dm1`` = max |Δ_m1| [m],
+    ``switches`` = region changes. ``violation`` [m] is the largest excess of |Δ_1|
+    over L on either axis (0 when the admittance stayed inside); ``ref_violation``
+    the same for Δ_m1 over the threshold (1−φ)L; ``ee_violation`` the end-effector's
+    excess of |x − x_d| over L. ``max_tracking_error`` = max ‖x_r − x‖ [m],
+    ``max_abs_tau`` = per joint max |τ| [N m].
+    """
+
+    steps: int
+    sim_time: float
+    wall_time: float
+    realtime_factor: float
+    limit: float
+    threshold: float
+    max_abs_d1: tuple[float, float]
+    max_abs_dm1: tuple[float, float]
+    violation: float
+    violation_axis: str
+    ref_violation: float
+    ee_violation: float
+    max_tracking_error: float
+    max_abs_tau: tuple[float, float]
+    max_abs_force: float
+    switches: tuple[int, int]
+    status: str
+
+    def as_dict(self) -> dict[str, object]:
+        return dataclasses.asdict(self)
+
+
+class SummaryAccumulator:
+    """Running maxima over log chunks, so that a live loop can summarise hours in O(1) memory."""
+
+    def __init__(self, limit: float, threshold: float, x_d: tuple[float, float]) -> None:
+        self.limit, self.threshold, self.x_d = limit, threshold, x_d
+        self.steps = 0
+        self.sim_time = 0.0
+        self.max_abs_d1 = [0.0, 0.0]
+        self.max_abs_dm1 = [0.0, 0.0]
+        self.violation = [0.0, 0.0]
+        self.ref_violation = 0.0
+        self.ee_violation = 0.0
+        self.max_tracking_error = 0.0
+        self.max_abs_tau = [0.0, 0.0]
+        self.max_abs_force = 0.0
+        self.switches = [0, 0]
+        self._last_region: list[float | None] = [None, None]
+
+    def add(self, log: Arr) -> None:
+        """Fold log rows (n, len(LOG_COLUMNS)) into the running figures."""
+        if log.shape[0] == 0:
+            return
+        self.steps += log.shape[0]
+        self.sim_time = float(log[-1, COL["t"]])
+        for a, ax in enumerate("xy"):
+            d1 = float(np.abs(log[:, COL[f"d1_{ax}"]]).max())
+            dm1 = float(np.abs(log[:, COL[f"dm1_{ax}"]]).max())
+            self.max_abs_d1[a] = max(self.max_abs_d1[a], d1)
+            self.max_abs_dm1[a] = max(self.max_abs_dm1[a], dm1)
+            self.violation[a] = max(self.violation[a], d1 - self.limit)
+            self.ref_violation = max(self.ref_violation, dm1 - self.threshold)
+            ee = float(np.abs(log[:, COL[f"ee_{ax}"]] - self.x_d[a]).max())
+            self.ee_violation = max(self.ee_violation, ee - self.limit)
+            region = log[:, COL[f"region_{ax}"]]
+            self.switches[a] += int(np.count_nonzero(np.diff(region)))
+            last = self._last_region[a]
+            if last is not None and region[0] != last:
+                self.switches[a] += 1
+            self._last_region[a] = float(region[-1])
+        err = np.hypot(log[:, COL["xr_x"]] - log[:, COL["ee_x"]],
+                       log[:, COL["xr_y"]] - log[:, COL["ee_y"]])
+        self.max_tracking_error = max(self.max_tracking_error, float(err.max()))
+        for j in range(2):
+            self.max_abs_tau[j] = max(self.max_abs_tau[j],
+                                      float(np.abs(log[:, COL[f"tau{j + 1}"]]).max()))
+        force = float(np.hypot(log[:, COL["f_x"]], log[:, COL["f_y"]]).max())
+        self.max_abs_force = max(self.max_abs_force, force)
+
+    def set_limits(self, limit: float, threshold: float) -> None:
+        self.limit, self.threshold = limit, threshold
+
+    def summary(self, wall_time: float, status: str = "ok", sim_time: float | None = None) -> Summary:
+        sim = self.sim_time if sim_time is None else sim_time
+        worst = int(np.argmax(self.violation))
+        return Summary(
+            steps=self.steps, sim_time=sim, wall_time=wall_time,
+            realtime_factor=sim / wall_time if wall_time > 0 else math.inf,
+            limit=self.limit, threshold=self.threshold,
+            max_abs_d1=(self.max_abs_d1[0], self.max_abs_d1[1]),
+            max_abs_dm1=(self.max_abs_dm1[0], self.max_abs_dm1[1]),
+            violation=max(0.0, self.violation[worst]),
+            violation_axis="xy"[worst] if self.violation[worst] > 0 else "none",
+            ref_violation=max(0.0, self.ref_violation),
+            ee_violation=max(0.0, self.ee_violation),
+            max_tracking_error=self.max_tracking_error,
+            max_abs_tau=(self.max_abs_tau[0], self.max_abs_tau[1]),
+            max_abs_force=self.max_abs_force,
+            switches=(self.switches[0], self.switches[1]), status=status,
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """An offline run: its log (n, len(LOG_COLUMNS)), final state and summary."""
+
+    system: System
+    log: Arr
+    state: Arr
+    summary: Summary
+
+    def column(self, name: str) -> Arr:
+        return self.log[:, COL[name]]
+
+
+def run(
+    system: System,
+    hands: Arr | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    raise_on_failure: bool = True,
+) -> RunResult:
+    """Step ``system`` for ``system.n_steps`` from its initial state.
+
+    Args:
+        hands: (n, 2) hand point per step [m] (NaN: no hand), e.g. from
+            :func:`read_hand_csv`; None for no hand.
+        progress: called as ``progress(done, total)`` after each chunk.
+        raise_on_failure: raise SimulationError when the state leaves every
+            region or turns non-finite; otherwise the summary's status says so
+            and the log stops at the last good step.
+    """
+    n = system.n_steps
+    if hands is not None and hands.shape != (n, 2):
+        raise ConfigError("hands", hands.shape, f"must have shape ({n}, 2), one point per step")
+    if hands is None:
+        hands = np.full((1, 2), np.nan)
+    state = system.initial_state()
+    log = np.empty((n, len(LOG_COLUMNS)))
+    cfg = system.config
+    acc = SummaryAccumulator(cfg.limit, cfg.threshold, cfg.x_d)
+    status, done = OK, 0
+    start = time.perf_counter()
+    while done < n and status == OK:
+        stop = min(n, done + _CHUNK)
+        chunk_hands = hands if hands.shape[0] == 1 else np.ascontiguousarray(hands[done:stop])
+        k, status = simulate(system.model, state, chunk_hands, log[done:stop])
+        done += k
+        if progress is not None:
+            progress(done, n)
+    wall = time.perf_counter() - start
+    log = log[:done]
+    acc.add(log)
+    message = "ok" if status == OK else f"{STATUS[status]} at t = {done * cfg.dt:.4f} s"
+    if status != OK and raise_on_failure:
+        raise SimulationError(f"simulation stopped: {message}")
+    summary = acc.summary(wall, message, sim_time=done * cfg.dt)
+    return RunResult(system=system, log=log, state=state, summary=summary)
+
+
+def write_csv(target: str | pathlib.Path | TextIO, log: Arr, header: bool = True) -> None:
+    """Write log rows in the CSV schema (:data:`~smrac.step.CSV_COLUMNS`)."""
+    rows = log[:, : len(CSV_COLUMNS)]
+    head = ",".join(CSV_COLUMNS) if header else ""
+    kwargs = {"fmt": CSV_FORMAT, "delimiter": ",", "header": head, "comments": ""}
+    if isinstance(target, (str, pathlib.Path)):
+        with open(target, "w", encoding="ascii", newline="\n") as fh:
+            np.savetxt(fh, rows, **kwargs)  # type: ignore[arg-type]
+    else:
+        np.savetxt(target, rows, **kwargs)  # type: ignore[arg-type]
+
+
+def read_hand_csv(path: str | pathlib.Path, dt: float, n_steps: int | None = None) -> Arr:
+    """Hand points per step (n, 2) from a recorded CSV (columns t, hand_x, hand_y).
+
+    Each step takes the latest recorded sample at or before its time (a
+    zero-order hold, as the live loop holds the latest drag point). ``n_steps``
+    defaults to the recording's length.
+
+    Raises:
+        ConfigError: the file is missing, has no t/hand_x/hand_y columns, or no rows.
+    """
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ConfigError("hand-from", str(path), "no such file")
+    try:
+        with open(path, encoding="ascii") as fh:
+            names = fh.readline().strip().split(",")
+        cols = [names.index(c) for c in ("t", "hand_x", "hand_y")]
+        data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=cols, ndmin=2)
+    except ValueError as exc:
+        raise ConfigError("hand-from", str(path),
+                          "is not a smrac CSV with t, hand_x and hand_y columns") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError("hand-from", str(path), "is not a text CSV") from exc
+    if data.shape[0] == 0:
+        raise ConfigError("hand-from", str(path), "has no rows")
+    t_rec = data[:, 0]
+    if np.any(np.diff(t_rec) < 0):
+        raise ConfigError("hand-from", str(path), "has times that go backwards")
+    if n_steps is None:
+        n_steps = int(round(t_rec[-1] / dt)) + 1
+    t = np.arange(n_steps) * dt
+    # Small tolerance so that t_k = k*dt picks row k of a log written at the same dt.
+    idx = np.searchsorted(t_rec, t + 1e-9 * dt, side="right") - 1
+    hands = np.full((n_steps, 2), np.nan)
+    ok = idx >= 0
+    hands[ok] = data[idx[ok], 1:]
+    return hands
