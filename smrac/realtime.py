@@ -113,6 +113,7 @@ class RealtimeLoop:
         self._running = threading.Event()
         self._wall_start = time.perf_counter()
         self._reset_state()
+        self._warm_up()
 
     # --- commands (any thread) ---------------------------------------------
 
@@ -223,6 +224,11 @@ class RealtimeLoop:
         return self._system
 
     # --- the thread ----------------------------------------------------------
+
+    def _warm_up(self) -> None:
+        """Load (or compile) the step kernel now, so that the paced loop starts on time."""
+        scratch = np.empty((1, len(LOG_COLUMNS)))
+        simulate(self._system.model, self._state.copy(), np.full((1, 2), np.nan), scratch)
 
     def _reset_state(self) -> None:
         with self._lock:
