@@ -31,7 +31,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
-def _positive_float(text: str) -> float:
+def _number(text: str) -> float:
     value = float(text)
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r} is not finite")
@@ -42,15 +42,15 @@ def add_config_arguments(p: argparse.ArgumentParser) -> None:
     """The parameter flags shared by every subcommand that builds a SimConfig."""
     g = p.add_argument_group("parameters (override --config)")
     g.add_argument("--config", metavar="FILE.toml", help="any SimConfig field, as TOML")
-    g.add_argument("--gamma1", type=_positive_float, help="Γ1 = γ1·I, compliant region (200)")
-    g.add_argument("--gamma2", type=_positive_float, help="Γ2 = γ2·I, stiff region (1000)")
-    g.add_argument("--phi", type=_positive_float, help="switching margin φ (0.002)")
-    g.add_argument("--limit", type=_positive_float, help="safety limit L [m] (1)")
-    g.add_argument("--velocity-gain", type=_positive_float,
+    g.add_argument("--gamma1", type=_number, help="Γ1 = γ1·I, compliant region (200)")
+    g.add_argument("--gamma2", type=_number, help="Γ2 = γ2·I, stiff region (1000)")
+    g.add_argument("--phi", type=_number, help="switching margin φ (0.002)")
+    g.add_argument("--limit", type=_number, help="safety limit L [m] (1)")
+    g.add_argument("--velocity-gain", type=_number,
                    help="c of the surface |Δ_m1 + c Δ_m2| = (1−φ)L [s] (0)")
-    g.add_argument("--kp", type=_positive_float, help="K_p [1/s²] (400)")
-    g.add_argument("--kd", type=_positive_float, help="K_d [1/s] (40)")
-    g.add_argument("--dt", type=_positive_float, help="step [s] (0.001)")
+    g.add_argument("--kp", type=_number, help="K_p [1/s²] (400)")
+    g.add_argument("--kd", type=_number, help="K_d [1/s] (40)")
+    g.add_argument("--dt", type=_number, help="step [s] (0.001)")
     g.add_argument("--plane", choices=("horizontal", "vertical"), help="gravity (horizontal: G = 0)")
     g.add_argument("--urdf", help="the arm's URDF (urdf/two_link.urdf)")
 
@@ -63,11 +63,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--scenario", choices=("paper", "constant", "replay", "off"), default="paper",
                      help="paper: F = (7.5 sin 0.5t, 7.5 cos 0.5t) N; constant: --force from "
                           "--step-time on; replay: the hand of --hand-from through the spring")
-    run.add_argument("--duration", type=_positive_float,
+    run.add_argument("--duration", type=_number,
                      help="simulated time [s] (60; replay: the recording's length)")
-    run.add_argument("--force", type=_positive_float, nargs=2, metavar=("FX", "FY"),
+    run.add_argument("--force", type=_number, nargs=2, metavar=("FX", "FY"),
                      help="constant force [N] (scenario constant)")
-    run.add_argument("--step-time", type=_positive_float, help="when the constant force starts [s]")
+    run.add_argument("--step-time", type=_number, help="when the constant force starts [s]")
     run.add_argument("--hand-from", metavar="FILE.csv", help="recorded hand (scenario replay)")
     run.add_argument("--out", metavar="FILE.csv", help="write every step as CSV")
     run.add_argument("--figures", metavar="DIR", help="write the paper's four figures as PNG")

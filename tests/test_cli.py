@@ -1,0 +1,213 @@
+"""The command line: bad input is one line naming the field and value, exit 2, no traceback."""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from smrac import cli
+from smrac.config import SimConfig
+from smrac.sim import read_hand_csv, run, write_csv
+from smrac.step import CSV_COLUMNS
+from smrac.system import build
+
+REPO = pathlib.Path(__file__).resolve().parent.parent
+
+
+def _main(argv: list[str]) -> int:
+    try:
+        return cli.main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        return int(exc.code or 0)
+
+
+def _toml(tmp_path: pathlib.Path, text: str) -> str:
+    path = tmp_path / "cfg.toml"
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+BAD_FLAGS = [
+    (["--phi", "0.7"], "phi = 0.7: must lie in [0, 0.5)"),
+    (["--phi", "-0.1"], "phi = -0.1: must lie in [0, 0.5)"),
+    (["--limit", "0"], "limit = 0.0: must be > 0 m"),
+    (["--limit", "1.2"], "limit = 1.2: puts the safety box corner (-1.2, 1.5) m beyond the arm's reach 1.7 m"),
+    (["--dt", "0.02"], "dt = 0.02: must lie in (0, 0.01] s"),
+    (["--dt", "0"], "dt = 0.0: must lie in (0, 0.01] s"),
+    (["--gamma1", "-5"], "gamma1 = -5.0: must be > 0 (Γ positive definite)"),
+    (["--gamma2", "0"], "gamma2 = 0.0: must be > 0 (Γ positive definite)"),
+    (["--urdf", "/nonexistent/arm.urdf"], "urdf = '/nonexistent/arm.urdf': no such file"),
+]
+
+
+@pytest.mark.parametrize(("flags", "message"), BAD_FLAGS)
+def test_bad_flag_is_one_line_and_exit_2(flags: list[str], message: str,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["run", "--duration", "0", *flags]) == 2
+    err = capsys.readouterr().err
+    assert err == f"smrac: error: {message}\n"
+
+
+BAD_TOML = [
+    ("models = [[[0, 1], [5, -9]], [[0, 1], [-20, -25]]]",
+     "models[0] = [[0.0, 1.0], [5.0, -9.0]]: is not Hurwitz (an eigenvalue has real part 0.5249)"),
+    ("P = [[1, 2], [2, 1]]",
+     "P = [[1.0, 2.0], [2.0, 1.0]]: must be positive definite (smallest eigenvalue -1)"),
+    ("P = [[1, 0], [0, 1]]", "P = [[1.0, 0.0], [0.0, 1.0]]: P fails the LMI for model 1"),
+    ("Q = [[[1, 0], [0, -1]], [[1, 0], [0, 1]]]",
+     "Q[0] = [[1.0, 0.0], [0.0, -1.0]]: must be positive definite (smallest eigenvalue -1)"),
+    ("gammas = [[[1, 0], [0, -1]], [[1, 0], [0, 1]]]",
+     "gammas[0] = [[1.0, 0.0], [0.0, -1.0]]: must be positive definite (smallest eigenvalue -1)"),
+    ("x_d = [3.0, 0.0]", "x_d = (3.0, 0.0): is out of reach (|x_d| = 3 m, reach 0..1.7 m)"),
+    ("x_d = [0.0, 0.05]\nlimit = 0.5",
+     "x_d = (0.0, 0.05): is 0.05 m from a singular configuration (needs >= 0.1 m)"),
+    ("not_a_field = 3", "config key 'not_a_field' = 3: is not a parameter"),
+    ("phi = [", "config = "),
+]
+
+
+@pytest.mark.parametrize(("toml", "start"), BAD_TOML)
+def test_bad_config_file_is_one_line_and_exit_2(toml: str, start: str, tmp_path: pathlib.Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["run", "--duration", "0", "--config", _toml(tmp_path, toml)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"smrac: error: {start}")
+    assert err.count("\n") == 1
+
+
+@pytest.mark.parametrize("text", [
+    "<robot name='x'><link name='a'/>",  # malformed XML
+    "<robot name='x'><link name='a'/><link name='b'/>"
+    "<joint name='j' type='prismatic'><parent link='a'/><child link='b'/></joint></robot>",
+])
+def test_bad_urdf_is_reported(text: str, tmp_path: pathlib.Path,
+                              capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "bad.urdf"
+    path.write_text(text, encoding="utf-8")
+    assert _main(["run", "--duration", "0", "--urdf", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"smrac: error: urdf = '{path}': ")
+    assert err.count("\n") == 1
+
+
+def test_argparse_errors_are_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["run", "--phi", "abc"]) == 2
+    assert capsys.readouterr().err == "smrac run: error: argument --phi: invalid _number value: 'abc'\n"
+
+
+def test_no_traceback_in_a_real_process() -> None:
+    proc = subprocess.run([sys.executable, "-m", "smrac", "run", "--phi", "0.9"],
+                          capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr == "smrac: error: phi = 0.9: must lie in [0, 0.5)\n"
+    assert "Traceback" not in proc.stdout + proc.stderr
+
+
+def test_run_json_summary_and_csv(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run.csv"
+    assert _main(["run", "--scenario", "paper", "--duration", "2", "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    for key in ("max_abs_d1", "max_abs_dm1", "violation", "max_tracking_error", "max_abs_tau",
+                "switches", "wall_time", "realtime_factor", "limit"):
+        assert key in summary
+    with open(out, encoding="ascii") as fh:
+        header = fh.readline().strip()
+        first = fh.readline().split(",")
+    assert header == ",".join(CSV_COLUMNS)
+    assert float(first[0]) == 0.0
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert data.shape == (2000, len(CSV_COLUMNS))
+    np.testing.assert_allclose(data[:, 0], np.arange(2000) * 1e-3, rtol=0, atol=1e-12)
+    assert np.isnan(data[:, CSV_COLUMNS.index("hand_x")]).all()  # no hand in the paper run
+    assert set(np.unique(data[:, CSV_COLUMNS.index("region_x")])) <= {1.0, 2.0}
+    assert summary["max_abs_d1"][1] == pytest.approx(np.abs(data[:, CSV_COLUMNS.index("d1_y")]).max())
+
+
+def test_figures_are_pngs(tmp_path: pathlib.Path) -> None:
+    assert _main(["run", "--duration", "1", "--figures", str(tmp_path / "figs")]) == 0
+    names = sorted(p.name for p in (tmp_path / "figs").iterdir())
+    assert names == ["admittance.png", "gains.png", "path.png", "torques.png"]
+    for name in names:
+        blob = (tmp_path / "figs" / name).read_bytes()
+        assert blob[:8] == b"\x89PNG\r\n\x1a\n" and len(blob) > 10_000
+
+
+def test_progress_bar_hidden_when_piped() -> None:
+    proc = subprocess.run([sys.executable, "-m", "smrac", "run", "--duration", "30"],
+                          capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert proc.returncode == 0
+    assert proc.stderr == ""
+    assert "largest boundary violation" in proc.stdout
+
+
+def test_certify_json_for_the_paper_models(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["certify", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["feasible"] is True
+    np.testing.assert_allclose(data["P"], [[8.16, 2.22], [2.22, 3.90]])
+    assert len(data["max_eig"]) == 2 and max(data["max_eig"]) < 0
+    assert data["solved"]["feasible"] is True
+
+
+def test_certify_reports_no_cqlf(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Lightly damped models of very different stiffness: A1·A2 has negative real eigenvalues,
+    # so by the Shorten–Narendra criterion no common P exists.
+    cfg = _toml(tmp_path, "models = [[[0, 1], [-1, -0.1]], [[0, 1], [-100, -0.1]]]")
+    assert _main(["certify", "--json", "--config", cfg]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert data["feasible"] is False
+    assert data["solved"]["margin"] > 0
+    assert "no CQLF exists for models 1, 2" in data["solved"]["message"]
+
+
+def test_run_refuses_models_without_cqlf(tmp_path: pathlib.Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = _toml(tmp_path, "models = [[[0, 1], [-1, -0.1]], [[0, 1], [-100, -0.1]]]")
+    assert _main(["run", "--duration", "0", "--config", cfg]) == 2
+    err = capsys.readouterr().err
+    assert "no CQLF exists for models 1, 2" in err and err.count("\n") == 1
+
+
+def test_bench_prints_both_figures(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["bench", "--json", "--repeats", "1"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["compiled_us"] > 0 and data["numpy_us"] > 0
+    assert data["ratio"] == pytest.approx(data["numpy_us"] / data["compiled_us"])
+
+
+def test_replay_reproduces_a_spring_hand_run(tmp_path: pathlib.Path) -> None:
+    """A hand recorded in a CSV, replayed through the CLI, gives the same log byte for byte."""
+    config = SimConfig(force="off", duration=1.5)
+    system = build(config)
+    t = np.arange(system.n_steps) * config.dt
+    hands = np.column_stack([0.3 * np.sin(2.0 * t), 0.3 + 0.2 * t])
+    hands[t > 1.0] = np.nan  # the hand lets go
+    original = run(system, hands=hands)
+    recorded = tmp_path / "recorded.csv"
+    write_csv(recorded, original.log)
+    np.testing.assert_array_equal(read_hand_csv(recorded, config.dt), hands)
+    replayed = tmp_path / "replayed.csv"
+    assert _main(["run", "--scenario", "replay", "--hand-from", str(recorded),
+                  "--out", str(replayed)]) == 0
+    assert replayed.read_bytes() == recorded.read_bytes()
+
+
+def test_replay_needs_a_file(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["run", "--scenario", "replay"]) == 2
+    assert capsys.readouterr().err == ("smrac: error: hand-from = None: scenario replay needs "
+                                       "--hand-from FILE.csv\n")
+
+
+def test_startup_run_duration_zero() -> None:
+    """`smrac run --duration 0` works from a plain process (its speed is the bench's business)."""
+    env = dict(os.environ)
+    proc = subprocess.run([sys.executable, "-m", "smrac", "run", "--duration", "0", "--json"],
+                          capture_output=True, text=True, cwd=REPO, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["steps"] == 0
