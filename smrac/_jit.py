@@ -6,7 +6,8 @@ the source, so that only the very first run pays the compile cost.
 
 from __future__ import annotations
 
-from typing import Any, Callable, TypeVar
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numba
 
@@ -15,4 +16,5 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 def kernel(fn: F) -> F:
     """Compile ``fn`` as a cached, nopython numba kernel (no fastmath: results stay IEEE)."""
-    return numba.njit(cache=True, nogil=True)(fn)  # type: ignore[no-any-return]
+    compiled: Any = numba.njit(cache=True, nogil=True)(fn)
+    return compiled

@@ -205,7 +205,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     config = config_from_args(args, **extra)
     hands = None
     if scenario == "replay":
-        n = int(round(config.duration / config.dt)) if args.duration is not None else None
+        n = round(config.duration / config.dt) if args.duration is not None else None
         hands = read_hand_csv(args.hand_from, config.dt, n)
         if args.duration is None:
             config = dataclasses.replace(config, duration=hands.shape[0] * config.dt)

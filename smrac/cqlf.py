@@ -59,7 +59,7 @@ class CqlfReport:
 def lmi_max_eigs(models: Sequence[Arr], Q: Sequence[Arr], P: Arr) -> tuple[float, ...]:
     """λ_max(A_miᵀP + PA_mi + Q_mi) for each model."""
     return tuple(
-        float(np.linalg.eigvalsh(A.T @ P + P @ A + Qi).max()) for A, Qi in zip(models, Q)
+        float(np.linalg.eigvalsh(A.T @ P + P @ A + Qi).max()) for A, Qi in zip(models, Q, strict=False)
     )
 
 
@@ -98,7 +98,7 @@ def solve(models: Sequence[Arr], Q: Sequence[Arr]) -> CqlfReport:
     t = cp.Variable()
     eye = np.eye(n)
     constraints = [P >> eye, P << t * eye]
-    constraints += [A.T @ P + P @ A << -Qi for A, Qi in zip(models, Q)]
+    constraints += [A.T @ P + P @ A << -Qi for A, Qi in zip(models, Q, strict=False)]
     problem = cp.Problem(cp.Minimize(t), constraints)
     _solve(problem)
     if problem.status in ("optimal", "optimal_inaccurate") and P.value is not None:

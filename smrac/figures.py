@@ -28,7 +28,7 @@ def write_figures(result: RunResult, directory: str | pathlib.Path) -> list[path
     paths = []
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for ax, a in zip(axes, "xy"):
+    for ax, a in zip(axes, "xy", strict=False):
         ax.plot(t, result.column(f"d1_{a}"), label=f"admittance Δ_1{a}", lw=1.4)
         ax.plot(t, result.column(f"dm1_{a}"), "--", label=f"reference Δ_m1{a}", lw=1.0)
         for sign in (1, -1):
@@ -44,7 +44,7 @@ def write_figures(result: RunResult, directory: str | pathlib.Path) -> list[path
     paths.append(_save(fig, out / FIGURES[0]))
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for ax, a in zip(axes, "xy"):
+    for ax, a in zip(axes, "xy", strict=False):
         ax.plot(t, result.column(f"kx1_{a}"), label="stiffness entry K_x(1) [N/m]")
         ax.plot(t, result.column(f"kx2_{a}"), label="damping entry K_x(2) [N s/m]")
         ax.set_ylabel(f"axis {a}")

@@ -28,8 +28,19 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["AXIS0", "N_FIXED", "QD1", "QD2", "Q1", "Q2", "T", "Model", "axis_slot", "gain_slot",
-           "n_state"]
+__all__ = [
+    "AXIS0",
+    "N_FIXED",
+    "Q1",
+    "Q2",
+    "QD1",
+    "QD2",
+    "Model",
+    "T",
+    "axis_slot",
+    "gain_slot",
+    "n_state",
+]
 
 T, Q1, Q2, QD1, QD2 = 0, 1, 2, 3, 4
 AXIS0 = 5  # first slot of axis 0; each axis has 4 slots (Δ_m1, Δ_m2, Δ_1, Δ_2)

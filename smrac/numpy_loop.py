@@ -95,11 +95,11 @@ class NumpyLoop:
             K = state[g:g + 2]
             y = (dm, d, K)
             k1 = self._adm_rhs(i, f[a], *y)
-            k2 = self._adm_rhs(i, f[a], *(u + 0.5 * h * k for u, k in zip(y, k1)))
-            k3 = self._adm_rhs(i, f[a], *(u + 0.5 * h * k for u, k in zip(y, k2)))
-            k4 = self._adm_rhs(i, f[a], *(u + h * k for u, k in zip(y, k3)))
+            k2 = self._adm_rhs(i, f[a], *(u + 0.5 * h * k for u, k in zip(y, k1, strict=False)))
+            k3 = self._adm_rhs(i, f[a], *(u + 0.5 * h * k for u, k in zip(y, k2, strict=False)))
+            k4 = self._adm_rhs(i, f[a], *(u + h * k for u, k in zip(y, k3, strict=False)))
             dm, d, K = (u + h / 6 * (p + 2 * q_ + 2 * r_ + w)
-                        for u, p, q_, r_, w in zip(y, k1, k2, k3, k4))
+                        for u, p, q_, r_, w in zip(y, k1, k2, k3, k4, strict=False))
             s[b:b + 2], s[b + 2:b + 4], s[g:g + 2] = dm, d, K
             xr[a] = (m.xd_x, m.xd_y)[a] + d[0]
             vr[a] = d[1]
@@ -116,11 +116,11 @@ class NumpyLoop:
         def rhs(z: Arr) -> Arr:
             return np.concatenate([z[2:], self._qdd(z[:2], z[2:], tau, f)])
 
-        k1 = rhs(z)
-        k2 = rhs(z + 0.5 * h * k1)
-        k3 = rhs(z + 0.5 * h * k2)
-        k4 = rhs(z + h * k3)
-        z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        z1 = rhs(z)
+        z2 = rhs(z + 0.5 * h * z1)
+        z3 = rhs(z + 0.5 * h * z2)
+        z4 = rhs(z + h * z3)
+        z = z + h / 6 * (z1 + 2 * z2 + 2 * z3 + z4)
         s[1:5] = z
         s[0] = (round(t / h) + 1) * h
         return s

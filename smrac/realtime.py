@@ -26,13 +26,13 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from smrac.config import SimConfig
+from smrac.config import ForceKind, SimConfig
 from smrac.errors import ConfigError, SmracError
 from smrac.sim import CSV_FORMAT, Summary, SummaryAccumulator
 from smrac.step import COL, CSV_COLUMNS, LOG_COLUMNS, OK, STATUS, simulate
 from smrac.system import System, build
 
-__all__ = ["Scenario", "RealtimeLoop", "Snapshot"]
+__all__ = ["RealtimeLoop", "Scenario", "Snapshot"]
 
 Scenario = Literal["drag", "paper", "off"]
 SCENARIOS: tuple[str, ...] = ("drag", "paper", "off")
@@ -102,7 +102,7 @@ class RealtimeLoop:
         self._commands: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
         self._lock = threading.Lock()
         self._hand: tuple[float, float] | None = None
-        cap = max(1, int(round(history_s / config.dt)))
+        cap = max(1, round(history_s / config.dt))
         self._ring = np.full((cap, len(LOG_COLUMNS)), np.nan)
         self._ring_n = 0  # rows written in total (the ring holds the last `cap`)
         self._record_path = pathlib.Path(record) if record is not None else None
@@ -110,6 +110,7 @@ class RealtimeLoop:
         self._last_flush = 0.0
         self.events: collections.deque[tuple[float, str]] = collections.deque(maxlen=200)
         self._thread: threading.Thread | None = None
+        self._pending_config: SimConfig | None = None
         self._running = threading.Event()
         self._wall_start = time.perf_counter()
         self._reset_state()
@@ -122,7 +123,7 @@ class RealtimeLoop:
         if self._thread is not None:
             return
         if self._record_path is not None:
-            self._record_file = open(self._record_path, "w", encoding="ascii", newline="\n")
+            self._record_file = open(self._record_path, "w", encoding="ascii", newline="\n")  # noqa: SIM115 (closed in stop)
             self._record_file.write(",".join(CSV_COLUMNS) + "\n")
             self._record_file.flush()
         self._running.set()
@@ -196,7 +197,7 @@ class RealtimeLoop:
         """The last ``window_s`` seconds of the log, decimated to at most ``max_points`` rows."""
         with self._lock:
             cap = self._ring.shape[0]
-            n = min(self._ring_n, cap, max(1, int(round(window_s / self._system.config.dt))))
+            n = min(self._ring_n, cap, max(1, round(window_s / self._system.config.dt)))
             end = self._ring_n % cap
             idx = (np.arange(end - n, end)) % cap
             stride = max(1, math.ceil(n / max_points))
@@ -242,7 +243,7 @@ class RealtimeLoop:
             self._error: str | None = None
             self._behind_until = 0.0
             self._rtf = 0.0
-            self._pending_config: SimConfig | None = None
+            self._pending_config = None
             self._last_row = np.full(len(LOG_COLUMNS), np.nan)
             self._rtf_samples: collections.deque[tuple[float, float]] = collections.deque()
             self._snap = self._make_snapshot()
@@ -313,7 +314,7 @@ class RealtimeLoop:
             else:
                 due = _FAST_CHUNK
             if self._stop_at is not None:
-                due = min(due, int(round((self._stop_at - t_now) / dt)))
+                due = min(due, round((self._stop_at - t_now) / dt))
             if due > 0:
                 self._advance(chunk[:due])
                 self._publish(chunk[:due], tick, due)
@@ -423,7 +424,7 @@ def _check_scenario(scenario: str) -> None:
 
 
 def _with_scenario(config: SimConfig, scenario: str) -> SimConfig:
-    force = "paper" if scenario == "paper" else "off"
+    force: ForceKind = "paper" if scenario == "paper" else "off"
     return config if config.force == force else dataclasses.replace(config, force=force)
 
 

@@ -7,7 +7,7 @@ import math
 import pathlib
 import time
 from collections.abc import Callable
-from typing import TextIO
+from typing import Any, TextIO
 
 import numpy as np
 from numpy.typing import NDArray
@@ -189,12 +189,12 @@ def write_csv(target: str | pathlib.Path | TextIO, log: Arr, header: bool = True
     """Write log rows in the CSV schema (:data:`~smrac.step.CSV_COLUMNS`)."""
     rows = log[:, : len(CSV_COLUMNS)]
     head = ",".join(CSV_COLUMNS) if header else ""
-    kwargs = {"fmt": CSV_FORMAT, "delimiter": ",", "header": head, "comments": ""}
+    kwargs: dict[str, Any] = {"fmt": CSV_FORMAT, "delimiter": ",", "header": head, "comments": ""}
     if isinstance(target, (str, pathlib.Path)):
         with open(target, "w", encoding="ascii", newline="\n") as fh:
-            np.savetxt(fh, rows, **kwargs)  # type: ignore[arg-type]
+            np.savetxt(fh, rows, **kwargs)
     else:
-        np.savetxt(target, rows, **kwargs)  # type: ignore[arg-type]
+        np.savetxt(target, rows, **kwargs)
 
 
 def read_hand_csv(path: str | pathlib.Path, dt: float, n_steps: int | None = None) -> Arr:
@@ -226,7 +226,7 @@ def read_hand_csv(path: str | pathlib.Path, dt: float, n_steps: int | None = Non
     if np.any(np.diff(t_rec) < 0):
         raise ConfigError("hand-from", str(path), "has times that go backwards")
     if n_steps is None:
-        n_steps = int(round(t_rec[-1] / dt)) + 1
+        n_steps = round(t_rec[-1] / dt) + 1
     t = np.arange(n_steps) * dt
     # Small tolerance so that t_k = k*dt picks row k of a log written at the same dt.
     idx = np.searchsorted(t_rec, t + 1e-9 * dt, side="right") - 1

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from smrac._jit import kernel
 from smrac.arm import _fk, _forward_dynamics, _jacobian
 from smrac.controller import control_torque
-from smrac.model import AXIS0, FORCE_CONSTANT, FORCE_PAPER, N_FIXED, QD1, QD2, Q1, Q2, T, Model
+from smrac.model import AXIS0, FORCE_CONSTANT, FORCE_PAPER, N_FIXED, Q1, Q2, QD1, QD2, Model, T
 from smrac.mrac import admittance_rk4, lyapunov
 from smrac.reference import region_of
 

@@ -58,7 +58,7 @@ class System:
     @property
     def n_steps(self) -> int:
         """Steps in ``config.duration`` (rounded to the nearest whole step)."""
-        return int(round(self.config.duration / self.config.dt))
+        return round(self.config.duration / self.config.dt)
 
 
 def build(config: SimConfig) -> System:
