@@ -1,0 +1,202 @@
+"""The real-time loop under the dashboard: pacing, commands at step boundaries, pause/reset, failures."""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import time
+
+import numpy as np
+import pytest
+
+from smrac.config import SimConfig
+from smrac.errors import ConfigError
+from smrac.realtime import RealtimeLoop, run_headless
+from smrac.sim import run
+from smrac.step import COL, CSV_COLUMNS
+from smrac.system import build
+
+_RTF_TOL = 0.02  # issue #3: the real-time factor stays within 2 %
+_POLL = 10.0  # [s] generous: CI machines are shared
+
+
+def _poll(predicate, timeout: float = _POLL) -> bool:  # type: ignore[no-untyped-def]
+    deadline = time.perf_counter() + timeout
+    while time.perf_counter() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.005)
+    return False
+
+
+@pytest.fixture
+def loop():  # type: ignore[no-untyped-def]
+    loops: list[RealtimeLoop] = []
+
+    def make(**kwargs):  # type: ignore[no-untyped-def]
+        lp = RealtimeLoop(SimConfig(), **kwargs)
+        loops.append(lp)
+        lp.start()
+        return lp
+
+    yield make
+    for lp in loops:
+        lp.stop()
+
+
+def test_pacing_keeps_real_time(loop) -> None:  # type: ignore[no-untyped-def]
+    lp = loop(scenario="paper")
+    assert lp.wait_until(0.5, _POLL)
+    t0, w0 = lp.snapshot().t, time.perf_counter()
+    time.sleep(3.0)
+    t1, w1 = lp.snapshot().t, time.perf_counter()
+    rtf = (t1 - t0) / (w1 - w0)
+    assert abs(rtf - 1.0) <= _RTF_TOL, f"real-time factor {rtf:.4f}"
+    assert abs(lp.snapshot().rtf - 1.0) <= 0.05
+
+
+def test_headless_fast_matches_the_offline_run() -> None:
+    """The loop's chunked stepping is the offline run's stepping: same summary figures."""
+    cfg = SimConfig(duration=5.0)
+    live = run_headless(cfg, 5.0, scenario="paper", realtime=False)
+    offline = run(build(cfg)).summary
+    assert live.steps == offline.steps == 5000
+    assert live.max_abs_d1 == offline.max_abs_d1
+    assert live.max_abs_tau == offline.max_abs_tau
+    assert live.switches == offline.switches
+
+
+def test_params_apply_at_a_step_boundary(loop) -> None:  # type: ignore[no-untyped-def]
+    lp = loop(scenario="paper")
+    assert lp.wait_until(0.2, _POLL)
+    new = lp.set_params(gamma1=321.0)
+    assert new.gamma1 == 321.0
+    assert _poll(lambda: lp.snapshot().config.gamma1 == 321.0)
+    t_applied = [t for t, what in lp.events if what == "params"][0]
+    dt = lp.system.config.dt
+    assert abs(t_applied / dt - round(t_applied / dt)) < 1e-6  # a whole number of steps
+    assert lp.system.model.Gamma[0, 0, 0] == 321.0
+
+
+def test_bad_params_are_refused_and_nothing_changes(loop) -> None:  # type: ignore[no-untyped-def]
+    lp = loop(scenario="paper")
+    with pytest.raises(ConfigError, match=r"^phi = 0.6: must lie in \[0, 0.5\)$"):
+        lp.set_params(phi=0.6)
+    with pytest.raises(ConfigError, match="beyond the arm's reach"):
+        lp.set_params(limit=1.3)
+    with pytest.raises(ConfigError, match="is not a live parameter"):
+        lp.set_params(dt=0.002)
+    time.sleep(0.05)
+    assert lp.snapshot().config.phi == 0.002 and lp.snapshot().config.limit == 1.0
+
+
+def test_pause_resume_and_reset(loop) -> None:  # type: ignore[no-untyped-def]
+    lp = loop(scenario="paper")
+    assert lp.wait_until(0.3, _POLL)
+    lp.pause()
+    assert _poll(lambda: lp.snapshot().paused)
+    t_paused = lp.snapshot().t
+    time.sleep(0.2)
+    assert lp.snapshot().t == t_paused
+    lp.resume()
+    assert _poll(lambda: lp.snapshot().t > t_paused + 0.05)
+    lp.reset()
+    assert _poll(lambda: lp.snapshot().t < 0.1)
+    snap = lp.snapshot()
+    assert np.all(np.isfinite(snap.q))
+    assert snap.violation == 0.0
+
+
+def test_error_pauses_and_reset_recovers(loop) -> None:  # type: ignore[no-untyped-def]
+    lp = loop(scenario="paper")
+    assert lp.wait_until(0.1, _POLL)
+    lp.set_params(kp=1e9)  # RK4 at dt = 1 ms is unstable for ω = 3e4 rad/s: the state blows up
+    assert _poll(lambda: lp.snapshot().error is not None)
+    snap = lp.snapshot()
+    assert snap.paused
+    assert "non-finite" in snap.error and "Reset recovers" in snap.error
+    assert lp._thread is not None and lp._thread.is_alive()  # the thread survived
+    assert np.all(np.isfinite(snap.q))  # the last good state is kept
+    lp.set_params(kp=400.0)
+    lp.reset()
+    assert _poll(lambda: lp.snapshot().error is None and lp.snapshot().t > 0.2)
+
+
+def test_drag_hand_pushes_and_release_stops(loop) -> None:  # type: ignore[no-untyped-def]
+    lp = loop(scenario="drag")
+    assert lp.wait_until(0.05, _POLL)
+    ee0 = lp.snapshot().ee.copy()
+    assert np.all(lp.snapshot().force == 0.0)
+    lp.set_hand((ee0[0] + 0.2, ee0[1]))
+    assert _poll(lambda: lp.snapshot().force[0] > 1.0)
+    assert _poll(lambda: lp.snapshot().ee[0] > ee0[0] + 0.05)
+    lp.set_hand(None)
+    assert _poll(lambda: np.all(lp.snapshot().force == 0.0))
+
+
+def test_drag_force_saturates_at_f_max(loop) -> None:  # type: ignore[no-untyped-def]
+    lp = loop(scenario="drag")
+    assert lp.wait_until(0.05, _POLL)
+    ee0 = lp.snapshot().ee.copy()
+    lp.set_hand((ee0[0] + 5.0, ee0[1] + 5.0))  # k_s · 7 m = 280 N before saturation
+    assert _poll(lambda: np.linalg.norm(lp.snapshot().force) > 19.0)
+    assert np.linalg.norm(lp.snapshot().force) == pytest.approx(20.0, rel=1e-12)
+    lp.set_hand(None)
+
+
+def test_history_is_bounded_and_decimated(loop) -> None:  # type: ignore[no-untyped-def]
+    lp = loop(scenario="paper", history_s=1.0)
+    assert lp.wait_until(1.5, _POLL)
+    hist = lp.history(window_s=10.0, max_points=100)
+    assert set(hist) >= set(CSV_COLUMNS) | {"lyap_x", "lyap_y"}
+    n = len(hist["t"])
+    assert 0 < n <= 100
+    assert np.all(np.diff(hist["t"]) > 0)
+    assert hist["t"][-1] - hist["t"][0] <= 1.0  # only the ring's one second is kept
+    assert lp._ring.shape[0] == 1000
+
+
+def test_recording_is_flushed_and_replayable(tmp_path: pathlib.Path) -> None:
+    path = tmp_path / "rec.csv"
+    lp = RealtimeLoop(SimConfig(), scenario="drag", record=path)
+    lp.start()
+    try:
+        assert lp.wait_until(0.2, _POLL)
+        ee = lp.snapshot().ee
+        lp.set_hand((ee[0] + 0.1, ee[1]))
+        assert lp.wait_until(1.2, _POLL)
+        time.sleep(0.7)  # FLUSH_EVERY is 0.5 s: the file on disk is at most that far behind
+        rows_on_disk = path.read_text(encoding="ascii").count("\n") - 1
+        assert rows_on_disk >= 1000
+    finally:
+        lp.stop()
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    assert path.read_text(encoding="ascii").splitlines()[0] == ",".join(CSV_COLUMNS)
+    np.testing.assert_allclose(np.diff(data[:, 0]), 1e-3, rtol=0, atol=1e-9)
+    hand = data[:, CSV_COLUMNS.index("hand_x")]
+    assert np.isnan(hand[0]) and np.isfinite(hand[-1])
+
+
+def test_headless_rejects_negative_duration() -> None:
+    with pytest.raises(ConfigError, match=r"^duration = -1.0: must be >= 0 s$"):
+        run_headless(SimConfig(), -1.0)
+
+
+def test_force_column_matches_spring_law(loop) -> None:  # type: ignore[no-untyped-def]
+    """F = k_s (p_hand − x) − d_s ẋ, recomputed at every step from the latest hand point."""
+    lp = loop(scenario="drag")
+    assert lp.wait_until(0.05, _POLL)
+    ee0 = lp.snapshot().ee.copy()
+    lp.set_hand((ee0[0] + 0.1, ee0[1]))
+    assert lp.wait_until(lp.snapshot().t + 0.5, _POLL)
+    h = lp.history(window_s=0.3, max_points=10_000)
+    ok = np.isfinite(h["hand_x"])
+    fx = h["f_x"][ok]
+    x = h["ee_x"][ok]
+    # velocity from the logged positions (central differences) is close enough for the damper term
+    vx = np.gradient(x, h["t"][ok])
+    expected = 40.0 * (h["hand_x"][ok] - x) - 2.0 * vx
+    assert not np.any(np.isnan(fx))
+    np.testing.assert_allclose(fx[1:-1], expected[1:-1], atol=2e-3)
+    assert math.isclose(float(h["hand_x"][ok][-1]), float(ee0[0] + 0.1))
+    assert COL["hand_x"] == CSV_COLUMNS.index("hand_x")
