@@ -27,7 +27,7 @@ from smrac.model import AXIS0, FORCE_CONSTANT, FORCE_PAPER, N_FIXED, Q1, Q2, QD1
 from smrac.mrac import admittance_rk4, lyapunov
 from smrac.reference import region_of
 
-__all__ = ["CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "step"]
+__all__ = ["CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "simulate_batch", "step"]
 
 #: The CSV schema of issue #2, in order.
 CSV_COLUMNS: tuple[str, ...] = (
@@ -170,3 +170,24 @@ def simulate(m: Model, state: NDArray[np.float64], hands: NDArray[np.float64],
             return k, status
         state[:] = buf
     return n, OK
+
+
+@kernel
+def simulate_batch(m: Model, states: NDArray[np.float64], hands: NDArray[np.float64],
+                   n_steps: int, status: NDArray[np.int64]) -> None:
+    """Advance a batch of states (B, n_state) by ``n_steps`` each, in place, with the same step.
+
+    ``hands``: (B, 2) one held hand point per batch row (NaN: none). ``status``: (B,)
+    receives each row's status; a failed row stays at its last good state. The math
+    is :func:`step`'s, not a copy: the batch axis is only a loop around it.
+    """
+    row = np.empty(len(LOG_COLUMNS))
+    buf = np.empty(states.shape[1])
+    for b in range(states.shape[0]):
+        status[b] = OK
+        for _ in range(n_steps):
+            code = step(m, states[b], hands[b, 0], hands[b, 1], buf, row)
+            if code != OK:
+                status[b] = code
+                break
+            states[b, :] = buf

@@ -72,7 +72,7 @@ def test_params_apply_at_a_step_boundary(loop) -> None:  # type: ignore[no-untyp
     new = lp.set_params(gamma1=321.0)
     assert new.gamma1 == 321.0
     assert _poll(lambda: lp.snapshot().config.gamma1 == 321.0)
-    t_applied = [t for t, what in lp.events if what == "params"][0]
+    t_applied = next(t for t, what in lp.events if what == "params")
     dt = lp.system.config.dt
     assert abs(t_applied / dt - round(t_applied / dt)) < 1e-6  # a whole number of steps
     assert lp.system.model.Gamma[0, 0, 0] == 321.0

@@ -1,0 +1,28 @@
+"""The batch axis wraps the one step function: a batch equals the same runs one by one."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from smrac.config import SimConfig
+from smrac.step import LOG_COLUMNS, OK, simulate, simulate_batch
+from smrac.system import build
+
+
+def test_batch_equals_sequential_runs() -> None:
+    system = build(SimConfig(force="paper"))
+    rng = np.random.default_rng(7)
+    base = system.initial_state()
+    states = np.tile(base, (4, 1))
+    states[:, 5:13] += rng.normal(scale=0.05, size=(4, 8))  # different admittance states
+    hands = np.array([[np.nan, np.nan], [0.2, 0.4], [-0.1, 0.2], [np.nan, np.nan]])
+    expected = states.copy()
+    for b in range(4):
+        log = np.empty((500, len(LOG_COLUMNS)))
+        done, code = simulate(system.model, expected[b], hands[b:b + 1].copy(), log)
+        assert (done, code) == (500, OK)
+    status = np.full(4, -1, dtype=np.int64)
+    simulate_batch(system.model, states, hands, 500, status)
+    assert np.all(status == OK)
+    assert not np.any(np.isnan(states))
+    np.testing.assert_array_equal(states, expected)
