@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+from xml.etree import ElementTree
 
 import numpy as np
 
@@ -60,6 +61,11 @@ def load_arm(path: str | pathlib.Path = DEFAULT_URDF) -> ArmGeometry:
     path = pathlib.Path(path)
     if not path.is_file():
         raise UrdfError("urdf", str(path), "no such file")
+    try:
+        # yourdfpy falls back to a recovering parser that accepts broken XML; refuse it first.
+        ElementTree.parse(path)
+    except ElementTree.ParseError as exc:
+        raise UrdfError("urdf", str(path), f"cannot be parsed (not well-formed XML: {exc})") from exc
     try:
         urdf = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
     except Exception as exc:  # yourdfpy raises many kinds on bad XML

@@ -1,0 +1,216 @@
+"""urdf/two_link.urdf and smrac.urdf.load_arm: the single source of l1, l2, m1, m2, and its errors."""
+
+from __future__ import annotations
+
+import pathlib
+import re
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from smrac import arm as dyn
+from smrac.config import SimConfig
+from smrac.errors import UrdfError
+from smrac.system import build
+from smrac.urdf import DEFAULT_URDF, load_arm
+
+_TOL_PIN = 1e-9  # both sides are exact formulas in float64
+_NEGLIGIBLE_INERTIA = 1e-9  # [kg m²] "point mass": far below m l² ≈ 1 kg m²
+_SOURCE = DEFAULT_URDF.read_text(encoding="utf-8")
+
+
+def _write(tmp_path: pathlib.Path, name: str, text: str) -> pathlib.Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _replace_once(text: str, old: str, new: str) -> str:
+    assert text.count(old) >= 1, f"fixture edit did not apply: {old!r}"
+    return text.replace(old, new, 1)
+
+
+# --- the file itself --------------------------------------------------------
+
+
+def test_the_urdf_is_the_papers_arm() -> None:
+    """Two revolute joints about z, a fixed tip frame, l = 0.85 m, m = 1.5 kg and 1 kg at the link ends."""
+    root = ET.parse(DEFAULT_URDF).getroot()
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    assert [j.get("type") for j in joints.values()] == ["revolute", "revolute", "fixed"]
+    for name in ("joint1", "joint2"):
+        assert joints[name].find("axis").get("xyz").split() == ["0", "0", "1"]  # type: ignore[union-attr]
+    assert joints["ee_joint"].find("child").get("link") == "ee_link"  # type: ignore[union-attr]
+    links = {link.get("name"): link for link in root.iter("link")}
+    for name, mass in (("link1", 1.5), ("link2", 1.0)):
+        inertial = links[name].find("inertial")
+        assert inertial is not None
+        assert float(inertial.find("mass").get("value")) == mass  # type: ignore[union-attr]
+        assert inertial.find("origin").get("xyz").split() == ["0.85", "0", "0"]  # type: ignore[union-attr]
+        inertia = inertial.find("inertia")
+        assert inertia is not None
+        assert all(abs(float(v)) <= _NEGLIGIBLE_INERTIA for v in inertia.attrib.values())
+    assert joints["joint2"].find("origin").get("xyz").split() == ["0.85", "0", "0"]  # type: ignore[union-attr]
+    assert joints["ee_joint"].find("origin").get("xyz").split() == ["0.85", "0", "0"]  # type: ignore[union-attr]
+
+
+def test_the_urdf_uses_primitive_geometry_in_two_colours() -> None:
+    root = ET.parse(DEFAULT_URDF).getroot()
+    assert list(root.iter("mesh")) == []
+    shapes = {child.tag for geometry in root.iter("geometry") for child in geometry}
+    assert shapes <= {"box", "cylinder", "sphere"}
+    colours = {m.get("name"): m.find("color").get("rgba") for m in root.iter("material")
+               if m.find("color") is not None}  # type: ignore[union-attr]
+    links = {link.get("name"): link for link in root.iter("link")}
+
+    def first_colour(link: str) -> str | None:
+        material = links[link].find("visual/material")
+        return None if material is None else colours[material.get("name")]
+
+    assert first_colour("link1") is not None
+    assert first_colour("link2") is not None
+    assert first_colour("link1") != first_colour("link2")
+
+
+def test_load_arm_reads_the_file() -> None:
+    geometry = load_arm()
+    assert (geometry.l1, geometry.l2, geometry.m1, geometry.m2) == (0.85, 0.85, 1.5, 1.0)
+    assert geometry.ee_link == "ee_link"
+    assert geometry.joint_names == ("joint1", "joint2")
+    assert geometry.reach == pytest.approx(1.7, abs=1e-15)
+
+
+def test_a_changed_urdf_changes_the_dynamics(tmp_path: pathlib.Path) -> None:
+    """The numbers live only in the URDF: edit it, and smrac and pinocchio agree on the new arm."""
+    text = _replace_once(_SOURCE, '<mass value="1.0"/>', '<mass value="2.5"/>')
+    text = _replace_once(text, '''  <joint name="ee_joint" type="fixed">
+    <parent link="link2"/>
+    <child link="ee_link"/>
+    <origin xyz="0.85 0 0" rpy="0 0 0"/>''', '''  <joint name="ee_joint" type="fixed">
+    <parent link="link2"/>
+    <child link="ee_link"/>
+    <origin xyz="0.6 0 0" rpy="0 0 0"/>''')
+    text = text.replace('''      <origin xyz="0.85 0 0" rpy="0 0 0"/>
+      <mass value="2.5"/>''', '''      <origin xyz="0.6 0 0" rpy="0 0 0"/>
+      <mass value="2.5"/>''')
+    path = _write(tmp_path, "arm.urdf", text)
+    geometry = load_arm(path)
+    assert (geometry.l1, geometry.l2, geometry.m1, geometry.m2) == (0.85, 0.6, 1.5, 2.5)
+    system = build(SimConfig(urdf=str(path), x_d=(0.0, 0.7), limit=0.3))  # reach 0.25..1.45 m
+    assert (system.model.l2, system.model.m2) == (0.6, 2.5)
+    model = pin.buildModelFromUrdf(str(path))
+    data = model.createData()
+    q = np.array([0.4, 1.2])
+    M_pin = pin.crba(model, data, q)
+    M_pin = np.triu(M_pin) + np.triu(M_pin, 1).T
+    M = dyn.mass_matrix(geometry, q)
+    assert np.all(np.isfinite(M)) and np.all(np.isfinite(M_pin))
+    np.testing.assert_allclose(M, M_pin, rtol=0, atol=_TOL_PIN)
+
+
+# --- errors -----------------------------------------------------------------
+
+
+def test_a_missing_file_is_reported(tmp_path: pathlib.Path) -> None:
+    path = tmp_path / "absent.urdf"
+    expected = f"urdf = '{path}': no such file"
+    with pytest.raises(UrdfError, match=f"^{re.escape(expected)}$") as info:
+        load_arm(path)
+    assert info.value.field == "urdf"
+    with pytest.raises(UrdfError, match=f"^{re.escape(expected)}$"):
+        build(SimConfig(urdf=str(path)))
+
+
+_CLOSED_ROBOT = "</robot>"
+
+
+@pytest.mark.parametrize(
+    ("case", "text"),
+    [
+        pytest.param(case, text, id=case)
+        for case, text in [
+            ("empty", ""),
+            ("not_xml", "this is not xml\n"),
+            ("cut_inside_a_tag", _SOURCE[: _SOURCE.index('<joint name="joint2"') + 40]),
+            ("cut_in_half", _SOURCE[: len(_SOURCE) // 2]),
+            ("unclosed_root", _SOURCE.replace(_CLOSED_ROBOT, "")),
+            ("mismatched_tag", _SOURCE.replace("</link>\n" + _CLOSED_ROBOT, "\n" + _CLOSED_ROBOT)),
+            ("trailing_garbage", _SOURCE + "<<<\n"),
+        ]
+    ],
+)
+def test_malformed_xml_is_reported_as_unparseable(
+    tmp_path: pathlib.Path, case: str, text: str
+) -> None:
+    """Every file that is not well-formed XML must be rejected as such.
+
+    ``xml.etree`` (the oracle) refuses each of these texts; load_arm must not
+    quietly accept a partially recovered document.
+    """
+    path = _write(tmp_path, f"{case}.urdf", text)
+    with pytest.raises(ET.ParseError):
+        ET.parse(path)
+    prefix = f"urdf = '{path}': cannot be parsed"
+    with pytest.raises(UrdfError, match=f"^{re.escape(prefix)}") as info:
+        load_arm(path)
+    assert info.value.field == "urdf"
+    assert "\n" not in str(info.value)
+
+
+_JOINT3 = '''  <joint name="joint3" type="revolute">
+    <parent link="link2"/>
+    <child link="link3"/>
+    <origin xyz="0.85 0 0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/>
+  </joint>
+  <link name="link3"/>
+  <joint name="ee_joint" type="fixed">
+    <parent link="link3"/>'''
+
+
+@pytest.mark.parametrize(
+    ("case", "edit", "field", "reason"),
+    [
+        pytest.param(
+            "three_joints",
+            ('  <joint name="ee_joint" type="fixed">\n    <parent link="link2"/>', _JOINT3),
+            "urdf", "has 3 revolute joints, needs exactly 2", id="three_joints",
+        ),
+        pytest.param(
+            "prismatic",
+            ('<joint name="joint2" type="revolute">', '<joint name="joint2" type="prismatic">'),
+            "urdf", "has 1 revolute joints, needs exactly 2", id="prismatic",
+        ),
+        pytest.param(
+            "inertial_off_tip",
+            ('      <origin xyz="0.85 0 0" rpy="0 0 0"/>\n      <mass value="1.0"/>',
+             '      <origin xyz="0.425 0 0" rpy="0 0 0"/>\n      <mass value="1.0"/>'),
+            "urdf link link2 inertial origin",
+            "must sit at the link end (0.85, 0, 0) for the point-mass model",
+            id="inertial_off_tip",
+        ),
+        pytest.param(
+            "axis_x",
+            ('<axis xyz="0 0 1"/>', '<axis xyz="1 0 0"/>'),
+            "urdf joint joint1 axis", "must be z (planar arm)", id="axis_x",
+        ),
+    ],
+)
+def test_a_urdf_that_is_not_the_planar_two_link_chain_is_rejected(
+    tmp_path: pathlib.Path, case: str, edit: tuple[str, str], field: str, reason: str
+) -> None:
+    path = _write(tmp_path, f"{case}.urdf", _replace_once(_SOURCE, *edit))
+    values = {
+        "urdf": f"'{path}'",
+        "urdf link link2 inertial origin": "[0.425, 0.0, 0.0]",
+        "urdf joint joint1 axis": "[1.0, 0.0, 0.0]",
+    }
+    expected = f"{field} = {values[field]}: {reason}"
+    with pytest.raises(UrdfError, match=f"^{re.escape(expected)}$") as info:
+        load_arm(path)
+    assert info.value.field == field
+    with pytest.raises(UrdfError, match=f"^{re.escape(expected)}$"):
+        build(SimConfig(urdf=str(path)))
