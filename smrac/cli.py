@@ -18,7 +18,15 @@ from typing import Any, NoReturn
 
 from smrac.errors import ConfigError, SimulationError, SmracError
 
-__all__ = ["build_parser", "config_from_args", "format_summary", "main", "summary_json"]
+__all__ = [
+    "add_config_arguments",
+    "build_parser",
+    "config_from_args",
+    "dispatch",
+    "format_summary",
+    "main",
+    "summary_json",
+]
 
 EXIT_USAGE = 2
 EXIT_FAILED = 1

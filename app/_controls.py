@@ -1,0 +1,171 @@
+"""The control panel: live parameter sliders, run buttons, scenario choice.
+
+Every change goes to the loop through ``RealtimeLoop.set_params`` (validated
+at once, applied at the next step boundary). A change the library rejects,
+for example one that breaks the CQLF condition or a reference model's
+stability, raises ``ConfigError``; the panel then shows the message, tells
+the client that moved the slider, and puts the slider back on the value the
+loop still uses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+from typing import Any, Literal, Protocol
+
+import viser
+
+from smrac.errors import ConfigError
+
+Scenario = Literal["drag", "paper", "off"]
+SCENARIOS: tuple[Scenario, ...] = ("drag", "paper", "off")
+
+
+@dataclasses.dataclass(frozen=True)
+class SliderSpec:
+    """One live parameter: config field, label, range and hint."""
+
+    field: str
+    label: str
+    min: float
+    max: float
+    step: float
+    hint: str
+
+
+SLIDERS: tuple[SliderSpec, ...] = (
+    SliderSpec("gamma1", "Γ1", 10.0, 5000.0, 10.0, "Adaptation gain in the compliant region Ω1 (Γ1 = γ1·I)."),
+    SliderSpec("gamma2", "Γ2", 50.0, 20000.0, 50.0, "Adaptation gain in the stiff region Ω2 (Γ2 = γ2·I)."),
+    SliderSpec("phi", "φ", 0.0, 0.49, 0.001, "Switching margin: Ω1 while |Δ_m1| ≤ (1−φ)L."),
+    SliderSpec("limit", "L [m]", 0.1, 1.5, 0.01, "Safety limit L around x_d, per axis."),
+    SliderSpec("spring_k", "k_s [N/m]", 0.0, 200.0, 1.0, "Hand spring stiffness: F = sat(k_s (p_hand − x) − d_s ẋ)."),
+    SliderSpec("spring_d", "d_s [N·s/m]", 0.0, 20.0, 0.1, "Hand spring damping."),
+    SliderSpec("kp", "K_p", 10.0, 2000.0, 10.0, "Arm tracking stiffness (feedback linearization)."),
+    SliderSpec("kd", "K_d", 1.0, 200.0, 1.0, "Arm tracking damping."),
+)
+GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("Adaptation and switching", ("gamma1", "gamma2", "phi", "limit")),
+    ("Hand spring", ("spring_k", "spring_d")),
+    ("Arm controller", ("kp", "kd")),
+)
+
+
+class LoopCommands(Protocol):
+    """The part of ``smrac.realtime.RealtimeLoop`` the panel commands."""
+
+    def set_params(self, **changes: float) -> None: ...
+    def set_scenario(self, name: str) -> None: ...
+    def pause(self) -> None: ...
+    def resume(self) -> None: ...
+    def reset(self) -> None: ...
+
+
+class ControlPanel:
+    """Builds the controls and routes them to the loop.
+
+    Args:
+        server: the viser server.
+        loop: the running loop.
+        config: the loop's initial ``SimConfig`` (slider start values).
+        scenario: the loop's initial scenario.
+    """
+
+    def __init__(
+        self, server: viser.ViserServer, loop: LoopCommands, config: Any, scenario: str
+    ) -> None:
+        gui = server.gui
+        self._loop = loop
+        self._lock = threading.Lock()
+        self._paused = False
+        self.accepted: dict[str, float] = {s.field: float(getattr(config, s.field)) for s in SLIDERS}
+        """The value of each slider's field that the loop accepted last."""
+        self.rejections = 0
+        """Changes refused with ConfigError (for tests)."""
+
+        with gui.add_folder("Run"):
+            self.gui_pause = gui.add_button("Pause", icon=viser.Icon.PLAYER_PAUSE)
+            self.gui_reset = gui.add_button(
+                "Reset", icon=viser.Icon.REFRESH, hint="Back to the initial state; also recovers from a loop error."
+            )
+            self.gui_scenario = gui.add_dropdown(
+                "Scenario",
+                SCENARIOS,
+                initial_value=scenario if scenario in SCENARIOS else "drag",
+                hint="drag: force from the hand only · paper: the paper's 7.5 N sinusoid · off: no force",
+            )
+        self.gui_settings = gui.add_markdown("All settings applied.")
+        self.sliders: dict[str, viser.GuiSliderHandle[float]] = {}
+        specs = {s.field: s for s in SLIDERS}
+        for title, fields in GROUPS:
+            with gui.add_folder(title):
+                for field in fields:
+                    self.sliders[field] = self._add_slider(gui, specs[field])
+
+        @self.gui_pause.on_click
+        async def _(event: viser.GuiEvent) -> None:
+            if self._paused:
+                loop.resume()
+            else:
+                loop.pause()
+
+        @self.gui_reset.on_click
+        async def _(event: viser.GuiEvent) -> None:
+            loop.reset()
+
+        @self.gui_scenario.on_update
+        async def _(event: viser.GuiEvent) -> None:
+            try:
+                loop.set_scenario(self.gui_scenario.value)
+            except ConfigError as err:
+                self._reject("Scenario", str(err), event.client)
+
+    def _add_slider(self, gui: viser.GuiApi, spec: SliderSpec) -> viser.GuiSliderHandle[float]:
+        start = self.accepted[spec.field]
+        slider = gui.add_slider(
+            spec.label,
+            min=min(spec.min, start),
+            max=max(spec.max, start),
+            step=spec.step,
+            initial_value=start,
+            hint=spec.hint,
+        )
+
+        # async: updates run in order on the event loop (a thread-pool
+        # callback could apply an older slider position after a newer one).
+        # set_params only validates and queues, so this does not block.
+        @slider.on_update
+        async def _(event: viser.GuiEvent) -> None:
+            value = float(slider.value)
+            with self._lock:
+                if value == self.accepted[spec.field]:
+                    return  # our own revert, or no change
+                try:
+                    self._loop.set_params(**{spec.field: value})
+                except ConfigError as err:
+                    self.rejections += 1
+                    message = f"{spec.label} = {value:g} not applied: {err}"
+                    revert = self.accepted[spec.field]
+                else:
+                    self.accepted[spec.field] = value
+                    self.gui_settings.content = f"✓ {spec.label} = {value:g} applied."
+                    return
+            self._reject(spec.label, message, event.client)
+            # Re-enters this callback, which returns early. (The ignore: viser's
+            # props class hides the value setter from mypy.)
+            slider.value = revert  # type: ignore[misc]
+
+        return slider
+
+    def _reject(self, what: str, message: str, client: viser.ClientHandle | None) -> None:
+        self.gui_settings.content = f"**⚠ {message}**"
+        if client is not None:
+            client.add_notification(f"{what}: not applied", message, color="red", auto_close_seconds=8.0)
+
+    def show_paused(self, paused: bool) -> None:
+        """Keep the pause button's label in step with the loop."""
+        if paused == self._paused:
+            return
+        self._paused = paused
+        self.gui_pause.label = "Resume" if paused else "Pause"
+        self.gui_pause.icon = viser.Icon.PLAYER_PLAY if paused else viser.Icon.PLAYER_PAUSE

@@ -1,0 +1,189 @@
+"""Live uPlot charts fed from ``RealtimeLoop.history``.
+
+Following NOTES.md §3: every chart is created once with fixed series, scales
+and title (changing them rebuilds the chart and loses the user's zoom); the
+x scale is numeric sim time; each update replaces the data with short,
+decimated float32 arrays of a rolling window.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+
+import numpy as np
+import numpy.typing as npt
+import viser
+import viser.uplot as uplot
+
+History = Mapping[str, npt.NDArray[np.float64]]
+WINDOW_S = 10.0  # [s] rolling window
+MAX_POINTS = 300  # per series and update, after decimation
+PANEL_WIDTH = 430  # [px] of the left-docked plot panel
+
+_BLUE, _ORANGE, _GREEN, _RED, _GREY, _PURPLE = (
+    "#1f6fd0", "#e8841a", "#2a9d55", "#d8352a", "#8a8f98", "#7a4cc2",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Line:
+    """One series: its legend label, how to compute it, and its style."""
+
+    label: str
+    values: Callable[[History, PlotLimits], npt.NDArray[np.float64]]
+    stroke: str
+    dash: tuple[float, ...] | None = None
+    width: float = 1.5
+
+
+@dataclasses.dataclass(frozen=True)
+class PlotLimits:
+    """The current safety limit L [m] and threshold (1 − φ)L [m]."""
+
+    limit: float
+    threshold: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Chart:
+    """One chart: title, y-axis label, series, optional fixed y range."""
+
+    title: str
+    y_label: str
+    lines: tuple[Line, ...]
+    y_range: tuple[float, float] | None = None
+
+
+def _col(name: str) -> Callable[[History, PlotLimits], npt.NDArray[np.float64]]:
+    return lambda h, lim: h[name]
+
+
+def _const(sign: float, attr: str) -> Callable[[History, PlotLimits], npt.NDArray[np.float64]]:
+    return lambda h, lim: np.full(len(h["t"]), sign * getattr(lim, attr))
+
+
+def _delta_chart(axis: str) -> Chart:
+    return Chart(
+        title=f"Δ_{axis}: admittance output vs reference model",
+        y_label="[m]",
+        lines=(
+            Line("Δ_1", _col(f"d1_{axis}"), _BLUE, width=2.0),
+            Line("Δ_m1", _col(f"dm1_{axis}"), _ORANGE),
+            Line("+L", _const(+1.0, "limit"), _RED, dash=(6.0, 4.0), width=1.0),
+            Line("−L", _const(-1.0, "limit"), _RED, dash=(6.0, 4.0), width=1.0),
+            Line("+(1−φ)L", _const(+1.0, "threshold"), _GREY, dash=(2.0, 3.0), width=1.0),
+            Line("−(1−φ)L", _const(-1.0, "threshold"), _GREY, dash=(2.0, 3.0), width=1.0),
+        ),
+    )
+
+
+def _gain_chart(axis: str) -> Chart:
+    return Chart(
+        title=f"Adaptive gains K_x, {axis} axis",
+        y_label="",
+        lines=(
+            Line("stiffness K_x[0]", _col(f"kx1_{axis}"), _BLUE),
+            Line("damping K_x[1]", _col(f"kx2_{axis}"), _GREEN),
+        ),
+    )
+
+
+CHARTS: tuple[tuple[str, tuple[Chart, ...]], ...] = (
+    ("Δ", (_delta_chart("x"), _delta_chart("y"))),
+    ("Gains", (_gain_chart("x"), _gain_chart("y"))),
+    (
+        "Force",
+        (
+            Chart("F_ext", "[N]", (Line("F_x", _col("f_x"), _BLUE), Line("F_y", _col("f_y"), _ORANGE))),
+            Chart("Joint torques", "[N·m]", (Line("τ1", _col("tau1"), _BLUE), Line("τ2", _col("tau2"), _ORANGE))),
+        ),
+    ),
+    (
+        "Region, V",
+        (
+            Chart(
+                "Region (1 compliant, 2 stiff)",
+                "",
+                (Line("x", _col("region_x"), _BLUE), Line("y", _col("region_y"), _ORANGE, dash=(4.0, 3.0))),
+                y_range=(0.8, 2.2),
+            ),
+            Chart(
+                "Lyapunov function V(t)",
+                "",
+                (
+                    Line("V_x", _col("lyap_x"), _BLUE),
+                    Line("V_y", _col("lyap_y"), _ORANGE),
+                    Line("V = V_x + V_y", lambda h, lim: h["lyap_x"] + h["lyap_y"], _PURPLE),
+                ),
+            ),
+        ),
+    ),
+)
+
+
+def _series(chart: Chart) -> tuple[uplot.Series, ...]:
+    out: list[uplot.Series] = [uplot.Series(label="t [s]")]
+    for line in chart.lines:
+        series = uplot.Series(label=line.label, stroke=line.stroke, width=line.width, scale="y")
+        if line.dash is not None:
+            series["dash"] = line.dash
+        out.append(series)
+    return tuple(out)
+
+
+def chart_data(chart: Chart, history: History, limits: PlotLimits) -> tuple[npt.NDArray[np.float32], ...]:
+    """The chart's data tuple: sim time, then one array per series (float32)."""
+    columns = [history["t"]] + [line.values(history, limits) for line in chart.lines]
+    return tuple(np.ascontiguousarray(c, dtype=np.float32) for c in columns)
+
+
+class PlotPanel:
+    """The tabbed charts, in a panel docked to the left of the scene.
+
+    Args:
+        server: the viser server.
+    """
+
+    def __init__(self, server: viser.ViserServer) -> None:
+        gui = server.gui
+        self._handles: list[tuple[Chart, viser.GuiUplotHandle]] = []
+        self._last_t: float | None = None
+        self.updates = 0
+        """Data updates sent so far (for tests and the benchmark)."""
+        empty = np.zeros(2, dtype=np.float32)
+        # A panel of its own, docked left: the charts stay in view beside the
+        # scene while the controls on the right are in use.
+        panel = gui.add_panel()
+        for tab_name, charts in CHARTS:
+            with panel.add_tab(tab_name):
+                for chart in charts:
+                    y_scale = uplot.Scale(auto=chart.y_range is None)
+                    if chart.y_range is not None:
+                        y_scale["range"] = chart.y_range
+                    handle = gui.add_uplot(
+                        data=(empty,) * (len(chart.lines) + 1),
+                        series=_series(chart),
+                        title=chart.title,
+                        scales={"x": uplot.Scale(time=False, auto=True), "y": y_scale},
+                        axes=(uplot.Axis(label="sim time [s], last 10 s"), uplot.Axis(label=chart.y_label)),
+                        aspect=1.8,
+                    )
+                    self._handles.append((chart, handle))
+        panel.dock_left()
+        panel.set_width(PANEL_WIDTH)
+
+    def update(self, history: History, limits: PlotLimits) -> bool:
+        """Send new data if the history moved on. Returns whether it sent."""
+        t = history.get("t")
+        if t is None or len(t) < 2:
+            return False
+        last = float(t[-1])
+        if last == self._last_t:
+            return False  # paused: nothing new, send nothing
+        self._last_t = last
+        for chart, handle in self._handles:
+            # float32 on purpose (half the payload); the wire format tags the dtype.
+            handle.data = chart_data(chart, history, limits)  # type: ignore[assignment]
+        self.updates += 1
+        return True

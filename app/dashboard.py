@@ -1,0 +1,171 @@
+"""The live SMRAC dashboard: a viser page on top of ``smrac.realtime.RealtimeLoop``.
+
+The loop's thread steps physics at 1 kHz; this module never does. It reads
+snapshots at display rate (about 30 Hz) to pose the scene, refreshes plots,
+trail and readout at 10 Hz, and sends GUI and gizmo input back through the
+loop's thread-safe commands. The pieces, one file each:
+
+- ``_server.py``: the viser server, loopback by default, share requests refused;
+- ``_scene.py``: arm, safety box, markers, trail, force arrow;
+- ``_gizmo.py`` and ``_drag.py``: the per-client end-effector handle and who owns the hand;
+- ``_controls.py``: sliders, buttons, scenario;
+- ``_plots.py`` and ``_readout.py``: charts and the status text.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import viser
+
+from app._controls import ControlPanel
+from app._drag import HandOwnership, Workspace
+from app._gizmo import GizmoSet
+from app._plots import MAX_POINTS, WINDOW_S, PlotLimits, PlotPanel
+from app._readout import format_error, format_readout
+from app._scene import SceneView
+from app._server import ShareRefusal, make_server
+
+DISPLAY_HZ = 30.0  # scene pose rate; ViserUrdf.update_cfg costs ~1.5 ms, never call it at physics rate
+SLOW_HZ = 10.0  # plots, trail and readout; scheduled by the clock, so late frames do not slow them
+TRAIL_S = 3.0  # [s] length of the fading end-effector trail
+TRAIL_POINTS = 90
+
+CAMERA_POSITION = (0.0, -1.55, 3.1)  # [m] oblique view of the XY plane, +x to the right on screen
+CAMERA_LOOK_AT = (0.0, 0.35, 0.0)
+CAMERA_FOV = 0.9  # [rad] vertical
+
+HELP = (
+    "**Drag the handle at the arm's tip** (the arrows or the square) to pull the "
+    "end-effector through a spring, F = sat(k_s (p_hand − x) − d_s ẋ). "
+    "The box is the safety limit ±L around x_d; the inner box is the switching "
+    "threshold (1−φ)L. Each axis's edges turn **green** in the compliant region Ω1 "
+    "and **red** in the stiff region Ω2. The faint sphere is the reference x_r."
+)
+
+
+class Dashboard:
+    """Serves the dashboard for a running (or about to run) loop.
+
+    Args:
+        loop: a ``smrac.realtime.RealtimeLoop``; the caller starts and stops it.
+        urdf_path: the arm's URDF.
+        host: interface to bind; loopback unless the user asked otherwise.
+        port: preferred port; viser moves to the next free one if busy.
+    """
+
+    def __init__(self, loop: Any, urdf_path: Path, *, host: str = "127.0.0.1", port: int = 8080) -> None:
+        self.loop = loop
+        snap = loop.snapshot()
+        cfg = snap.config
+        self.server: viser.ViserServer
+        self.share_refusal: ShareRefusal
+        self.server, self.share_refusal = make_server(host, port)
+        self.server.initial_camera.position = CAMERA_POSITION
+        self.server.initial_camera.look_at = CAMERA_LOOK_AT
+        self.server.initial_camera.fov = CAMERA_FOV
+        self.server.scene.set_up_direction("+z")
+
+        gui = self.server.gui
+        gui.add_markdown(HELP)
+        with gui.add_folder("Status"):
+            self.gui_readout = gui.add_markdown(format_readout(snap))
+            self.gui_error = gui.add_markdown("", visible=False)
+        self.controls = ControlPanel(self.server, loop, cfg, snap.scenario)
+        self.plots = PlotPanel(self.server)
+
+        self.scene = SceneView(self.server, urdf_path, x_d=cfg.x_d, limit=cfg.limit, phi=cfg.phi)
+        self.ownership = HandOwnership(loop.set_hand, Workspace())
+        self.gizmos = GizmoSet(self.ownership)
+
+        @self.server.on_client_connect
+        async def _(client: viser.ClientHandle) -> None:
+            # Queue-only work: fine on the event loop, and ordered with disconnects.
+            client.camera.up_direction = (0.0, 0.0, 1.0)
+            client.camera.position = CAMERA_POSITION
+            client.camera.look_at = CAMERA_LOOK_AT
+            client.camera.fov = CAMERA_FOV
+            ee = self.loop.snapshot().ee
+            self.gizmos.attach(client, (float(ee[0]), float(ee[1])))
+
+        @self.server.on_client_disconnect
+        async def _(client: viser.ClientHandle) -> None:
+            # viser also synthesizes a drag "end"; either one releases the hand.
+            self.gizmos.detach(client.client_id)
+
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.frames = 0
+        """Display frames drawn so far (for tests and the benchmark)."""
+        self.display_errors = 0
+
+    @property
+    def port(self) -> int:
+        """The port actually bound."""
+        return self.server.get_port()
+
+    def start(self) -> None:
+        """Start the display thread."""
+        self._thread = threading.Thread(target=self._display_loop, name="smrac-display", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the display thread and the server. Idempotent."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        self.server.stop()
+
+    def _display_loop(self) -> None:
+        """Fixed-rate display loop with a rate limiter that never bursts."""
+        period, slow_period = 1.0 / DISPLAY_HZ, 1.0 / SLOW_HZ
+        next_frame = next_slow = time.perf_counter()
+        while not self._stop.is_set():
+            now = time.perf_counter()
+            slow = now >= next_slow
+            if slow:
+                # Catch up by at most one period: steady 10 Hz, never a burst.
+                next_slow = max(next_slow + slow_period, now - slow_period)
+            try:
+                self.draw(slow=slow)
+            except Exception:
+                # A bad frame must not kill the display; show it in the log.
+                self.display_errors += 1
+                if self.display_errors <= 5:
+                    traceback.print_exc()
+            self.frames += 1
+            next_frame += period
+            delay = next_frame - time.perf_counter()
+            if delay < -period:
+                next_frame = time.perf_counter()  # late: skip frames rather than catch up
+            elif delay > 0:
+                self._stop.wait(delay)
+
+    def draw(self, *, slow: bool) -> None:
+        """Draw one frame from the latest snapshot."""
+        snap = self.loop.snapshot()
+        cfg = snap.config
+        with self.server.atomic():
+            self.scene.set_geometry(cfg.x_d, cfg.limit, cfg.phi)
+            self.scene.pose(snap)
+            self.gizmos.follow(np.asarray(snap.ee))
+        self.controls.show_paused(bool(snap.paused))
+        if not slow:
+            return
+        trail = self.loop.history(window_s=TRAIL_S, max_points=TRAIL_POINTS)
+        history = self.loop.history(window_s=WINDOW_S, max_points=MAX_POINTS)
+        limits = PlotLimits(limit=float(cfg.limit), threshold=float((1.0 - cfg.phi) * cfg.limit))
+        with self.server.atomic():
+            self.scene.set_trail(trail["ee_x"], trail["ee_y"])
+            self.gui_readout.content = format_readout(snap)
+            error = format_error(snap)
+            self.gui_error.visible = error is not None
+            if error is not None:
+                self.gui_error.content = error
+        self.plots.update(history, limits)

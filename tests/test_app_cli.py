@@ -1,0 +1,164 @@
+"""``smrac dashboard`` / ``python -m app``: options, bad input, headless mode, clean stops."""
+
+from __future__ import annotations
+
+import csv
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from app._server import exposure_warning
+from app._testing import free_port, poll
+from app.cli import build_parser, main
+from smrac.step import CSV_COLUMNS
+
+ROOT = Path(__file__).resolve().parents[1]
+START_TIMEOUT = 60.0  # [s] numba cache load + viser start on a slow machine
+
+
+def run_app(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "app", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--port", "x"], "smrac dashboard: error: argument --port: port must be an integer, got 'x'"),
+        (["--port", "0"], "smrac dashboard: error: argument --port: port must be in 1..65535, got 0"),
+        (["--duration", "-1"],
+         "smrac dashboard: error: argument --duration: duration must be positive and finite, got -1"),
+        (["--fast"], "smrac dashboard: error: --fast needs --headless"),
+        (["--headless"], "smrac dashboard: error: --headless needs --duration S"),
+        (["--headless", "--duration", "1", "--gamma1", "-5"],
+         "smrac dashboard: error: gamma1 = -5.0: must be > 0 (Γ positive definite)"),
+        (["--headless", "--duration", "1", "--record", "/nonexistent/dir/x.csv"],
+         "smrac dashboard: error: --record = '/nonexistent/dir/x.csv': directory '/nonexistent/dir' does not exist"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(args: list[str], message: str) -> None:
+    result = run_app(*args)
+    assert result.returncode == 2
+    assert result.stderr.strip() == message
+    assert "Traceback" not in result.stderr
+
+
+def test_bad_scenario_is_rejected_by_argparse() -> None:
+    result = run_app("--scenario", "bogus")
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert "invalid choice: 'bogus'" in result.stderr
+
+
+def test_parser_adds_dashboard_to_smracs_subcommands() -> None:
+    parser = build_parser()
+    args = parser.parse_args(["dashboard"])
+    assert (args.host, args.port, args.record, args.headless, args.duration, args.scenario, args.fast) == (
+        "127.0.0.1", 8080, None, False, None, None, False,
+    )
+    assert parser.parse_args(["run"]).command == "run"  # smrac's own subcommands stay
+
+
+def test_other_subcommands_go_to_smrac(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["certify"]) == 0
+    assert "CQLF" in capsys.readouterr().out
+
+
+def test_importing_app_does_not_import_viser() -> None:
+    code = "import sys, app; import app.cli; assert 'viser' not in sys.modules, 'viser imported'"
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, timeout=60)
+
+
+@pytest.mark.parametrize(
+    ("host", "warns"),
+    [("127.0.0.1", False), ("localhost", False), ("::1", False), ("127.0.0.2", False),
+     ("0.0.0.0", True), ("192.168.1.5", True), ("::", True)],
+)
+def test_non_loopback_host_warns(host: str, warns: bool) -> None:
+    warning = exposure_warning(host)
+    if warns:
+        assert warning is not None
+        assert warning.startswith(f"warning: serving on {host}: anyone")
+        assert "move the arm" in warning
+    else:
+        assert warning is None
+
+
+def test_headless_fast_prints_the_run_summary(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["dashboard", "--headless", "--duration", "0.5", "--fast"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("SMRAC paper run: 0.500 s simulated in ")
+    assert "500 steps" in out
+    assert "status: ok" in out
+
+
+def test_headless_record_writes_every_step(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "live.csv"
+    assert main(["dashboard", "--headless", "--duration", "0.25", "--fast", "--record", str(path)]) == 0
+    with path.open() as f:
+        rows = list(csv.reader(f))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    assert len(rows) - 1 == 250
+    assert float(rows[-1][0]) == pytest.approx(0.249, abs=1e-9)
+
+
+def _start_server(*extra: str) -> tuple[subprocess.Popen[str], int]:
+    port = free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "app", "--port", str(port), *extra],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    assert proc.stdout is not None
+    lines: list[str] = []
+    ready = threading.Event()
+
+    def read() -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            lines.append(line)
+            if line.startswith("SMRAC dashboard: http://"):
+                ready.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    if not ready.wait(START_TIMEOUT):
+        proc.kill()
+        raise AssertionError(f"the dashboard did not start: {lines}")
+    assert any(f"http://127.0.0.1:{port}" in line for line in lines)
+    return proc, port
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_stop_signal_stops_thread_and_server_cleanly(sig: signal.Signals, tmp_path: Path) -> None:
+    record = tmp_path / "live.csv"
+    proc, _ = _start_server("--record", str(record))
+    # The recording reaches the disk while running (flushed at least every second) ...
+    poll(lambda: record.exists() and len(record.read_text().splitlines()) > 1, 10.0)
+    rows_before = len(record.read_text().splitlines())
+    proc.send_signal(sig)
+    try:
+        code = proc.wait(timeout=20.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise
+    assert proc.stderr is not None
+    stderr = proc.stderr.read()
+    assert code == 0, stderr
+    assert "Traceback" not in stderr
+    # ... and after the stop it is closed: a header and whole rows, none lost.
+    lines = record.read_text().splitlines()
+    assert lines[0] == ",".join(CSV_COLUMNS)
+    assert len(lines) >= rows_before
+    assert all(line.count(",") == len(CSV_COLUMNS) - 1 for line in lines[1:])
+
+
+def test_python_m_app_serves_for_a_duration_then_prints_summary() -> None:
+    port = free_port()
+    result = run_app("--port", str(port), "--duration", "1")
+    assert result.returncode == 0, result.stderr
+    assert f"SMRAC dashboard: http://127.0.0.1:{port}" in result.stdout
+    assert "SMRAC drag run:" in result.stdout

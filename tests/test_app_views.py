@@ -1,0 +1,113 @@
+"""What the dashboard shows, as pure functions: readout text, scene geometry, chart data."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from app._plots import CHARTS, PlotLimits, chart_data
+from app._readout import format_error, format_readout, violation_text
+from app._scene import REGION_COLOURS, box_colours, box_segments, trail_segments
+from smrac.step import LOG_COLUMNS
+
+
+@dataclasses.dataclass
+class Snap:
+    """The readout's view of a snapshot, with harmless defaults."""
+
+    t: float = 12.3456
+    rtf: float = 0.998
+    behind: bool = False
+    paused: bool = False
+    error: str | None = None
+    ee: np.ndarray = dataclasses.field(default_factory=lambda: np.array([0.1234, 0.3]))
+    force: np.ndarray = dataclasses.field(default_factory=lambda: np.array([3.0, -4.0]))
+    region: tuple[int, int] = (1, 2)
+    violation: float = 0.0
+    cqlf_ok: bool = True
+    cqlf_message: str = "P is a CQLF"
+    scenario: str = "drag"
+
+
+def test_readout_has_every_field_the_issue_lists() -> None:
+    text = format_readout(Snap())
+    for expected in (
+        "**Sim time**    12.35 s",
+        "**RTF** 0.998",
+        "x: 1 · compliant · y: 2 · stiff",
+        "**F_ext** (+3.00, -4.00) N · |F| 5.00 N",
+        "**End-effector** (+0.123, +0.300) m",
+        "**Largest violation** none",
+        "**CQLF** ✓ P is a CQLF",
+    ):
+        assert expected in text
+    assert "Behind" not in text
+
+
+def test_readout_warns_when_behind_and_when_cqlf_fails() -> None:
+    text = format_readout(Snap(behind=True, cqlf_ok=False, cqlf_message="no CQLF for these models"))
+    assert "**⚠ Behind real time:**" in text
+    assert "**CQLF** ✗ no CQLF for these models" in text
+
+
+@pytest.mark.parametrize(
+    ("violation", "text"),
+    [(0.0, "none"), (-1.0, "none"), (0.0123, "12.3 mm beyond L"), (1e-7, "0.0 mm beyond L")],
+)
+def test_violation_is_reported_not_rounded_away(violation: float, text: str) -> None:
+    assert violation_text(violation) == text
+
+
+def test_error_box_says_reset_recovers() -> None:
+    assert format_error(Snap()) is None
+    box = format_error(Snap(error="the state became non-finite at t = 3.000 s", paused=True))
+    assert box is not None
+    assert "the state became non-finite at t = 3.000 s" in box
+    assert "Press **Reset** to recover" in box
+
+
+def test_box_segments_bound_each_axis() -> None:
+    segments = box_segments((0.0, 0.3), 1.0)
+    assert segments.shape == (4, 2, 3)
+    assert not np.isnan(segments).any()
+    # Edges 0, 1 are x = x_d ± L; edges 2, 3 are y = x_d ± L.
+    np.testing.assert_allclose(segments[0, :, 0], -1.0)
+    np.testing.assert_allclose(segments[1, :, 0], +1.0)
+    np.testing.assert_allclose(segments[2, :, 1], -0.7)
+    np.testing.assert_allclose(segments[3, :, 1], +1.3, rtol=1e-6)
+
+
+def test_box_colours_follow_each_axis_region() -> None:
+    colours = box_colours((2, 1))
+    assert colours.shape == (4, 2, 3) and colours.dtype == np.uint8
+    assert (colours[:2] == REGION_COLOURS[2]).all()  # x edges: stiff
+    assert (colours[2:] == REGION_COLOURS[1]).all()  # y edges: compliant
+
+
+def test_trail_fades_from_old_to_new() -> None:
+    x = np.linspace(0.0, 0.5, 10)
+    segments, colours = trail_segments(x, 0.3 + 0 * x)
+    assert segments.shape == (9, 2, 3) and colours.shape == (9, 2, 3)
+    brightness = colours.astype(int).sum(axis=-1)[:, 0]
+    assert (np.diff(brightness) < 0).all()  # newest is the strongest (darkest) colour
+
+
+def test_chart_data_uses_history_columns_and_limits() -> None:
+    n = 50
+    history = {name: np.linspace(0.0, 1.0, n) + k for k, name in enumerate(LOG_COLUMNS)}
+    limits = PlotLimits(limit=1.0, threshold=0.998)
+    for _, charts in CHARTS:
+        for chart in charts:
+            data = chart_data(chart, history, limits)
+            assert len(data) == len(chart.lines) + 1
+            assert all(d.shape == (n,) and d.dtype == np.float32 for d in data)
+            assert not any(np.isnan(d).any() for d in data)
+            np.testing.assert_array_equal(data[0], history["t"].astype(np.float32))
+    delta_x = CHARTS[0][1][0]
+    data = chart_data(delta_x, history, limits)
+    labels = [line.label for line in delta_x.lines]
+    assert data[1 + labels.index("+L")][0] == 1.0
+    assert data[1 + labels.index("−(1−φ)L")][0] == pytest.approx(-0.998)
+    np.testing.assert_allclose(data[1 + labels.index("Δ_1")], history["d1_x"], rtol=1e-6)

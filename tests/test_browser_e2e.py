@@ -1,0 +1,112 @@
+"""End to end in a real browser: headless Chromium drives the live dashboard.
+
+The four steps of issue #3, against the real loop and a real viser server:
+
+1. load the dashboard and wait for the scene (NOTES.md §4);
+2. take a screenshot that shows the arm (saved as docs/dashboard.png with SMRAC_UPDATE_SCREENSHOT=1);
+3. drag the end-effector gizmo along +x with the mouse; the server's F_ext
+   turns positive along x and the end-effector moves in +x;
+4. change the Γ1 slider from the page; the loop receives the new value.
+
+It skips only when /usr/bin/chromium is absent (``.ci/run`` installs it).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app._testing import CHROMIUM, free_port, launch_chromium, mouse_drag_x, poll, wait_for_scene
+from app.dashboard import Dashboard
+from smrac.config import SimConfig
+from smrac.realtime import RealtimeLoop
+from smrac.urdf import DEFAULT_URDF
+
+pytestmark = pytest.mark.skipif(
+    not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is absent (apt-get install chromium)"
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+SCREENSHOT = ROOT / "docs" / "dashboard.png"
+LOAD_TIMEOUT = 90.0  # [s] the page needs 5-8 s here; SwiftShader under load can take longer
+EFFECT_TIMEOUT = 15.0  # [s] for a server-side effect of a page action
+DRAG_DISTANCE = 0.3  # [m] along +x
+MIN_MOTION = 0.03  # [m] of end-effector travel that counts as "moved"
+ARM_PIXELS = 400  # pixels of each link's colour that count as "the arm is in the picture"
+
+
+@pytest.fixture(scope="module")
+def dash() -> Iterator[Dashboard]:
+    loop = RealtimeLoop(SimConfig(), scenario="drag")
+    dashboard = Dashboard(loop, DEFAULT_URDF, port=free_port())
+    loop.start()
+    dashboard.start()
+    try:
+        yield dashboard
+    finally:
+        dashboard.stop()
+        loop.stop()
+
+
+@pytest.fixture(scope="module")
+def page(dash: Dashboard) -> Iterator[Any]:
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as playwright:
+        context = launch_chromium(playwright)
+        try:
+            page = context.new_page()
+            page.goto(f"http://127.0.0.1:{dash.port}")
+            wait_for_scene(page, LOAD_TIMEOUT)  # step 1
+            yield page
+        finally:
+            context.close()
+
+
+def _count_colour(image: np.ndarray, rgb: tuple[int, int, int], tolerance: int) -> int:
+    diff = np.abs(image[..., :3].astype(int) - np.asarray(rgb)).max(axis=-1)
+    return int((diff <= tolerance).sum())
+
+
+def test_screenshot_shows_the_arm(page: Any, tmp_path: Path) -> None:
+    from PIL import Image
+
+    shot = tmp_path / "dashboard.png"
+    page.screenshot(path=str(shot))
+    if os.environ.get("SMRAC_UPDATE_SCREENSHOT") == "1":  # refresh the README's picture on request
+        SCREENSHOT.parent.mkdir(exist_ok=True)
+        shutil.copyfile(shot, SCREENSHOT)
+    image = np.asarray(Image.open(shot).convert("RGB"))
+    # The two links' URDF colours (link1 blue, link2 orange), lit by the scene.
+    blue = _count_colour(image, (41, 107, 204), 45)
+    orange = _count_colour(image, (242, 140, 31), 45)
+    assert blue >= ARM_PIXELS and orange >= ARM_PIXELS, f"arm pixels: blue {blue}, orange {orange}"
+
+
+def test_mouse_drag_along_x_pushes_the_arm(page: Any, dash: Dashboard) -> None:
+    loop = dash.loop
+    poll(lambda: loop.snapshot().hand is None, EFFECT_TIMEOUT)
+    ee0 = loop.snapshot().ee.copy()
+    with mouse_drag_x(page, DRAG_DISTANCE):
+        snap = poll(
+            lambda: (s := loop.snapshot()).force[0] > 0.0 and s.ee[0] > ee0[0] + MIN_MOTION and s,
+            EFFECT_TIMEOUT,
+        )
+        assert snap.hand is not None and snap.hand[0] > ee0[0]
+    poll(lambda: loop.snapshot().hand is None, EFFECT_TIMEOUT)  # released on mouse up
+
+
+def test_gamma1_slider_from_the_page_reaches_the_loop(page: Any, dash: Dashboard) -> None:
+    slider = dash.controls.sliders["gamma1"]
+    before = dash.loop.snapshot().config.gamma1
+    box = page.locator(f'[id="{slider._impl.uuid}"]').bounding_box()
+    assert box is not None
+    page.mouse.click(box["x"] + 0.3 * box["width"], box["y"] + 0.5 * box["height"])
+    poll(lambda: slider.value != before, EFFECT_TIMEOUT)
+    poll(lambda: dash.loop.snapshot().config.gamma1 == slider.value, EFFECT_TIMEOUT)
+    assert dash.loop.snapshot().config.gamma1 != before
