@@ -11,12 +11,14 @@ loop still uses.
 from __future__ import annotations
 
 import dataclasses
+import io
 import threading
 from typing import Any, Literal, Protocol
 
 import viser
 
 from smrac.errors import ConfigError
+from smrac.sim import write_csv
 
 Scenario = Literal["drag", "paper", "off"]
 SCENARIOS: tuple[Scenario, ...] = ("drag", "paper", "off")
@@ -49,6 +51,17 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("Hand spring", ("spring_k", "spring_d")),
     ("Arm controller", ("kp", "kd")),
 )
+
+
+EXPORT_WINDOW_S = 30.0  # [s] of log in the download (the loop's ring keeps 30 s)
+EXPORT_NAME = "smrac-last-30s.csv"
+
+
+def export_csv(loop: Any) -> bytes:
+    """The loop's last EXPORT_WINDOW_S seconds as CSV bytes, the ``smrac run`` schema."""
+    buffer = io.StringIO()
+    write_csv(buffer, loop.recent_log(EXPORT_WINDOW_S))
+    return buffer.getvalue().encode("ascii")
 
 
 class LoopCommands(Protocol):
@@ -88,6 +101,10 @@ class ControlPanel:
             self.gui_reset = gui.add_button(
                 "Reset", icon=viser.Icon.REFRESH, hint="Back to the initial state; also recovers from a loop error."
             )
+            self.gui_export = gui.add_button(
+                "Download last 30 s (CSV)", icon=viser.Icon.DOWNLOAD,
+                hint="Every physics step of the last 30 s, in the smrac run CSV schema.",
+            )
             self.gui_scenario = gui.add_dropdown(
                 "Scenario",
                 SCENARIOS,
@@ -112,6 +129,11 @@ class ControlPanel:
         @self.gui_reset.on_click
         async def _(event: viser.GuiEvent) -> None:
             loop.reset()
+
+        @self.gui_export.on_click
+        def _(event: viser.GuiEvent) -> None:  # plain def: formatting 30 000 rows takes ~0.3 s
+            if event.client is not None:
+                event.client.send_file_download(EXPORT_NAME, export_csv(loop))
 
         @self.gui_scenario.on_update
         async def _(event: viser.GuiEvent) -> None:

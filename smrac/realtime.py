@@ -193,15 +193,22 @@ class RealtimeLoop:
         with self._lock:
             return self._snap
 
-    def history(self, window_s: float = 10.0, max_points: int = 600) -> dict[str, Arr]:
-        """The last ``window_s`` seconds of the log, decimated to at most ``max_points`` rows."""
+    def recent_log(self, window_s: float = 30.0) -> Arr:
+        """A copy of the last ``window_s`` seconds of log rows, (n, len(LOG_COLUMNS)), oldest first."""
         with self._lock:
             cap = self._ring.shape[0]
             n = min(self._ring_n, cap, max(1, round(window_s / self._system.config.dt)))
             end = self._ring_n % cap
-            idx = (np.arange(end - n, end)) % cap
-            stride = max(1, math.ceil(n / max_points))
-            rows = self._ring[idx[::-1][::stride][::-1]] if n else self._ring[:0]
+            return self._ring[np.arange(end - n, end) % cap]
+
+    def history(self, window_s: float = 10.0, max_points: int = 600) -> dict[str, Arr]:
+        """The last ``window_s`` seconds of the log, decimated to at most ``max_points`` rows.
+
+        The newest row is always kept, so that plots end at the current time.
+        """
+        rows = self.recent_log(window_s)
+        stride = max(1, math.ceil(rows.shape[0] / max_points))
+        rows = rows[::-1][::stride][::-1]
         return {name: np.ascontiguousarray(rows[:, k]) for k, name in enumerate(LOG_COLUMNS)}
 
     def summary(self) -> Summary:
