@@ -26,8 +26,11 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from smrac.arm import _fk, _jacobian
 from smrac.config import ForceKind, SimConfig
 from smrac.errors import ConfigError, SmracError
+from smrac.model import Q1, Q2, QD1, QD2, T, axis_slot, gain_slot
+from smrac.reference import region_of
 from smrac.sim import CSV_FORMAT, Summary, SummaryAccumulator
 from smrac.step import COL, CSV_COLUMNS, LOG_COLUMNS, OK, STATUS, simulate
 from smrac.system import System, build
@@ -392,33 +395,29 @@ class RealtimeLoop:
 
     def _make_snapshot(self) -> Snapshot:
         """Build a Snapshot from the current state (caller holds the lock)."""
-        from smrac.arm import _fk, _jacobian  # compiled kernels, cheap to call
-
         sysm, s, row = self._system, self._state, self._last_row
         m = sysm.model
-        x = np.array(_fk(m.l1, m.l2, s[1], s[2]))
-        J = np.array(_jacobian(m.l1, m.l2, s[1], s[2])).reshape(2, 2)
-        from smrac.reference import region_of
-
+        x = np.array(_fk(m.l1, m.l2, s[Q1], s[Q2]))
+        J = np.array(_jacobian(m.l1, m.l2, s[Q1], s[Q2])).reshape(2, 2)
         regions = []
         kx = np.zeros((2, 2))
-        lyap = np.array([row[COL["lyap_x"]], row[COL["lyap_y"]]])
         for a in range(2):
-            base = 5 + 4 * a
+            base = axis_slot(a)
             i = region_of(m.H, m.strict, m.cell_start, m.cell_model, s[base], s[base + 1])
             regions.append(i + 1)
             if i >= 0:
-                g = 13 + 2 * (a * m.n_models + i)
+                g = gain_slot(a, i, m.n_models)
                 kx[a] = s[g], s[g + 1]
         hand = self._hand if self._scenario == "drag" else None
-        force = row[[COL["f_x"], COL["f_y"]]]
         cfg = sysm.config
+        d1 = np.array([s[axis_slot(0) + 2], s[axis_slot(1) + 2]])
         return Snapshot(
-            t=float(s[0]), rtf=self._rtf, behind=time.perf_counter() < self._behind_until,
-            paused=self._paused, error=self._error, q=s[1:3].copy(), ee=x,
-            ee_vel=J @ s[3:5], xr=np.array(cfg.x_d) + s[[7, 11]], x_d=np.array(cfg.x_d),
-            force=np.nan_to_num(force), region=(regions[0], regions[1]),
-            hand=None if hand is None else np.array(hand), kx=kx, lyap=lyap,
+            t=float(s[T]), rtf=self._rtf, behind=time.perf_counter() < self._behind_until,
+            paused=self._paused, error=self._error, q=s[Q1:Q2 + 1].copy(), ee=x,
+            ee_vel=J @ s[QD1:QD2 + 1], xr=np.array(cfg.x_d) + d1, x_d=np.array(cfg.x_d),
+            force=np.nan_to_num(row[[COL["f_x"], COL["f_y"]]]), region=(regions[0], regions[1]),
+            hand=None if hand is None else np.array(hand), kx=kx,
+            lyap=np.array([row[COL["lyap_x"]], row[COL["lyap_y"]]]),
             violation=max(0.0, max(self._acc.violation)),
             cqlf_ok=sysm.cqlf.feasible, cqlf_message=sysm.cqlf.message, config=cfg,
             scenario=self._scenario, steps=self._acc.steps,

@@ -78,9 +78,13 @@ def test_a_boundary_shared_by_two_non_strict_cells_is_an_overlap() -> None:
 
 def test_cells_that_only_touch_are_accepted() -> None:
     """Δ_m1 ≤ 0 and Δ_m1 > 0 partition the plane; so does the paper's symmetric partition."""
-    Partition(cells=(_cell(((1.0, 0.0, 0.0),), (False,), 0),
-                     _cell(((-1.0, 0.0, 0.0),), (True,), 1))).check(2, scale=1.0)
+    halves = Partition(cells=(_cell(((1.0, 0.0, 0.0),), (False,), 0),
+                              _cell(((-1.0, 0.0, 0.0),), (True,), 1)))
+    halves.check(2, scale=1.0)  # raises ConfigError on an overlap or a gap
     Partition.symmetric(0.998, 0.3).check(2, scale=1.0)
+    # The shared boundary belongs to the non-strict side only.
+    assert region_of(*halves.arrays(), 0.0, 5.0) == 0
+    assert region_of(*halves.arrays(), 1e-12, 5.0) == 1
 
 
 def test_a_gap_between_cells_is_rejected() -> None:
