@@ -135,8 +135,12 @@ def _headless(args: argparse.Namespace, config: Any) -> int:
     scenario = cast(Scenario, args.scenario or "paper")
     _install_sigterm()
     try:
+        total = int(round(args.duration / config.dt))
+        progress = smrac_cli.ProgressBar(total) if sys.stderr.isatty() else None
         summary = run_headless(config, args.duration, scenario=scenario,
-                               realtime=not args.fast, record=args.record)
+                               realtime=not args.fast, record=args.record, progress=progress)
+        if progress is not None:
+            progress.close()
     except KeyboardInterrupt:
         print("smrac dashboard: interrupted", file=sys.stderr)
         return 130

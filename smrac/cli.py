@@ -19,6 +19,7 @@ from typing import Any, NoReturn
 from smrac.errors import ConfigError, SimulationError, SmracError
 
 __all__ = [
+    "ProgressBar",
     "add_config_arguments",
     "build_parser",
     "config_from_args",
@@ -218,7 +219,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.duration is None:
             config = dataclasses.replace(config, duration=hands.shape[0] * config.dt)
     system = build(config)
-    progress = None if args.json or not sys.stderr.isatty() else _ProgressBar(system.n_steps)
+    progress = None if args.json or not sys.stderr.isatty() else ProgressBar(system.n_steps)
     result = run(system, hands=hands, progress=progress, raise_on_failure=False)
     if progress is not None:
         progress.close()
@@ -239,7 +240,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0 if result.summary.status == "ok" else EXIT_FAILED
 
 
-class _ProgressBar:
+class ProgressBar:
     """A one-line progress bar on stderr (only when it is a terminal)."""
 
     def __init__(self, total: int) -> None:

@@ -21,6 +21,7 @@ import pathlib
 import queue
 import threading
 import time
+from collections.abc import Callable
 from typing import Any, Literal
 
 import numpy as np
@@ -220,13 +221,23 @@ class RealtimeLoop:
             return self._acc.summary(time.perf_counter() - self._wall_start,
                                      self._snap.error or "ok", sim_time=float(self._state[0]))
 
-    def wait_until(self, t_sim: float, timeout: float) -> bool:
-        """Block until sim time reaches ``t_sim`` or the loop pauses with an error."""
+    def wait_until(self, t_sim: float, timeout: float,
+                   progress: Callable[[int, int], None] | None = None) -> bool:
+        """Block until sim time reaches ``t_sim`` or the loop pauses with an error.
+
+        ``progress(steps done, steps in all)`` is called about every 0.2 s.
+        """
         deadline = time.perf_counter() + timeout
+        dt = self._system.config.dt
+        total, shown = int(round(t_sim / dt)), 0.0
         while time.perf_counter() < deadline:
             snap = self.snapshot()
-            if snap.t >= t_sim - 0.5 * self._system.config.dt or snap.error is not None:
-                return snap.t >= t_sim - 0.5 * self._system.config.dt
+            done = snap.t >= t_sim - 0.5 * dt
+            if progress is not None and (done or time.perf_counter() - shown > 0.2):
+                progress(min(total, int(round(snap.t / dt))), total)
+                shown = time.perf_counter()
+            if done or snap.error is not None:
+                return done
             time.sleep(0.005)
         return False
 
@@ -435,7 +446,8 @@ def _with_scenario(config: SimConfig, scenario: str) -> SimConfig:
 
 
 def run_headless(config: SimConfig, duration: float, *, scenario: Scenario = "paper",
-                 realtime: bool = True, record: str | pathlib.Path | None = None) -> Summary:
+                 realtime: bool = True, record: str | pathlib.Path | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> Summary:
     """Run the real-time loop without any UI for ``duration`` sim seconds and summarise it.
 
     Raises:
@@ -448,7 +460,7 @@ def run_headless(config: SimConfig, duration: float, *, scenario: Scenario = "pa
     loop.start()
     try:
         timeout = (duration * 2.0 + 10.0) if realtime else (duration + 60.0)
-        reached = loop.wait_until(duration, timeout)
+        reached = loop.wait_until(duration, timeout, progress)
     finally:
         loop.stop()
     summary = loop.summary()
