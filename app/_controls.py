@@ -13,15 +13,13 @@ from __future__ import annotations
 import dataclasses
 import io
 import threading
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import viser
 
 from smrac.errors import ConfigError
+from smrac.realtime import SCENARIOS
 from smrac.sim import write_csv
-
-Scenario = Literal["drag", "paper", "off"]
-SCENARIOS: tuple[Scenario, ...] = ("drag", "paper", "off")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import socket
 import sys
 import threading
 from collections.abc import Sequence
@@ -18,8 +19,8 @@ from typing import Any, cast
 
 from smrac import cli as smrac_cli
 from smrac.errors import ConfigError, SmracError
+from smrac.realtime import SCENARIOS
 
-SCENARIOS = ("paper", "drag", "off")
 EXIT_USAGE = 2
 EXIT_FAILED = 1
 
@@ -93,6 +94,23 @@ def _check(args: argparse.Namespace) -> str | None:
         parent = args.record.expanduser().absolute().parent
         if not parent.is_dir():
             return f"--record = {str(args.record)!r}: directory {str(parent)!r} does not exist"
+    if not args.headless:
+        return _check_host(args.host)
+    return None
+
+
+def _check_host(host: str) -> str | None:
+    """viser blocks forever on an address this machine does not have: try it first."""
+    try:
+        infos = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)
+    except (socket.gaierror, UnicodeError) as err:
+        return f"--host = {host!r}: cannot be resolved ({err})"
+    family, _, _, _, address = infos[0]
+    try:
+        with socket.socket(family, socket.SOCK_STREAM) as probe:
+            probe.bind(address)
+    except OSError as err:
+        return f"--host = {host!r}: cannot be bound on this machine ({err.strerror})"
     return None
 
 
@@ -166,8 +184,9 @@ def _serve(args: argparse.Namespace, config: Any) -> int:
     loop = RealtimeLoop(config, scenario=scenario, realtime=True, record=args.record)
     urdf = Path(config.urdf) if config.urdf else DEFAULT_URDF
     _install_sigterm()
-    dashboard = Dashboard(loop, urdf, host=args.host, port=args.port)
+    dashboard = None
     try:
+        dashboard = Dashboard(loop, urdf, host=args.host, port=args.port)
         loop.start()
         dashboard.start()
         shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
@@ -177,7 +196,8 @@ def _serve(args: argparse.Namespace, config: Any) -> int:
     except KeyboardInterrupt:
         print("\nsmrac dashboard: stopping", file=sys.stderr)
     finally:
-        dashboard.stop()
+        if dashboard is not None:
+            dashboard.stop()
         loop.stop()
     if args.duration is not None:
         print(smrac_cli.format_summary(loop.summary(), scenario=scenario))

@@ -33,6 +33,7 @@ from app._server import ShareRefusal, make_server
 
 DISPLAY_HZ = 30.0  # scene pose rate; ViserUrdf.update_cfg costs ~1.5 ms, never call it at physics rate
 SLOW_HZ = 10.0  # plots, trail and readout; scheduled by the clock, so late frames do not slow them
+HAND_REACH_MARGIN = 0.05  # [m] the hand point is clamped this far inside the arm's reach
 TRAIL_S = 3.0  # [s] length of the fading end-effector trail
 TRAIL_POINTS = 90
 
@@ -80,7 +81,9 @@ class Dashboard:
         self.plots = PlotPanel(self.server)
 
         self.scene = SceneView(self.server, urdf_path, x_d=cfg.x_d, limit=cfg.limit, phi=cfg.phi)
-        self.ownership = HandOwnership(loop.set_hand, Workspace())
+        # The hand stays a little inside the reach read from the URDF.
+        reach = loop.system.arm.reach
+        self.ownership = HandOwnership(loop.set_hand, Workspace(r_max=reach - HAND_REACH_MARGIN))
         self.gizmos = GizmoSet(self.ownership)
 
         @self.server.on_client_connect

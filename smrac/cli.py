@@ -176,7 +176,7 @@ def load_toml(path: str) -> dict[str, Any]:
             try:
                 cells = tuple(Cell(rows=_tuples(c["rows"]), strict=tuple(c["strict"]),
                                    model=int(c["model"])) for c in value)
-            except (KeyError, TypeError) as exc:
+            except (KeyError, TypeError, ValueError) as exc:
                 raise ConfigError("partition", value,
                                   "each [[partition]] needs rows, strict and model") from exc
             out[key] = Partition(cells=cells)
@@ -211,6 +211,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError("hand-from", None, "scenario replay needs --hand-from FILE.csv")
     if scenario != "replay" and args.hand_from:
         raise ConfigError("hand-from", args.hand_from, "is only used with --scenario replay")
+    _check_output_paths(args.out, args.figures)
     config = config_from_args(args, **extra)
     hands = None
     if scenario == "replay":
@@ -238,6 +239,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.figures:
             print(f"  wrote 4 figures to {args.figures}/")
     return 0 if result.summary.status == "ok" else EXIT_FAILED
+
+
+def _check_output_paths(out: str | None, figures: str | None) -> None:
+    """Refuse unwritable outputs before a long run, not after it."""
+    if out is not None:
+        path = pathlib.Path(out)
+        if path.is_dir():
+            raise ConfigError("out", out, "is a directory; give a file name")
+        if not path.parent.is_dir():
+            raise ConfigError("out", out, f"its folder {str(path.parent)!r} does not exist")
+    if figures is not None and pathlib.Path(figures).exists() and not pathlib.Path(figures).is_dir():
+        raise ConfigError("figures", figures, "exists and is not a directory")
 
 
 class ProgressBar:
@@ -310,37 +323,31 @@ def _cmd_certify(args: argparse.Namespace) -> int:
     import numpy as np
 
     from smrac import cqlf
-    from smrac.config import PAPER_P
     from smrac.reference import as_matrix
+    from smrac.system import lyapunov_matrix
 
     config = config_from_args(args)
     models = [as_matrix(A, f"models[{i}]") for i, A in enumerate(config.models)]
-    Q = config.Q_matrices()
     hurwitz = [bool(np.all(np.linalg.eigvals(A).real < 0)) for A in models]
-    solved = cqlf.solve(models, Q)
-    if config.P is not None:
-        given, source = cqlf.verify(models, Q, as_matrix(config.P, "P")), "given"
-    elif config.uses_paper_models():
-        given, source = cqlf.verify(models, Q, np.array(PAPER_P)), "paper"
-    else:
-        given, source = solved, "cvxpy"
-    used = given if given.feasible else solved
+    used, source = lyapunov_matrix(config)  # exactly the P a run would use
+    solved = used if source == "cvxpy" else cqlf.solve(models, config.Q_matrices())
     data = {
         "feasible": bool(used.feasible),
         "P": used.P.tolist(),
-        "P_source": source if given.feasible else "cvxpy",
+        "P_source": source,
         "max_eig": list(used.max_eig),
         "hurwitz": hurwitz,
-        "checked": given.as_dict(),
+        "checked": used.as_dict(),
         "solved": solved.as_dict(),
     }
     if args.json:
         print(json.dumps(data, allow_nan=False, default=_json_default))
     else:
         print(f"models: {len(models)}, Hurwitz: {', '.join(map(str, hurwitz))}")
-        print(f"P ({source}): {given.message}")
+        print(f"P ({source}): {used.message}")
         print(f"cvxpy: {solved.message}")
-        print(f"P a run would use: {np.array2string(used.P, precision=4)}")
+        verdict = "a run would use" if used.feasible else "fails; a run would refuse"
+        print(f"P ({verdict}): {np.array2string(used.P, precision=4)}")
     return 0 if used.feasible else EXIT_FAILED
 
 

@@ -97,6 +97,8 @@ class SimConfig:
         _finite(self, "kp", "kd", "dt", "duration", "gamma1", "gamma2", "limit", "phi",
                 "velocity_gain", "force_amplitude", "force_omega", "step_time", "spring_k",
                 "spring_d", "f_max", "elbow")
+        if self.urdf is not None and not isinstance(self.urdf, str):
+            raise ConfigError("urdf", self.urdf, "must be a path (text)")
         if self.plane not in ("horizontal", "vertical"):
             raise ConfigError("plane", self.plane, "must be 'horizontal' or 'vertical'")
         if self.force not in ("paper", "constant", "off"):
@@ -175,9 +177,10 @@ class SimConfig:
 
     def uses_paper_models(self) -> bool:
         """True when models and Q are the paper's, so that the paper's P applies."""
+        if len(self.models) != len(PAPER_MODELS):
+            return False
         same_models = np.allclose(np.asarray(self.models, dtype=float), np.asarray(PAPER_MODELS))
-        same_q = all(np.allclose(Q, np.eye(2)) for Q in self.Q_matrices())
-        return len(self.models) == len(PAPER_MODELS) and same_models and same_q
+        return same_models and all(np.allclose(Q, np.eye(2)) for Q in self.Q_matrices())
 
 
 def _finite(cfg: SimConfig, *names: str) -> None:

@@ -20,6 +20,9 @@ Arr = NDArray[np.float64]
 # Eigenvalues of the LMI are accepted up to this: the paper prints P to 3 digits,
 # and solver output is accurate to about 1e-8.
 LMI_TOL = 1e-7
+# The solver is asked for this much slack beyond −Q, so that the P it returns satisfies
+# the LMI strictly rather than on its boundary (where rounding decides).
+_SOLVE_MARGIN = 1e-6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,7 +101,7 @@ def solve(models: Sequence[Arr], Q: Sequence[Arr]) -> CqlfReport:
     t = cp.Variable()
     eye = np.eye(n)
     constraints = [P >> eye, P << t * eye]
-    constraints += [A.T @ P + P @ A << -Qi for A, Qi in zip(models, Q, strict=False)]
+    constraints += [A.T @ P + P @ A << -Qi - _SOLVE_MARGIN * eye for A, Qi in zip(models, Q, strict=True)]
     problem = cp.Problem(cp.Minimize(t), constraints)
     _solve(problem)
     if problem.status in ("optimal", "optimal_inaccurate") and P.value is not None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from smrac.model import axis_slot, gain_slot
 from smrac.system import System
 
 __all__ = ["NumpyLoop"]
@@ -88,10 +89,10 @@ class NumpyLoop:
             f = f * (m.f_max / np.linalg.norm(f))
         xr, vr, ar = np.zeros(2), np.zeros(2), np.zeros(2)
         for a in range(2):
-            b = 5 + 4 * a
+            b = axis_slot(a)
             dm, d = state[b:b + 2], state[b + 2:b + 4]
             i = self._region(dm)
-            g = 13 + 2 * (a * self.s + i)
+            g = gain_slot(a, i, self.s)
             K = state[g:g + 2]
             y = (dm, d, K)
             k1 = self._adm_rhs(i, f[a], *y)

@@ -32,14 +32,14 @@ from smrac.config import ForceKind, SimConfig
 from smrac.errors import ConfigError, SmracError
 from smrac.model import Q1, Q2, QD1, QD2, T, axis_slot, gain_slot
 from smrac.reference import region_of
-from smrac.sim import CSV_FORMAT, Summary, SummaryAccumulator
+from smrac.sim import Summary, SummaryAccumulator, write_csv
 from smrac.step import COL, CSV_COLUMNS, LOG_COLUMNS, OK, STATUS, simulate
 from smrac.system import System, build
 
 __all__ = ["RealtimeLoop", "Scenario", "Snapshot"]
 
 Scenario = Literal["drag", "paper", "off"]
-SCENARIOS: tuple[str, ...] = ("drag", "paper", "off")
+SCENARIOS: tuple[Scenario, ...] = ("drag", "paper", "off")
 Arr = NDArray[np.float64]
 
 TICK = 0.002  # [s] wall time between ticks; each tick runs the steps that are due
@@ -112,6 +112,7 @@ class RealtimeLoop:
         self._record_path = pathlib.Path(record) if record is not None else None
         self._record_file: Any = None
         self._last_flush = 0.0
+        self.recordings: list[pathlib.Path] = []  # files written, a new one after each reset
         self.events: collections.deque[tuple[float, str]] = collections.deque(maxlen=200)
         self._thread: threading.Thread | None = None
         self._pending_config: SimConfig | None = None
@@ -127,9 +128,7 @@ class RealtimeLoop:
         if self._thread is not None:
             return
         if self._record_path is not None:
-            self._record_file = open(self._record_path, "w", encoding="ascii", newline="\n")  # noqa: SIM115 (closed in stop)
-            self._record_file.write(",".join(CSV_COLUMNS) + "\n")
-            self._record_file.flush()
+            self._open_record(self._record_path)
         self._running.set()
         self._wall_start = time.perf_counter()
         self._thread = threading.Thread(target=self._run, name="smrac-loop", daemon=True)
@@ -140,11 +139,10 @@ class RealtimeLoop:
         self._running.clear()
         if self._thread is not None:
             self._thread.join(timeout)
+            if self._thread.is_alive():  # still inside a step: it owns the file until it returns
+                return
             self._thread = None
-        if self._record_file is not None:
-            self._record_file.flush()
-            self._record_file.close()
-            self._record_file = None
+        self._close_record()
 
     def set_hand(self, point: tuple[float, float] | None) -> None:
         """Couple the hand spring to ``point`` [m] (base frame), or release it (None)."""
@@ -179,6 +177,8 @@ class RealtimeLoop:
         with self._lock:
             base = self._pending_config or self._system.config
         system = build(_with_scenario(base, scenario))
+        with self._lock:
+            self._pending_config = system.config
         self._commands.put(("scenario", (scenario, system)))
 
     def pause(self) -> None:
@@ -295,6 +295,7 @@ class RealtimeLoop:
                 restart = True
             elif kind == "reset":
                 self._reset_state()
+                self._rotate_record()
                 self.events.append((0.0, "reset"))
                 restart = True
 
@@ -309,40 +310,52 @@ class RealtimeLoop:
             self._acc.set_limits(system.config.limit, system.config.threshold)
 
     def _run(self) -> None:
-        dt_wall_anchor = time.perf_counter()
-        sim_anchor = float(self._state[0])
         chunk = np.empty((int(MAX_CATCHUP / self._system.config.dt) + _FAST_CHUNK,
                           len(LOG_COLUMNS)))
+        self._anchor = (time.perf_counter(), float(self._state[T]))
         while self._running.is_set():
             tick = time.perf_counter()
-            if self._apply_commands():
-                dt_wall_anchor, sim_anchor = tick, float(self._state[0])
-            if self._paused or self._stopped_at_end():
-                self._publish(None, tick, 0)
-                time.sleep(TICK)
-                dt_wall_anchor, sim_anchor = time.perf_counter(), float(self._state[0])
-                continue
-            dt = self._system.config.dt
-            t_now = float(self._state[0])
-            if self._realtime:
-                due = int((sim_anchor + (tick - dt_wall_anchor) - t_now) / dt + 1e-9)
-                cap = int(MAX_CATCHUP / dt)
-                if due > cap:
-                    self._behind_until = tick + 1.0
-                    self.events.append((t_now, f"behind: dropped {(due - cap) * dt:.3f} s"))
-                    due = cap
-                    dt_wall_anchor, sim_anchor = tick, t_now + due * dt
-            else:
-                due = _FAST_CHUNK
-            if self._stop_at is not None:
-                due = min(due, round((self._stop_at - t_now) / dt))
-            if due > 0:
-                self._advance(chunk[:due])
-                self._publish(chunk[:due], tick, due)
+            try:
+                self._tick(tick, chunk)
+            except Exception as exc:  # never let the thread die: pause and say why
+                with self._lock:
+                    self._paused = True
+                    self._error = (f"{type(exc).__name__}: {exc} at t = {float(self._state[T]):.3f} s; "
+                                   "paused (Reset recovers)")
+                    self._snap = self._make_snapshot()
             if self._realtime:
                 spare = TICK - (time.perf_counter() - tick)
                 if spare > 0:
                     time.sleep(spare)
+
+    def _tick(self, tick: float, chunk: Arr) -> None:
+        """One tick: commands, then the steps that are due (wall-clock anchored)."""
+        if self._apply_commands():
+            self._anchor = (tick, float(self._state[T]))
+        if self._paused or self._stopped_at_end():
+            self._record(None)  # keep the flush promise while paused
+            self._publish(None, tick, 0)
+            time.sleep(TICK)
+            self._anchor = (time.perf_counter(), float(self._state[T]))
+            return
+        dt = self._system.config.dt
+        t_now = float(self._state[T])
+        if self._realtime:
+            wall0, sim0 = self._anchor
+            due = int((sim0 + (tick - wall0) - t_now) / dt + 1e-9)
+            cap = int(MAX_CATCHUP / dt)
+            if due > cap:  # fell behind: drop the backlog rather than spiral
+                self._behind_until = tick + 1.0
+                self.events.append((t_now, f"behind: dropped {(due - cap) * dt:.3f} s"))
+                due = cap
+                self._anchor = (tick, t_now + due * dt)
+        else:
+            due = _FAST_CHUNK
+        if self._stop_at is not None:
+            due = min(due, round((self._stop_at - t_now) / dt))
+        if due > 0:
+            self._advance(chunk[:due])
+            self._publish(chunk[:due], tick, due)
 
     def _stopped_at_end(self) -> bool:
         return self._stop_at is not None and float(self._state[0]) >= self._stop_at - 1e-9
@@ -355,6 +368,7 @@ class RealtimeLoop:
             done, status = simulate(self._system.model, state, hands, rows)
         except Exception as exc:  # a bug or a bad model must not kill the thread
             done, status = 0, -1
+            state = self._state  # nothing of the failed call is kept
             message = f"{type(exc).__name__}: {exc}"
         else:
             message = STATUS.get(status, "unknown failure")
@@ -367,7 +381,8 @@ class RealtimeLoop:
                 self._last_row = good[-1].copy()
             if status != OK:
                 self._paused = True
-                self._error = f"{message} at t = {float(state[0]):.3f} s; paused (Reset recovers)"
+                self._error = (f"{message} at t = {float(state[T]):.3f} s; paused. Reset recovers "
+                               "(undo the setting that caused it first)")
                 self.events.append((float(state[0]), "error"))
         if done:
             self._record(good)
@@ -382,10 +397,33 @@ class RealtimeLoop:
         self._ring[: rows.shape[0] - first] = rows[first:]
         self._ring_n += rows.shape[0]
 
-    def _record(self, rows: Arr) -> None:
+    def _open_record(self, path: pathlib.Path) -> None:
+        self._record_file = open(path, "w", encoding="ascii", newline="\n")  # noqa: SIM115 (closed in stop)
+        self._record_file.write(",".join(CSV_COLUMNS) + "\n")
+        self._record_file.flush()
+        self._last_flush = time.perf_counter()
+        self.recordings.append(path)
+
+    def _close_record(self) -> None:
+        if self._record_file is not None:
+            self._record_file.flush()
+            self._record_file.close()
+            self._record_file = None
+
+    def _rotate_record(self) -> None:
+        """After a reset t starts again at 0: continue in a new file, so each one replays."""
+        if self._record_file is None or self._record_path is None:
+            return
+        self._close_record()
+        p = self._record_path
+        self._open_record(p.with_name(f"{p.stem}-{len(self.recordings) + 1}{p.suffix}"))
+
+    def _record(self, rows: Arr | None) -> None:
+        """Append rows to the recording; flush at least every FLUSH_EVERY seconds."""
         if self._record_file is None:
             return
-        np.savetxt(self._record_file, rows[:, : len(CSV_COLUMNS)], fmt=CSV_FORMAT, delimiter=",")
+        if rows is not None and rows.shape[0]:
+            write_csv(self._record_file, rows, header=False)
         now = time.perf_counter()
         if now - self._last_flush >= FLUSH_EVERY:
             self._record_file.flush()

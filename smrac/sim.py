@@ -21,6 +21,8 @@ __all__ = ["RunResult", "Summary", "SummaryAccumulator", "read_hand_csv", "run",
 Arr = NDArray[np.float64]
 _CHUNK = 10_000  # steps per compiled call: a progress update every 10 s of a 1 ms run
 CSV_FORMAT = "%.17g"  # round-trips every float64 exactly, so a replay sees the same hand
+#: An offline run keeps its whole log in memory (~230 B a step): at most 83 min at dt = 1 ms.
+MAX_STEPS = 5_000_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -158,12 +160,14 @@ def run(
             and the log stops at the last good step.
     """
     n = system.n_steps
+    check_steps(n, system.config.duration, system.config.dt)
     if hands is not None and hands.shape != (n, 2):
         raise ConfigError("hands", hands.shape, f"must have shape ({n}, 2), one point per step")
     if hands is None:
         hands = np.full((1, 2), np.nan)
     state = system.initial_state()
     log = np.empty((n, len(LOG_COLUMNS)))
+    simulate(system.model, state.copy(), hands[:1], log[:1])  # load or compile before timing
     cfg = system.config
     acc = SummaryAccumulator(cfg.limit, cfg.threshold, cfg.x_d)
     status, done = OK, 0
@@ -183,6 +187,14 @@ def run(
         raise SimulationError(f"simulation stopped: {message}")
     summary = acc.summary(wall, message, sim_time=done * cfg.dt)
     return RunResult(system=system, log=log, state=state, summary=summary)
+
+
+def check_steps(n: int, duration: float, dt: float) -> None:
+    """ConfigError when an offline run of ``n`` steps would not fit in memory."""
+    if n > MAX_STEPS:
+        raise ConfigError("duration", duration,
+                          f"needs {n:.3g} steps at dt = {dt:g} s; an offline run holds at most "
+                          f"{MAX_STEPS:.0e} (shorten it or raise dt)")
 
 
 def write_csv(target: str | pathlib.Path | TextIO, log: Arr, header: bool = True) -> None:
@@ -208,6 +220,8 @@ def read_hand_csv(path: str | pathlib.Path, dt: float, n_steps: int | None = Non
         ConfigError: the file is missing, has no t/hand_x/hand_y columns, or no rows.
     """
     path = pathlib.Path(path)
+    if path.is_dir():
+        raise ConfigError("hand-from", str(path), "is a directory, not a CSV file")
     if not path.is_file():
         raise ConfigError("hand-from", str(path), "no such file")
     try:

@@ -39,12 +39,18 @@ CSV_COLUMNS: tuple[str, ...] = (
 #: Log columns: the CSV schema, then the Lyapunov function V per axis.
 LOG_COLUMNS: tuple[str, ...] = (*CSV_COLUMNS, "lyap_x", "lyap_y")
 COL = {name: k for k, name in enumerate(LOG_COLUMNS)}
-_AXIS_COL0 = 3  # column of dm1_x; each axis block has 7 columns
-_XR, _EE, _Q, _TAU, _HAND, _LYAP = 17, 19, 21, 23, 25, 27
+_AXIS_COL0 = COL["dm1_x"]  # each axis block has 7 columns, dm1 .. region
+_XR, _EE, _Q, _TAU = COL["xr_x"], COL["ee_x"], COL["q1"], COL["tau1"]
+_HAND, _LYAP = COL["hand_x"], COL["lyap_x"]
 
-OK, NO_REGION, NOT_FINITE = 0, 1, 2
+#: |det J| [m²] below which the arm counts as singular and the loop stops: J⁻¹ in the
+#: controller would demand unbounded torque. For l1 = l2 = 0.85 m it is |x| ≈ 12 mm from the base.
+MIN_DET_J = 1e-2
+
+OK, NO_REGION, NOT_FINITE, SINGULAR = 0, 1, 2, 3
 STATUS = {OK: "ok", NO_REGION: "the reference state lies in no region of the partition",
-          NOT_FINITE: "the state became non-finite"}
+          NOT_FINITE: "the state became non-finite",
+          SINGULAR: f"the arm reached a singular configuration (|det J| < {MIN_DET_J} m²)"}
 
 
 @kernel
@@ -99,12 +105,14 @@ def step(m: Model, s: NDArray[np.float64], hand_x: float, hand_y: float,
     """Advance state ``s`` by one dt into ``out`` and fill the log ``row``; return a status.
 
     ``hand_x, hand_y`` [m]: the hand point coupled by the spring, NaN for none.
-    ``s`` and ``out`` may not alias. Status: OK, NO_REGION or NOT_FINITE.
+    ``s`` and ``out`` may not alias. Status: OK, NO_REGION, NOT_FINITE or SINGULAR.
     """
     n = m.A_m.shape[0]
     t, q1, q2, qd1, qd2 = s[T], s[Q1], s[Q2], s[QD1], s[QD2]
     x, y = _fk(m.l1, m.l2, q1, q2)
     J11, J12, J21, J22 = _jacobian(m.l1, m.l2, q1, q2)
+    if abs(J11 * J22 - J12 * J21) < MIN_DET_J:
+        return SINGULAR
     vx, vy = J11 * qd1 + J12 * qd2, J21 * qd1 + J22 * qd2
     # 1. F_ext
     fx, fy = external_force(m, t, x, y, vx, vy, hand_x, hand_y)

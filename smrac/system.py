@@ -19,11 +19,11 @@ from smrac import cqlf
 from smrac.arm import GRAVITY, inverse_kinematics
 from smrac.config import PAPER_P, SimConfig
 from smrac.errors import ConfigError, CqlfError
-from smrac.model import AXIS0, FORCE_CONSTANT, FORCE_OFF, FORCE_PAPER, Model, n_state
-from smrac.reference import as_matrix
+from smrac.model import FORCE_CONSTANT, FORCE_OFF, FORCE_PAPER, Q1, Q2, Model, n_state
+from smrac.reference import Partition, as_matrix
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
 
-__all__ = ["SINGULAR_CLEARANCE", "System", "build"]
+__all__ = ["SINGULAR_CLEARANCE", "System", "build", "lyapunov_matrix"]
 
 #: x_d must keep this distance [m] from the singular set (|x| = |l1 − l2| or l1 + l2).
 SINGULAR_CLEARANCE = 0.1
@@ -52,7 +52,7 @@ class System:
         """q(0) = IK(x_d), q̇(0) = 0, Δ(0) = Δ_m(0) = 0, K_x,i(0) = 0, t = 0."""
         s = np.zeros(n_state(self.model.n_models))
         q = inverse_kinematics(self.arm, np.asarray(self.config.x_d), self.config.elbow)
-        s[1], s[2] = q
+        s[Q1], s[Q2] = q
         return s
 
     @property
@@ -73,10 +73,9 @@ def build(config: SimConfig) -> System:
     arm = _arm(config.urdf)
     _check_workspace(config, arm)
     partition = config.resolved_partition()
-    partition.check(len(config.models), scale=max(config.limit, 1.0))
+    _check_partition(partition, len(config.models), max(config.limit, 1.0))
     models = [as_matrix(A_m, f"models[{i}]") for i, A_m in enumerate(config.models)]
-    Q = config.Q_matrices()
-    report, source = _lyapunov_matrix(config, models, Q)
+    report, source = _checked_lyapunov_matrix(config)
     A = as_matrix(config.plant_A, "plant_A")
     gammas = np.array(config.gamma_matrices())
     H, strict, cell_start, cell_model = partition.arrays()
@@ -100,6 +99,12 @@ def build(config: SimConfig) -> System:
         spring_k=float(config.spring_k), spring_d=float(config.spring_d), f_max=float(config.f_max),
     )
     return System(config=config, arm=arm, model=model, cqlf=report, P_source=source)
+
+
+@functools.lru_cache(maxsize=64)
+def _check_partition(partition: Partition, n_models: int, scale: float) -> None:
+    """Partition.check, once per partition: a live Γ or K_p change skips the LPs (~10 ms)."""
+    partition.check(n_models, scale=scale)
 
 
 @functools.lru_cache(maxsize=8)
@@ -138,23 +143,30 @@ def _solve_cached(models_key: tuple[float, ...], q_key: tuple[float, ...], n: in
     return cqlf.solve(models, Q)
 
 
-def _lyapunov_matrix(config: SimConfig, models: list[np.ndarray],
-                     Q: list[np.ndarray]) -> tuple[cqlf.CqlfReport, str]:
+def lyapunov_matrix(config: SimConfig) -> tuple[cqlf.CqlfReport, str]:
+    """The P a run of ``config`` uses, with its report and source ("given", "paper", "cvxpy").
+
+    A given P is verified; the paper's P is used for the paper's models and Q;
+    otherwise cvxpy solves for one. The report's ``feasible`` says whether it is a
+    CQLF; :func:`build` refuses to run when it is not.
+    """
+    models = [as_matrix(A_m, f"models[{i}]") for i, A_m in enumerate(config.models)]
+    Q = config.Q_matrices()
     if config.P is not None:
-        report = cqlf.verify(models, Q, as_matrix(config.P, "P"))
-        if not report.feasible:
-            raise ConfigError("P", as_matrix(config.P, "P").tolist(), report.message)
-        return report, "given"
+        return cqlf.verify(models, Q, as_matrix(config.P, "P")), "given"
     if config.uses_paper_models():
         return cqlf.verify(models, Q, np.array(PAPER_P)), "paper"
     key_m = tuple(np.array(models).ravel().tolist())
     key_q = tuple(np.array(Q).ravel().tolist())
-    report = _solve_cached(key_m, key_q, len(models))
-    if not report.feasible:
-        raise CqlfError("models", [m.tolist() for m in models], report.message)
-    return report, "cvxpy"
+    return _solve_cached(key_m, key_q, len(models)), "cvxpy"
 
 
-def axis_state(state: NDArray[np.float64], a: int) -> NDArray[np.float64]:
-    """(Δ_m1, Δ_m2, Δ_1, Δ_2) of axis a, a view into ``state``."""
-    return state[AXIS0 + 4 * a: AXIS0 + 4 * a + 4]
+def _checked_lyapunov_matrix(config: SimConfig) -> tuple[cqlf.CqlfReport, str]:
+    report, source = lyapunov_matrix(config)
+    if report.feasible:
+        return report, source
+    if source == "given":
+        raise ConfigError("P", as_matrix(config.P, "P").tolist(), report.message)  # type: ignore[arg-type]
+    if source == "paper":  # cannot happen: the paper's P certifies the paper's models
+        raise ConfigError("P", PAPER_P, report.message)
+    raise CqlfError("models", [list(map(list, A)) for A in config.models], report.message)
