@@ -237,10 +237,14 @@ def read_hand_csv(path: str | pathlib.Path, dt: float, n_steps: int | None = Non
     if data.shape[0] == 0:
         raise ConfigError("hand-from", str(path), "has no rows")
     t_rec = data[:, 0]
+    if not np.all(np.isfinite(t_rec)) or t_rec[0] < 0:
+        raise ConfigError("hand-from", str(path), "has times that are negative or not finite")
     if np.any(np.diff(t_rec) < 0):
-        raise ConfigError("hand-from", str(path), "has times that go backwards")
+        raise ConfigError("hand-from", str(path), "has times that go backwards (a reset "
+                          "during recording starts a new file)")
     if n_steps is None:
         n_steps = round(t_rec[-1] / dt) + 1
+        check_steps(n_steps, float(t_rec[-1]), dt)
     t = np.arange(n_steps) * dt
     # Small tolerance so that t_k = k*dt picks row k of a log written at the same dt.
     idx = np.searchsorted(t_rec, t + 1e-9 * dt, side="right") - 1

@@ -39,6 +39,10 @@ def run_app(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[s
          "smrac dashboard: error: gamma1 = -5.0: must be > 0 (Γ positive definite)"),
         (["--headless", "--duration", "1", "--record", "/nonexistent/dir/x.csv"],
          "smrac dashboard: error: --record = '/nonexistent/dir/x.csv': directory '/nonexistent/dir' does not exist"),
+        # An address this machine does not have: viser would block forever trying to bind it.
+        (["--host", "192.0.2.1"],
+         "smrac dashboard: error: --host = '192.0.2.1': cannot be bound on this machine "
+         "(Cannot assign requested address)"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(args: list[str], message: str) -> None:

@@ -26,3 +26,21 @@ def test_batch_equals_sequential_runs() -> None:
     assert np.all(status == OK)
     assert not np.any(np.isnan(states))
     np.testing.assert_array_equal(states, expected)
+
+
+def test_numpy_matrix_formulation_agrees_with_the_compiled_step() -> None:
+    """smrac.numpy_loop writes the loop in the paper's matrix notation (M_x, C_x, G_x,
+    np.linalg); the compiled step expands it by hand. They must agree to rounding."""
+    from smrac.numpy_loop import NumpyLoop
+
+    system = build(SimConfig(force="paper"))
+    loop = NumpyLoop(system)
+    slow = system.initial_state()
+    fast = system.initial_state()
+    log = np.empty((3000, len(LOG_COLUMNS)))
+    assert simulate(system.model, fast, np.full((1, 2), np.nan), log) == (3000, OK)
+    for _ in range(3000):
+        slow = loop.step(slow)
+    assert not np.any(np.isnan(slow))
+    np.testing.assert_allclose(slow, fast, rtol=0, atol=1e-12)  # float rounding over 3000 steps
+    assert np.abs(fast[5:13]).max() > 0.5  # the admittance really moved

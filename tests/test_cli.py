@@ -211,3 +211,51 @@ def test_startup_run_duration_zero() -> None:
                           capture_output=True, text=True, cwd=REPO, timeout=120, env=env)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["steps"] == 0
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--dt", "1e-300", "--duration", "1"],
+     "duration = 1.0: needs 1e+300 steps at dt = 1e-300 s; an offline run holds at most 5e+06 "
+     "(shorten it or raise dt)"),
+    (["--out", "/nonexistent-dir/x.csv"],
+     "out = '/nonexistent-dir/x.csv': its folder '/nonexistent-dir' does not exist"),
+    (["--phi", "nan"], None),
+])
+def test_huge_runs_and_bad_outputs_fail_before_running(flags: list[str], message: str | None,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["run", *flags]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    if message is not None:
+        assert err == f"smrac: error: {message}\n"
+
+
+def test_out_that_is_a_directory(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["run", "--duration", "0", "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err == f"smrac: error: out = '{tmp_path}': is a directory; give a file name\n"
+
+
+def test_replay_of_garbage_is_one_line(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,hand_x,hand_y\n-5,0,0\n1,0,0\n", encoding="ascii")
+    assert _main(["run", "--scenario", "replay", "--hand-from", str(bad)]) == 2
+    assert capsys.readouterr().err == (f"smrac: error: hand-from = '{bad}': has times that are "
+                                       "negative or not finite\n")
+    assert _main(["run", "--scenario", "replay", "--hand-from", str(tmp_path)]) == 2
+    assert "is a directory, not a CSV file" in capsys.readouterr().err
+
+
+def test_certify_and_run_agree_on_a_given_p(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = _toml(tmp_path, "P = [[1, 0], [0, 1]]")
+    assert _main(["certify", "--json", "--config", cfg]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert data["feasible"] is False and data["P_source"] == "given"
+    assert data["P"] == [[1.0, 0.0], [0.0, 1.0]]
+    assert data["solved"]["feasible"] is True  # a CQLF exists, just not this P
+    assert _main(["run", "--duration", "0", "--config", cfg]) == 2
+    assert "P fails the LMI for model 1" in capsys.readouterr().err
+
+
+def test_cvxpy_p_is_strictly_feasible(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["certify", "--json"]) == 0
+    assert max(json.loads(capsys.readouterr().out)["solved"]["max_eig"]) < 0.0

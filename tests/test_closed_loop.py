@@ -407,3 +407,18 @@ def test_an_edited_arm_kernel_reaches_the_cached_controller(tmp_path: pathlib.Pa
     expected = before + arm.m2 * arm.l2**2 * np.ones((2, 2)) @ v
     assert np.all(np.isfinite(after))
     np.testing.assert_allclose(after, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+
+
+def test_a_hand_through_the_base_stops_the_run_as_singular() -> None:
+    """A hand behind the base drags the tip through the singular point (det J = 0 there):
+    the run stops with a SINGULAR status instead of reporting kN·m torques as "ok"."""
+    from smrac.step import MIN_DET_J, SINGULAR, STATUS
+
+    system = build(SimConfig(force="off", duration=5.0))
+    hands = np.tile([0.0, -0.6], (system.n_steps, 1))
+    result = run(system, hands=hands, raise_on_failure=False)
+    assert result.summary.status.startswith(STATUS[SINGULAR])
+    assert result.log.shape[0] < system.n_steps
+    q2 = result.state[2]
+    assert abs(system.arm.l1 * system.arm.l2 * np.sin(q2)) < 2 * MIN_DET_J  # stopped near it
+    assert np.all(np.isfinite(result.log[:, : CSV_COLUMNS.index("hand_x")]))

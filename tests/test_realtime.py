@@ -12,8 +12,8 @@ import pytest
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.realtime import RealtimeLoop, run_headless
-from smrac.sim import run
-from smrac.step import COL, CSV_COLUMNS
+from smrac.sim import read_hand_csv, run, write_csv
+from smrac.step import COL, CSV_COLUMNS, OK, simulate
 from smrac.system import build
 
 _RTF_TOL = 0.02  # issue #3: the real-time factor stays within 2 %
@@ -67,15 +67,32 @@ def test_headless_fast_matches_the_offline_run() -> None:
 
 
 def test_params_apply_at_a_step_boundary(loop) -> None:  # type: ignore[no-untyped-def]
+    """The loop's log equals an offline run whose Γ1 changes at exactly the step it reports."""
     lp = loop(scenario="paper")
     assert lp.wait_until(0.2, _POLL)
     new = lp.set_params(gamma1=321.0)
     assert new.gamma1 == 321.0
     assert _poll(lambda: lp.snapshot().config.gamma1 == 321.0)
-    t_applied = next(t for t, what in lp.events if what == "params")
-    dt = lp.system.config.dt
-    assert abs(t_applied / dt - round(t_applied / dt)) < 1e-6  # a whole number of steps
-    assert lp.system.model.Gamma[0, 0, 0] == 321.0
+    t_applied = next(t for t, what in list(lp.events) if what == "params")
+    assert lp.wait_until(t_applied + 0.3, _POLL)
+    live = lp.recent_log(30.0)
+    k = round(t_applied / 1e-3)
+    assert live[0, COL["t"]] == 0.0 and live.shape[0] > k + 200
+    # offline: k steps with Γ1 = 200, then the rest with Γ1 = 321, from the same state
+    old_sys, new_sys = build(SimConfig(force="paper")), build(SimConfig(force="paper", gamma1=321.0))
+    state = old_sys.initial_state()
+    hands = np.full((1, 2), np.nan)
+    offline = np.empty_like(live)
+    assert simulate(old_sys.model, state, hands, offline[:k]) == (k, OK)
+    assert simulate(new_sys.model, state, hands, offline[k:]) == (live.shape[0] - k, OK)
+    assert not np.any(np.isnan(offline[:, : COL["hand_x"]]))
+    np.testing.assert_array_equal(live, offline)
+    # and the change mattered: with Γ1 = 200 throughout, the rows after k differ
+    state = old_sys.initial_state()
+    unchanged = np.empty_like(live)
+    simulate(old_sys.model, state, hands, unchanged)
+    assert np.array_equal(unchanged[:k], live[:k], equal_nan=True)
+    assert not np.array_equal(unchanged[k:], live[k:], equal_nan=True)
 
 
 def test_bad_params_are_refused_and_nothing_changes(loop) -> None:  # type: ignore[no-untyped-def]
@@ -157,6 +174,7 @@ def test_history_is_bounded_and_decimated(loop) -> None:  # type: ignore[no-unty
 
 
 def test_recording_is_flushed_and_replayable(tmp_path: pathlib.Path) -> None:
+    """A live drag recorded to CSV replays offline through the same spring, byte for byte."""
     path = tmp_path / "rec.csv"
     lp = RealtimeLoop(SimConfig(), scenario="drag", record=path)
     lp.start()
@@ -165,16 +183,40 @@ def test_recording_is_flushed_and_replayable(tmp_path: pathlib.Path) -> None:
         ee = lp.snapshot().ee
         lp.set_hand((ee[0] + 0.1, ee[1]))
         assert lp.wait_until(1.2, _POLL)
-        time.sleep(0.7)  # FLUSH_EVERY is 0.5 s: the file on disk is at most that far behind
-        rows_on_disk = path.read_text(encoding="ascii").count("\n") - 1
-        assert rows_on_disk >= 1000
+        # FLUSH_EVERY is 0.5 s: the file on disk catches up without stop()
+        assert _poll(lambda: path.read_text(encoding="ascii").count("\n") - 1 >= 1000)
+        lp.set_hand(None)
+        assert lp.wait_until(lp.snapshot().t + 0.2, _POLL)
     finally:
         lp.stop()
+    text = path.read_text(encoding="ascii")
+    assert text.splitlines()[0] == ",".join(CSV_COLUMNS)
     data = np.loadtxt(path, delimiter=",", skiprows=1)
-    assert path.read_text(encoding="ascii").splitlines()[0] == ",".join(CSV_COLUMNS)
     np.testing.assert_allclose(np.diff(data[:, 0]), 1e-3, rtol=0, atol=1e-9)
     hand = data[:, CSV_COLUMNS.index("hand_x")]
-    assert np.isnan(hand[0]) and np.isfinite(hand[-1])
+    assert np.isnan(hand[0]) and np.isfinite(hand).any() and np.isnan(hand[-1])
+    hands = read_hand_csv(path, 1e-3)
+    replay = run(build(SimConfig(force="off", duration=hands.shape[0] * 1e-3)), hands=hands)
+    out = tmp_path / "replay.csv"
+    write_csv(out, replay.log)
+    assert out.read_bytes() == path.read_bytes()
+
+
+def test_reset_starts_a_new_recording(tmp_path: pathlib.Path) -> None:
+    path = tmp_path / "rec.csv"
+    lp = RealtimeLoop(SimConfig(), scenario="paper", record=path)
+    lp.start()
+    try:
+        assert lp.wait_until(0.3, _POLL)
+        lp.reset()
+        assert _poll(lambda: len(lp.recordings) == 2)
+        assert lp.wait_until(0.3, _POLL)
+    finally:
+        lp.stop()
+    assert lp.recordings == [path, tmp_path / "rec-2.csv"]
+    for file in lp.recordings:
+        t = np.loadtxt(file, delimiter=",", skiprows=1, usecols=0)
+        assert t[0] == 0.0 and np.all(np.diff(t) > 0)  # each file replays on its own
 
 
 def test_headless_rejects_negative_duration() -> None:
