@@ -68,6 +68,25 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
+@contextlib.contextmanager
+def running_dashboard(scenario: str = "drag") -> Iterator[Any]:
+    """A started loop and dashboard on a free port, both stopped on exit."""
+    from app.dashboard import Dashboard
+    from smrac.config import SimConfig
+    from smrac.realtime import RealtimeLoop
+    from smrac.urdf import DEFAULT_URDF
+
+    loop = RealtimeLoop(SimConfig(), scenario=scenario)  # type: ignore[arg-type]
+    dashboard = Dashboard(loop, DEFAULT_URDF, port=free_port())
+    loop.start()
+    dashboard.start()
+    try:
+        yield dashboard
+    finally:
+        dashboard.stop()
+        loop.stop()
+
+
 def poll(predicate: Callable[[], Any], timeout: float, interval: float = 0.02) -> Any:
     """Return the first truthy ``predicate()`` within ``timeout`` s, else raise."""
     deadline = time.monotonic() + timeout

@@ -18,11 +18,8 @@ import pytest
 
 from app._gizmo import HAND_TAKEN_TITLE
 from app._server import SHARE_REFUSED_BODY
-from app._testing import StandInClient, free_port, poll
+from app._testing import StandInClient, poll, running_dashboard
 from app.dashboard import Dashboard
-from smrac.config import SimConfig
-from smrac.realtime import RealtimeLoop
-from smrac.urdf import DEFAULT_URDF
 
 TIMEOUT = 15.0  # [s] generous: two cores shared with the loop, viser and pytest
 F_TOL = 1e-9  # [N] float round-off on the saturated force norm
@@ -30,15 +27,8 @@ F_TOL = 1e-9  # [N] float round-off on the saturated force norm
 
 @pytest.fixture
 def dash() -> Iterator[Dashboard]:
-    loop = RealtimeLoop(SimConfig(), scenario="drag")
-    dashboard = Dashboard(loop, DEFAULT_URDF, port=free_port())
-    loop.start()
-    dashboard.start()
-    try:
+    with running_dashboard("drag") as dashboard:
         yield dashboard
-    finally:
-        dashboard.stop()
-        loop.stop()
 
 
 @pytest.fixture

@@ -22,11 +22,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from app._testing import CHROMIUM, free_port, launch_chromium, mouse_drag_x, poll, wait_for_scene
+from app._testing import CHROMIUM, launch_chromium, mouse_drag_x, poll, running_dashboard, wait_for_scene
 from app.dashboard import Dashboard
-from smrac.config import SimConfig
-from smrac.realtime import RealtimeLoop
-from smrac.urdf import DEFAULT_URDF
 
 pytestmark = pytest.mark.skipif(
     not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is absent (apt-get install chromium)"
@@ -43,15 +40,8 @@ ARM_PIXELS = 400  # pixels of each link's colour that count as "the arm is in th
 
 @pytest.fixture(scope="module")
 def dash() -> Iterator[Dashboard]:
-    loop = RealtimeLoop(SimConfig(), scenario="drag")
-    dashboard = Dashboard(loop, DEFAULT_URDF, port=free_port())
-    loop.start()
-    dashboard.start()
-    try:
+    with running_dashboard("drag") as dashboard:
         yield dashboard
-    finally:
-        dashboard.stop()
-        loop.stop()
 
 
 @pytest.fixture(scope="module")
