@@ -116,6 +116,7 @@ class RealtimeLoop:
         self.events: collections.deque[tuple[float, str]] = collections.deque(maxlen=200)
         self._thread: threading.Thread | None = None
         self._pending_config: SimConfig | None = None
+        self._anchor = (0.0, 0.0)  # (wall time, sim time) the pacing counts from
         self._running = threading.Event()
         self._wall_start = time.perf_counter()
         self._reset_state()
@@ -334,7 +335,7 @@ class RealtimeLoop:
             self._anchor = (tick, float(self._state[T]))
         if self._paused or self._stopped_at_end():
             self._record(None)  # keep the flush promise while paused
-            self._publish(None, tick, 0)
+            self._publish()
             time.sleep(TICK)
             self._anchor = (time.perf_counter(), float(self._state[T]))
             return
@@ -355,7 +356,7 @@ class RealtimeLoop:
             due = min(due, round((self._stop_at - t_now) / dt))
         if due > 0:
             self._advance(chunk[:due])
-            self._publish(chunk[:due], tick, due)
+            self._publish()
 
     def _stopped_at_end(self) -> bool:
         return self._stop_at is not None and float(self._state[0]) >= self._stop_at - 1e-9
@@ -429,7 +430,8 @@ class RealtimeLoop:
             self._record_file.flush()
             self._last_flush = now
 
-    def _publish(self, rows: Arr | None, tick: float, steps: int) -> None:
+    def _publish(self) -> None:
+        """Update the real-time factor and the snapshot after a tick."""
         now = time.perf_counter()
         with self._lock:
             samples = self._rtf_samples
