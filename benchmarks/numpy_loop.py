@@ -26,8 +26,12 @@ class NumpyLoop:
     def __init__(self, system: System) -> None:
         m = system.model
         self.m = m
-        self.A, self.B = m.A, m.B.reshape(2, 1)
-        self.P = m.P
+        # the Model holds tuples (smrac.model); the matrix notation wants arrays
+        self.A, self.B = np.asarray(m.A), np.asarray(m.B).reshape(2, 1)
+        self.P = np.asarray(m.P)
+        self.A_m, self.Gamma = np.asarray(m.A_m), np.asarray(m.Gamma)
+        self.H, self.strict = np.asarray(m.H).reshape(-1, 3), np.asarray(m.strict, dtype=bool)
+        self.cell_start, self.cell_model = np.asarray(m.cell_start), np.asarray(m.cell_model)
         self.s = m.n_models
 
     # -- arm, matrix form (Sec. 5.1) --
@@ -53,22 +57,21 @@ class NumpyLoop:
         return np.linalg.solve(M, tau + J.T @ f - C @ qd - G)
 
     def _region(self, dm: Arr) -> int:
-        m = self.m
         z = np.array([dm[0], dm[1], 1.0])
-        for c in range(m.cell_model.shape[0]):
-            rows = slice(m.cell_start[c], m.cell_start[c + 1])
-            v = m.H[rows] @ z
-            ok = np.where(m.strict[rows], v < 0.0, v <= 0.0)
+        for c in range(self.cell_model.shape[0]):
+            rows = slice(self.cell_start[c], self.cell_start[c + 1])
+            v = self.H[rows] @ z
+            ok = np.where(self.strict[rows], v < 0.0, v <= 0.0)
             if ok.all():
-                return int(m.cell_model[c])
+                return int(self.cell_model[c])
         raise RuntimeError("no region")
 
     def _adm_rhs(self, i: int, r: float, dm: Arr, d: Arr, K: Arr) -> tuple[Arr, Arr, Arr]:
-        ddm = self.m.A_m[i] @ dm + self.B[:, 0] * r
+        ddm = self.A_m[i] @ dm + self.B[:, 0] * r
         U = K @ d + r
         dd = self.A @ d + self.B[:, 0] * U
         e = d - dm
-        dK = -(self.B.T @ self.P @ e) * (d @ self.m.Gamma[i])
+        dK = -(self.B.T @ self.P @ e) * (d @ self.Gamma[i])
         return ddm, dd, dK
 
     def step(self, state: Arr, hand: Arr | None = None) -> Arr:

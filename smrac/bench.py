@@ -60,12 +60,12 @@ def bench(repeats: int = 5, steps: int = 60_000, numpy_steps: int = 2_000) -> Be
     system = build(SimConfig(duration=steps * 1e-3))
     hands = np.full((1, 2), np.nan)
     log = np.empty((steps, len(LOG_COLUMNS)))
-    simulate(system.model, system.initial_state(), hands, log[:10])  # load or compile
+    simulate(system.model, system.table, system.initial_state(), hands, log[:10])  # load or compile
     compiled = []
     for _ in range(repeats):
         state = system.initial_state()
         t0 = time.perf_counter()
-        simulate(system.model, state, hands, log)
+        simulate(system.model, system.table, state, hands, log)
         compiled.append((time.perf_counter() - t0) / steps * 1e6)
     slow = _time_numpy(system, max(1, repeats // 2), numpy_steps)
     c, s = statistics.median(compiled), statistics.median(slow)

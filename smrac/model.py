@@ -1,8 +1,15 @@
 """The compiled model: the fixed parameters of a run.
 
 Like MuJoCo's ``MjModel``/``MjData`` split: :class:`Model` holds everything
-fixed during a run, as plain floats and arrays the compiled step can read;
-the changing state is one flat float64 vector laid out by :mod:`smrac.layout`.
+fixed during a run, as plain floats and tuples of floats the compiled step can
+read; the changing state is one flat float64 vector laid out by :mod:`smrac.layout`.
+
+The Model holds no arrays, on purpose: numba reference-counts every array of a
+tuple each time the tuple is passed to an inlined kernel, and the step passes the
+Model a dozen times. With arrays inside, those atomic counts were two thirds of
+the step's cost, and they are shared memory that parallel threads contend for.
+A recorded force, the one input whose size is not small and fixed, travels next
+to the Model as a :data:`Table`.
 """
 
 from __future__ import annotations
@@ -13,14 +20,28 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FORCE_CONSTANT", "FORCE_OFF", "FORCE_PAPER", "FORCE_TABLE", "Model"]
+__all__ = ["FORCE_CONSTANT", "FORCE_OFF", "FORCE_PAPER", "FORCE_TABLE", "NO_TABLE", "Mat2", "Model", "Table", "matrix",
+           "table"]
 
 # Force sources (Model.force_kind).
 FORCE_OFF, FORCE_PAPER, FORCE_CONSTANT, FORCE_TABLE = 0, 1, 2, 3
-_NO_TABLE_T = np.zeros(0)
-_NO_WALL_LO = np.full(2, -math.inf)
-_NO_WALL_HI = np.full(2, math.inf)
-_NO_TABLE_F = np.zeros((0, 2))
+
+Mat2 = tuple[tuple[float, float], tuple[float, float]]
+#: A recorded force for FORCE_TABLE: times (n,) strictly increasing from 0 [s] and forces (n, 2) [N];
+#: sample k holds on [t[k], t[k+1]), zero after the last.
+Table = tuple[NDArray[np.float64], NDArray[np.float64]]
+NO_TABLE: Table = (np.zeros(0), np.zeros((0, 2)))
+
+
+def matrix(value: NDArray[np.float64] | Mat2) -> Mat2:
+    """A 2×2 matrix as the Model holds it: a tuple of row tuples of Python floats."""
+    (a, b), (c, d) = np.asarray(value, dtype=np.float64).tolist()
+    return (a, b), (c, d)
+
+
+def table(t: NDArray[np.float64], f: NDArray[np.float64]) -> Table:
+    """A force table as the compiled step reads it: contiguous float64 arrays (n,) and (n, 2)."""
+    return np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(f, dtype=np.float64).reshape(-1, 2)
 
 
 class Model(NamedTuple):
@@ -40,17 +61,17 @@ class Model(NamedTuple):
     dt: float  # step [s]
     xd_x: float  # desired location x_d [m]
     xd_y: float
-    A: NDArray[np.float64]  # (2, 2) admittance plant
-    B: NDArray[np.float64]  # (2,) input vector, B_m = B
-    P: NDArray[np.float64]  # (2, 2) common Lyapunov matrix
-    A_m: NDArray[np.float64]  # (s, 2, 2) reference models
-    Gamma: NDArray[np.float64]  # (s, 2, 2) adaptation gains
-    Gamma_inv: NDArray[np.float64]  # (s, 2, 2)
-    K_star: NDArray[np.float64]  # (s, 2) matching gains, A_mi = A + B K*_i
-    H: NDArray[np.float64]  # (R, 3) partition rows
-    strict: NDArray[np.bool_]  # (R,) strict flags
-    cell_start: NDArray[np.int64]  # (C + 1,) row offsets per cell
-    cell_model: NDArray[np.int64]  # (C,) model index per cell
+    A: Mat2  # admittance plant
+    B: tuple[float, float]  # input vector, B_m = B
+    P: Mat2  # common Lyapunov matrix
+    A_m: tuple[Mat2, ...]  # (s,) reference models
+    Gamma: tuple[Mat2, ...]  # (s,) adaptation gains
+    Gamma_inv: tuple[Mat2, ...]  # (s,)
+    K_star: tuple[tuple[float, float], ...]  # (s,) matching gains, A_mi = A + B K*_i
+    H: tuple[tuple[float, float, float], ...]  # (R,) partition rows
+    strict: tuple[bool, ...]  # (R,) strict flags
+    cell_start: tuple[int, ...]  # (C + 1,) row offsets per cell
+    cell_model: tuple[int, ...]  # (C,) model index per cell
     force_kind: int  # FORCE_OFF / FORCE_PAPER / FORCE_CONSTANT / FORCE_TABLE
     force_a: float  # paper: amplitude [N]; constant: f_x [N]
     force_b: float  # paper: ω [rad/s]; constant: f_y [N]
@@ -61,16 +82,13 @@ class Model(NamedTuple):
     # The controller variant (smrac.controllers); the defaults are the paper's SMRAC.
     adaptive: bool = True  # K_x,i adapt (eq. `upd`); False: held at their initial K*_i
     filter_on: bool = False  # the braking-curve filter on the plant's acceleration (smrac.brake)
-    filter_lo: NDArray[np.float64] = _NO_WALL_LO  # (N_AXES,) [m]: the filter keeps filter_lo ≤ Δ_1 ≤ filter_hi
-    filter_hi: NDArray[np.float64] = _NO_WALL_HI
+    filter_lo: tuple[float, ...] = (-math.inf, -math.inf)  # (N_AXES,) [m]: the filter keeps lo ≤ Δ_1 ≤ hi
+    filter_hi: tuple[float, ...] = (math.inf, math.inf)
     brake: float = 1.0  # a_b [m/s²]: the filter's braking deceleration
     hedge: bool = False  # the reference model sees r + (u_f − U) (pseudo-control hedging)
     clamp_on: bool = False  # x_r clipped to x_d ± clamp_bound (the industrial clamp)
     clamp_bound: float = math.inf  # [m]
-    # FORCE_TABLE: sample k, (f_x, f_y) = force_f[k], holds on [force_t[k], force_t[k+1]); zero after the last.
-    force_t: NDArray[np.float64] = _NO_TABLE_T  # (n,) strictly increasing from 0 [s]
-    force_f: NDArray[np.float64] = _NO_TABLE_F  # (n, 2) [N]
 
     @property
     def n_models(self) -> int:
-        return int(self.A_m.shape[0])
+        return len(self.A_m)

@@ -33,18 +33,18 @@ def _rhs(
     """Time derivative of (Δ_m, Δ, K_x,i): reference model driven by ``r_ref``, plant by ``U``."""
     A, B, P, A_m, G = m.A, m.B, m.P, m.A_m, m.Gamma
     # Δ̇_m = A_mi Δ_m + B r
-    ddm1 = A_m[i, 0, 0] * dm1 + A_m[i, 0, 1] * dm2 + B[0] * r_ref
-    ddm2 = A_m[i, 1, 0] * dm1 + A_m[i, 1, 1] * dm2 + B[1] * r_ref
+    ddm1 = A_m[i][0][0] * dm1 + A_m[i][0][1] * dm2 + B[0] * r_ref
+    ddm2 = A_m[i][1][0] * dm1 + A_m[i][1][1] * dm2 + B[1] * r_ref
     # Δ̇ = A Δ + B U
-    dd1 = A[0, 0] * d1 + A[0, 1] * d2 + B[0] * U
-    dd2 = A[1, 0] * d1 + A[1, 1] * d2 + B[1] * U
+    dd1 = A[0][0] * d1 + A[0][1] * d2 + B[0] * U
+    dd2 = A[1][0] * d1 + A[1][1] * d2 + B[1] * U
     if not m.adaptive:  # a fixed admittance: K_x,i stays at K*_i
         return ddm1, ddm2, dd1, dd2, 0.0, 0.0
     # K̇_x,i = −(Bᵀ P e) Δᵀ Γ_i
     e1, e2 = d1 - dm1, d2 - dm2
-    bpe = B[0] * (P[0, 0] * e1 + P[0, 1] * e2) + B[1] * (P[1, 0] * e1 + P[1, 1] * e2)
-    dk1 = -bpe * (d1 * G[i, 0, 0] + d2 * G[i, 1, 0])
-    dk2 = -bpe * (d1 * G[i, 0, 1] + d2 * G[i, 1, 1])
+    bpe = B[0] * (P[0][0] * e1 + P[0][1] * e2) + B[1] * (P[1][0] * e1 + P[1][1] * e2)
+    dk1 = -bpe * (d1 * G[i][0][0] + d2 * G[i][1][0])
+    dk2 = -bpe * (d1 * G[i][0][1] + d2 * G[i][1][1])
     return ddm1, ddm2, dd1, dd2, dk1, dk2
 
 
@@ -120,12 +120,12 @@ def lyapunov(m: Model, state: NDArray[np.float64], a: int, dm1: float, dm2: floa
     """V of eq. `lyap` for axis ``a``, its K_x,i read from ``state`` at ``gain_slot(a, i)``."""
     P, Gi = m.P, m.Gamma_inv
     e1, e2 = d1 - dm1, d2 - dm2
-    V = 0.5 * (P[0, 0] * e1 * e1 + 2.0 * P[0, 1] * e1 * e2 + P[1, 1] * e2 * e2)
-    for i in range(m.A_m.shape[0]):
+    V = 0.5 * (P[0][0] * e1 * e1 + 2.0 * P[0][1] * e1 * e2 + P[1][1] * e2 * e2)
+    for i in range(len(m.A_m)):
         # K̃_i = K_x,i − K*_i ;  ½ K̃_i Γ_i⁻¹ K̃_iᵀ
-        g = gain_slot(a, i, m.A_m.shape[0])
-        t1 = state[g] - m.K_star[i, 0]
-        t2 = state[g + 1] - m.K_star[i, 1]
-        V += 0.5 * (Gi[i, 0, 0] * t1 * t1 + (Gi[i, 0, 1] + Gi[i, 1, 0]) * t1 * t2
-                    + Gi[i, 1, 1] * t2 * t2)
+        g = gain_slot(a, i, len(m.A_m))
+        t1 = state[g] - m.K_star[i][0]
+        t2 = state[g + 1] - m.K_star[i][1]
+        V += 0.5 * (Gi[i][0][0] * t1 * t1 + (Gi[i][0][1] + Gi[i][1][0]) * t1 * t2
+                    + Gi[i][1][1] * t2 * t2)
     return V

@@ -267,7 +267,7 @@ class RealtimeLoop:
     def _warm_up(self) -> None:
         """Load (or compile) the step kernel now, so that the paced loop starts on time."""
         scratch = np.empty((1, len(LOG_COLUMNS)))
-        simulate(self._system.model, self._state.copy(), np.full((1, 2), np.nan), scratch)
+        simulate(self._system.model, self._system.table, self._state.copy(), np.full((1, 2), np.nan), scratch)
 
     def _reset_state(self) -> None:
         with self._lock:
@@ -392,7 +392,7 @@ class RealtimeLoop:
         hands = np.array([hand if hand is not None else (math.nan, math.nan)])
         state = self._state.copy()
         try:
-            done, status = simulate(self._system.model, state, hands, rows)
+            done, status = simulate(self._system.model, self._system.table, state, hands, rows)
         except Exception as exc:  # a bug or a bad model must not kill the thread
             done, status = 0, -1
             state = self._state  # nothing of the failed call is kept

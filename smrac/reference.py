@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Sequence
 from fractions import Fraction
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -164,13 +165,16 @@ def _shown(point: Point, holds: Callable[[Point], bool]) -> str:
 
 
 @kernel
-def region_of(H: NDArray[np.float64], strict: NDArray[np.bool_], cell_start: NDArray[np.int64],
-              cell_model: NDArray[np.int64], dm1: float, dm2: float) -> int:
-    """κ of eq. `indi`: the model index whose cell contains Δ_m = (dm1, dm2), or −1 if none."""
-    for c in range(cell_model.shape[0]):
+def region_of(H: Any, strict: Any, cell_start: Any, cell_model: Any, dm1: float, dm2: float) -> int:
+    """κ of eq. `indi`: the model index whose cell contains Δ_m = (dm1, dm2), or −1 if none.
+
+    The partition as :meth:`Partition.arrays` gives it, or as the Model's tuples.
+    """
+    for c in range(len(cell_model)):
         inside = True
         for k in range(cell_start[c], cell_start[c + 1]):
-            v = H[k, 0] * dm1 + H[k, 1] * dm2 + H[k, 2]
+            h = H[k]  # a row of the (R, 3) array, or the Model's tuple of rows
+            v = h[0] * dm1 + h[1] * dm2 + h[2]
             if (strict[k] and not v < 0.0) or (not strict[k] and not v <= 0.0):
                 inside = False
                 break

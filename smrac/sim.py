@@ -200,7 +200,7 @@ def run(
         hands = np.full((1, 2), np.nan)
     state = system.initial_state()
     log = np.empty((n, len(LOG_COLUMNS)))
-    simulate(system.model, state.copy(), hands[:1], log[:1])  # load or compile before timing
+    simulate(system.model, system.table, state.copy(), hands[:1], log[:1])  # load or compile before timing
     cfg = system.config
     acc = SummaryAccumulator.for_system(system)
     status, done = OK, 0
@@ -208,7 +208,7 @@ def run(
     while done < n and status == OK:
         stop = min(n, done + _CHUNK)
         chunk_hands = hands if hands.shape[0] == 1 else np.ascontiguousarray(hands[done:stop])
-        k, status = simulate(system.model, state, chunk_hands, log[done:stop])
+        k, status = simulate(system.model, system.table, state, chunk_hands, log[done:stop])
         done += k
         if progress is not None:
             progress(done, n)

@@ -59,7 +59,7 @@ from smrac.layout import (
     axis_slot,
     gain_slot,
 )
-from smrac.model import FORCE_CONSTANT, FORCE_PAPER, FORCE_TABLE, Model
+from smrac.model import FORCE_CONSTANT, FORCE_PAPER, FORCE_TABLE, Model, Table
 from smrac.mrac import admittance_rk4, admittance_rk4_held, lyapunov
 from smrac.reference import region_of
 
@@ -76,10 +76,11 @@ STATUS = {OK: "ok", NO_REGION: "the reference state lies in no region of the par
 
 
 @inline_kernel
-def external_force(m: Model, t: float, x: float, y: float, vx: float, vy: float,
+def external_force(m: Model, table: Table, t: float, x: float, y: float, vx: float, vy: float,
                    hand_x: float, hand_y: float) -> tuple[float, float]:
     """F_ext [N]: the source plus, when a hand is coupled (finite hand point), the spring
-    ``k_s (p_hand − x) − d_s ẋ``; the sum saturated in norm at F_max (Assumption 2)."""
+    ``k_s (p_hand − x) − d_s ẋ``; the sum saturated in norm at F_max (Assumption 2).
+    ``table``: the recorded force that FORCE_TABLE reads (:data:`smrac.model.Table`)."""
     fx, fy = 0.0, 0.0
     if m.force_kind == FORCE_PAPER:
         fx = m.force_a * math.sin(m.force_b * t)
@@ -87,9 +88,10 @@ def external_force(m: Model, t: float, x: float, y: float, vx: float, vy: float,
     elif m.force_kind == FORCE_CONSTANT and t >= m.force_t0:
         fx, fy = m.force_a, m.force_b
     elif m.force_kind == FORCE_TABLE:  # zero-order hold of a recorded force; zero after the last sample
-        k = np.searchsorted(m.force_t, t + 1e-9 * m.dt, side="right") - 1
-        if 0 <= k < m.force_t.shape[0] - 1:
-            fx, fy = m.force_f[k, 0], m.force_f[k, 1]
+        force_t, force_f = table
+        k = np.searchsorted(force_t, t + 1e-9 * m.dt, side="right") - 1
+        if 0 <= k < force_t.shape[0] - 1:
+            fx, fy = force_f[k, 0], force_f[k, 1]
     if math.isfinite(hand_x) and math.isfinite(hand_y):
         fx += m.spring_k * (hand_x - x) - m.spring_d * vx
         fy += m.spring_k * (hand_y - y) - m.spring_d * vy
@@ -126,14 +128,14 @@ def _arm_rk4(m: Model, tau1: float, tau2: float, fx: float, fy: float,
 
 
 @inline_kernel
-def step(m: Model, s: NDArray[np.float64], hand_x: float, hand_y: float,
+def step(m: Model, table: Table, s: NDArray[np.float64], hand_x: float, hand_y: float,
          out: NDArray[np.float64], row: NDArray[np.float64]) -> int:
     """Advance state ``s`` by one dt into ``out`` and fill the log ``row``; return a status.
 
     ``hand_x, hand_y`` [m]: the hand point coupled by the spring, NaN for none.
     ``s`` and ``out`` may not alias. Status: OK, NO_REGION, NOT_FINITE or SINGULAR.
     """
-    n = m.A_m.shape[0]
+    n = len(m.A_m)
     t, q1, q2, qd1, qd2 = s[T], s[Q1], s[Q2], s[QD1], s[QD2]
     x, y = _fk(m.l1, m.l2, q1, q2)
     J11, J12, J21, J22 = _jacobian(m.l1, m.l2, q1, q2)
@@ -141,7 +143,7 @@ def step(m: Model, s: NDArray[np.float64], hand_x: float, hand_y: float,
         return SINGULAR
     vx, vy = J11 * qd1 + J12 * qd2, J21 * qd1 + J22 * qd2
     # 1. F_ext
-    fx, fy = external_force(m, t, x, y, vx, vy, hand_x, hand_y)
+    fx, fy = external_force(m, table, t, x, y, vx, vy, hand_x, hand_y)
     for k in range(N_FIXED, out.shape[0]):
         out[k] = s[k]  # gains of inactive models stay as they are
     # 2. the admittance, per axis, region held over the step
@@ -180,7 +182,7 @@ def step(m: Model, s: NDArray[np.float64], hand_x: float, hand_y: float,
         U = u_f if held else nk1 * nd1 + nk2 * nd2 + r
         xr_next[a, 0] = (m.xd_x if a == 0 else m.xd_y) + nd1
         xr_next[a, 1] = nd2
-        xr_next[a, 2] = m.A[1, 0] * nd1 + m.A[1, 1] * nd2 + m.B[1] * U
+        xr_next[a, 2] = m.A[1][0] * nd1 + m.A[1][1] * nd2 + m.B[1] * U
         if m.clamp_on and abs(nd1) > m.clamp_bound:  # the industrial clamp: x_r stops at the box
             xr_next[a, 0] = (m.xd_x if a == 0 else m.xd_y) + math.copysign(m.clamp_bound, nd1)
             xr_next[a, 1] = 0.0
@@ -208,7 +210,7 @@ def step(m: Model, s: NDArray[np.float64], hand_x: float, hand_y: float,
 
 
 @kernel
-def simulate(m: Model, state: NDArray[np.float64], hands: NDArray[np.float64],
+def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[np.float64],
              log: NDArray[np.float64]) -> tuple[int, int]:
     """Run ``len(log)`` steps from ``state`` (updated in place), the hand of step k in ``hands[k]``.
 
@@ -221,7 +223,7 @@ def simulate(m: Model, state: NDArray[np.float64], hands: NDArray[np.float64],
     held = hands.shape[0] == 1
     for k in range(n):
         h = 0 if held else k
-        status = step(m, state, hands[h, 0], hands[h, 1], buf, log[k])
+        status = step(m, table, state, hands[h, 0], hands[h, 1], buf, log[k])
         if status != OK:
             return k, status
         state[:] = buf
@@ -229,7 +231,7 @@ def simulate(m: Model, state: NDArray[np.float64], hands: NDArray[np.float64],
 
 
 @kernel
-def simulate_batch(m: Model, states: NDArray[np.float64], hands: NDArray[np.float64],
+def simulate_batch(m: Model, table: Table, states: NDArray[np.float64], hands: NDArray[np.float64],
                    n_steps: int, status: NDArray[np.int64]) -> None:
     """Advance a batch of states (B, n_state) by ``n_steps`` each, in place, with the same step.
 
@@ -242,7 +244,7 @@ def simulate_batch(m: Model, states: NDArray[np.float64], hands: NDArray[np.floa
     for b in range(states.shape[0]):
         status[b] = OK
         for _ in range(n_steps):
-            code = step(m, states[b], hands[b, 0], hands[b, 1], buf, row)
+            code = step(m, table, states[b], hands[b, 0], hands[b, 1], buf, row)
             if code != OK:
                 status[b] = code
                 break

@@ -21,7 +21,7 @@ from smrac.config import PAPER_P, SimConfig
 from smrac.errors import ConfigError, CqlfError
 from smrac.hand import HandWorkspace
 from smrac.layout import N_AXES, Q, gain_vector, n_state
-from smrac.model import FORCE_CONSTANT, FORCE_OFF, FORCE_PAPER, FORCE_TABLE, Model
+from smrac.model import FORCE_CONSTANT, FORCE_OFF, FORCE_PAPER, FORCE_TABLE, NO_TABLE, Model, Table, matrix, table
 from smrac.reference import Partition, as_matrix
 from smrac.step import MIN_DET_J
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
@@ -33,7 +33,6 @@ __all__ = ["MAX_STEPS", "SINGULAR_CLEARANCE", "System", "box_reaches_singular", 
 SINGULAR_CLEARANCE = 0.1
 #: An offline run keeps its whole log in memory (~230 B a step): at most 83 min at dt = 1 ms.
 MAX_STEPS = 5_000_000
-_B = np.array([0.0, 1.0])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +48,7 @@ class System:
         warnings: what is allowed but unsafe about this configuration, one line each
             (every face shows them).
         plan: what the controller runs (smrac.controllers).
+        table: the recorded force the step reads with FORCE_TABLE (empty otherwise).
     """
 
     config: SimConfig
@@ -58,6 +58,7 @@ class System:
     P_source: str
     warnings: tuple[str, ...] = ()
     plan: controllers.ControllerPlan | None = None
+    table: Table = NO_TABLE
 
     @property
     def notes(self) -> tuple[str, ...]:
@@ -141,38 +142,40 @@ def build(config: SimConfig) -> System:
     A = as_matrix(runs.plant_A, "plant_A")
     gammas = np.array(runs.gamma_matrices())
     H, strict, cell_start, cell_model = partition.arrays()
-    table_t, table_f = np.zeros(0), np.zeros((0, 2))
+    force_table = NO_TABLE
     if config.force == "paper":
         kind, fa, fb = FORCE_PAPER, config.force_amplitude, config.force_omega
     elif config.force == "constant":
         kind, fa, fb = FORCE_CONSTANT, config.constant_force[0], config.constant_force[1]
     elif config.force == "table" and config.force_table is not None:
         kind, fa, fb = FORCE_TABLE, 0.0, 0.0
-        table_t, table_f = config.force_table.t, config.force_table.f
+        force_table = table(config.force_table.t, config.force_table.f)
     else:
         kind, fa, fb = FORCE_OFF, 0.0, 0.0
+    walls = plan.filter_walls
     model = Model(
         l1=arm.l1, l2=arm.l2, m1=arm.m1, m2=arm.m2,
         g=GRAVITY if config.plane == "vertical" else 0.0,
         kp=float(config.kp), kd=float(config.kd), dt=float(config.dt),
         xd_x=float(config.x_d[0]), xd_y=float(config.x_d[1]),
-        A=A, B=_B.copy(), P=report.P.copy(),
-        A_m=np.array(models), Gamma=gammas, Gamma_inv=np.linalg.inv(gammas),
+        A=matrix(A), B=(0.0, 1.0), P=matrix(report.P),
+        A_m=tuple(matrix(A_m) for A_m in models), Gamma=tuple(matrix(g) for g in gammas),
+        Gamma_inv=tuple(matrix(g) for g in np.linalg.inv(gammas)),
         # matching (eq. `matching`): B K*_i = A_mi − A, so K*_i is the second row's difference
-        K_star=np.array([A_m[1] - A[1] for A_m in models]),
-        H=H, strict=strict, cell_start=cell_start, cell_model=cell_model,
+        K_star=tuple((float(A_m[1, 0] - A[1, 0]), float(A_m[1, 1] - A[1, 1])) for A_m in models),
+        H=tuple((float(h[0]), float(h[1]), float(h[2])) for h in H), strict=tuple(bool(v) for v in strict),
+        cell_start=tuple(int(v) for v in cell_start), cell_model=tuple(int(v) for v in cell_model),
         force_kind=kind, force_a=float(fa), force_b=float(fb), force_t0=float(config.step_time),
         spring_k=float(config.spring_k), spring_d=float(config.spring_d), f_max=float(config.f_max),
-        adaptive=plan.adaptive, filter_on=plan.filter_walls is not None,
-        filter_lo=np.array([w[0] for w in plan.filter_walls]) if plan.filter_walls else np.full(N_AXES, -math.inf),
-        filter_hi=np.array([w[1] for w in plan.filter_walls]) if plan.filter_walls else np.full(N_AXES, math.inf),
+        adaptive=plan.adaptive, filter_on=walls is not None,
+        filter_lo=tuple(float(w[0]) for w in walls) if walls else (-math.inf,) * N_AXES,
+        filter_hi=tuple(float(w[1]) for w in walls) if walls else (math.inf,) * N_AXES,
         brake=plan.brake,
         hedge=plan.hedge, clamp_on=plan.clamp_bound is not None,
         clamp_bound=math.inf if plan.clamp_bound is None else plan.clamp_bound,
-        force_t=table_t, force_f=table_f,
     )
     return System(config=config, arm=arm, model=model, cqlf=report, P_source=source, warnings=warnings,
-                  plan=plan)
+                  plan=plan, table=force_table)
 
 
 def check_partition(config: SimConfig) -> None:

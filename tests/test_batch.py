@@ -20,10 +20,10 @@ def test_batch_equals_sequential_runs() -> None:
     expected = states.copy()
     for b in range(4):
         log = np.empty((500, len(LOG_COLUMNS)))
-        done, code = simulate(system.model, expected[b], hands[b:b + 1].copy(), log)
+        done, code = simulate(system.model, system.table, expected[b], hands[b:b + 1].copy(), log)
         assert (done, code) == (500, OK)
     status = np.full(4, -1, dtype=np.int64)
-    simulate_batch(system.model, states, hands, 500, status)
+    simulate_batch(system.model, system.table, states, hands, 500, status)
     assert np.all(status == OK)
     assert not np.any(np.isnan(states))
     np.testing.assert_array_equal(states, expected)
@@ -39,7 +39,7 @@ def test_numpy_matrix_formulation_agrees_with_the_compiled_step() -> None:
     slow = system.initial_state()
     fast = system.initial_state()
     log = np.empty((3000, len(LOG_COLUMNS)))
-    assert simulate(system.model, fast, np.full((1, 2), np.nan), log) == (3000, OK)
+    assert simulate(system.model, system.table, fast, np.full((1, 2), np.nan), log) == (3000, OK)
     for _ in range(3000):
         slow = loop.step(slow)
     assert not np.any(np.isnan(slow))

@@ -25,7 +25,6 @@ from smrac import arm as dyn
 from smrac.config import SimConfig
 from smrac.controller import control_torque
 from smrac.layout import ARM, DM1, GAINS, Q2, QD, Q, T, axis_slot, d_slice, dm_slice, gain_vector
-from smrac.model import Model
 from smrac.sim import RunResult, read_hand_csv, run, write_csv
 from smrac.step import COL, CSV_COLUMNS, LOG_COLUMNS, OK, external_force, step
 from smrac.system import System, build
@@ -124,10 +123,10 @@ def _random_loop_state(system: System, rng: np.random.Generator) -> np.ndarray:
     return s
 
 
-def _one_step(m: Model, s: np.ndarray, hand: tuple[float, float] = (math.nan, math.nan),
+def _one_step(system: System, s: np.ndarray, hand: tuple[float, float] = (math.nan, math.nan),
               ) -> tuple[np.ndarray, np.ndarray]:
     out, row = np.empty_like(s), np.empty(len(LOG_COLUMNS))
-    assert step(m, s, hand[0], hand[1], out, row) == OK
+    assert step(system.model, system.table, s, hand[0], hand[1], out, row) == OK
     assert np.all(np.isfinite(out))
     return out, row
 
@@ -139,7 +138,7 @@ def test_a_step_applies_the_controller_to_the_advanced_admittance(vertical: Syst
     rng = np.random.default_rng(_SEED + 2)
     for _ in range(20):
         s = _random_loop_state(vertical, rng)
-        out, row = _one_step(m, s)
+        out, row = _one_step(vertical, s)
         q, qd = s[Q], s[QD]
         f = np.array([row[COL["f_x"]], row[COL["f_y"]]])
         x_r, xd_r, xdd_r = np.empty(2), np.empty(2), np.empty(2)
@@ -164,7 +163,7 @@ def test_a_step_integrates_the_arm_like_solve_ivp_of_pinocchio(vertical: System)
     rng = np.random.default_rng(_SEED + 3)
     for _ in range(10):
         s = _random_loop_state(vertical, rng)
-        out, row = _one_step(m, s)
+        out, row = _one_step(vertical, s)
         tau = np.array([row[COL["tau1"]], row[COL["tau2"]]])
         f = np.array([row[COL["f_x"]], row[COL["f_y"]]])
 
@@ -183,7 +182,7 @@ def test_only_the_active_models_gains_move(vertical: System) -> None:
     s = _random_loop_state(vertical, rng)
     s[axis_slot(0) + DM1] = 0.5  # Δ_m1 inside the threshold on x: model 1 active
     s[axis_slot(1) + DM1] = -1.2  # beyond it on y: model 2 active
-    out, row = _one_step(m, s)
+    out, row = _one_step(vertical, s)
     assert (row[COL["region_x"]], row[COL["region_y"]]) == (1.0, 2.0)
     for a, active in ((0, 0), (1, 1)):
         for i in range(m.n_models):
@@ -195,20 +194,20 @@ def test_only_the_active_models_gains_move(vertical: System) -> None:
 
 
 def test_the_external_force_sources() -> None:
-    paper = build(SimConfig()).model
+    paper = build(SimConfig())
     for t in (0.0, 1.3, 17.0):
-        f = external_force(paper, t, 0.1, 0.3, 0.0, 0.0, math.nan, math.nan)
+        f = external_force(paper.model, paper.table, t, 0.1, 0.3, 0.0, 0.0, math.nan, math.nan)
         np.testing.assert_allclose(f, (7.5 * math.sin(0.5 * t), 7.5 * math.cos(0.5 * t)),
                                    rtol=0, atol=_TOL_FORCE)
-    step_force = build(SimConfig(force="constant", constant_force=(3.0, -4.0), step_time=2.0)).model
-    assert external_force(step_force, 1.999, 0.0, 0.3, 0.0, 0.0, math.nan, math.nan) == (0.0, 0.0)
-    assert external_force(step_force, 2.0, 0.0, 0.3, 0.0, 0.0, math.nan, math.nan) == (3.0, -4.0)
-    spring = build(SimConfig(force="off", spring_k=40.0, spring_d=2.0, f_max=20.0)).model
+    const = build(SimConfig(force="constant", constant_force=(3.0, -4.0), step_time=2.0))
+    assert external_force(const.model, const.table, 1.999, 0.0, 0.3, 0.0, 0.0, math.nan, math.nan) == (0.0, 0.0)
+    assert external_force(const.model, const.table, 2.0, 0.0, 0.3, 0.0, 0.0, math.nan, math.nan) == (3.0, -4.0)
+    spring = build(SimConfig(force="off", spring_k=40.0, spring_d=2.0, f_max=20.0))
     # k_s (p − x) − d_s ẋ = 40 (0.1, 0.05) − 2 (0.5, −1) = (3, 4): 5 N, below F_max.
-    f = external_force(spring, 0.0, 0.0, 0.3, 0.5, -1.0, 0.1, 0.35)
+    f = external_force(spring.model, spring.table, 0.0, 0.0, 0.3, 0.5, -1.0, 0.1, 0.35)
     np.testing.assert_allclose(f, (3.0, 4.0), rtol=0, atol=_TOL_FORCE)
     # 40 (0.6, 0.8) = (24, 32): 40 N, saturated in norm to F_max = 20 N along the same direction.
-    f = external_force(spring, 0.0, 0.0, 0.3, 0.0, 0.0, 0.6, 1.1)
+    f = external_force(spring.model, spring.table, 0.0, 0.0, 0.3, 0.0, 0.0, 0.6, 1.1)
     np.testing.assert_allclose(f, (12.0, 16.0), rtol=0, atol=_TOL_FORCE)
 
 

@@ -36,6 +36,7 @@ from smrac.controllers import ControllerName
 from smrac.forces import ForceTable
 from smrac.layout import COL, CSV_COLUMNS, LOG_COLUMNS
 from smrac.model import Model
+from smrac.model import table as compiled_table
 from smrac.sim import RunResult, run
 from smrac.step import OK, simulate
 from smrac.system import System, build
@@ -132,7 +133,7 @@ def _with_table(controller: ControllerName, dt: float, table: ForceTable, durati
     """What build() returns for ``table`` (test_swapping_the_table_is_build checks it), without the certificate."""
     base = _base(controller, dt)
     config = dataclasses.replace(base.config, force_table=table, duration=duration)
-    return dataclasses.replace(base, config=config, model=base.model._replace(force_t=table.t, force_f=table.f))
+    return dataclasses.replace(base, config=config, table=compiled_table(table.t, table.f))
 
 
 @functools.cache
@@ -151,6 +152,8 @@ def test_swapping_the_table_is_build(controller: ControllerName) -> None:
     assert swapped.config == config  # SimConfig compares the table by identity: the same table
     for name, value in built.model._asdict().items():
         np.testing.assert_array_equal(getattr(swapped.model, name), value, err_msg=name)
+    for name, ours_part, theirs_part in zip(("t", "f"), swapped.table, built.table, strict=True):
+        np.testing.assert_array_equal(ours_part, theirs_part, err_msg=f"table {name}")
     assert swapped.plan == built.plan and swapped.warnings == built.warnings
     ours, theirs = run(swapped, raise_on_failure=False).log, run(built, raise_on_failure=False).log
     assert ours.shape[0] > 100 and np.all(np.isfinite(ours[:, _NOT_HAND]))
@@ -227,10 +230,10 @@ def _table(x: Arr) -> ForceTable:
 def _excess_fast(system: System, x: Arr) -> float:
     """The end-effector's excess for force ``x``: the compiled step with the table swapped in."""
     table = _table(x)
-    model: Model = system.model._replace(force_t=table.t, force_f=table.f)
     n = round((table.end + _TAIL) / system.config.dt)
     log = np.empty((n, len(LOG_COLUMNS)))
-    done, _ = simulate(model, system.initial_state(), np.full((1, 2), np.nan), log)
+    done, _ = simulate(system.model, compiled_table(table.t, table.f), system.initial_state(),
+                       np.full((1, 2), np.nan), log)
     ee = log[:done, _EE] - np.asarray(system.config.x_d)
     return float((np.abs(ee) - system.config.limit).max())
 
@@ -341,7 +344,7 @@ _TOL_ORACLE = 1e-12
 def _unfiltered_step(m: Model, i: NDArray[np.int64], r: Arr, z: Arr) -> Arr:
     """One RK4 step of (Δ_m, Δ, K_x,i) per column of z (6, n), model i[n], force r[n], U = K_x Δ + r
     varying within the step (eqs. `delm`, `sys`, `ctrl`, `upd`), written from the equations."""
-    A_m, G, P, h = m.A_m[i], m.Gamma[i], m.P, m.dt
+    A_m, G, P, h = np.asarray(m.A_m)[i], np.asarray(m.Gamma)[i], np.asarray(m.P), m.dt
 
     def rhs(z: Arr) -> Arr:
         dm1, dm2, d1, d2, k1, k2 = z
@@ -397,7 +400,7 @@ def _v_rise(result: RunResult, hedge: bool) -> tuple[float, int, Arr]:
     system = result.system
     model = system.model._replace(hedge=hedge)
     log = np.empty((system.n_steps, len(LOG_COLUMNS)))
-    done, status = simulate(model, system.initial_state(), np.full((1, 2), np.nan), log)
+    done, status = simulate(model, system.table, system.initial_state(), np.full((1, 2), np.nan), log)
     assert status == OK and done == system.n_steps
     V = log[:, _LYAP]
     assert np.all(np.isfinite(V))

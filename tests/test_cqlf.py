@@ -212,4 +212,4 @@ def test_build_solves_for_p_when_the_models_change() -> None:
     system = build(SimConfig(models=models))
     assert system.P_source == "cvxpy"
     for A in models:
-        assert _lmi_max_eig(np.array(A), system.model.P, _I2) <= _TOL_SOLVER
+        assert _lmi_max_eig(np.array(A), np.asarray(system.model.P), _I2) <= _TOL_SOLVER

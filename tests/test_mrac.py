@@ -65,7 +65,7 @@ def test_the_right_hand_side_is_the_papers_equations(full_gamma_model: Model) ->
         r = float(rng.normal(scale=5.0))
         for i in range(2):
             ours = np.array(admittance_rhs(m, i, r, *z))
-            expected = _rhs_numpy(m.A, m.A_m[i], m.P, m.Gamma[i], r, z)
+            expected = _rhs_numpy(np.asarray(m.A), np.asarray(m.A_m[i]), np.asarray(m.P), np.asarray(m.Gamma[i]), r, z)
             assert np.all(np.isfinite(ours))
             np.testing.assert_allclose(ours, expected, rtol=_TOL_EXACT, atol=_TOL_EXACT)
 

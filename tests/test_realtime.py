@@ -85,14 +85,14 @@ def test_params_apply_at_a_step_boundary(loop) -> None:  # type: ignore[no-untyp
     state = old_sys.initial_state()
     hands = np.full((1, 2), np.nan)
     offline = np.empty_like(live)
-    assert simulate(old_sys.model, state, hands, offline[:k]) == (k, OK)
-    assert simulate(new_sys.model, state, hands, offline[k:]) == (live.shape[0] - k, OK)
+    assert simulate(old_sys.model, old_sys.table, state, hands, offline[:k]) == (k, OK)
+    assert simulate(new_sys.model, new_sys.table, state, hands, offline[k:]) == (live.shape[0] - k, OK)
     assert not np.any(np.isnan(offline[:, : COL["hand_x"]]))
     np.testing.assert_array_equal(live, offline)
     # and the change mattered: with Γ1 = 200 throughout, the rows after k differ
     state = old_sys.initial_state()
     unchanged = np.empty_like(live)
-    simulate(old_sys.model, state, hands, unchanged)
+    simulate(old_sys.model, old_sys.table, state, hands, unchanged)
     assert np.array_equal(unchanged[:k], live[:k], equal_nan=True)
     assert not np.array_equal(unchanged[k:], live[k:], equal_nan=True)
 
