@@ -20,7 +20,8 @@ from numpy.typing import NDArray
 from smrac import forces
 from smrac.config import SimConfig
 from smrac.controllers import CONTROLLER_NAMES, ControllerName
-from smrac.layout import COL, N_AXES, column
+from smrac.metrics import NUMERICAL, fold_log, new_accumulator
+from smrac.metrics import figures as run_figures
 from smrac.sim import RunResult, run
 from smrac.system import build
 
@@ -30,8 +31,6 @@ Arr = NDArray[np.float64]
 FORCE_S = 20.0  # [s] each force input
 PATH_S = 20.0  # [s] each hand path
 SEEDS = (1, 2)  # bang-bang and noise seeds
-EFFORT_REGION = 0.8  # effort is measured while the hand is inside this fraction of L
-NUMERICAL = 1e-4  # [m] 0.1 mm beyond the box counts as numerical, not a violation
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,29 +109,17 @@ class Metrics:
 
 
 def metrics(result: RunResult, controller: str, case: Case) -> Metrics:
-    """The comparison's figures, measured on one run's log."""
-    cfg, log = result.system.config, result.log
-    x_d = np.asarray(cfg.x_d)
-    xr = log[:, [column("xr", a) for a in range(N_AXES)]] - x_d
-    ee = log[:, [column("ee", a) for a in range(N_AXES)]] - x_d
-    outside = np.abs(ee).max(axis=1) > cfg.limit + NUMERICAL
-    filt = log[:, [column("filter", a) for a in range(N_AXES)]]
-    acc = np.diff(xr, n=2, axis=0) / cfg.dt**2 if log.shape[0] > 2 else np.zeros((1, N_AXES))
-    effort = math.nan
-    if case.kind == "path":
-        hand = log[:, [column("hand", a) for a in range(N_AXES)]] - x_d
-        inside = np.abs(hand).max(axis=1) <= EFFORT_REGION * cfg.limit
-        force = np.hypot(log[:, COL["f_x"]], log[:, COL["f_y"]])
-        effort = float(np.sqrt(np.mean(force[inside] ** 2))) if inside.any() else math.nan
+    """The comparison's figures, folded from one run's log (the fold a sweep runs in its batch)."""
+    cfg = result.system.config
+    acc = new_accumulator()
+    fold_log(acc, result.log, float(cfg.x_d[0]), float(cfg.x_d[1]), float(cfg.limit))
+    figures = run_figures(acc, cfg.limit, cfg.dt)
     return Metrics(
         controller=controller, case=case.name, kind=case.kind,
-        xr_beyond_mm=1e3 * max(0.0, float(np.abs(xr).max()) - cfg.limit),
-        ee_beyond_mm=1e3 * max(0.0, float(np.abs(ee).max()) - cfg.limit),
-        time_outside_s=float(outside.sum() * cfg.dt),
-        max_tau=float(np.abs(log[:, [COL["tau1"], COL["tau2"]]]).max()),
-        max_xr_acc=float(np.abs(acc).max()),
-        filter_rms=float(np.sqrt(np.mean(filt**2))), filter_max=float(np.abs(filt).max()),
-        effort_rms=effort, status=result.summary.status,
+        xr_beyond_mm=figures["xr_beyond_mm"], ee_beyond_mm=figures["ee_beyond_mm"],
+        time_outside_s=figures["time_outside_s"], max_tau=figures["max_tau"], max_xr_acc=figures["max_xr_acc"],
+        filter_rms=figures["filter_rms"], filter_max=figures["filter_max"], effort_rms=figures["effort_rms"],
+        status=result.summary.status,
     )
 
 

@@ -22,6 +22,7 @@ name           what it is
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import typing
 from typing import TYPE_CHECKING, Literal
@@ -100,8 +101,15 @@ def certify_partition(config: SimConfig) -> PartitionCertificate:
     if len(models) != 2:
         raise ConfigError("models", len(models), "the certified partition needs the compliant and the stiff model")
     (K1, D1), (K2, D2) = _stiffness(models[0]), _stiffness(models[1])
-    return derive_partition(K2, D2, config.limit, config.phi, config.f_max, config.dt,
-                            K1=K1, D1=D1)
+    return _derive(K2, D2, float(config.limit), float(config.phi), float(config.f_max), float(config.dt), K1, D1)
+
+
+@functools.lru_cache(maxsize=4096)
+def _derive(K2: float, D2: float, L: float, phi: float, f_max: float, dt: float, K1: float,
+            D1: float) -> PartitionCertificate:
+    """derive_partition once per set of its inputs (~70 ms each): a sweep over the force, the gains
+    or Γ certifies each (L, φ, F_max, dt) once."""
+    return derive_partition(K2, D2, L, phi, f_max, dt, K1=K1, D1=D1)
 
 
 def certified_partition(config: SimConfig) -> tuple[PartitionCertificate, float | None]:

@@ -63,7 +63,7 @@ from smrac.model import FORCE_CONSTANT, FORCE_PAPER, FORCE_TABLE, Model, Table
 from smrac.mrac import admittance_rk4, admittance_rk4_held, lyapunov
 from smrac.reference import region_of
 
-__all__ = ["COL", "CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "simulate_batch", "step"]
+__all__ = ["COL", "CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "step"]
 
 #: |det J| [m²] below which the arm counts as singular and the loop stops: J⁻¹ in the
 #: controller would demand unbounded torque. For l1 = l2 = 0.85 m it is |x| ≈ 12 mm from the base.
@@ -228,24 +228,3 @@ def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[
             return k, status
         state[:] = buf
     return n, OK
-
-
-@kernel
-def simulate_batch(m: Model, table: Table, states: NDArray[np.float64], hands: NDArray[np.float64],
-                   n_steps: int, status: NDArray[np.int64]) -> None:
-    """Advance a batch of states (B, n_state) by ``n_steps`` each, in place, with the same step.
-
-    ``hands``: (B, 2) one held hand point per batch row (NaN: none). ``status``: (B,)
-    receives each row's status; a failed row stays at its last good state. The math
-    is :func:`step`'s, not a copy: the batch axis is only a loop around it.
-    """
-    row = np.empty(len(LOG_COLUMNS))
-    buf = np.empty(states.shape[1])
-    for b in range(states.shape[0]):
-        status[b] = OK
-        for _ in range(n_steps):
-            code = step(m, table, states[b], hands[b, 0], hands[b, 1], buf, row)
-            if code != OK:
-                status[b] = code
-                break
-            states[b, :] = buf

@@ -2,31 +2,43 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
+from smrac.batch import simulate_batch
 from smrac.config import SimConfig
 from smrac.layout import ADMITTANCE
-from smrac.step import LOG_COLUMNS, OK, simulate, simulate_batch
+from smrac.metrics import N_ACC, fold_log
+from smrac.model import NO_TABLE
+from smrac.step import LOG_COLUMNS, OK, simulate
 from smrac.system import build
 
 
 def test_batch_equals_sequential_runs() -> None:
-    system = build(SimConfig(force="paper"))
+    """Four scenarios, each with its own model (K_p, x_d, F_max) and its own start, stepped by the batch
+    kernel in two slices: each ends where `simulate` ends it, bit for bit, with the same folded figures."""
+    systems = [build(SimConfig(force="paper", kp=kp, x_d=(x, 0.3), f_max=f))
+               for kp, x, f in ((400.0, 0.0, 20.0), (250.0, 0.05, 10.0), (800.0, -0.05, 20.0), (400.0, 0.0, 5.0))]
     rng = np.random.default_rng(7)
-    base = system.initial_state()
-    states = np.tile(base, (4, 1))
+    states = np.array([s.initial_state() for s in systems])
     states[:, ADMITTANCE] += rng.normal(scale=0.05, size=states[:, ADMITTANCE].shape)  # different admittance states
-    hands = np.array([[np.nan, np.nan], [0.2, 0.4], [-0.1, 0.2], [np.nan, np.nan]])
-    expected = states.copy()
-    for b in range(4):
+    expected, folded = states.copy(), np.zeros((4, N_ACC))
+    for b, system in enumerate(systems):
         log = np.empty((500, len(LOG_COLUMNS)))
-        done, code = simulate(system.model, system.table, expected[b], hands[b:b + 1].copy(), log)
+        done, code = simulate(system.model, system.table, expected[b], np.full((1, 2), np.nan), log)
         assert (done, code) == (500, OK)
-    status = np.full(4, -1, dtype=np.int64)
-    simulate_batch(system.model, system.table, states, hands, 500, status)
-    assert np.all(status == OK)
-    assert not np.any(np.isnan(states))
+        fold_log(folded[b], log, system.config.x_d[0], system.config.x_d[1], system.config.limit)
+    models = numba.typed.List([s.model for s in systems])
+    limits = np.array([s.config.limit for s in systems])
+    acc, status, done = np.zeros((4, N_ACC)), np.full(4, -1, np.int64), np.zeros(4, np.int64)
+    arrays = (models, limits, NO_TABLE[0][None], NO_TABLE[1][None], np.zeros(1, np.int64), np.zeros(4, np.int64),
+              states, np.full(4, 500, np.int64), acc, status, done)
+    simulate_batch(*arrays, 0, 1)
+    simulate_batch(*arrays, 1, 4)
+    assert np.all(status == OK) and np.all(done == 500)
     np.testing.assert_array_equal(states, expected)
+    np.testing.assert_array_equal(acc, folded)
+    assert len({s.model for s in systems}) == 4  # four models, not one shared
 
 
 def test_numpy_matrix_formulation_agrees_with_the_compiled_step() -> None:

@@ -1,4 +1,5 @@
-"""The ``smrac`` command line, one parser for every subcommand: ``run``, ``certify``, ``bench``, ``dashboard``.
+"""The ``smrac`` command line, one parser for every subcommand: ``run``, ``certify``, ``compare``, ``sweep``,
+``worst``, ``bench``, ``dashboard``.
 
 Both entry points, the ``smrac`` script and ``python -m smrac``, call :func:`main`
 (and ``python -m app`` is ``smrac dashboard``). Bad input never shows a
@@ -18,6 +19,8 @@ from smrac.cli._dashboard import PROG as DASHBOARD_PROG
 from smrac.cli._dashboard import add_dashboard_arguments, cmd_dashboard
 from smrac.cli._flags import _number, add_config_arguments, config_from_args, load_toml
 from smrac.cli._output import EXIT_USAGE, ProgressBar, fail, format_summary, summary_json
+from smrac.cli._sweep import add_sweep_arguments, cmd_sweep
+from smrac.cli._worst import add_worst_arguments, cmd_worst
 from smrac.errors import ConfigError, SimulationError, SmracError
 
 __all__ = [
@@ -75,6 +78,14 @@ def build_parser() -> argparse.ArgumentParser:
     add_compare_arguments(comp)
     add_config_arguments(comp)
 
+    sweep = sub.add_parser("sweep", help="a grid or a random sample of scenarios: a table of figures and safety maps")
+    add_sweep_arguments(sweep)
+    add_config_arguments(sweep, skip=("controller",))
+
+    worst = sub.add_parser("worst", help="search for the human force, |F| <= F_max, that pushes the arm furthest out")
+    add_worst_arguments(worst)
+    add_config_arguments(worst)
+
     bench = sub.add_parser("bench", help="µs per step of the closed loop, compiled vs numpy")
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--repeats", type=int, default=5)
@@ -106,6 +117,10 @@ def dispatch(args: argparse.Namespace) -> int:
             return cmd_certify(args)
         if args.command == "compare":
             return cmd_compare(args)
+        if args.command == "sweep":
+            return cmd_sweep(args)
+        if args.command == "worst":
+            return cmd_worst(args)
         if args.command == "bench":
             return cmd_bench(args)
         if args.command == "dashboard":

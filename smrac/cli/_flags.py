@@ -48,12 +48,15 @@ def _help(field: dataclasses.Field[Any]) -> str:
     return f"{meta['help']}{unit} ({default})"
 
 
-def add_config_arguments(p: argparse.ArgumentParser) -> None:
-    """One flag per SimConfig field marked ``flag``, plus ``--config FILE.toml``."""
+def add_config_arguments(p: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> None:
+    """One flag per SimConfig field marked ``flag`` (but the fields in ``skip``, which the command
+    defines its own way), plus ``--config FILE.toml``."""
     hints = typing.get_type_hints(SimConfig)
     g = p.add_argument_group("parameters (override --config)")
     g.add_argument("--config", metavar="FILE.toml", help="any SimConfig field, as TOML")
     for field in config_fields():
+        if field.name in skip:
+            continue
         kind = hints[field.name]
         options: dict[str, Any] = {"help": _help(field), "dest": field.name}
         if typing.get_origin(kind) is typing.Literal:

@@ -21,25 +21,50 @@ def fail(message: str, prog: str = "smrac") -> int:
 
 
 class ProgressBar:
-    """A one-line progress bar on stderr (only when it is a terminal)."""
+    """A one-line progress bar on stderr; where stderr is not a terminal (a log, CI), a line per tenth.
 
-    def __init__(self, total: int) -> None:
+    ``unit`` names what is counted; with ``rate`` it also shows how many per second and the time left.
+    """
+
+    def __init__(self, total: int, unit: str = "steps", rate: bool = False) -> None:
         self.total = max(total, 1)
+        self.unit, self.rate = unit, rate
+        self.tty = sys.stderr.isatty()
+        self._tenth = -1  # the last tenth printed where stderr is not a terminal
         self.start = time.perf_counter()
         self.shown = False
+        self._first: tuple[float, int] | None = None  # (time, done) of the first update: a resumed start
 
     def __call__(self, done: int, total: int) -> None:
-        if time.perf_counter() - self.start < 0.5 and done < total:
+        now = time.perf_counter()
+        if self._first is None:
+            self._first = (now, done)
+        if now - self.start < 0.5 and done < total:
             return  # short runs show nothing
         frac = done / self.total
+        if not self.tty:
+            if int(10 * frac) == self._tenth:
+                return
+            self._tenth = int(10 * frac)
         bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r  [{bar:<30}] {100 * frac:5.1f}%  {done}/{self.total} steps")
+        line = f"  [{bar:<30}] {100 * frac:5.1f}%  {done}/{self.total} {self.unit}"
+        t0, d0 = self._first
+        if self.rate and now > t0 and done > d0:
+            speed = (done - d0) / (now - t0)
+            left = (self.total - done) / speed
+            line += f"  {speed:,.0f} {self.unit}/s  {_clock(left)} left"
+        sys.stderr.write(f"\r{line}   " if self.tty else f"{line}\n")
         sys.stderr.flush()
         self.shown = True
 
     def close(self) -> None:
-        if self.shown:
+        if self.shown and self.tty:
             sys.stderr.write("\n")
+
+
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
 
 
 def format_summary(summary: Any, scenario: str = "") -> str:

@@ -1,0 +1,166 @@
+"""Many scenarios at once: each with its own Model, stepped in parallel on every core.
+
+The math is :func:`smrac.step.step`'s, not a copy: the batch is a loop over
+scenarios around the same step that ``smrac run`` takes,
+so a scenario stepped here is bit for bit the scenario run alone. Each scenario
+carries a whole :class:`~smrac.model.Model` (an array of models, not a struct of
+the swept fields: the Model is a flat value of floats, so there is nothing to
+gain by splitting it, and every field can differ), its own force table, and
+folds its log rows into the figures of :mod:`smrac.metrics` as it goes, so no
+log is kept.
+
+A batch needs models of one numba type: the same number of reference models and
+of partition rows, i.e. one family of controllers (:func:`model_family`).
+
+In parallel: the kernel releases the GIL, and threads run it on slices of the
+batch, taken from a shared queue as each thread frees up (scenarios that fail
+early are cheap). numba's ``prange`` did as well (0.33 µs per scenario-step per
+core on either) but compiled in 83 s instead of 15 s, which a fresh clone pays
+once per controller family.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import queue
+import threading
+from collections.abc import Callable, Sequence
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from smrac._jit import kernel
+from smrac.layout import LOG_COLUMNS
+from smrac.metrics import N_ACC, figures, fold_row
+from smrac.step import OK, STATUS, step
+from smrac.system import System
+
+__all__ = ["BatchResult", "default_threads", "model_family", "run_batch", "simulate_batch", "status_text"]
+
+Arr = NDArray[np.float64]
+SLICES_PER_THREAD = 8  # a thread takes 1/8 of its share at a time, so that the threads end together
+
+
+@kernel
+def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_f: Arr,
+                   table_n: NDArray[np.int64], table_of: NDArray[np.int64], states: Arr,
+                   n_steps: NDArray[np.int64], acc: Arr, status: NDArray[np.int64], done: NDArray[np.int64],
+                   lo: int, hi: int) -> None:
+    """Step scenario b from ``states[b]`` for ``n_steps[b]`` steps under ``models[b]``, for lo ≤ b < hi.
+
+    Its force table is number ``u = table_of[b]`` of the distinct tables, ``tables_t[u, :table_n[u]]``
+    and ``tables_f[u, :table_n[u]]`` (scenarios share a recorded force without copies);
+    ``limits[b]`` is its L [m] for the figures. Out: ``states[b]`` (the last good state),
+    ``acc[b]`` (zeroed, then the folded figures), ``status[b]``, ``done[b]`` (steps taken).
+    No hand is coupled.
+    """
+    for b in range(lo, hi):
+        m = models[b]
+        u = table_of[b]
+        table = (tables_t[u, :table_n[u]], tables_f[u, :table_n[u]])
+        s = states[b].copy()
+        buf = np.empty_like(s)
+        row = np.empty(len(LOG_COLUMNS))
+        mine = np.zeros(acc.shape[1])
+        code, k = OK, 0
+        while k < n_steps[b]:
+            code = step(m, table, s, math.nan, math.nan, buf, row)
+            if code != OK:
+                break
+            s, buf = buf, s
+            fold_row(mine, row, m.xd_x, m.xd_y, limits[b])
+            k += 1
+        states[b, :] = s
+        acc[b, :] = mine
+        status[b] = code
+        done[b] = k
+
+
+def model_family(system: System) -> tuple[int, int, int]:
+    """What a batch's models must share: (reference models, partition rows, cells)."""
+    m = system.model
+    return len(m.A_m), len(m.H), len(m.cell_model)
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchResult:
+    """Per scenario: its figures (:data:`smrac.metrics.FIGURES`), status text, steps and final state."""
+
+    figures: list[dict[str, float]]
+    status: list[str]
+    steps: NDArray[np.int64]
+    states: Arr
+
+
+def status_text(code: int, steps: int, dt: float) -> str:
+    """A run's status as :func:`smrac.sim.run` words it: "ok", or what stopped it and when."""
+    return "ok" if code == OK else f"{STATUS[code]} at t = {steps * dt:.4f} s"
+
+
+def default_threads() -> int:
+    """The cores this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def run_batch(systems: Sequence[System], threads: int | None = None,
+              progress: Callable[[int], None] | None = None) -> BatchResult:
+    """Run each system for its own duration, from its initial state, in one batch on ``threads`` threads.
+
+    ``progress(n)`` is called (from a worker thread) as each slice of n scenarios finishes.
+    Raises ValueError when the systems are not of one :func:`model_family`.
+    """
+    if not systems:
+        return BatchResult([], [], np.zeros(0, np.int64), np.zeros((0, 0)))
+    families = {model_family(s) for s in systems}
+    if len(families) > 1:
+        raise ValueError(f"a batch needs one model family (reference models, rows, cells), got {sorted(families)}")
+    B = len(systems)
+    models = numba.typed.List([s.model for s in systems])
+    distinct: dict[int, int] = {}  # id of a table's times -> its number
+    table_of = np.array([distinct.setdefault(id(s.table[0]), len(distinct)) for s in systems], np.int64)
+    tables = {u: systems[b].table for b, u in zip(range(B), table_of.tolist(), strict=True)}
+    width = max(t.shape[0] for t, _ in tables.values())
+    tables_t, tables_f = np.zeros((len(tables), width)), np.zeros((len(tables), width, 2))
+    table_n = np.zeros(len(tables), np.int64)
+    for u, (t, f) in tables.items():
+        tables_t[u, :t.shape[0]], tables_f[u, :t.shape[0]], table_n[u] = t, f, t.shape[0]
+    states = np.array([s.initial_state() for s in systems])
+    n_steps = np.array([s.n_steps for s in systems], np.int64)
+    limits = np.array([s.config.limit for s in systems])
+    acc = np.zeros((B, N_ACC))
+    status, done = np.zeros(B, np.int64), np.zeros(B, np.int64)
+    arrays = (models, limits, tables_t, tables_f, table_n, table_of, states, n_steps, acc, status, done)
+    workers = max(1, min(threads or default_threads(), B))
+    size = max(1, B // (SLICES_PER_THREAD * workers))
+    slices = queue.SimpleQueue[tuple[int, int]]()
+    for lo in range(0, B, size):
+        slices.put((lo, min(B, lo + size)))
+
+    def work() -> None:
+        while True:
+            try:
+                lo, hi = slices.get_nowait()
+            except queue.Empty:
+                return
+            simulate_batch(*arrays, lo, hi)
+            if progress is not None:
+                progress(hi - lo)
+
+    if workers == 1:
+        work()
+    else:
+        pool = [threading.Thread(target=work, name=f"smrac-batch-{k}", daemon=True) for k in range(workers)]
+        for thread in pool:
+            thread.start()
+        for thread in pool:
+            thread.join()
+    return BatchResult(
+        figures=[figures(acc[b], s.config.limit, s.config.dt) for b, s in enumerate(systems)],
+        status=[status_text(int(status[b]), int(done[b]), s.config.dt) for b, s in enumerate(systems)],
+        steps=done, states=states)

@@ -1,0 +1,123 @@
+"""The figures a comparison and a sweep report of one run, folded row by row from its log.
+
+One compiled fold serves both faces: :func:`smrac.compare.metrics` folds a whole
+log after the run, and the sweep's batch kernel (:mod:`smrac.batch`) folds each
+row as it is stepped, so that a million scenarios need no logs at all. The fold
+reads a log row of :data:`smrac.layout.LOG_COLUMNS` and keeps a small float
+vector of running figures, laid out by the ``A_*`` offsets below.
+
+The figures (:data:`FIGURES`, lengths in mm, times in s):
+
+- ``xr_beyond_mm``: the largest ``|x_r − x_d|`` beyond L, over both axes;
+- ``ee_beyond_mm``: the same for the end-effector;
+- ``time_outside_s``: time with the end-effector more than NUMERICAL outside the box;
+- ``max_tau`` [N m]: the largest |τ_j|;
+- ``max_xr_acc`` [m/s²]: the largest |ẍ_r|, from second differences of the logged x_r;
+- ``filter_rms``, ``filter_max`` [m/s²]: the braking filter's intervention u_f − U;
+- ``effort_rms`` [N]: RMS |F_ext| over the rows whose hand is inside EFFORT_REGION·L
+  (NaN when no row has a hand there: every force-driven run);
+- ``switches``: region changes, summed over the axes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from smrac._jit import kernel
+from smrac.layout import C_EE, C_F, C_FILTER, C_HAND, C_TAU, C_XR, K_REGION, N_AXES, N_JOINTS, axis_col
+
+__all__ = ["EFFORT_REGION", "FIGURES", "NUMERICAL", "N_ACC", "figures", "fold_log", "fold_row", "new_accumulator"]
+
+NUMERICAL = 1e-4  # [m] 0.1 mm beyond the box counts as numerical, not a violation
+EFFORT_REGION = 0.8  # effort is measured while the hand is inside this fraction of L
+
+FIGURES: tuple[str, ...] = ("xr_beyond_mm", "ee_beyond_mm", "time_outside_s", "max_tau", "max_xr_acc",
+                            "filter_rms", "filter_max", "effort_rms", "switches")
+
+# The accumulator's slots.
+A_ROWS = 0  # rows folded
+A_XR = 1  # max |x_r − x_d|
+A_EE = 2  # max |x − x_d|
+A_OUTSIDE = 3  # rows outside the box
+A_TAU = 4  # max |τ|
+A_ACC = 5  # max |second difference of x_r − x_d| (divided by dt² at the end)
+A_FILTER_SQ = 6  # Σ (u_f − U)²
+A_FILTER_MAX = 7
+A_EFFORT_SQ = 8  # Σ |F|² over the rows with the hand inside
+A_EFFORT_N = 9
+A_SWITCHES = 10
+A_PREV = 11  # per axis: x_r − x_d of the previous row, then of the one before
+A_REGION = A_PREV + 2 * N_AXES  # per axis: the previous row's region
+N_ACC = A_REGION + N_AXES
+
+
+def new_accumulator() -> NDArray[np.float64]:
+    """An empty accumulator."""
+    return np.zeros(N_ACC)
+
+
+@kernel
+def fold_row(acc: NDArray[np.float64], row: NDArray[np.float64], xd_x: float, xd_y: float,
+             limit: float) -> None:
+    """Fold one log row into ``acc``."""
+    n = acc[A_ROWS]
+    outside = False
+    for a in range(N_AXES):
+        x_d = xd_x if a == 0 else xd_y
+        xr = row[C_XR + a] - x_d
+        acc[A_XR] = max(acc[A_XR], abs(xr))
+        ee = abs(row[C_EE + a] - x_d)
+        acc[A_EE] = max(acc[A_EE], ee)
+        outside = outside or ee > limit + NUMERICAL
+        # numpy's diff(x, n=2): (x[k] − x[k−1]) − (x[k−1] − x[k−2])
+        p1, p2 = acc[A_PREV + 2 * a], acc[A_PREV + 2 * a + 1]
+        if n >= 2:
+            acc[A_ACC] = max(acc[A_ACC], abs((xr - p1) - (p1 - p2)))
+        acc[A_PREV + 2 * a + 1], acc[A_PREV + 2 * a] = p1, xr
+        f = row[C_FILTER + a]
+        acc[A_FILTER_SQ] += f * f
+        acc[A_FILTER_MAX] = max(acc[A_FILTER_MAX], abs(f))
+        region = row[axis_col(a) + K_REGION]
+        if n >= 1 and region != acc[A_REGION + a]:
+            acc[A_SWITCHES] += 1.0
+        acc[A_REGION + a] = region
+    if outside:
+        acc[A_OUTSIDE] += 1.0
+    for j in range(N_JOINTS):
+        acc[A_TAU] = max(acc[A_TAU], abs(row[C_TAU + j]))
+    hand_inside = True
+    for a in range(N_AXES):  # a NaN hand (none) is never inside
+        if not abs(row[C_HAND + a] - (xd_x if a == 0 else xd_y)) <= EFFORT_REGION * limit:
+            hand_inside = False
+    if hand_inside:
+        force = math.hypot(row[C_F], row[C_F + 1])
+        acc[A_EFFORT_SQ] += force * force
+        acc[A_EFFORT_N] += 1.0
+    acc[A_ROWS] = n + 1.0
+
+
+@kernel
+def fold_log(acc: NDArray[np.float64], log: NDArray[np.float64], xd_x: float, xd_y: float, limit: float) -> None:
+    """Fold every row of ``log`` (n, len(LOG_COLUMNS)) into ``acc``."""
+    for k in range(log.shape[0]):
+        fold_row(acc, log[k], xd_x, xd_y, limit)
+
+
+def figures(acc: NDArray[np.float64], limit: float, dt: float) -> dict[str, float]:
+    """The :data:`FIGURES` of an accumulator, for a run with box half-width ``limit`` [m] and step ``dt`` [s]."""
+    rows = float(acc[A_ROWS])
+    filter_n = rows * N_AXES
+    return {
+        "xr_beyond_mm": 1e3 * max(0.0, float(acc[A_XR]) - limit),
+        "ee_beyond_mm": 1e3 * max(0.0, float(acc[A_EE]) - limit),
+        "time_outside_s": float(acc[A_OUTSIDE]) * dt,
+        "max_tau": float(acc[A_TAU]),
+        "max_xr_acc": float(acc[A_ACC]) / dt**2,
+        "filter_rms": math.sqrt(float(acc[A_FILTER_SQ]) / filter_n) if filter_n else math.nan,
+        "filter_max": float(acc[A_FILTER_MAX]),
+        "effort_rms": math.sqrt(float(acc[A_EFFORT_SQ]) / float(acc[A_EFFORT_N])) if acc[A_EFFORT_N] else math.nan,
+        "switches": float(acc[A_SWITCHES]),
+    }

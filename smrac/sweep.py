@@ -1,0 +1,399 @@
+"""Sweeps: a grid or a seeded random sample of scenarios, run in compiled batches, one row each.
+
+A :class:`Sweep` is the whole description of a sweep: the base SimConfig, the
+controllers, the force sources, the grid axes and the random axes. It is small
+and picklable, and every scenario is a pure function of it and of its index
+(:meth:`Sweep.config`), so a chunk of scenarios can be run anywhere (this
+process, or a Dask worker) from the Sweep and the chunk's number alone.
+
+Scenario order: controller, then force source, then the grid axes in the order
+given (the last one fastest), then the random sample. A chunk is a run of
+consecutive scenarios of one controller (one model family, one compiled batch).
+
+Each row: ``scenario``, ``controller``, ``force``, the swept fields, then the
+figures of :mod:`smrac.metrics`, ``status``, ``steps``, and ``certified``: whether
+the certified controller's partition certificate holds at this scenario's L, φ,
+F_max and dt (docs/safety.md), the region the safety maps outline.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import hashlib
+import json
+import math
+import typing
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from smrac import forces
+from smrac.batch import run_batch
+from smrac.config import SimConfig
+from smrac.controllers import CONTROLLER_NAMES, certified_partition
+from smrac.errors import ConfigError, SmracError
+from smrac.forces import ForceTable
+from smrac.metrics import FIGURES
+from smrac.system import System, build, offline_steps
+
+__all__ = ["FORCE_SOURCES", "SWEEP_FIELDS", "Axis", "RandomAxis", "Sweep", "parse_grid", "parse_random",
+           "run_chunk"]
+
+Arr = NDArray[np.float64]
+
+#: The fields a sweep can vary: every numeric SimConfig flag, and x_d by component.
+SWEEP_FIELDS: tuple[str, ...] = (
+    *(f.name for f in dataclasses.fields(SimConfig)
+      if f.metadata.get("flag") and typing.get_type_hints(SimConfig)[f.name] is float),
+    "x_d_x", "x_d_y",
+)
+
+#: Force sources by name: what each makes of (duration, dt, f_max). "paper" is the paper's
+#: rotating force (force_amplitude, force_omega), "off" no force, the rest tables of smrac.forces.
+FORCE_SOURCES: dict[str, Callable[[float, float, float], ForceTable] | None] = {
+    "paper": None,
+    "off": None,
+    "step-x": lambda d, dt, f: forces.step_force(d, dt, f, (1.0, 0.0)),
+    "step-diagonal": lambda d, dt, f: forces.step_force(d, dt, f, (1.0, 1.0)),
+    "square": lambda d, dt, f: forces.square_wave(d, dt, f, 0.25),
+    "chirp": lambda d, dt, f: forces.chirp(d, dt, f, 0.05, 3.0),
+    "bang-bang-1": lambda d, dt, f: forces.bang_bang(d, dt, f, 1),
+    "bang-bang-2": lambda d, dt, f: forces.bang_bang(d, dt, f, 2),
+    "noise-1": lambda d, dt, f: forces.band_limited_noise(d, dt, f, 1),
+    "noise-2": lambda d, dt, f: forces.band_limited_noise(d, dt, f, 2),
+}
+FILE_SOURCE = "file:"  # a force source read from a CSV: "file:PATH"
+SAMPLERS = ("sobol", "lhs")
+#: Bytes a scenario costs the driver: its row in the assembled table (and a copy while written).
+ROW_BYTES = 2 * 8 * 48
+
+
+@dataclasses.dataclass(frozen=True)
+class Axis:
+    """A grid axis: a swept field and its values."""
+
+    field: str
+    values: tuple[float, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomAxis:
+    """A random axis: a swept field drawn uniformly from [low, high] by the sweep's sampler."""
+
+    field: str
+    low: float
+    high: float
+
+
+def _field(name: str, text: str) -> str:
+    field = name.strip().replace("-", "_")
+    if field not in SWEEP_FIELDS:
+        raise ConfigError("grid", text, f"{field!r} is not a field a sweep can vary (one of {', '.join(SWEEP_FIELDS)})")
+    return field
+
+
+def _float(text: str, spec: str, what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError("grid", spec, f"{what} {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ConfigError("grid", spec, f"{what} {text!r} is not finite")
+    return value
+
+
+def parse_grid(text: str) -> Axis:
+    """``FIELD=START:STOP:COUNT`` (COUNT values from START to STOP inclusive) or ``FIELD=V1,V2,...``."""
+    name, sep, values = text.partition("=")
+    if not sep or not values.strip():
+        raise ConfigError("grid", text, "must be FIELD=START:STOP:COUNT or FIELD=V1,V2,...")
+    field = _field(name, text)
+    if ":" in values:
+        parts = values.split(":")
+        if len(parts) != 3:
+            raise ConfigError("grid", text, "a range is START:STOP:COUNT")
+        start, stop = _float(parts[0], text, "start"), _float(parts[1], text, "stop")
+        try:
+            count = int(parts[2])
+        except ValueError:
+            raise ConfigError("grid", text, f"count {parts[2]!r} is not a whole number") from None
+        if count < 1:
+            raise ConfigError("grid", text, f"count {count} must be at least 1")
+        if count == 1 and start != stop:
+            raise ConfigError("grid", text, "one value needs START = STOP")
+        grid = tuple(float(v) for v in np.linspace(start, stop, count))
+    else:
+        grid = tuple(_float(v, text, "value") for v in values.split(","))
+    if len(set(grid)) != len(grid):
+        raise ConfigError("grid", text, "repeats a value")
+    return Axis(field, grid)
+
+
+def parse_random(text: str) -> RandomAxis:
+    """``FIELD=LOW:HIGH``: a field drawn from [LOW, HIGH] by the sampler."""
+    name, sep, values = text.partition("=")
+    parts = values.split(":")
+    if not sep or len(parts) != 2:
+        raise ConfigError("random", text, "must be FIELD=LOW:HIGH")
+    field = _field(name, text)
+    low, high = _float(parts[0], text, "low"), _float(parts[1], text, "high")
+    if not low < high:
+        raise ConfigError("random", text, f"needs LOW < HIGH (got {low:g} and {high:g})")
+    return RandomAxis(field, low, high)
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """The description of a sweep (see the module docstring for its order and its rows)."""
+
+    base: SimConfig
+    controllers: tuple[str, ...] = ("paper",)
+    forces: tuple[str, ...] = ("paper",)
+    grid: tuple[Axis, ...] = ()
+    random: tuple[RandomAxis, ...] = ()
+    samples: int = 0
+    sampler: str = "sobol"
+    seed: int = 0
+    duration: float = 20.0
+    chunk: int = 1000
+
+    def __post_init__(self) -> None:
+        for name in self.controllers:
+            if name not in CONTROLLER_NAMES:
+                raise ConfigError("controller", name, f"must be one of {', '.join(CONTROLLER_NAMES)}")
+        if not self.controllers or len(set(self.controllers)) != len(self.controllers):
+            raise ConfigError("controller", ",".join(self.controllers), "needs distinct controllers")
+        for name in self.forces:
+            if name not in FORCE_SOURCES and not name.startswith(FILE_SOURCE):
+                raise ConfigError("force", name, f"must be one of {', '.join(FORCE_SOURCES)} or file:PATH")
+        if not self.forces or len(set(self.forces)) != len(self.forces):
+            raise ConfigError("force", ",".join(self.forces), "needs distinct force sources")
+        fields = [a.field for a in self.grid] + [a.field for a in self.random]
+        twice = sorted({f for f in fields if fields.count(f) > 1})
+        if twice:
+            raise ConfigError("grid", twice[0], "is swept twice")
+        if self.sampler not in SAMPLERS:
+            raise ConfigError("sampler", self.sampler, f"must be one of {', '.join(SAMPLERS)}")
+        if self.random and self.samples < 1:
+            raise ConfigError("samples", self.samples, "a random axis needs --samples N >= 1")
+        if not self.random and self.samples:
+            raise ConfigError("samples", self.samples, "needs a --random FIELD=LOW:HIGH axis to sample")
+        if self.chunk < 1:
+            raise ConfigError("chunk", self.chunk, "must be at least 1")
+        if not (isinstance(self.duration, (int, float)) and math.isfinite(self.duration) and self.duration > 0):
+            raise ConfigError("duration", self.duration, "must be a finite number > 0 s")
+        self._check_values()
+
+    def _check_values(self) -> None:
+        """Each value of each axis, alone on the base, must make a valid SimConfig and a duration that fits."""
+        for axis in self.grid:
+            for value in axis.values:
+                self._check(axis.field, value)
+        for r in self.random:
+            self._check(r.field, r.low)
+            self._check(r.field, r.high)
+        offline_steps(self.duration, self.base.dt)
+        for name in self.forces:  # a file is read now, so that a bad one fails before the sweep starts
+            self._table(name, self.base.dt, self.base.f_max)
+
+    def _check(self, field: str, value: float) -> None:
+        try:
+            config = _with(self.base, {field: value})
+        except ConfigError as exc:
+            raise ConfigError(f"grid {field}", value, exc.reason) from None
+        offline_steps(self.duration, config.dt, field="grid dt", value=config.dt)
+
+    # --- the scenarios ---------------------------------------------------------------
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """The swept fields, grid first, in the rows' order."""
+        return (*(a.field for a in self.grid), *(a.field for a in self.random))
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """(controllers, forces, grid axis lengths..., samples or 1)."""
+        return (len(self.controllers), len(self.forces), *(len(a.values) for a in self.grid),
+                self.samples if self.random else 1)
+
+    @property
+    def size(self) -> int:
+        return math.prod(self.shape)
+
+    @property
+    def per_controller(self) -> int:
+        return self.size // len(self.controllers)
+
+    def chunks(self) -> list[tuple[int, int]]:
+        """(first, end) scenario of each chunk; a chunk never spans two controllers."""
+        out = []
+        for c in range(len(self.controllers)):
+            lo, end = c * self.per_controller, (c + 1) * self.per_controller
+            out += [(k, min(k + self.chunk, end)) for k in range(lo, end, self.chunk)]
+        return out
+
+    @functools.cached_property
+    def _sample(self) -> Arr:
+        """(samples, random axes) points in [low, high], seeded."""
+        if not self.random:
+            return np.zeros((1, 0))
+        from scipy.stats import qmc
+
+        d = len(self.random)
+        with warnings.catch_warnings():  # Sobol's balance warning for a count that is not a power of 2
+            warnings.simplefilter("ignore", UserWarning)
+            engine = qmc.Sobol(d, scramble=True, seed=self.seed) if self.sampler == "sobol" else \
+                qmc.LatinHypercube(d, seed=self.seed)
+            unit = engine.random(self.samples)
+        low = np.array([r.low for r in self.random])
+        high = np.array([r.high for r in self.random])
+        return np.asarray(qmc.scale(unit, low, high))
+
+    def params(self, index: int) -> dict[str, Any]:
+        """The controller, force source and swept values of scenario ``index``."""
+        if not 0 <= index < self.size:
+            raise IndexError(index)
+        where = np.unravel_index(index, self.shape)
+        out: dict[str, Any] = {"controller": self.controllers[where[0]], "force": self.forces[where[1]]}
+        for k, axis in enumerate(self.grid):
+            out[axis.field] = axis.values[where[2 + k]]
+        for k, r in enumerate(self.random):
+            out[r.field] = float(self._sample[where[-1], k])
+        return out
+
+    def config(self, index: int) -> SimConfig:
+        """The SimConfig of scenario ``index`` (ConfigError if the combination is not valid)."""
+        p = self.params(index)
+        values = {f: p[f] for f in self.fields}
+        config = _with(self.base, {**values, "controller": p["controller"], "duration": self.duration})
+        source = p["force"]
+        if source == "paper":
+            return dataclasses.replace(config, force="paper")
+        if source == "off":
+            return dataclasses.replace(config, force="off")
+        return dataclasses.replace(config, force="table", force_table=self._table(source, config.dt, config.f_max))
+
+    def _table(self, source: str, dt: float, f_max: float) -> ForceTable | None:
+        return _force_table(source, float(self.duration), float(dt), float(f_max))
+
+    def digest(self) -> str:
+        """A fingerprint of everything that decides the rows (a resumed sweep must match it)."""
+        text = json.dumps(self.describe(), sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def describe(self) -> dict[str, Any]:
+        """The sweep as plain data (the base config's fields as their repr)."""
+        return {
+            "base": {f.name: repr(getattr(self.base, f.name)) for f in dataclasses.fields(SimConfig)},
+            "controllers": list(self.controllers), "forces": list(self.forces),
+            "grid": {a.field: list(a.values) for a in self.grid},
+            "random": {r.field: [r.low, r.high] for r in self.random},
+            "samples": self.samples, "sampler": self.sampler, "seed": self.seed,
+            "duration": self.duration, "chunk": self.chunk, "size": self.size,
+        }
+
+    def check_memory(self, available: int | None = None) -> None:
+        """ConfigError when the assembled table would not fit in half of the memory available now."""
+        free = _available_memory() if available is None else available
+        need = self.size * ROW_BYTES
+        if free and need > free // 2:
+            raise ConfigError("grid", f"{self.size} scenarios",
+                              f"need about {need / 2**30:.3g} GiB for the table, more than half of the "
+                              f"{free / 2**30:.3g} GiB available; sweep in parts")
+
+
+def _with(base: SimConfig, values: dict[str, Any]) -> SimConfig:
+    """``base`` with swept values; x_d_x and x_d_y set the components of x_d."""
+    values = dict(values)
+    x = values.pop("x_d_x", base.x_d[0])
+    y = values.pop("x_d_y", base.x_d[1])
+    return dataclasses.replace(base, **values, x_d=(float(x), float(y)))
+
+
+@functools.lru_cache(maxsize=256)
+def _force_table(source: str, duration: float, dt: float, f_max: float) -> ForceTable | None:
+    """One table per (source, duration, dt, F_max): every scenario that shares them shares it."""
+    if source.startswith(FILE_SOURCE):
+        from smrac.sim import read_force_csv
+
+        return read_force_csv(source[len(FILE_SOURCE):])
+    make = FORCE_SOURCES[source]
+    return None if make is None else make(duration, dt, f_max)
+
+
+def _available_memory() -> int:
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+@functools.lru_cache(maxsize=4096)
+def _certified(limit: float, phi: float, f_max: float, dt: float, models: Any) -> bool:
+    config = SimConfig(limit=limit, phi=phi, f_max=f_max, dt=dt, models=models)
+    try:
+        cert, _ = certified_partition(config)
+    except SmracError:
+        return False
+    return bool(cert.feasible)
+
+
+def certified_here(config: SimConfig) -> bool:
+    """Whether the certified controller's partition certificate holds at ``config``'s L, φ, F_max and dt."""
+    return _certified(float(config.limit), float(config.phi), float(config.f_max), float(config.dt), config.models)
+
+
+# --- running a chunk ---------------------------------------------------------------------
+
+
+Columns = dict[str, list[Any]]
+
+
+def run_chunk(sweep: Sweep, first: int, end: int, threads: int | None = None,
+              progress: Callable[[int], None] | None = None) -> Columns:
+    """The rows of scenarios ``first .. end − 1``: one compiled batch (ConfigError rows are kept, with
+    their message as status and NaN figures)."""
+    systems: list[System] = []
+    rows: list[dict[str, Any]] = []
+    for index in range(first, end):
+        row: dict[str, Any] = {"scenario": index, **sweep.params(index)}
+        try:
+            config = sweep.config(index)
+            row["certified"] = certified_here(config)
+            systems.append(build(config))
+            row["_batch"] = len(systems) - 1
+        except ConfigError as exc:
+            row.update({"status": f"config error: {exc}", "certified": False, "steps": 0})
+        rows.append(row)
+    skipped = len(rows) - len(systems)
+    if progress is not None and skipped:
+        progress(skipped)
+    result = run_batch(systems, threads=threads, progress=progress)
+    columns: Columns = {name: [] for name in ("scenario", "controller", "force", *sweep.fields, *FIGURES,
+                                              "status", "steps", "certified")}
+    for row in rows:
+        b = row.pop("_batch", None)
+        if b is not None:
+            row.update(result.figures[b], status=result.status[b], steps=int(result.steps[b]))
+        else:
+            row.update(dict.fromkeys(FIGURES, math.nan))
+        for name, values in columns.items():
+            values.append(row[name])
+    return columns
+
+
+def iter_chunks(sweep: Sweep, todo: Sequence[int], threads: int | None = None,
+                progress: Callable[[int], None] | None = None) -> Iterator[tuple[int, Columns]]:
+    """In this process: the chunks numbered ``todo``, in order, each one parallel batch."""
+    spans = sweep.chunks()
+    for k in todo:
+        first, end = spans[k]
+        yield k, run_chunk(sweep, first, end, threads=threads, progress=progress)
