@@ -1,6 +1,6 @@
 """Safety maps: heat maps of a sweep's largest violation over two swept axes, one panel per controller.
 
-Every panel shares one colour scale. Where the sweep varied more than the two
+Every panel shares one colour scale, a square-root one, so that millimetres show next to metres. Where the sweep varied more than the two
 mapped axes (other fields, force sources, random samples), a cell shows the
 worst scenario in it: a map never averages a violation away. A cell is marked ×
 when it violates (beyond NUMERICAL, 0.1 mm), ● when a run in it stopped
@@ -71,6 +71,17 @@ def cells(table: pa.Table, x: str, y: str, metric: str, controller: str) -> tupl
     return cx, cy, worst, stop, cert
 
 
+def _label(name: str) -> str:
+    """A swept field with its unit, from its SimConfig metadata."""
+    import dataclasses
+
+    from smrac.config import SimConfig
+
+    units = {f.name: f.metadata.get("unit") for f in dataclasses.fields(SimConfig)}
+    unit = units.get(name.removesuffix("_x").removesuffix("_y") if name.startswith("x_d_") else name)
+    return f"{name} [{unit}]" if unit else name
+
+
 def _edges(centres: Arr) -> Arr:
     if centres.shape[0] == 1:
         return np.array([centres[0] - 0.5, centres[0] + 0.5])
@@ -94,6 +105,7 @@ def write_map(table: pa.Table, x: str, y: str, path: str | pathlib.Path, metric:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import PowerNorm
     from matplotlib.lines import Line2D
 
     names = list(controllers) if controllers else list(dict.fromkeys(table["controller"].to_pylist()))
@@ -104,8 +116,8 @@ def write_map(table: pa.Table, x: str, y: str, path: str | pathlib.Path, metric:
                              sharex=True, sharey=True, layout="constrained")
     image = None
     for ax, name, (cx, cy, worst, stop, cert) in zip(axes[0], names, panels, strict=True):
-        image = ax.pcolormesh(_edges(cx), _edges(cy), np.ma.masked_invalid(worst), cmap="magma_r", vmin=0.0,
-                              vmax=vmax, shading="flat")
+        image = ax.pcolormesh(_edges(cx), _edges(cy), np.ma.masked_invalid(worst), cmap="magma_r",
+                              norm=PowerNorm(0.5, vmin=0.0, vmax=vmax), shading="flat")
         gx, gy = np.meshgrid(cx, cy)
         bad = worst > 1e3 * NUMERICAL
         ax.scatter(gx[bad], gy[bad], marker="x", s=14, c="tab:cyan", linewidths=0.8)
@@ -118,13 +130,13 @@ def write_map(table: pa.Table, x: str, y: str, path: str | pathlib.Path, metric:
             ax.contour(cx, cy, cert, levels=[0.5], colors="tab:green", linewidths=2.0)
         worst_here = float(np.nanmax(worst)) if np.isfinite(worst).any() else math.nan
         ax.set_title(f"{name}: worst {worst_here:.3g} mm" if metric.endswith("_mm") else f"{name}")
-        ax.set_xlabel(x)
-    axes[0][0].set_ylabel(y)
+        ax.set_xlabel(_label(x))
+    axes[0][0].set_ylabel(_label(y))
     if image is not None:
-        fig.colorbar(image, ax=axes[0].tolist(), label=metric)
+        fig.colorbar(image, ax=axes[0].tolist(), label=metric.replace("_mm", " [mm]") + " (√ scale)")
     legend = [Line2D([], [], ls="", marker="x", c="tab:cyan", label="violates (> 0.1 mm)"),
               Line2D([], [], ls="", marker="o", c="tab:blue", label="a run stopped"),
-              Line2D([], [], c="tab:green", lw=2, label="certificate holds")]
+              Line2D([], [], c="tab:green", lw=2, label="certified controller's certificate holds")]
     axes[0][-1].legend(handles=legend, loc="upper right", fontsize=7, framealpha=0.85)
     fig.suptitle(title or f"largest {metric} over {x} × {y} (worst over every other swept value)", fontsize=10)
     out = pathlib.Path(path)
