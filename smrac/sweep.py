@@ -38,7 +38,7 @@ from smrac.controllers import CONTROLLER_NAMES, certified_partition
 from smrac.errors import ConfigError, SmracError
 from smrac.forces import ForceTable
 from smrac.metrics import FIGURES
-from smrac.system import System, build, offline_steps
+from smrac.system import System, build, offline_steps, workspace_warnings
 
 __all__ = ["FORCE_SOURCES", "SWEEP_FIELDS", "Axis", "RandomAxis", "Sweep", "parse_grid", "parse_random",
            "run_chunk"]
@@ -201,10 +201,13 @@ class Sweep:
             self._table(name, self.base.dt, self.base.f_max)
 
     def _check(self, field: str, value: float) -> None:
+        """The value alone on the base: a valid SimConfig, an x_d the arm reaches with its box around it."""
         try:
             config = _with(self.base, {field: value})
+            workspace_warnings(config)
         except ConfigError as exc:
-            raise ConfigError(f"grid {field}", value, exc.reason) from None
+            raise ConfigError(f"grid {field}", value, f"{exc.field} = {exc.value!r}: {exc.reason}"
+                              if exc.field != field else exc.reason) from None
         offline_steps(self.duration, config.dt, field="grid dt", value=config.dt)
 
     # --- the scenarios ---------------------------------------------------------------

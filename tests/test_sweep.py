@@ -143,12 +143,14 @@ def test_a_batch_is_the_scenarios_run_alone_bit_for_bit(tmp_path: pathlib.Path) 
 
 
 def test_a_combination_that_fails_to_build_is_a_row_that_says_why() -> None:
-    """x_d and L are each valid alone, but with x_d = (0.2, 0.3) the box's corner leaves the arm's reach."""
-    sweep = Sweep(base=SimConfig(), grid=(parse_grid("x_d_x=0,0.2"),), duration=0.5)
-    rows = run_chunk(sweep, 0, 2)
-    assert rows["status"][0] == "ok" and rows["steps"][0] == 500
-    assert rows["status"][1].startswith("config error: limit = 1.0: puts the safety box corner")
-    assert rows["steps"][1] == 0 and all(math.isnan(rows[name][1]) for name in FIGURES)
+    """x_d = (0.1, 0.3) and L = 1 m are each valid on the base, but together the box's corner leaves the
+    arm's reach."""
+    sweep = Sweep(base=SimConfig(limit=0.5), grid=(parse_grid("x_d_x=0,0.1"), parse_grid("limit=0.5,1")),
+                  duration=0.5)
+    rows = run_chunk(sweep, 0, 4)
+    assert rows["status"][:3] == ["ok"] * 3 and rows["steps"][:3] == [500] * 3
+    assert rows["status"][3].startswith("config error: limit = 1.0: puts the safety box corner")
+    assert rows["steps"][3] == 0 and all(math.isnan(rows[name][3]) for name in FIGURES)
 
 
 def test_one_thread_and_two_give_the_same_rows(tmp_path: pathlib.Path) -> None:
@@ -288,6 +290,8 @@ def test_the_example_sweep_from_the_command_line(tmp_path: pathlib.Path) -> None
     (["--grid", "kp=1:x:3"], "stop 'x' is not a number"),
     (["--grid", "phi=0:0.9:4"], "phi"),
     (["--grid", "kp=-5,100"], "kp"),
+    (["--grid", "x_d_x=0,5"], "grid x_d_x = 5.0: x_d = (5.0, 0.3): is out of reach"),
+    (["--grid", "limit=0.5,1.3"], "grid limit = 1.3: puts the safety box corner"),
     (["--random", "kp=5:1", "--samples", "3"], "LOW < HIGH"),
     (["--random", "kp=1:5"], "--samples"),
     (["--controller", "paper,fancy"], "fancy"),

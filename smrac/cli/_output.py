@@ -52,7 +52,8 @@ class ProgressBar:
         if self.rate and now > t0 and done > d0:
             speed = (done - d0) / (now - t0)
             left = (self.total - done) / speed
-            line += f"  {speed:,.0f} {self.unit}/s  {_clock(left)} left"
+            line += f"  {speed:,.0f}" if speed >= 10 else f"  {speed:.2g}"
+            line += f" {self.unit}/s  {_clock(left)} left"
         sys.stderr.write(f"\r{line}   " if self.tty else f"{line}\n")
         sys.stderr.flush()
         self.shown = True
