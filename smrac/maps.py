@@ -1,12 +1,12 @@
 """Safety maps: heat maps of a sweep's largest violation over two swept axes, one panel per controller.
 
-Every panel shares one colour scale, a square-root one, so that millimetres show next to metres. Where the sweep varied more than the two
-mapped axes (other fields, force sources, random samples), a cell shows the
-worst scenario in it: a map never averages a violation away. A cell is marked ×
-when it violates (beyond NUMERICAL, 0.1 mm), ● when a run in it stopped
-(singular arm, no region, non-finite state, a configuration error), and the
-region where the certified controller's certificate holds (the table's
-``certified`` column, docs/safety.md) is outlined.
+Every panel shares one colour scale, a square-root one, so that millimetres show
+next to metres. Where the sweep varied more than the two mapped axes (other fields,
+force sources, random samples), a cell shows the worst scenario in it: a map never
+averages a violation away. A cell is marked × when it violates (beyond NUMERICAL,
+0.1 mm), ● when a run in it stopped (singular arm, no region, non-finite state, a
+configuration error), and the region where the certified controller's certificate
+holds (the table's ``certified`` column, docs/safety.md) is outlined.
 
 A random axis is binned (BINS bins); a grid axis keeps its own values.
 """

@@ -10,6 +10,8 @@ The figures (:data:`FIGURES`, lengths in mm, times in s):
 
 - ``xr_beyond_mm``: the largest ``|x_r − x_d|`` beyond L, over both axes;
 - ``ee_beyond_mm``: the same for the end-effector;
+- ``ee_max_mm``: the end-effector's largest ``|x − x_d|`` itself, inside the box too (what a
+  search for the worst force climbs while no run leaves the box yet);
 - ``time_outside_s``: time with the end-effector more than NUMERICAL outside the box;
 - ``max_tau`` [N m]: the largest |τ_j|;
 - ``max_xr_acc`` [m/s²]: the largest |ẍ_r|, from second differences of the logged x_r;
@@ -34,7 +36,7 @@ __all__ = ["EFFORT_REGION", "FIGURES", "NUMERICAL", "N_ACC", "figures", "fold_lo
 NUMERICAL = 1e-4  # [m] 0.1 mm beyond the box counts as numerical, not a violation
 EFFORT_REGION = 0.8  # effort is measured while the hand is inside this fraction of L
 
-FIGURES: tuple[str, ...] = ("xr_beyond_mm", "ee_beyond_mm", "time_outside_s", "max_tau", "max_xr_acc",
+FIGURES: tuple[str, ...] = ("xr_beyond_mm", "ee_beyond_mm", "ee_max_mm", "time_outside_s", "max_tau", "max_xr_acc",
                             "filter_rms", "filter_max", "effort_rms", "switches")
 
 # The accumulator's slots.
@@ -113,6 +115,7 @@ def figures(acc: NDArray[np.float64], limit: float, dt: float) -> dict[str, floa
     return {
         "xr_beyond_mm": 1e3 * max(0.0, float(acc[A_XR]) - limit),
         "ee_beyond_mm": 1e3 * max(0.0, float(acc[A_EE]) - limit),
+        "ee_max_mm": 1e3 * float(acc[A_EE]),
         "time_outside_s": float(acc[A_OUTSIDE]) * dt,
         "max_tau": float(acc[A_TAU]),
         "max_xr_acc": float(acc[A_ACC]) / dt**2,

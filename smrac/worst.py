@@ -4,8 +4,11 @@ The certificate (docs/safety.md) bounds x_r for every force |F| <= F_max; that t
 end-effector stays in the box |x − x_d| <= L (per axis) rests on tracking, which it
 does not bound, and the paper's controller has no such bound at all. This module
 asks the question directly: over a family of bounded forces, which one drives the
-end-effector furthest out? The figure maximised is :mod:`smrac.metrics`'
-``ee_beyond_mm``, ``1e3 · max(0, max_t max_axis |x − x_d| − L)``.
+end-effector furthest out? The figure maximised is :mod:`smrac.metrics`' ``ee_max_mm``,
+the excursion ``1e3 · max_t max_axis |x − x_d|``, inside the box too: while no candidate
+leaves the box, the violation ``ee_beyond_mm = max(0, ee_max_mm − 1e3 L)`` is 0 for all and
+gives the search nothing to climb, the excursion still does. The two order the runs that
+leave the box alike; the result reports the violation.
 
 The search space (:class:`PiecewiseConstant`) is K held segments with free switching
 times, directions and magnitudes. Its decision vector ``z`` (3K,) is
@@ -57,12 +60,13 @@ from smrac.model import FORCE_TABLE, table
 from smrac.sim import CSV_FORMAT, RunResult, run
 from smrac.system import System, build
 
-__all__ = ["COMPASS", "FIGURE", "MIN_POPSIZE", "Budget", "Excursion", "ForceSpace", "PiecewiseConstant",
+__all__ = ["COMPASS", "FIGURE", "MIN_POPSIZE", "VIOLATION", "Budget", "Excursion", "ForceSpace", "PiecewiseConstant",
            "WorstForce", "base_system", "excursion", "replay", "score", "search", "within", "write_force_csv"]
 
 Arr = NDArray[np.float64]
-#: The figure the search maximises (smrac.metrics.FIGURES).
-FIGURE = "ee_beyond_mm"
+#: The figure the search maximises (smrac.metrics.FIGURES), and the violation it reports.
+FIGURE = "ee_max_mm"
+VIOLATION = "ee_beyond_mm"
 #: The seeded constant pushes: F_max along these directions [rad] (+x first, counter-clockwise).
 COMPASS: tuple[float, ...] = tuple(math.atan2(math.sin(k * math.pi / 4), math.cos(k * math.pi / 4)) for k in range(8))
 #: scipy's differential evolution needs at least five candidates.
@@ -215,8 +219,8 @@ class WorstForce:
 
     Attributes:
         controller: the controller searched (SimConfig.controller).
-        violation_mm: the largest ``ee_beyond_mm`` [mm] over the candidate runs that reached the horizon
-            (ties: the first found).
+        violation_mm: the violation ``ee_beyond_mm`` [mm] of the candidate with the largest excursion
+            ``ee_max_mm`` among the runs that reached the horizon (ties: the first found).
         force: that candidate's force as a table (the ``--force-from`` CSV of :func:`write_force_csv`).
         z: its decision vector (space.dimension,).
         figures: its run's :data:`smrac.metrics.FIGURES`; status: its run's status ("ok", or what stopped it).
@@ -303,14 +307,14 @@ def search(system: System, space: ForceSpace, budget: Budget = Budget(), seed: i
     compass_mm: list[float] = []
 
     def objective(population: Arr) -> Arr:
-        """−violation [mm] of each column of ``population`` (d, S), the vectorized form scipy passes."""
+        """−excursion [mm] of each column of ``population`` (d, S), the vectorized form scipy passes."""
         candidates = np.asarray(population).T
         batch = run_batch([dataclasses.replace(system, table=table(*space.table(z))) for z in candidates],
                           threads=threads, progress=tick)
-        scores = record.add(candidates, batch)
+        scores, beyond = record.add(candidates, batch)
         if record.generations == 1:  # the first generation holds the seeded pushes (scipy keeps their order,
             for pushed in init[:seeded]:  # but find each by its value rather than rely on it)
-                compass_mm.append(float(scores[int(np.argmin(np.abs(candidates - pushed).max(axis=1)))]))
+                compass_mm.append(float(beyond[int(np.argmin(np.abs(candidates - pushed).max(axis=1)))]))
         return -scores
 
     run_batch([system], threads=1)  # load or compile the kernel before timing (a fresh cache compiles ~15 s)
@@ -324,7 +328,7 @@ def search(system: System, space: ForceSpace, budget: Budget = Budget(), seed: i
     t, f = space.table(record.z)
     controller = system.config.controller
     return WorstForce(
-        controller=controller, violation_mm=record.value,
+        controller=controller, violation_mm=record.violation,
         force=ForceTable(t, f, source=f"worst force ({controller}, seed {seed})"),
         z=record.z, figures=record.figures, status=record.status, evaluations=record.runs,
         generations=record.generations, wall_time=wall, best_per_generation=tuple(record.history),
@@ -332,14 +336,14 @@ def search(system: System, space: ForceSpace, budget: Budget = Budget(), seed: i
         space=space, budget=budget, seed=seed)
 
 
-def score(figures: dict[str, float], status: str) -> float:
-    """What a run scores [mm]: its :data:`FIGURE` if it reached the horizon, else 0.
+def score(figures: dict[str, float], status: str, figure: str = FIGURE) -> float:
+    """What a run scores [mm]: its ``figure`` (:data:`FIGURE`) if it reached the horizon, else 0.
 
     A run that stopped early (the arm at its singular point, a state going non-finite)
     scores nothing: the last rows before a non-finite state measure the integration
     failing, not the arm. The search counts such runs by reason instead.
     """
-    value = figures[FIGURE] if status == "ok" else 0.0
+    value = figures[figure] if status == "ok" else 0.0
     return value if math.isfinite(value) else 0.0
 
 
@@ -360,9 +364,11 @@ class _Record:
     def generations(self) -> int:
         return len(self.history)
 
-    def add(self, candidates: Arr, batch: BatchResult) -> Arr:
-        """Fold in one generation, ``candidates`` (S, d) and their batch; return their scores (S,) [mm]."""
+    def add(self, candidates: Arr, batch: BatchResult) -> tuple[Arr, Arr]:
+        """Fold in one generation, ``candidates`` (S, d) and their batch; return their scores and their
+        violations (S,) [mm]."""
         scores = np.array([score(f, s) for f, s in zip(batch.figures, batch.status, strict=True)])
+        beyond = np.array([score(f, s, VIOLATION) for f, s in zip(batch.figures, batch.status, strict=True)])
         for k, status in enumerate(batch.status):
             if status != "ok":
                 reason = status.split(" at t = ")[0]  # smrac.batch.status_text: "<what> at t = <when> s"
@@ -371,8 +377,13 @@ class _Record:
                 self.value, self.z = float(scores[k]), candidates[k].copy()
                 self.figures, self.status = dict(batch.figures[k]), status
         self.runs += len(candidates)
-        self.history.append(self.value)
-        return scores
+        self.history.append(self.violation)
+        return scores, beyond
+
+    @property
+    def violation(self) -> float:
+        """The best run's violation [mm] (0 for a run that stopped)."""
+        return score(self.figures, self.status, VIOLATION) if self.figures else 0.0
 
 
 def replay(system: System, force: ForceTable) -> RunResult:

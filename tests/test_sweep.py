@@ -64,6 +64,7 @@ def _numpy_figures(result: RunResult) -> dict[str, float]:
     return {
         "xr_beyond_mm": 1e3 * max(0.0, float(np.abs(xr).max()) - cfg.limit),
         "ee_beyond_mm": 1e3 * max(0.0, float(np.abs(ee).max()) - cfg.limit),
+        "ee_max_mm": 1e3 * float(np.abs(ee).max()),
         "time_outside_s": float(outside.sum() * cfg.dt),
         "max_tau": float(np.abs(log[:, [COL["tau1"], COL["tau2"]]]).max()),
         "max_xr_acc": float(np.abs(acc).max()),

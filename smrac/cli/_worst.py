@@ -72,7 +72,7 @@ def cmd_worst(args: argparse.Namespace) -> int:
     offline_steps(space.horizon, config.dt)  # ConfigError now, not after the search, if the replay would not fit
     if args.figures:
         _probe_directory(args.figures)
-    progress = None if args.json or not sys.stderr.isatty() else ProgressBar(budget.evaluations)
+    progress = None if args.json or not sys.stderr.isatty() else ProgressBar(budget.evaluations, unit="runs", rate=True)
     try:
         result = search(system, space, budget, seed=args.seed, threads=args.threads, compass=args.compass,
                         progress=progress)
