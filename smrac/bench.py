@@ -1,9 +1,13 @@
-"""Per-step cost of the full closed loop, compiled versus the plain-numpy formulation.
+"""Per-step cost of the full closed loop, compiled versus the plain-numpy formulation; and of a sweep.
 
 The numpy formulation is a speed baseline and a test oracle, not part of the
 library: it lives in ``benchmarks/numpy_loop.py`` of the source tree and is
 loaded from there. Installed without the source tree, the bench times the
 compiled loop alone and says so.
+
+:func:`bench_sweep` (``smrac bench --sweep``) times what a sweep costs: µs per
+scenario-step per core of a batch of 1000 scenarios on 1 and 2 threads, the
+scaling between them, and the sweep on a local Dask cluster against in-process.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import math
+import os
 import pathlib
 import statistics
 import time
@@ -19,10 +24,12 @@ from typing import Any
 import numpy as np
 
 from smrac.config import SimConfig
+from smrac.errors import ConfigError
 from smrac.step import LOG_COLUMNS, simulate
+from smrac.sweep import Axis, Sweep, iter_chunks, run_chunk
 from smrac.system import System, build
 
-__all__ = ["BenchResult", "bench"]
+__all__ = ["BenchResult", "SweepBenchResult", "bench", "bench_sweep"]
 
 TARGET_US = 15.0  # the core's speed target: at most 15 µs per step
 BASELINE = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "numpy_loop.py"
@@ -87,3 +94,125 @@ def _time_numpy(system: System, repeats: int, steps: int) -> list[float]:
             state = loop.step(state)
         times.append((time.perf_counter() - t0) / steps * 1e6)
     return times
+
+
+# --- the sweep: many scenarios per core, threads, and Dask ----------------------------------------
+
+SWEEP_TARGET_US = 0.5  # at most 0.5 µs per scenario-step per core, in a batch of B = 1000
+SCALING_TARGET = 1.8  # at least 1.8x from 1 thread to 2
+DASK_TARGET_PCT = 15.0  # the sweep on Dask at most 15 % slower than in-process on as many cores
+DASK_SETUP = "LocalCluster of 2 worker processes x 1 thread against in-process on 2 threads"
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepBenchResult:
+    """One ``smrac bench --sweep``: each figure a median over ``repeats``, all measured in the same run.
+
+    µs per scenario-step per core is wall time × threads / scenario-steps taken. The Dask
+    overhead compares the whole sweep (each chunk's set-up of its scenarios, its batch and
+    its rows) on the cluster against the same chunks in this process; the cluster's
+    start-up and each worker's first load (import, kernels) are left out, and given apart.
+    The Dask figures are None where Dask is not installed.
+    """
+
+    scenarios: int
+    steps: int  # scenario-steps of one batch: B × duration / dt, less those of scenarios that stopped
+    duration_s: float
+    repeats: int
+    us_1_thread: float  # µs per scenario-step per core: run_batch on 1 thread
+    us_2_threads: float  # the same on 2 threads
+    scaling: float  # wall time on 1 thread / on 2 threads
+    runs_1_thread_s: tuple[float, ...]
+    runs_2_threads_s: tuple[float, ...]
+    cores_2_threads: float  # CPU time / wall time of the 2-thread runs: below 2, the machine lent fewer cores
+    load_average: float  # of the machine over the minute before: a shared machine's noise
+    chunks: int  # of the sweep that the Dask comparison runs
+    dask_overhead_pct: float | None = None  # (Dask / in-process − 1) × 100, of the median wall times
+    dask_s: float | None = None
+    in_process_s: float | None = None
+    dask_runs_s: tuple[float, ...] = ()
+    in_process_runs_s: tuple[float, ...] = ()
+    dask_start_s: float | None = None  # the cluster's start-up: not counted
+    dask_first_load_s: float | None = None  # both workers' first chunk (of one scenario), at once: not counted
+    dask: str = DASK_SETUP
+    target_us: float = SWEEP_TARGET_US
+    target_scaling: float = SCALING_TARGET
+    target_dask_pct: float = DASK_TARGET_PCT
+
+    def as_dict(self) -> dict[str, object]:
+        return dataclasses.asdict(self)
+
+
+def bench_sweep(scenarios: int = 1000, duration: float = 2.0, repeats: int = 5, dask: bool = True) -> SweepBenchResult:
+    """Time a batch of ``scenarios`` paper scenarios on 1 and 2 threads, and their sweep on Dask and in-process.
+
+    The scenarios differ in force_amplitude only (7 to 8 N), so that each is a system of
+    its own and all cost about the same. ``dask``: also the Dask comparison, if installed.
+    """
+    from smrac.batch import run_batch
+
+    if scenarios < 1:
+        raise ConfigError("scenarios", scenarios, "must be at least 1")
+    if repeats < 1:
+        raise ConfigError("repeats", repeats, "must be at least 1")
+    load = os.getloadavg()[0]
+    amplitudes = tuple(float(a) for a in np.linspace(7.0, 8.0, scenarios)) if scenarios > 1 else (7.5,)
+    sweep = Sweep(base=SimConfig(), grid=(Axis("force_amplitude", amplitudes),), duration=duration,
+                  chunk=math.ceil(scenarios / 4))  # 4 chunks: 2 for each of 2 workers
+    systems = [build(sweep.config(i)) for i in range(scenarios)]
+    run_batch(systems[:2], threads=2)  # load or compile
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    cores: list[float] = []
+    steps = 0
+    for _ in range(repeats):
+        for threads in (1, 2):  # alternated, so that both see the same noise
+            t0, c0 = time.perf_counter(), time.process_time()
+            result = run_batch(systems, threads=threads)
+            wall = time.perf_counter() - t0
+            walls[threads].append(wall)
+            if threads == 2:
+                cores.append((time.process_time() - c0) / wall)
+            steps = int(result.steps.sum())
+    one, two = statistics.median(walls[1]), statistics.median(walls[2])
+    on_dask = _dask_overhead(sweep, repeats) if dask and importlib.util.find_spec("distributed") else {}
+    return SweepBenchResult(
+        scenarios=scenarios, steps=steps, duration_s=duration, repeats=repeats,
+        us_1_thread=one / max(steps, 1) * 1e6, us_2_threads=2 * two / max(steps, 1) * 1e6, scaling=one / two,
+        runs_1_thread_s=tuple(walls[1]), runs_2_threads_s=tuple(walls[2]), cores_2_threads=statistics.median(cores),
+        load_average=load,
+        chunks=len(sweep.chunks()), **on_dask)
+
+
+def _dask_overhead(sweep: Sweep, repeats: int) -> dict[str, Any]:
+    """The Dask fields of :class:`SweepBenchResult`: ``sweep`` on a LocalCluster of 2 × 1 and here on 2 threads."""
+    from distributed import Client
+
+    from smrac.distributed import local_cluster, run_on
+
+    todo = range(len(sweep.chunks()))
+    run_chunk(sweep, 0, 1, threads=2)  # this process's first load (the certificate of the sweep's base)
+    t0 = time.perf_counter()
+    cluster = local_cluster(2, 1)
+    try:
+        client = Client(cluster, set_as_default=False)
+        started = time.perf_counter() - t0
+        try:
+            t0 = time.perf_counter()  # each worker's first chunk loads smrac and the kernels
+            client.gather([client.submit(run_chunk, sweep, 0, 1, 1, workers=[w], pure=False)
+                           for w in client.scheduler_info()["workers"]])
+            first = time.perf_counter() - t0
+            on_dask, in_process = [], []
+            for _ in range(repeats):  # alternated
+                t0 = time.perf_counter()
+                list(run_on(client, sweep, todo))
+                on_dask.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                list(iter_chunks(sweep, todo, threads=2))
+                in_process.append(time.perf_counter() - t0)
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+    d, p = statistics.median(on_dask), statistics.median(in_process)
+    return {"dask_overhead_pct": (d / p - 1) * 100, "dask_s": d, "in_process_s": p, "dask_runs_s": tuple(on_dask),
+            "in_process_runs_s": tuple(in_process), "dask_start_s": started, "dask_first_load_s": first}

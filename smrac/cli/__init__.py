@@ -86,9 +86,15 @@ def build_parser() -> argparse.ArgumentParser:
     add_worst_arguments(worst)
     add_config_arguments(worst)
 
-    bench = sub.add_parser("bench", help="µs per step of the closed loop, compiled vs numpy")
+    bench = sub.add_parser("bench", help="µs per step of the closed loop, compiled vs numpy (--sweep: of a sweep)")
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--repeats", type=int, default=5)
+    bench.add_argument("--sweep", action="store_true",
+                       help="instead: µs per scenario-step per core of a batch on 1 and 2 threads, the scaling, "
+                            "and a local Dask cluster's overhead (with Dask installed)")
+    bench.add_argument("--scenarios", type=int, default=1000, help="scenarios of the batch, with --sweep (1000)")
+    bench.add_argument("--duration", type=_number, default=2.0,
+                       help="simulated time of each scenario [s], with --sweep (2)")
 
     dash = sub.add_parser(
         "dashboard", help="live browser dashboard (--headless: the same loop without a server)",

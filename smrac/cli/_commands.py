@@ -220,6 +220,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if args.repeats < 1:
         raise ConfigError("repeats", args.repeats, "must be >= 1")
+    if args.sweep:
+        return _bench_sweep(args)
     r = bench(repeats=args.repeats)
     if args.json:
         print(json.dumps(r.as_dict()))
@@ -233,3 +235,25 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_sweep(args: argparse.Namespace) -> int:
+    from smrac.bench import bench_sweep
+    from smrac.distributed import INSTALL
+
+    r = bench_sweep(scenarios=args.scenarios, duration=args.duration, repeats=args.repeats)
+    if args.json:
+        print(json.dumps(finite_json(r.as_dict()), allow_nan=False))
+        return 0
+    print(f"sweep: a batch of {r.scenarios} paper scenarios x {r.duration_s:g} s ({r.steps} scenario-steps), "
+          f"median of {r.repeats}; load average {r.load_average:.2f} on {os.cpu_count()} cores")
+    print(f"  1 thread:  {r.us_1_thread:.3f} µs per scenario-step per core (target ≤ {r.target_us:g})")
+    print(f"  2 threads: {r.us_2_threads:.3f} µs per scenario-step per core (target ≤ {r.target_us:g})")
+    print(f"  scaling 1 → 2 threads: {r.scaling:.2f}x (target ≥ {r.target_scaling:g}x); the 2 threads had "
+          f"{r.cores_2_threads:.2f} cores (CPU time / wall time)")
+    if r.dask_overhead_pct is None:
+        print(f"  Dask: not installed ({INSTALL})")
+        return 0
+    print(f"  Dask overhead: {r.dask_overhead_pct:+.1f} % wall time (target ≤ {r.target_dask_pct:g} %): "
+          f"{r.dask_s:.3f} s against {r.in_process_s:.3f} s")
+    print(f"    the same sweep of {r.chunks} chunks, {r.dask}; not counted: the cluster's start-up "
+          f"{r.dask_start_s:.1f} s, the workers' first load {r.dask_first_load_s:.1f} s")
+    return 0
