@@ -126,7 +126,9 @@ class SweepBenchResult:
     runs_2_threads_s: tuple[float, ...]
     cores_2_threads: float  # CPU time / wall time of the 2-thread runs: below 2, the machine lent fewer cores
     load_average: float  # of the machine over the minute before: a shared machine's noise
-    chunks: int  # of the sweep that the Dask comparison runs
+    dask_scenarios: int  # of the sweep that the Dask comparison runs
+    dask_duration_s: float
+    chunks: int
     dask_overhead_pct: float | None = None  # (Dask / in-process − 1) × 100, of the median wall times
     dask_s: float | None = None
     in_process_s: float | None = None
@@ -143,11 +145,15 @@ class SweepBenchResult:
         return dataclasses.asdict(self)
 
 
-def bench_sweep(scenarios: int = 1000, duration: float = 2.0, repeats: int = 5, dask: bool = True) -> SweepBenchResult:
-    """Time a batch of ``scenarios`` paper scenarios on 1 and 2 threads, and their sweep on Dask and in-process.
+def bench_sweep(scenarios: int = 1000, duration: float = 2.0, repeats: int = 5, dask: bool = True,
+                dask_scenarios: int = 200, dask_duration: float = 20.0) -> SweepBenchResult:
+    """Time a batch of ``scenarios`` paper scenarios on 1 and 2 threads, and a sweep on Dask and in-process.
 
     The scenarios differ in force_amplitude only (7 to 8 N), so that each is a system of
-    its own and all cost about the same. ``dask``: also the Dask comparison, if installed.
+    its own and all cost about the same. ``dask``: also the Dask comparison, if installed,
+    on a sweep of ``dask_scenarios`` × ``dask_duration`` s: scenarios as long as a real
+    sweep's, because each costs ~0.35 ms of Python to set up, serial in one process and
+    parallel over the workers, which at 2 s is 40 % of its compiled steps and at 20 s 4 %.
     """
     from smrac.batch import run_batch
 
@@ -157,8 +163,7 @@ def bench_sweep(scenarios: int = 1000, duration: float = 2.0, repeats: int = 5, 
         raise ConfigError("repeats", repeats, "must be at least 1")
     load = os.getloadavg()[0]
     amplitudes = tuple(float(a) for a in np.linspace(7.0, 8.0, scenarios)) if scenarios > 1 else (7.5,)
-    sweep = Sweep(base=SimConfig(), grid=(Axis("force_amplitude", amplitudes),), duration=duration,
-                  chunk=math.ceil(scenarios / 4))  # 4 chunks: 2 for each of 2 workers
+    sweep = Sweep(base=SimConfig(), grid=(Axis("force_amplitude", amplitudes),), duration=duration)
     systems = [build(sweep.config(i)) for i in range(scenarios)]
     run_batch(systems[:2], threads=2)  # load or compile
     walls: dict[int, list[float]] = {1: [], 2: []}
@@ -174,13 +179,18 @@ def bench_sweep(scenarios: int = 1000, duration: float = 2.0, repeats: int = 5, 
                 cores.append((time.process_time() - c0) / wall)
             steps = int(result.steps.sum())
     one, two = statistics.median(walls[1]), statistics.median(walls[2])
-    on_dask = _dask_overhead(sweep, repeats) if dask and importlib.util.find_spec("distributed") else {}
+    if dask_scenarios < 1:
+        raise ConfigError("dask_scenarios", dask_scenarios, "must be at least 1")
+    dask_amplitudes = tuple(float(a) for a in np.linspace(7.0, 8.0, dask_scenarios)) if dask_scenarios > 1 else (7.5,)
+    dask_sweep = Sweep(base=SimConfig(), grid=(Axis("force_amplitude", dask_amplitudes),), duration=dask_duration,
+                       chunk=math.ceil(dask_scenarios / 4))  # 4 chunks: 2 for each of 2 workers
+    on_dask = _dask_overhead(dask_sweep, repeats) if dask and importlib.util.find_spec("distributed") else {}
     return SweepBenchResult(
         scenarios=scenarios, steps=steps, duration_s=duration, repeats=repeats,
         us_1_thread=one / max(steps, 1) * 1e6, us_2_threads=2 * two / max(steps, 1) * 1e6, scaling=one / two,
         runs_1_thread_s=tuple(walls[1]), runs_2_threads_s=tuple(walls[2]), cores_2_threads=statistics.median(cores),
-        load_average=load,
-        chunks=len(sweep.chunks()), **on_dask)
+        load_average=load, dask_scenarios=dask_scenarios, dask_duration_s=dask_duration,
+        chunks=len(dask_sweep.chunks()), **on_dask)
 
 
 def _dask_overhead(sweep: Sweep, repeats: int) -> dict[str, Any]:

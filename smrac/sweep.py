@@ -18,6 +18,7 @@ F_max and dt (docs/safety.md), the region the safety maps outline.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import functools
 import hashlib
@@ -32,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac import forces
-from smrac.batch import run_batch
+from smrac.batch import BatchResult, run_batch
 from smrac.config import SimConfig
 from smrac.controllers import CONTROLLER_NAMES, certified_partition
 from smrac.errors import ConfigError, SmracError
@@ -271,14 +272,15 @@ class Sweep:
     def config(self, index: int) -> SimConfig:
         """The SimConfig of scenario ``index`` (ConfigError if the combination is not valid)."""
         p = self.params(index)
-        values = {f: p[f] for f in self.fields}
-        config = _with(self.base, {**values, "controller": p["controller"], "duration": self.duration})
+        values: dict[str, Any] = {f: p[f] for f in self.fields}
+        values.update(controller=p["controller"], duration=self.duration)
         source = p["force"]
-        if source == "paper":
-            return dataclasses.replace(config, force="paper")
-        if source == "off":
-            return dataclasses.replace(config, force="off")
-        return dataclasses.replace(config, force="table", force_table=self._table(source, config.dt, config.f_max))
+        if source in ("paper", "off"):
+            values["force"] = source
+        else:  # the table is made for this scenario's dt and F_max (each swept, or the base's)
+            dt, f_max = values.get("dt", self.base.dt), values.get("f_max", self.base.f_max)
+            values.update(force="table", force_table=self._table(source, dt, f_max))
+        return _with(self.base, values)
 
     def _table(self, source: str, dt: float, f_max: float) -> ForceTable | None:
         return _force_table(source, float(self.duration), float(dt), float(f_max))
@@ -360,10 +362,16 @@ def certified_here(config: SimConfig) -> bool:
 Columns = dict[str, list[Any]]
 
 
-def run_chunk(sweep: Sweep, first: int, end: int, threads: int | None = None,
-              progress: Callable[[int], None] | None = None) -> Columns:
-    """The rows of scenarios ``first .. end − 1``: one compiled batch (ConfigError rows are kept, with
-    their message as status and NaN figures)."""
+@dataclasses.dataclass
+class _Prepared:
+    """A chunk's rows so far (parameters; status for those that failed to build) and its systems."""
+
+    rows: list[dict[str, Any]]
+    systems: list[System]
+
+
+def _prepare(sweep: Sweep, first: int, end: int) -> _Prepared:
+    """Build the systems of scenarios ``first .. end − 1`` (plain Python: the chunk's serial part)."""
     systems: list[System] = []
     rows: list[dict[str, Any]] = []
     for index in range(first, end):
@@ -376,13 +384,13 @@ def run_chunk(sweep: Sweep, first: int, end: int, threads: int | None = None,
         except ConfigError as exc:
             row.update({"status": f"config error: {exc}", "certified": False, "steps": 0})
         rows.append(row)
-    skipped = len(rows) - len(systems)
-    if progress is not None and skipped:
-        progress(skipped)
-    result = run_batch(systems, threads=threads, progress=progress)
+    return _Prepared(rows, systems)
+
+
+def _finish(sweep: Sweep, prepared: _Prepared, result: BatchResult) -> Columns:
     columns: Columns = {name: [] for name in ("scenario", "controller", "force", *sweep.fields, *FIGURES,
                                               "status", "steps", "certified")}
-    for row in rows:
+    for row in prepared.rows:
         b = row.pop("_batch", None)
         if b is not None:
             row.update(result.figures[b], status=result.status[b], steps=int(result.steps[b]))
@@ -393,10 +401,37 @@ def run_chunk(sweep: Sweep, first: int, end: int, threads: int | None = None,
     return columns
 
 
+def _run(prepared: _Prepared, threads: int | None, progress: Callable[[int], None] | None) -> BatchResult:
+    skipped = len(prepared.rows) - len(prepared.systems)
+    if progress is not None and skipped:
+        progress(skipped)
+    return run_batch(prepared.systems, threads=threads, progress=progress)
+
+
+def run_chunk(sweep: Sweep, first: int, end: int, threads: int | None = None,
+              progress: Callable[[int], None] | None = None) -> Columns:
+    """The rows of scenarios ``first .. end − 1``: one compiled batch (ConfigError rows are kept, with
+    their message as status and NaN figures)."""
+    prepared = _prepare(sweep, first, end)
+    return _finish(sweep, prepared, _run(prepared, threads, progress))
+
+
 def iter_chunks(sweep: Sweep, todo: Sequence[int], threads: int | None = None,
                 progress: Callable[[int], None] | None = None) -> Iterator[tuple[int, Columns]]:
-    """In this process: the chunks numbered ``todo``, in order, each one parallel batch."""
+    """In this process: the chunks numbered ``todo``, in order, each one parallel batch.
+
+    Pipelined: while a chunk's batch runs (GIL-free threads), this thread builds the next
+    chunk's systems, the serial Python part (~0.35 ms a scenario), instead of leaving it
+    to stall every core between batches.
+    """
     spans = sweep.chunks()
-    for k in todo:
-        first, end = spans[k]
-        yield k, run_chunk(sweep, first, end, threads=threads, progress=progress)
+    if not todo:
+        return
+    pending = _prepare(sweep, *spans[todo[0]])
+    with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="smrac-sweep") as pool:
+        for n, k in enumerate(todo):
+            batch = pool.submit(_run, pending, threads, progress)
+            following = _prepare(sweep, *spans[todo[n + 1]]) if n + 1 < len(todo) else None
+            yield k, _finish(sweep, pending, batch.result())
+            if following is not None:
+                pending = following

@@ -287,8 +287,25 @@ def lyapunov_matrix(config: SimConfig) -> tuple[cqlf.CqlfReport, str]:
 
     A given P is verified; the paper's P is used for the paper's models and Q;
     otherwise cvxpy solves for one. The report's ``feasible`` says whether it is a
-    CQLF; :func:`build` refuses to run when it is not.
+    CQLF; :func:`build` refuses to run when it is not. Once per (models, Q, P): a
+    sweep builds thousands of systems over the same models (the check was half of a build).
     """
+    key = (config.models, config.Q, config.P)  # all that the answer depends on
+    try:
+        found = _LYAPUNOV.get(key)
+    except TypeError:  # given as numpy arrays through the library: not cached
+        return _lyapunov_matrix(config)
+    if found is None:
+        if len(_LYAPUNOV) >= 64:
+            _LYAPUNOV.clear()
+        found = _LYAPUNOV[key] = _lyapunov_matrix(config)
+    return found
+
+
+_LYAPUNOV: dict[object, tuple[cqlf.CqlfReport, str]] = {}
+
+
+def _lyapunov_matrix(config: SimConfig) -> tuple[cqlf.CqlfReport, str]:
     models = [as_matrix(A_m, f"models[{i}]") for i, A_m in enumerate(config.models)]
     Q = config.Q_matrices()
     if config.P is not None:

@@ -17,11 +17,13 @@ RUNS = ("runs_1_thread_s", "runs_2_threads_s", "dask_runs_s", "in_process_runs_s
 
 
 def test_bench_sweep_json_has_every_figure(capsys: pytest.CaptureFixture[str]) -> None:
-    assert cli.main(["bench", "--sweep", "--json", "--scenarios", "8", "--duration", "0.02", "--repeats", "2"]) == 0
+    assert cli.main(["bench", "--sweep", "--json", "--scenarios", "8", "--duration", "0.02", "--repeats", "2",
+                     "--dask-scenarios", "8", "--dask-duration", "0.02"]) == 0
     out = capsys.readouterr().out
     data = json.loads(out)
     assert out.count("\n") == 1  # one object
     assert set(data) == {"scenarios", "steps", "duration_s", "repeats", *TIMES, *RUNS, "load_average", "chunks",
+                         "dask_scenarios", "dask_duration_s",
                          "dask_overhead_pct", "dask", "target_us", "target_scaling", "target_dask_pct"}
     assert (data["scenarios"], data["repeats"], data["chunks"]) == (8, 2, 4)
     assert data["steps"] == 8 * 20  # 0.02 s at dt = 1 ms, and none stopped
@@ -36,7 +38,8 @@ def test_bench_sweep_json_has_every_figure(capsys: pytest.CaptureFixture[str]) -
 def _result(**dask: object) -> SweepBenchResult:
     return SweepBenchResult(scenarios=1000, steps=2_000_000, duration_s=2.0, repeats=5, us_1_thread=0.4,
                             us_2_threads=0.42, scaling=1.9, runs_1_thread_s=(0.8,), runs_2_threads_s=(0.42,),
-                            cores_2_threads=1.97, load_average=0.1, chunks=4, **dask)
+                            cores_2_threads=1.97, load_average=0.1, dask_scenarios=200, dask_duration_s=20.0,
+                            chunks=4, **dask)
 
 
 @pytest.mark.parametrize("installed", [True, False])
@@ -56,8 +59,8 @@ def test_bench_sweep_text(installed: bool, monkeypatch: pytest.MonkeyPatch,
     ]
     assert lines[4:] == ([
         "  Dask overhead: +6.2 % wall time (target ≤ 15 %): 1.700 s against 1.600 s",
-        "    the same sweep of 4 chunks, LocalCluster of 2 worker processes x 1 thread against in-process on 2 "
-        "threads; not counted: the cluster's start-up 1.4 s, the workers' first load 3.7 s",
+        "    the same sweep of 200 scenarios x 20 s in 4 chunks, LocalCluster of 2 worker processes x 1 thread "
+        "against in-process on 2 threads; not counted: the cluster's start-up 1.4 s, the workers' first load 3.7 s",
     ] if installed else ["  Dask: not installed (pip install 'smrac[dask]')"])
 
 

@@ -95,6 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--scenarios", type=int, default=1000, help="scenarios of the batch, with --sweep (1000)")
     bench.add_argument("--duration", type=_number, default=2.0,
                        help="simulated time of each scenario [s], with --sweep (2)")
+    bench.add_argument("--dask-scenarios", type=int, default=200,
+                       help="scenarios of the sweep the Dask comparison runs, with --sweep (200)")
+    bench.add_argument("--dask-duration", type=_number, default=20.0,
+                       help="simulated time of each of its scenarios [s], with --sweep (20)")
 
     dash = sub.add_parser(
         "dashboard", help="live browser dashboard (--headless: the same loop without a server)",

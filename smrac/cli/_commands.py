@@ -239,7 +239,8 @@ def _bench_sweep(args: argparse.Namespace) -> int:
     from smrac.bench import bench_sweep
     from smrac.distributed import INSTALL
 
-    r = bench_sweep(scenarios=args.scenarios, duration=args.duration, repeats=args.repeats)
+    r = bench_sweep(scenarios=args.scenarios, duration=args.duration, repeats=args.repeats,
+                    dask_scenarios=args.dask_scenarios, dask_duration=args.dask_duration)
     if args.json:
         print(json.dumps(finite_json(r.as_dict()), allow_nan=False))
         return 0
@@ -254,6 +255,7 @@ def _bench_sweep(args: argparse.Namespace) -> int:
         return 0
     print(f"  Dask overhead: {r.dask_overhead_pct:+.1f} % wall time (target ≤ {r.target_dask_pct:g} %): "
           f"{r.dask_s:.3f} s against {r.in_process_s:.3f} s")
-    print(f"    the same sweep of {r.chunks} chunks, {r.dask}; not counted: the cluster's start-up "
+    print(f"    the same sweep of {r.dask_scenarios} scenarios x {r.dask_duration_s:g} s in {r.chunks} chunks, "
+          f"{r.dask}; not counted: the cluster's start-up "
           f"{r.dask_start_s:.1f} s, the workers' first load {r.dask_first_load_s:.1f} s")
     return 0
