@@ -7,6 +7,7 @@ import json
 import math
 import pathlib
 import sys
+import threading
 import time
 from typing import Any
 
@@ -92,6 +93,9 @@ def make_runner(args: argparse.Namespace) -> Any:
     """The runner of the chunks: in this process, or on Dask (--scheduler, --workers)."""
     if args.threads is not None and args.threads < 1:
         raise ConfigError("threads", args.threads, "must be at least 1")
+    if args.threads is not None and (args.scheduler or args.workers):
+        raise ConfigError("threads", args.threads, "sets the in-process batch's threads: a Dask worker runs on "
+                                                   "the threads it was started with")
     if args.scheduler and args.workers:
         raise ConfigError("workers", args.workers, "starts a local cluster: leave out --scheduler, or this")
     if args.workers is not None and args.workers < 1:
@@ -135,9 +139,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     bar = ProgressBar(sweep.size, unit="scenarios", rate=True)
     done = [0]
 
-    def progress(n: int) -> None:
-        done[0] += n
-        bar(done[0], sweep.size)
+    quiet = args.json and not sys.stderr.isatty()  # a script reading the JSON wants no progress lines
+
+    lock = threading.Lock()
+
+    def progress(n: int) -> None:  # from the batch's threads
+        with lock:
+            done[0] += n
+            if not quiet:
+                bar(done[0], sweep.size)
 
     if not args.json:
         print(f"sweep: {sweep.size} scenarios ({' × '.join(map(str, sweep.shape))}: controllers, forces, "
