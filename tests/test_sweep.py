@@ -303,6 +303,7 @@ def test_the_example_sweep_from_the_command_line(tmp_path: pathlib.Path) -> None
     (["--figures", "m", "--grid", "kp=100,200"], "two swept fields"),
     (["--grid", "kp=100,200", "--grid", "kd=10,20", "--map", "kp,gamma1"], "'gamma1' is not swept"),
     (["--out", "table.xlsx", "--grid", "kp=100,200"], "must end in"),
+    (["--workers", "2", "--threads", "2", "--grid", "kp=100,200"], "threads = 2: sets the in-process"),
 ])
 def test_bad_sweeps_are_one_line_errors_with_status_2(tmp_path: pathlib.Path, argv: list[str], words: str) -> None:
     code, _, stderr = _main(["sweep", "--duration", "1", *(["--out", str(tmp_path / "s.parquet")]
