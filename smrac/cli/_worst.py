@@ -120,9 +120,8 @@ def _where(result: WorstForce, where: Excursion) -> str:
     side = f"{'+' if where.sign > 0 else '−'}{where.axis}"
     if result.violation_mm > 0.0:
         return f"{result.violation_mm:.2f} mm beyond L, on the {side} side at t = {where.time:.3f} s"
-    return (f"none: no run left the box (all {result.evaluations} scored 0 mm, so the search had nothing to "
-            f"rank); the force kept is the first evaluated, whose end-effector comes within "
-            f"{-where.beyond_mm:.2f} mm of the box ({side} side, t = {where.time:.3f} s)")
+    return (f"none: no run of {result.evaluations} left the box; the force kept is the one that came "
+            f"closest, within {-where.beyond_mm:.2f} mm of it ({side} side, t = {where.time:.3f} s)")
 
 
 def _text(result: WorstForce, where: Excursion, threads: int, command: str) -> str:
@@ -230,7 +229,7 @@ def _write_figure(result: WorstForce, replayed: RunResult, where: Excursion, pat
         side = f"{'+' if where.sign > 0 else '−'}{where.axis}"
         headline = f"{result.violation_mm:.1f} mm beyond the box ({side}, t = {where.time:.2f} s)"
     else:
-        headline = f"no candidate left the box (this one: {-where.beyond_mm:.2f} mm inside)"
+        headline = f"no candidate left the box (shown: the closest, {-where.beyond_mm:.2f} mm inside)"
     axes[0].set_title(f"Worst force found for {controller}: {headline}\n{result.evaluations} runs, "
                       f"{result.space.describe()}", fontsize=9)
     fig.tight_layout()
