@@ -46,13 +46,14 @@ SLICES_PER_THREAD = 8  # a thread takes 1/8 of its share at a time, so that the 
 
 @kernel
 def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_f: Arr,
-                   table_n: NDArray[np.int64], table_of: NDArray[np.int64], states: Arr,
+                   table_start: NDArray[np.int64], table_of: NDArray[np.int64], states: Arr,
                    n_steps: NDArray[np.int64], acc: Arr, status: NDArray[np.int64], done: NDArray[np.int64],
                    lo: int, hi: int) -> None:
     """Step scenario b from ``states[b]`` for ``n_steps[b]`` steps under ``models[b]``, for lo ≤ b < hi.
 
-    Its force table is number ``u = table_of[b]`` of the distinct tables, ``tables_t[u, :table_n[u]]``
-    and ``tables_f[u, :table_n[u]]`` (scenarios share a recorded force without copies);
+    Its force table is number ``u = table_of[b]`` of the distinct tables, rows ``table_start[u]`` to
+    ``table_start[u + 1]`` of ``tables_t`` (n,) and ``tables_f`` (n, 2), all of them end to end
+    (scenarios share a recorded force without copies);
     ``limits[b]`` is its L [m] for the figures. Out: ``states[b]`` (the last good state),
     ``acc[b]`` (zeroed, then the folded figures), ``status[b]``, ``done[b]`` (steps taken).
     No hand is coupled.
@@ -60,7 +61,7 @@ def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_
     for b in range(lo, hi):
         m = models[b]
         u = table_of[b]
-        table = (tables_t[u, :table_n[u]], tables_f[u, :table_n[u]])
+        table = (tables_t[table_start[u]:table_start[u + 1]], tables_f[table_start[u]:table_start[u + 1]])
         s = states[b].copy()
         buf = np.empty_like(s)
         row = np.empty(len(LOG_COLUMNS))
@@ -122,35 +123,41 @@ def run_batch(systems: Sequence[System], threads: int | None = None,
         raise ValueError(f"a batch needs one model family (reference models, rows, cells), got {sorted(families)}")
     B = len(systems)
     models = numba.typed.List([s.model for s in systems])
-    distinct: dict[int, int] = {}  # id of a table's times -> its number
-    table_of = np.array([distinct.setdefault(id(s.table[0]), len(distinct)) for s in systems], np.int64)
+    distinct: dict[tuple[int, int], int] = {}  # ids of a table's times and forces -> its number
+    table_of = np.array([distinct.setdefault((id(s.table[0]), id(s.table[1])), len(distinct)) for s in systems],
+                        np.int64)
     tables = {u: systems[b].table for b, u in zip(range(B), table_of.tolist(), strict=True)}
-    width = max(t.shape[0] for t, _ in tables.values())
-    tables_t, tables_f = np.zeros((len(tables), width)), np.zeros((len(tables), width, 2))
-    table_n = np.zeros(len(tables), np.int64)
-    for u, (t, f) in tables.items():
-        tables_t[u, :t.shape[0]], tables_f[u, :t.shape[0]], table_n[u] = t, f, t.shape[0]
+    lengths = [tables[u][0].shape[0] for u in range(len(tables))]
+    table_start = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+    tables_t = np.concatenate([tables[u][0] for u in range(len(tables))]).astype(np.float64)
+    tables_f = np.concatenate([tables[u][1].reshape(-1, 2) for u in range(len(tables))]).astype(np.float64)
     states = np.array([s.initial_state() for s in systems])
     n_steps = np.array([s.n_steps for s in systems], np.int64)
     limits = np.array([s.config.limit for s in systems])
     acc = np.zeros((B, N_ACC))
     status, done = np.zeros(B, np.int64), np.zeros(B, np.int64)
-    arrays = (models, limits, tables_t, tables_f, table_n, table_of, states, n_steps, acc, status, done)
+    arrays = (models, limits, tables_t, tables_f, table_start, table_of, states, n_steps, acc, status, done)
     workers = max(1, min(threads or default_threads(), B))
     size = max(1, B // (SLICES_PER_THREAD * workers))
     slices = queue.SimpleQueue[tuple[int, int]]()
     for lo in range(0, B, size):
         slices.put((lo, min(B, lo + size)))
 
+    failed: list[BaseException] = []
+
     def work() -> None:
-        while True:
+        while not failed:
             try:
                 lo, hi = slices.get_nowait()
             except queue.Empty:
                 return
-            simulate_batch(*arrays, lo, hi)
-            if progress is not None:
-                progress(hi - lo)
+            try:
+                simulate_batch(*arrays, lo, hi)
+                if progress is not None:
+                    progress(hi - lo)
+            except BaseException as exc:  # raised again in the caller: a dead thread must not leave "ok" rows
+                failed.append(exc)
+                return
 
     if workers == 1:
         work()
@@ -160,6 +167,11 @@ def run_batch(systems: Sequence[System], threads: int | None = None,
             thread.start()
         for thread in pool:
             thread.join()
+    if failed:
+        raise failed[0]
+    unfinished = np.flatnonzero((status == OK) & (done != n_steps))
+    if unfinished.size:  # cannot happen: every slice ran, or its failure was raised above
+        raise AssertionError(f"scenario {int(unfinished[0])} of the batch was not run")
     return BatchResult(
         figures=[figures(acc[b], s.config.limit, s.config.dt) for b, s in enumerate(systems)],
         status=[status_text(int(status[b]), int(done[b]), s.config.dt) for b, s in enumerate(systems)],

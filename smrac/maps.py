@@ -8,7 +8,8 @@ averages a violation away. A cell is marked × when it violates (beyond NUMERICA
 configuration error), and the region where the certified controller's certificate
 holds (the table's ``certified`` column, docs/safety.md) is outlined.
 
-A random axis is binned (BINS bins); a grid axis keeps its own values.
+An axis with more than 60 distinct values (a random one, or a fine grid) is binned into
+BINS bins; one with fewer keeps its own values.
 """
 
 from __future__ import annotations
@@ -119,8 +120,9 @@ def write_map(table: pa.Table, x: str, y: str, path: str | pathlib.Path, metric:
         image = ax.pcolormesh(_edges(cx), _edges(cy), np.ma.masked_invalid(worst), cmap="magma_r",
                               norm=PowerNorm(0.5, vmin=0.0, vmax=vmax), shading="flat")
         gx, gy = np.meshgrid(cx, cy)
-        bad = worst > 1e3 * NUMERICAL
-        ax.scatter(gx[bad], gy[bad], marker="x", s=14, c="tab:cyan", linewidths=0.8)
+        if metric.endswith("_beyond_mm"):  # only a violation has a threshold to mark
+            bad = worst > 1e3 * NUMERICAL
+            ax.scatter(gx[bad], gy[bad], marker="x", s=14, c="tab:cyan", linewidths=0.8)
         ax.scatter(gx[stop > 0], gy[stop > 0], marker="o", s=10, c="tab:blue")
         if cert.min() >= 1.0:  # certified everywhere: the outline is the panel's own border
             for side in ax.spines.values():
@@ -134,7 +136,8 @@ def write_map(table: pa.Table, x: str, y: str, path: str | pathlib.Path, metric:
     axes[0][0].set_ylabel(_label(y))
     if image is not None:
         fig.colorbar(image, ax=axes[0].tolist(), label=metric.replace("_mm", " [mm]") + " (√ scale)")
-    legend = [Line2D([], [], ls="", marker="x", c="tab:cyan", label="violates (> 0.1 mm)"),
+    legend = [*([Line2D([], [], ls="", marker="x", c="tab:cyan", label="violates (> 0.1 mm)")]
+                if metric.endswith("_beyond_mm") else []),
               Line2D([], [], ls="", marker="o", c="tab:blue", label="a run stopped"),
               Line2D([], [], c="tab:green", lw=2, label="certified controller's certificate holds")]
     axes[0][-1].legend(handles=legend, loc="upper right", fontsize=7, framealpha=0.85)

@@ -24,6 +24,7 @@ import functools
 import hashlib
 import json
 import math
+import pathlib
 import typing
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -69,6 +70,8 @@ FORCE_SOURCES: dict[str, Callable[[float, float, float], ForceTable] | None] = {
 }
 FILE_SOURCE = "file:"  # a force source read from a CSV: "file:PATH"
 SAMPLERS = ("sobol", "lhs")
+#: Values of one grid axis at most (each is checked alone against the base, ~0.3 ms).
+MAX_AXIS_VALUES = 10_000
 #: Bytes a scenario costs the driver: its row in the assembled table (and a copy while written).
 ROW_BYTES = 2 * 8 * 48
 
@@ -124,10 +127,15 @@ def parse_grid(text: str) -> Axis:
             raise ConfigError("grid", text, f"count {parts[2]!r} is not a whole number") from None
         if count < 1:
             raise ConfigError("grid", text, f"count {count} must be at least 1")
+        if count > MAX_AXIS_VALUES:
+            raise ConfigError("grid", text, f"count {count} is more than {MAX_AXIS_VALUES} values on one axis "
+                                            "(each is checked alone; sample finer with --random)")
         if count == 1 and start != stop:
             raise ConfigError("grid", text, "one value needs START = STOP")
         grid = tuple(float(v) for v in np.linspace(start, stop, count))
     else:
+        if values.count(",") >= MAX_AXIS_VALUES:
+            raise ConfigError("grid", text[:60] + "...", f"lists more than {MAX_AXIS_VALUES} values on one axis")
         grid = tuple(_float(v, text, "value") for v in values.split(","))
     if len(set(grid)) != len(grid):
         raise ConfigError("grid", text, "repeats a value")
@@ -171,6 +179,8 @@ class Sweep:
         for name in self.forces:
             if name not in FORCE_SOURCES and not name.startswith(FILE_SOURCE):
                 raise ConfigError("force", name, f"must be one of {', '.join(FORCE_SOURCES)} or file:PATH")
+            if name == FILE_SOURCE:
+                raise ConfigError("force", name, "needs the CSV's path after file:")
         if not self.forces or len(set(self.forces)) != len(self.forces):
             raise ConfigError("force", ",".join(self.forces), "needs distinct force sources")
         fields = [a.field for a in self.grid] + [a.field for a in self.random]
@@ -187,6 +197,9 @@ class Sweep:
             raise ConfigError("chunk", self.chunk, "must be at least 1")
         if not (isinstance(self.duration, (int, float)) and math.isfinite(self.duration) and self.duration > 0):
             raise ConfigError("duration", self.duration, "must be a finite number > 0 s")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError("seed", self.seed, "must be a whole number >= 0")
+        self.check_memory()  # before the values are checked one by one: a huge grid is refused at once
         self._check_values()
 
     def _check_values(self) -> None:
@@ -294,7 +307,7 @@ class Sweep:
         """The sweep as plain data (the base config's fields as their repr)."""
         return {
             "base": {f.name: repr(getattr(self.base, f.name)) for f in dataclasses.fields(SimConfig)},
-            "controllers": list(self.controllers), "forces": list(self.forces),
+            "controllers": list(self.controllers), "forces": [_fingerprint(f) for f in self.forces],
             "grid": {a.field: list(a.values) for a in self.grid},
             "random": {r.field: [r.low, r.high] for r in self.random},
             "samples": self.samples, "sampler": self.sampler, "seed": self.seed,
@@ -302,13 +315,33 @@ class Sweep:
         }
 
     def check_memory(self, available: int | None = None) -> None:
-        """ConfigError when the assembled table would not fit in half of the memory available now."""
+        """ConfigError when the sweep would not fit in half of the memory available now: the assembled
+        table, and, where each scenario gets a force table of its own (a table source with dt or
+        F_max swept), three chunks' worth of those (one running, one being built, one being copied)."""
         free = _available_memory() if available is None else available
         need = self.size * ROW_BYTES
+        tables = [f for f in self.forces if f.startswith(FILE_SOURCE) or FORCE_SOURCES.get(f) is not None]
+        if tables and {"dt", "f_max"} & set(self.fields):
+            dts = [self.base.dt, *(v for a in self.grid if a.field == "dt" for v in a.values),
+                   *(r.low for r in self.random if r.field == "dt")]
+            rows = self.duration / max(min(dts), 1e-9) + 2.0  # the densest tables (chirp, noise): a row a step
+            need += int(3 * min(self.chunk, self.per_controller) * rows * 24)
         if free and need > free // 2:
             raise ConfigError("grid", f"{self.size} scenarios",
-                              f"need about {need / 2**30:.3g} GiB for the table, more than half of the "
-                              f"{free / 2**30:.3g} GiB available; sweep in parts")
+                              f"need about {need / 2**30:.3g} GiB, more than half of the "
+                              f"{free / 2**30:.3g} GiB available; sweep in parts, or in smaller chunks")
+
+
+def _fingerprint(source: str) -> str:
+    """A force source as the digest sees it: a file by its contents too, so that a resume of a sweep
+    whose file has changed is refused."""
+    if not source.startswith(FILE_SOURCE):
+        return source
+    try:
+        data = pathlib.Path(source[len(FILE_SOURCE):]).read_bytes()
+    except OSError:
+        return source  # read_force_csv has already said why, or will
+    return f"{source} sha256:{hashlib.sha256(data).hexdigest()}"
 
 
 def _with(base: SimConfig, values: dict[str, Any]) -> SimConfig:

@@ -31,7 +31,7 @@ def test_batch_equals_sequential_runs() -> None:
     models = numba.typed.List([s.model for s in systems])
     limits = np.array([s.config.limit for s in systems])
     acc, status, done = np.zeros((4, N_ACC)), np.full(4, -1, np.int64), np.zeros(4, np.int64)
-    arrays = (models, limits, NO_TABLE[0][None], NO_TABLE[1][None], np.zeros(1, np.int64), np.zeros(4, np.int64),
+    arrays = (models, limits, NO_TABLE[0], NO_TABLE[1], np.zeros(2, np.int64), np.zeros(4, np.int64),
               states, np.full(4, 500, np.int64), acc, status, done)
     simulate_batch(*arrays, 0, 1)
     simulate_batch(*arrays, 1, 4)

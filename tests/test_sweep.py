@@ -25,6 +25,7 @@ from smrac import cli
 from smrac.batch import run_batch
 from smrac.compare import BATTERY
 from smrac.config import SimConfig
+from smrac.forces import ForceTable
 from smrac.layout import COL, N_AXES, column
 from smrac.maps import cells, write_map
 from smrac.metrics import EFFORT_REGION, FIGURES, NUMERICAL, figures, fold_log, new_accumulator
@@ -104,7 +105,8 @@ def test_the_fold_equals_the_figures_computed_with_numpy(case: Any, controller: 
 
 
 def _mixed_sweep(tmp_path: pathlib.Path) -> Sweep:
-    """Every kind of swept field, table forces and a file source, two controller families."""
+    """Every kind of swept field, table forces and a file source, two controller families; with dt and F_max
+    random, each scenario's table is its own, of its own length."""
     recorded = tmp_path / "push.csv"
     recorded.write_text("t,f_x,f_y\n0,12,-9\n0.7,-20,3\n1.4,0,0\n", encoding="ascii")
     return Sweep(
@@ -113,7 +115,8 @@ def _mixed_sweep(tmp_path: pathlib.Path) -> Sweep:
         forces=("paper", "step-diagonal", "bang-bang-1", f"file:{recorded}"),
         grid=(parse_grid("force_amplitude=8,20"),),
         random=(parse_random("gamma2=200:3000"), parse_random("phi=0.001:0.2"), parse_random("kp=150:900"),
-                parse_random("x_d_x=-0.05:0.05"), parse_random("spring_d=0:5"), parse_random("force_omega=0.1:3")),
+                parse_random("x_d_x=-0.05:0.05"), parse_random("spring_d=0:5"), parse_random("force_omega=0.1:3"),
+                parse_random("f_max=10:20"), parse_random("dt=0.0008:0.0012")),  # a table of its own each
         samples=3, seed=7, duration=2.0, chunk=5)
 
 
@@ -304,6 +307,9 @@ def test_the_example_sweep_from_the_command_line(tmp_path: pathlib.Path) -> None
     (["--grid", "kp=100,200", "--grid", "kd=10,20", "--map", "kp,gamma1"], "'gamma1' is not swept"),
     (["--out", "table.xlsx", "--grid", "kp=100,200"], "must end in"),
     (["--workers", "2", "--threads", "2", "--grid", "kp=100,200"], "threads = 2: sets the in-process"),
+    (["--seed", "-1", "--random", "kp=100:200", "--samples", "3"], "seed = -1: must be a whole number >= 0"),
+    (["--grid", "kp=1:1000:1000000"], "count 1000000 is more than 10000 values"),
+    (["--force", "file:"], "force = 'file:': needs the CSV's path"),
 ])
 def test_bad_sweeps_are_one_line_errors_with_status_2(tmp_path: pathlib.Path, argv: list[str], words: str) -> None:
     code, _, stderr = _main(["sweep", "--duration", "1", *(["--out", str(tmp_path / "s.parquet")]
@@ -311,3 +317,52 @@ def test_bad_sweeps_are_one_line_errors_with_status_2(tmp_path: pathlib.Path, ar
     assert code == 2, stderr
     assert stderr.count("\n") == 1 and stderr.startswith("smrac: error: ") and words in stderr, stderr
     assert "Traceback" not in stderr and not list(tmp_path.glob("*.parts"))
+
+
+def test_a_thread_that_fails_fails_the_batch() -> None:
+    """An exception in a worker thread (here its progress report) is raised by run_batch: its scenarios
+    must never come back as "ok" rows of zeros."""
+    systems = [build(SimConfig(duration=0.2, force_amplitude=a)) for a in (5.0, 10.0, 15.0, 20.0)]
+
+    def broken(n: int) -> None:
+        raise OSError("stderr went away")
+
+    with pytest.raises(OSError, match="stderr went away"):
+        run_batch(systems, threads=2, progress=broken)
+
+
+def test_tables_that_share_their_times_keep_their_own_forces() -> None:
+    """Two scenarios whose tables share the times array but not the forces: each runs its own force."""
+    t = np.array([0.0, 1.0])
+    base = build(SimConfig(force="table", force_table=ForceTable(t, np.array([[20.0, 0.0], [0.0, 0.0]])),
+                           duration=1.0))
+    systems = [dataclasses.replace(base, table=(t, np.array([[sign * 20.0, 0.0], [0.0, 0.0]]))) for sign in (1, -1)]
+    batch = run_batch(systems, threads=1)
+    for b, system in enumerate(systems):
+        alone = run(system, raise_on_failure=False)
+        np.testing.assert_array_equal(batch.states[b], alone.state)
+    assert not np.array_equal(batch.states[0], batch.states[1])
+
+
+def test_a_resume_after_the_force_file_changed_is_refused(tmp_path: pathlib.Path) -> None:
+    recorded = tmp_path / "push.csv"
+    recorded.write_text("t,f_x,f_y\n0,12,-9\n0.7,0,0\n", encoding="ascii")
+    sweep = Sweep(base=SimConfig(), forces=(f"file:{recorded}",), grid=(parse_grid("kp=200:400:4"),), duration=0.5,
+                  chunk=1)
+    out = tmp_path / "s.parquet"
+    with pytest.raises(_InterruptedError):
+        run_sweep(sweep, out, runner=_failing_after(1, []))
+    recorded.write_text("t,f_x,f_y\n0,-12,9\n0.7,0,0\n", encoding="ascii")
+    changed = Sweep(base=SimConfig(), forces=(f"file:{recorded}",), grid=(parse_grid("kp=200:400:4"),),
+                    duration=0.5, chunk=1)
+    with pytest.raises(Exception, match="another sweep"):
+        TableWriter(out, changed, resume=True)
+
+
+def test_figures_that_cannot_be_written_are_refused_before_the_sweep(tmp_path: pathlib.Path) -> None:
+    taken = tmp_path / "maps.png"
+    taken.write_bytes(b"not a folder")
+    code, _, stderr = _main(["sweep", "--grid", "kp=100,200", "--grid", "kd=10,20", "--duration", "0.5",
+                             "--out", str(tmp_path / "s.parquet"), "--figures", str(taken)])
+    assert code == 2 and stderr.startswith("smrac: error: figures = ") and stderr.count("\n") == 1, stderr
+    assert not (tmp_path / "s.parquet").exists() and not list(tmp_path.glob("*.parts"))

@@ -33,9 +33,12 @@ class ProgressBar:
         self._tenth = -1  # the last tenth printed where stderr is not a terminal
         self.start = time.perf_counter()
         self.shown = False
+        self.lost = False  # stderr went away
         self._first: tuple[float, int] | None = None  # (time, done) of the first update: a resumed start
 
     def __call__(self, done: int, total: int) -> None:
+        if self.lost:
+            return
         now = time.perf_counter()
         if self._first is None:
             self._first = (now, done)
@@ -54,8 +57,12 @@ class ProgressBar:
             left = (self.total - done) / speed
             line += f"  {speed:,.0f}" if speed >= 10 else f"  {speed:.2g}"
             line += f" {self.unit}/s  {_clock(left)} left"
-        sys.stderr.write(f"\r{line}   " if self.tty else f"{line}\n")
-        sys.stderr.flush()
+        try:
+            sys.stderr.write(f"\r{line}   " if self.tty else f"{line}\n")
+            sys.stderr.flush()
+        except OSError:  # stderr closed (`2>&1 | head`): the progress is lost, not the run
+            self.lost = True
+            return
         self.shown = True
 
     def close(self) -> None:

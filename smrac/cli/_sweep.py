@@ -11,7 +11,8 @@ import threading
 import time
 from typing import Any
 
-from smrac.cli._flags import config_from_args
+from smrac.cli._commands import _probe_directory
+from smrac.cli._flags import _number, config_from_args
 from smrac.cli._output import ProgressBar, finite_json
 from smrac.controllers import CONTROLLER_NAMES
 from smrac.errors import ConfigError
@@ -45,7 +46,7 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, default=0, help="random points (with --random)")
     p.add_argument("--sampler", choices=SAMPLERS, default="sobol", help="scrambled Sobol or Latin hypercube (sobol)")
     p.add_argument("--seed", type=int, default=0, help="the sampler's seed (0)")
-    p.add_argument("--duration", type=float, default=20.0, help="simulated time of each scenario [s] (20)")
+    p.add_argument("--duration", type=_number, default=20.0, help="simulated time of each scenario [s] (20)")
     p.add_argument("--chunk", type=int, default=1000, help="scenarios per compiled batch and per part on disk (1000)")
     p.add_argument("--out", default="sweep.parquet", metavar="FILE",
                    help="the table: .parquet, or .csv (sweep.parquet); its parts go to FILE.parts/ while it runs")
@@ -110,21 +111,29 @@ def make_runner(args: argparse.Namespace) -> Any:
 
 
 def summarize(table: Any, metric: str = "ee_beyond_mm") -> dict[str, dict[str, Any]]:
-    """Per controller: scenarios, how many violate (metric beyond 0.1 mm), how many stopped, the worst and where."""
+    """Per controller: scenarios; for a violation metric (``*_beyond_mm``) how many violate (beyond
+    0.1 mm); how many runs stopped, and how many were not run (a configuration error); the worst and where."""
     rows = table.to_pylist()
     out: dict[str, dict[str, Any]] = {}
     for name in dict.fromkeys(r["controller"] for r in rows):
         mine = [r for r in rows if r["controller"] == name]
         finite = [r for r in mine if not math.isnan(r[metric])]
         worst = max(finite, key=lambda r: r[metric]) if finite else None
+        not_run = sum(r["status"].startswith("config error") for r in mine)
         out[name] = {
             "scenarios": len(mine),
-            "violating": sum(r[metric] > 1e3 * NUMERICAL for r in finite),
-            "stopped": sum(r["status"] != "ok" for r in mine),
+            "violating": sum(r[metric] > 1e3 * NUMERICAL for r in finite) if is_violation(metric) else None,
+            "stopped": sum(r["status"] != "ok" for r in mine) - not_run,
+            "not_run": not_run,
             f"worst_{metric}": None if worst is None else worst[metric],
             "worst_scenario": None if worst is None else {k: v for k, v in worst.items() if k not in FIGURES},
         }
     return out
+
+
+def is_violation(metric: str) -> bool:
+    """Whether ``metric`` measures a violation of the box (in mm), so that > 0.1 mm means "violates"."""
+    return metric.endswith("_beyond_mm")
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -134,7 +143,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from smrac.results import check_out, run_sweep
 
     check_out(args.out)
+    if args.figures:
+        _probe_directory(args.figures)
     runner = make_runner(args)
+    parts = pathlib.Path(args.out).with_name(pathlib.Path(args.out).name + ".parts")
+    if args.resume and not parts.exists() and not args.json:
+        print(f"sweep: nothing to resume in {parts}: starting from the first chunk", file=sys.stderr)
 
     bar = ProgressBar(sweep.size, unit="scenarios", rate=True)
     done = [0]
@@ -172,8 +186,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                          allow_nan=False))
         return 0
     steps = int(sum(table["steps"].to_pylist()))
-    print(f"wrote {args.out}: {table.num_rows} rows in {wall:.1f} s ({steps / wall / 1e6:.2f} M steps/s"
-          f"{f'; {resumed} chunks resumed from disk' if resumed else ''})")
+    rate = "" if resumed else f" ({steps / wall / 1e6:.2f} M steps/s)"
+    print(f"wrote {args.out}: {table.num_rows} rows in {wall:.1f} s{rate}"
+          f"{f'; {resumed} chunks resumed from disk' if resumed else ''}")
     for name, s in summary.items():
         worst = s[f"worst_{args.metric}"]
         where = s["worst_scenario"] or {}
@@ -181,8 +196,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if len(sweep.forces) > 1:
             at = f"{at}, force {where.get('force')}" if at else f"force {where.get('force')}"
         shown = "—" if worst is None else f"{worst:.3f}"
-        print(f"  {name:<10} {s['violating']:>6}/{s['scenarios']} violate, {s['stopped']} stopped; "
-              f"worst {args.metric} = {shown}{f' at {at}' if at else ''}")
+        counts = [f"{s['violating']:>6}/{s['scenarios']} violate"] if s["violating"] is not None else \
+            [f"{s['scenarios']} scenarios"]
+        counts.append(f"{s['stopped']} stopped")
+        if s["not_run"]:
+            counts.append(f"{s['not_run']} not run (config error)")
+        print(f"  {name:<10} {', '.join(counts)}; worst {args.metric} = {shown}{f' at {at}' if at else ''}")
     for path in written:
         print(f"wrote {path}")
     return 0
