@@ -60,8 +60,9 @@ from smrac.model import FORCE_TABLE, table
 from smrac.sim import CSV_FORMAT, RunResult, run
 from smrac.system import System, build
 
-__all__ = ["COMPASS", "FIGURE", "MIN_POPSIZE", "VIOLATION", "Budget", "Excursion", "ForceSpace", "PiecewiseConstant",
-           "WorstForce", "base_system", "excursion", "replay", "score", "search", "within", "write_force_csv"]
+__all__ = ["COMPASS", "FIGURE", "MAX_SEGMENTS", "MIN_POPSIZE", "VIOLATION", "Budget", "Excursion", "ForceSpace",
+           "PiecewiseConstant", "WorstForce", "base_system", "excursion", "replay", "score", "search", "within",
+           "write_force_csv"]
 
 Arr = NDArray[np.float64]
 #: The figure the search maximises (smrac.metrics.FIGURES), and the violation it reports.
@@ -69,6 +70,8 @@ FIGURE = "ee_max_mm"
 VIOLATION = "ee_beyond_mm"
 #: The seeded constant pushes: F_max along these directions [rad] (+x first, counter-clockwise).
 COMPASS: tuple[float, ...] = tuple(math.atan2(math.sin(k * math.pi / 4), math.cos(k * math.pi / 4)) for k in range(8))
+#: Segments at most: 3 decision variables each; beyond a few hundred the search is hopeless anyway.
+MAX_SEGMENTS = 1000
 #: scipy's differential evolution needs at least five candidates.
 MIN_POPSIZE = 5
 
@@ -150,6 +153,9 @@ class PiecewiseConstant:
     def __post_init__(self) -> None:
         if isinstance(self.segments, bool) or not isinstance(self.segments, int) or self.segments < 1:
             raise ConfigError("segments", self.segments, "must be a whole number >= 1")
+        if self.segments > MAX_SEGMENTS:
+            raise ConfigError("segments", self.segments, f"must be at most {MAX_SEGMENTS} (3 decision variables "
+                                                         "each, for differential evolution to search)")
         if not (math.isfinite(self.horizon) and self.horizon > 0.0):
             raise ConfigError("duration", self.horizon, "must be > 0 s")
         if not (math.isfinite(self.f_max) and self.f_max > 0.0):
