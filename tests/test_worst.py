@@ -106,7 +106,8 @@ def test_a_decision_vector_worked_out_by_hand() -> None:
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"segments": 0, "horizon": 1.0, "f_max": 20.0}, "segments = 0: must be a whole number >= 1"),
     ({"segments": 2.5, "horizon": 1.0, "f_max": 20.0}, "segments = 2.5: must be a whole number >= 1"),
-    ({"segments": 100_000_000, "horizon": 1.0, "f_max": 20.0}, "segments = 100000000: must be at most 1000"),
+    ({"segments": 100_000_000, "horizon": 1.0, "f_max": 20.0},
+     "segments = 100000000: must be at most 1000 (3 decision variables each, for differential evolution to search)"),
     ({"segments": 4, "horizon": 0.0, "f_max": 20.0}, "duration = 0.0: must be > 0 s"),
     ({"segments": 4, "horizon": 1.0, "f_max": -1.0}, "f_max = -1.0: must be > 0 N"),
 ])
