@@ -30,8 +30,10 @@ import numpy as np
 from numpy.typing import NDArray
 from typing_extensions import assert_never
 
+from smrac.batch import model_family
 from smrac.commands import SCENARIOS, Command, Pause, Reset, Resume, Scenario, SetScenario, SwapSystem
 from smrac.config import ForceKind, SimConfig
+from smrac.controllers import ControllerName
 from smrac.errors import ConfigError, SmracError
 from smrac.layout import LOG_COLUMNS, T
 from smrac.pacing import Pacer, RateMeter
@@ -44,6 +46,9 @@ from smrac.system import System, build
 
 __all__ = ["MAX_LIVE_DURATION", "MIN_LIVE_DT", "RealtimeLoop", "Scenario", "Snapshot", "check_live_run",
            "run_headless"]
+
+#: One controller of each model family, whose kernels the loop loads before it starts.
+FAMILY_REPRESENTATIVES: tuple[ControllerName, ...] = ("paper", "compliant")
 
 Arr = NDArray[np.float64]
 
@@ -265,9 +270,24 @@ class RealtimeLoop:
     # --- the thread ----------------------------------------------------------
 
     def _warm_up(self) -> None:
-        """Load (or compile) the step kernel now, so that the paced loop starts on time."""
+        """Load (or compile) the step kernel now, so that the paced loop starts on time.
+
+        For both model families (:func:`smrac.batch.model_family`: the switched controllers'
+        two models, the fixed ones' one), since the Model's tuples make each family a type of
+        its own: a first switch of controller would otherwise compile for seconds (15–30 s on
+        a fresh machine) while someone drags the arm.
+        """
         scratch = np.empty((1, len(LOG_COLUMNS)))
-        simulate(self._system.model, self._system.table, self._state.copy(), np.full((1, 2), np.nan), scratch)
+        hands = np.full((1, 2), np.nan)
+        simulate(self._system.model, self._system.table, self._state.copy(), hands, scratch)
+        for name in FAMILY_REPRESENTATIVES:
+            try:
+                other = build(dataclasses.replace(self._system.config, controller=name, force="off",
+                                                  force_table=None))
+            except SmracError:  # e.g. a custom partition: that family cannot be switched to anyway
+                continue
+            if model_family(other) != model_family(self._system):
+                simulate(other.model, other.table, other.initial_state(), hands, scratch)
 
     def _reset_state(self) -> None:
         with self._lock:
