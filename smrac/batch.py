@@ -35,10 +35,10 @@ from numpy.typing import NDArray
 from smrac._jit import kernel
 from smrac.layout import LOG_COLUMNS
 from smrac.metrics import N_ACC, figures, fold_row
-from smrac.step import OK, STATUS, step
+from smrac.step import OK, status_text, step
 from smrac.system import System
 
-__all__ = ["BatchResult", "default_threads", "model_family", "run_batch", "simulate_batch", "status_text"]
+__all__ = ["BatchResult", "default_threads", "model_family", "run_batch", "simulate_batch"]
 
 Arr = NDArray[np.float64]
 SLICES_PER_THREAD = 8  # a thread takes 1/8 of its share at a time, so that the threads end together
@@ -94,11 +94,6 @@ class BatchResult:
     status: list[str]
     steps: NDArray[np.int64]
     states: Arr
-
-
-def status_text(code: int, steps: int, dt: float) -> str:
-    """A run's status as :func:`smrac.sim.run` words it: "ok", or what stopped it and when."""
-    return "ok" if code == OK else f"{STATUS[code]} at t = {steps * dt:.4f} s"
 
 
 def default_threads() -> int:

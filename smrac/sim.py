@@ -16,7 +16,7 @@ from smrac.errors import ConfigError, SimulationError
 from smrac.forces import ForceTable
 from smrac.hand import HandWorkspace
 from smrac.layout import AXES, COL, CSV_COLUMNS, LOG_COLUMNS, column
-from smrac.step import OK, STATUS, simulate
+from smrac.step import OK, simulate, status_text
 from smrac.system import System, offline_steps
 
 __all__ = ["RunResult", "Summary", "SummaryAccumulator", "read_force_csv", "read_hand_csv", "run", "write_csv"]
@@ -215,7 +215,7 @@ def run(
     wall = time.perf_counter() - start
     log = log[:done]
     acc.add(log)
-    message = "ok" if status == OK else f"{STATUS[status]} at t = {done * cfg.dt:.4f} s"
+    message = status_text(status, done, cfg.dt)
     if status != OK and raise_on_failure:
         raise SimulationError(f"simulation stopped: {message}")
     summary = acc.summary(wall, message, sim_time=done * cfg.dt)

@@ -63,7 +63,7 @@ from smrac.model import FORCE_CONSTANT, FORCE_PAPER, FORCE_TABLE, Model, Table
 from smrac.mrac import admittance_rk4, admittance_rk4_held, lyapunov
 from smrac.reference import region_of
 
-__all__ = ["COL", "CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "step"]
+__all__ = ["COL", "CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "status_text", "step"]
 
 #: |det J| [m²] below which the arm counts as singular and the loop stops: J⁻¹ in the
 #: controller would demand unbounded torque. For l1 = l2 = 0.85 m it is |x| ≈ 12 mm from the base.
@@ -74,6 +74,11 @@ STATUS = {OK: "ok", NO_REGION: "the reference state lies in no region of the par
           NOT_FINITE: "the state became non-finite",
           SINGULAR: f"the arm reached a singular configuration (|det J| < {MIN_DET_J} m²)"}
 
+
+
+def status_text(code: int, steps: int, dt: float) -> str:
+    """A run's status in words: "ok", or what stopped it and when (after ``steps`` steps of ``dt``)."""
+    return "ok" if code == OK else f"{STATUS[code]} at t = {steps * dt:.4f} s"
 
 @inline_kernel
 def external_force(m: Model, table: Table, t: float, x: float, y: float, vx: float, vy: float,

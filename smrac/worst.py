@@ -377,7 +377,7 @@ class _Record:
         beyond = np.array([score(f, s, VIOLATION) for f, s in zip(batch.figures, batch.status, strict=True)])
         for k, status in enumerate(batch.status):
             if status != "ok":
-                reason = status.split(" at t = ")[0]  # smrac.batch.status_text: "<what> at t = <when> s"
+                reason = status.split(" at t = ")[0]  # smrac.step.status_text: "<what> at t = <when> s"
                 self.stopped[reason] = self.stopped.get(reason, 0) + 1
             if (scores[k], status == "ok") > (self.value, self.status == "ok"):
                 self.value, self.z = float(scores[k]), candidates[k].copy()

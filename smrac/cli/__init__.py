@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NoReturn
 
 from smrac.cli._commands import EXIT_FAILED, cmd_bench, cmd_certify, cmd_run
@@ -118,24 +118,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     return dispatch(args)
 
 
+_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "run": cmd_run, "certify": cmd_certify, "compare": cmd_compare, "sweep": cmd_sweep, "worst": cmd_worst,
+    "bench": cmd_bench, "dashboard": cmd_dashboard,
+}
+
+
 def dispatch(args: argparse.Namespace) -> int:
     """Run a parsed subcommand, turning user errors into one line and status 2."""
     prog = DASHBOARD_PROG if args.command == "dashboard" else "smrac"
     try:
-        if args.command == "run":
-            return cmd_run(args)
-        if args.command == "certify":
-            return cmd_certify(args)
-        if args.command == "compare":
-            return cmd_compare(args)
-        if args.command == "sweep":
-            return cmd_sweep(args)
-        if args.command == "worst":
-            return cmd_worst(args)
-        if args.command == "bench":
-            return cmd_bench(args)
-        if args.command == "dashboard":
-            return cmd_dashboard(args)
+        command = _COMMANDS.get(args.command)
+        if command is not None:
+            return command(args)
         raise ConfigError("command", args.command, "is not a smrac command")
     except ConfigError as exc:
         return fail(str(exc), prog)
