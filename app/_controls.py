@@ -1,7 +1,13 @@
 """The control panel: live parameter sliders, run buttons, scenario and controller choice.
 
-Every change goes to the loop through ``RealtimeLoop.set_params`` or
-``set_controller`` (validated at once, applied at the next step boundary).
+Every change goes to the loop through ``RealtimeLoop.set_params``,
+``set_controller`` or ``set_scenario`` (validated and built, then applied at the
+next step boundary). Building a system can take a few hundred milliseconds (the
+certified controller re-derives its certificate), so none of it runs on viser's
+event loop, where it would hold up every client's messages, a drag's end and a
+disconnect included: the callbacks hand each change to :class:`ChangeWorker`, one
+thread that applies the latest value of each control in turn, so a slider dragged
+through a hundred values costs two builds, not a hundred.
 A change the library rejects, for example one that breaks the CQLF condition
 or a reference model's stability, or a controller that cannot run here
 (certified with F_max/K2 > L), raises ``ConfigError``; the panel then shows
@@ -15,6 +21,7 @@ import dataclasses
 import io
 import math
 import threading
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import viser
@@ -82,6 +89,63 @@ class LoopCommands(Protocol):
     def reset(self) -> None: ...
 
 
+class ChangeWorker:
+    """Applies the panel's changes on one background thread, the latest value of each control.
+
+    ``submit(key, value)`` replaces any value of ``key`` still waiting, so a burst
+    of slider positions coalesces to the last one; keys are applied in the order
+    their latest value arrived. ``apply(key, value)`` runs on the worker thread and
+    must catch what it expects: anything else is counted in ``errors`` and the
+    worker goes on.
+    """
+
+    def __init__(self, apply: Callable[[str, Any], None]) -> None:
+        self._apply = apply
+        self._pending: dict[str, Any] = {}
+        self._busy = False
+        self._closed = False
+        self._cv = threading.Condition()
+        self.applied = 0
+        """Changes applied so far (for tests: fewer than submitted when they coalesced)."""
+        self.errors = 0
+        self._thread = threading.Thread(target=self._run, name="smrac-panel-changes", daemon=True)
+        self._thread.start()
+
+    def submit(self, key: str, value: Any) -> None:
+        with self._cv:
+            self._pending.pop(key, None)  # to the end: the newest value of a key goes last
+            self._pending[key] = value
+            self._cv.notify()
+
+    def idle(self, timeout: float) -> bool:
+        """Wait until nothing is pending or being applied; False on timeout."""
+        with self._cv:
+            return self._cv.wait_for(lambda: not self._pending and not self._busy, timeout)
+
+    def close(self) -> None:
+        with self._cv:
+            self._closed = True
+            self._pending.clear()
+            self._cv.notify_all()
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                self._busy = False
+                self._cv.notify_all()
+                self._cv.wait_for(lambda: self._pending or self._closed)
+                if self._closed:
+                    return
+                key = next(iter(self._pending))
+                value = self._pending.pop(key)
+                self._busy = True
+            try:
+                self._apply(key, value)
+            except Exception:  # a bug, not a user error: keep the panel alive, count it
+                self.errors += 1
+            self.applied += 1
+
+
 class ControlPanel:
     """Builds the controls and routes them to the loop.
 
@@ -103,6 +167,11 @@ class ControlPanel:
         """The value of each slider's field that the loop accepted last."""
         self.accepted_controller: str = str(config.controller)
         """The controller the loop accepted last."""
+        self.accepted_scenario: str = scenario if scenario in SCENARIOS else "drag"
+        """The scenario the loop accepted last."""
+        self._specs = {s.field: s for s in SLIDERS}
+        self.changes = ChangeWorker(self._apply)
+        """Where every change is built and applied, off viser's event loop."""
         self.rejections = 0
         """Changes refused with ConfigError (for tests)."""
         self.export_gate = DownloadGate(server)
@@ -120,7 +189,7 @@ class ControlPanel:
             self.gui_scenario = gui.add_dropdown(
                 "Scenario",
                 SCENARIOS,
-                initial_value=scenario if scenario in SCENARIOS else "drag",
+                initial_value=self.accepted_scenario,
                 hint="drag: force from the hand only · paper: the paper's 7.5 N sinusoid · off: no force",
             )
             self.gui_controller = gui.add_dropdown(
@@ -128,11 +197,10 @@ class ControlPanel:
             )
         self.gui_settings = gui.add_markdown("All settings applied.")
         self.sliders: dict[str, viser.GuiSliderHandle[float]] = {}
-        specs = {s.field: s for s in SLIDERS}
         for title, fields in GROUPS:
             with gui.add_folder(title):
                 for field in fields:
-                    self.sliders[field] = self._add_slider(gui, specs[field])
+                    self.sliders[field] = self._add_slider(gui, self._specs[field])
 
         @self.gui_pause.on_click
         async def _(event: viser.GuiEvent) -> None:
@@ -153,14 +221,11 @@ class ControlPanel:
 
         @self.gui_scenario.on_update
         async def _(event: viser.GuiEvent) -> None:
-            try:
-                loop.set_scenario(self.gui_scenario.value)
-            except ConfigError as err:
-                self._reject("Scenario", str(err), event.client)
+            self.changes.submit("scenario", (self.gui_scenario.value, event.client))
 
         @self.gui_controller.on_update
         async def _(event: viser.GuiEvent) -> None:
-            self._choose_controller(self.gui_controller.value, event.client)
+            self.changes.submit("controller", (self.gui_controller.value, event.client))
 
     def _add_slider(self, gui: viser.GuiApi, spec: SliderSpec) -> viser.GuiSliderHandle[float]:
         start = self.accepted[spec.field]
@@ -173,33 +238,69 @@ class ControlPanel:
             hint=spec.hint,
         )
 
-        # async: updates run in order on the event loop (a thread-pool
-        # callback could apply an older slider position after a newer one).
-        # set_params only validates and queues, so this does not block.
+        # async and queue-only: the value is read here, in message order, and the build runs on
+        # the worker (a plain def would run in viser's pool, where an older position could land last).
         @slider.on_update
         async def _(event: viser.GuiEvent) -> None:
-            value = float(slider.value)
-            with self._lock:
-                if value == self.accepted[spec.field]:
-                    return  # our own revert, or no change
-                try:
-                    # A page can send any number; the server holds the control's own range.
-                    self._check_range(spec, slider, value)
-                    self._loop.set_params(**{spec.field: value})
-                except ConfigError as err:
-                    self.rejections += 1
-                    message = f"{spec.label} = {value:g} not applied: {err}"
-                    revert = self.accepted[spec.field]
-                else:
-                    self.accepted[spec.field] = value
-                    self.gui_settings.content = f"✓ {spec.label} = {value:g} applied."
-                    return
-            self._reject(spec.label, message, event.client)
-            # Re-enters this callback, which returns early. (The ignore: viser's
-            # props class hides the value setter from mypy.)
-            slider.value = revert  # type: ignore[misc]
+            self.changes.submit(spec.field, (slider.value, event.client))
 
         return slider
+
+    def _apply(self, key: str, change: tuple[object, viser.ClientHandle | None]) -> None:
+        """Apply one change on the worker thread (ChangeWorker)."""
+        value, client = change
+        if key == "scenario":
+            self._choose_scenario(value, client)
+        elif key == "controller":
+            self._choose_controller(value, client)
+        else:
+            self._set_param(self._specs[key], value, client)
+
+    def _set_param(self, spec: SliderSpec, raw: object, client: viser.ClientHandle | None) -> None:
+        slider = self.sliders[spec.field]
+        with self._lock:
+            try:
+                # A page can send anything: a number of the wrong kind is refused before float() sees it.
+                if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+                    raise ConfigError(spec.field, raw, "must be a number")
+                value = float(raw)
+                if value == self.accepted[spec.field]:
+                    return  # our own revert, or no change
+                # A page can send any number; the server holds the control's own range.
+                self._check_range(spec, slider, value)
+                self._loop.set_params(**{spec.field: value})
+            except ConfigError as err:
+                self.rejections += 1
+                shown = f"{raw:g}" if isinstance(raw, float) else repr(raw)
+                message = f"{spec.label} = {shown} not applied: {err}"
+                revert = self.accepted[spec.field]
+            else:
+                self.accepted[spec.field] = value
+                self.gui_settings.content = f"✓ {spec.label} = {value:g} applied."
+                return
+        self._reject(spec.label, message, client)
+        # Re-enters the slider's callback, which queues the accepted value: a no-change. (The ignore:
+        # viser's props class hides the value setter from mypy.)
+        slider.value = revert  # type: ignore[misc]
+
+    def _choose_scenario(self, name: object, client: viser.ClientHandle | None) -> None:
+        """Switch the loop's force source; a refusal is shown and the dropdown put back."""
+        with self._lock:
+            if name == self.accepted_scenario:
+                return
+            try:
+                if name not in SCENARIOS:  # a page can send what its dropdown does not offer
+                    raise ConfigError("scenario", name, f"must be one of {', '.join(SCENARIOS)}")
+                self._loop.set_scenario(str(name))
+            except ConfigError as err:
+                self.rejections += 1
+                message = f"Scenario not applied: {err}"
+            else:
+                self.accepted_scenario = str(name)
+                self.gui_settings.content = f"✓ Scenario {name} applied."
+                return
+        self._reject("Scenario", message, client)
+        self.gui_scenario.value = self.accepted_scenario  # type: ignore[misc, assignment]
 
     def _choose_controller(self, name: object, client: viser.ClientHandle | None) -> None:
         """Switch the loop to ``name``; a refusal is shown and the dropdown put back."""
@@ -218,7 +319,7 @@ class ControlPanel:
                 self.gui_settings.content = f"✓ Controller {name} applied."
                 return
         self._reject("Controller", message, client)
-        # Re-enters the callback, which returns early (the ignore: as for the sliders).
+        # Re-enters the callback, which queues a no-change (the ignore: as for the sliders).
         self.gui_controller.value = self.accepted_controller  # type: ignore[misc]
 
     def _check_range(self, spec: SliderSpec, slider: viser.GuiSliderHandle[float], value: float) -> None:
@@ -236,6 +337,10 @@ class ControlPanel:
         self.gui_settings.content = f"**⚠ {message}**"
         if client is not None:
             client.add_notification(f"{what}: not applied", message, color="red", auto_close_seconds=8.0)
+
+    def close(self) -> None:
+        """Stop the change worker (changes still waiting are dropped)."""
+        self.changes.close()
 
     def show_paused(self, paused: bool) -> None:
         """Keep the pause button's label in step with the loop."""

@@ -27,6 +27,7 @@ import concurrent.futures
 import gc
 import http
 import logging
+import math
 import struct
 import threading
 import time
@@ -103,11 +104,32 @@ class _Quota:
 # --- 1 and 5: what a client may send ---------------------------------------------------------
 
 
+def value_fits(current: object, new: object) -> bool:
+    """Whether ``new`` is a value of the kind the control now holds (``current``), as viser casts it.
+
+    viser converts a client's value with ``type(current)(new)`` (element-wise for a
+    tuple) inside its own handler, so ``"abc"`` for a slider raised there, once per
+    message. A number control takes a finite int or float (not a bool), a text
+    control a str, a checkbox a bool, a tuple control a list of such of the same length.
+    """
+    if isinstance(current, tuple):
+        return (isinstance(new, (list, tuple)) and len(new) == len(current)
+                and all(value_fits(c, n) for c, n in zip(current, new, strict=True)))
+    if isinstance(current, bool):
+        return isinstance(new, bool)
+    if isinstance(current, (int, float)):
+        return isinstance(new, (int, float)) and not isinstance(new, bool) and math.isfinite(new)
+    if isinstance(current, str):
+        return isinstance(new, str)
+    return current is None or type(new) is type(current)
+
+
 class MessageScreen:
     """Filters every message a client sends before viser dispatches it."""
 
     def __init__(self) -> None:
         self._quota = _Quota()
+        self._server: viser.ViserServer | None = None
 
     def screen(self, client_id: int, message: infra.Message, *, report: bool = True) -> infra.Message | None:
         """The message as viser may see it, or ``None`` to drop it."""
@@ -122,9 +144,26 @@ class MessageScreen:
         if report and len(kept) != len(updates):
             names = ",".join(sorted(_shown(name) for name in updates if name not in CLIENT_WRITABLE_PROPS))
             self._refuse(client_id, f"GuiUpdateMessage {{{names}}}", f"dropped (gui uuid {_shown(message.uuid)})")
+        if "value" in kept and not self._fits(message.uuid, kept["value"]):
+            if report:
+                self._refuse(client_id, f"GuiUpdateMessage value {_shown(kept['value'])}",
+                             f"dropped: not a value of that control (gui uuid {_shown(message.uuid)})")
+            del kept["value"]
         if not kept:
             return None
         return _messages.GuiUpdateMessage(message.uuid, kept)
+
+    def _fits(self, uuid: object, value: object) -> bool:
+        """Whether ``value`` suits the GUI input ``uuid`` (server-wide or a client's); unknown uuids pass
+        (viser ignores them)."""
+        if self._server is None:
+            return True
+        apis = [self._server.gui, *(c.gui for c in self._server.get_clients().values())]
+        for api in apis:
+            handle = api._gui_input_handle_from_uuid.get(uuid)  # type: ignore[call-overload]
+            if handle is not None:
+                return value_fits(handle._impl.value, value)
+        return True
 
     def _refuse(self, client_id: int, what: str, why: str) -> None:
         self._quota.warn(f"client {client_id}", "guard: client %s sent %s: %s", client_id, what, why)
@@ -146,6 +185,7 @@ class MessageScreen:
         GUI) and the connection's (the client's own GUI); both are screened,
         and only the first reports.
         """
+        self._server = server
         websock = server._websock_server
         websock._handle_incoming_message = self.wrap(  # type: ignore[method-assign, assignment]
             websock._handle_incoming_message, report=True

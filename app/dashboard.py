@@ -137,6 +137,7 @@ class Dashboard:
         """Stop the display thread and the server. Idempotent."""
         self._stop.set()
         self._wake.set()
+        self.controls.close()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
             self._thread = None

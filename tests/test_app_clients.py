@@ -9,6 +9,7 @@ on its event loop and the loop applies commands at its next step boundary.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -17,6 +18,7 @@ import numpy as np
 import pytest
 
 from app._gizmo import HAND_TAKEN_TITLE
+from app._guard import LOG_LIMIT
 from app._server import SHARE_REFUSED_BODY
 from app.dashboard import Dashboard
 from tests.support.dashboard import StandInClient, poll, running_dashboard
@@ -240,3 +242,79 @@ def test_many_connections_leave_nothing_behind(dash: Dashboard) -> None:
     poll(lambda: not dash.gizmos._gizmos, TIMEOUT)
     assert dash.ownership.owner is None
     assert dash.loop.snapshot().hand is None
+
+
+def test_a_release_is_not_held_up_by_a_burst_of_slow_rebuilds() -> None:
+    """The adversarial pass: φ dragged with certified selected rebuilt the certificate on viser's event
+    loop (~0.3 s a value), and a hand that let go and left kept pushing for a minute. Now the burst goes
+    to the panel's worker and coalesces; the release and the disconnect reach the loop at once."""
+    from smrac.config import SimConfig
+
+    burst = 40
+    with running_dashboard("drag", SimConfig(controller="certified")) as dash:
+        client = StandInClient(dash.port)
+        client.register()
+        poll(lambda: dash.server.get_clients(), TIMEOUT)
+        client.gizmo_owner(TIMEOUT)
+        ee0 = dash.loop.snapshot().ee.copy()
+        client.drag_start()
+        client.drag_to(ee0[0] + 0.3, ee0[1])
+        poll(lambda: dash.loop.snapshot().force[0] > 0.5, TIMEOUT)
+        slider = dash.controls.sliders["phi"]._impl.uuid
+        for k in range(burst):
+            client.set_gui_value(slider, 0.01 + 0.001 * k)
+        client.drag_end()
+        sent = time.monotonic()
+        poll(lambda: dash.loop.snapshot().hand is None, TIMEOUT)
+        released = time.monotonic() - sent
+        assert dash.ownership.owner is None
+        poll(lambda: dash.controls.changes.idle(0.0) and dash.controls.accepted["phi"] > 0.0489, 120.0)
+        poll(lambda: dash.loop.snapshot().config.phi == dash.controls.accepted["phi"], TIMEOUT)
+        assert dash.loop.snapshot().config.phi == pytest.approx(0.01 + 0.001 * (burst - 1))
+        # every value went through the one worker, and most of them were skipped for a newer one
+        assert dash.controls.changes.applied < burst / 2
+        assert dash.controls.changes.errors == 0
+        # the same with a disconnect in place of the release
+        client.drag_start()
+        client.drag_to(ee0[0] - 0.3, ee0[1])
+        poll(lambda: dash.loop.snapshot().hand is not None, TIMEOUT)
+        for k in range(burst):
+            client.set_gui_value(slider, 0.1 + 0.001 * k)
+        client.close()
+        sent = time.monotonic()
+        poll(lambda: dash.loop.snapshot().hand is None, TIMEOUT)
+        left = time.monotonic() - sent
+        assert dash.ownership.owner is None
+    # 40 builds on the event loop took 10+ s before the release got through; here neither the release
+    # nor the disconnect waits for any of them (seconds of slack: two cores shared with loop and build)
+    assert released < 3.0
+    assert left < 3.0
+
+
+def test_a_value_of_the_wrong_type_is_dropped_at_the_guard(dash: Dashboard, connect: Any,
+                                                            caplog: pytest.LogCaptureFixture) -> None:
+    """A page can send "abc" to a slider; viser's handler casts it with float() and raised, once per message
+    ("Task exception was never retrieved"). The guard drops it with one quota'd log line instead."""
+    client = connect()
+    slider = dash.controls.sliders["gamma1"]
+    with caplog.at_level(logging.WARNING):
+        for bad in ("abc", [1, 2], None, True, float("nan")):
+            client.set_gui_value(slider._impl.uuid, bad)
+        client.set_gui_value(dash.controls.gui_scenario._impl.uuid, 3)
+        client.set_gui_value(slider._impl.uuid, 300.0)  # and the control still works
+        poll(lambda: dash.loop.snapshot().config.gamma1 == 300.0, TIMEOUT)
+    refused = [r.getMessage() for r in caplog.records if "not a value of that control" in r.getMessage()]
+    assert len(refused) == LOG_LIMIT  # six refusals, the guard's quota of log lines, and a line that says so
+    assert any("are not logged" in r.getMessage() for r in caplog.records)
+    assert dash.controls.gui_scenario.value == "drag"
+    assert not [r for r in caplog.records if r.exc_info or "never retrieved" in r.getMessage()]
+    assert dash.controls.changes.errors == 0
+
+
+def test_a_refused_scenario_puts_the_dropdown_back(dash: Dashboard, connect: Any) -> None:
+    client = connect()
+    client.set_gui_value(dash.controls.gui_scenario._impl.uuid, "evil")
+    poll(lambda: dash.controls.rejections == 1, TIMEOUT)
+    poll(lambda: dash.controls.gui_scenario.value == "drag", TIMEOUT)
+    assert dash.loop.snapshot().scenario == "drag"
+    assert "Scenario not applied" in dash.controls.gui_settings.content
