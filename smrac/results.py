@@ -4,13 +4,16 @@ While a sweep runs, each finished chunk is one Parquet file in ``OUT.parts/``,
 written to a temporary name and renamed, so a part is either whole or absent:
 an interruption loses at most the chunks in flight, and the table can never hold
 a partial or a duplicated row. ``OUT.parts/sweep.json`` holds the sweep's
-description and fingerprint; ``--resume`` continues only the same sweep. When the
-last chunk is in, the parts are joined in scenario order into ``OUT`` (Parquet, or
-CSV for ``*.csv``), also through a rename, and the parts are removed.
+description and fingerprint; ``--resume`` continues only the same sweep, and first
+checks every part: one that does not read back, or holds other scenarios than its
+chunk's, is redone (named in one line). When the last chunk is in, the parts are
+joined in scenario order into ``OUT`` (Parquet, or CSV for ``*.csv``), also through
+a rename, and the parts are removed.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -74,12 +77,14 @@ def _atomic(path: pathlib.Path, write: Any) -> None:
 class TableWriter:
     """The parts of one sweep's table (see the module docstring)."""
 
-    def __init__(self, out: str | pathlib.Path, sweep: Sweep, resume: bool = False) -> None:
+    def __init__(self, out: str | pathlib.Path, sweep: Sweep, resume: bool = False,
+                 notify: Callable[[str], None] | None = None) -> None:
         self.out = pathlib.Path(out)
         self.format = check_out(out)
         self.sweep = sweep
         self.parts = self.out.with_name(self.out.name + ".parts")
         self.resumed = 0
+        self._done: set[int] = set()
         stamp = self.parts / "sweep.json"
         if self.parts.exists():
             if not resume:
@@ -92,7 +97,8 @@ class TableWriter:
             if digest != sweep.digest():
                 raise ConfigError("resume", str(out), "was started with another sweep (other axes, controllers, "
                                                       "forces, base parameters or chunk size)")
-            self.resumed = len(self.done())
+            self._done = self._check_parts(notify)
+            self.resumed = len(self._done)
         else:
             self.parts.mkdir()
             text = json.dumps({"digest": sweep.digest(), "sweep": sweep.describe()}, indent=1, default=str)
@@ -102,14 +108,52 @@ class TableWriter:
         return self.parts / f"part-{k:06d}.parquet"
 
     def done(self) -> set[int]:
-        """The chunks whose part is on disk."""
-        n = len(self.sweep.chunks())
-        return {k for k in range(n) if self._part(k).is_file()}
+        """The chunks whose part is on disk and holds exactly that chunk's scenarios."""
+        return set(self._done)
+
+    def _check_parts(self, notify: Callable[[str], None] | None) -> set[int]:
+        """The chunks whose part on disk reads back and holds exactly its chunk's scenarios (their
+        numbers, controllers, forces and swept values). Any other part is removed, its chunk to be
+        redone, and ``notify`` is told why in one line."""
+        done = set()
+        for k, (first, end) in enumerate(self.sweep.chunks()):
+            path = self._part(k)
+            if not path.is_file():
+                continue
+            wrong = self._wrong(path, first, end)
+            if wrong is None:
+                done.add(k)
+            else:
+                self._reject(path, k, first, end, wrong, notify)
+        return done
+
+    def _wrong(self, path: pathlib.Path, first: int, end: int) -> str | None:
+        """What is wrong with ``path`` as the part of scenarios ``first .. end − 1``, or None."""
+        try:
+            table = pq.read_table(path, schema=schema(self.sweep))
+        except (pa.ArrowException, OSError, ValueError) as exc:
+            reason = " ".join(str(exc).split())
+            return f"cannot be read as a part ({reason[:100]}{'...' if len(reason) > 100 else ''})"
+        expected = self.sweep.param_columns(first, end)
+        if table.num_rows != end - first:
+            return f"holds {table.num_rows} rows, not the chunk's {end - first}"
+        for name, values in expected.items():
+            if table.column(name).to_pylist() != values:
+                return f"holds other scenarios than the chunk's (its {name} column differs)"
+        return None
+
+    def _reject(self, path: pathlib.Path, k: int, first: int, end: int, why: str,
+                notify: Callable[[str], None] | None) -> None:
+        with contextlib.suppress(OSError):  # a part that stays is replaced when its chunk is written
+            path.unlink()
+        if notify is not None:
+            notify(f"part {path} {why}: redoing chunk {k} (scenarios {first} to {end - 1})")
 
     def write(self, k: int, columns: Columns) -> None:
         """Chunk ``k``'s rows, whole or not at all."""
         table = _arrow(columns, self.sweep)
         _atomic(self._part(k), lambda p: pq.write_table(table, p))
+        self._done.add(k)
 
     def finish(self) -> pa.Table:
         """Join the parts in order into ``out`` and remove them; the whole table."""
@@ -170,9 +214,14 @@ def local_runner(threads: int | None = None) -> Runner:
 
 
 def run_sweep(sweep: Sweep, out: str | pathlib.Path, resume: bool = False, runner: Runner | None = None,
-              progress: Callable[[int], None] | None = None) -> tuple[pa.Table, int]:
-    """Run every chunk not on disk yet, then join the table; returns it and the chunks resumed from disk."""
-    writer = TableWriter(out, sweep, resume)
+              progress: Callable[[int], None] | None = None,
+              notify: Callable[[str], None] | None = None) -> tuple[pa.Table, int]:
+    """Run every chunk not on disk yet, then join the table; returns it and the chunks resumed from disk.
+
+    On a resume every part is checked first, before any chunk runs: one that does not read back, or
+    holds other scenarios than its chunk's, is redone, and ``notify`` gets a line naming it.
+    """
+    writer = TableWriter(out, sweep, resume, notify)
     spans = sweep.chunks()
     done = writer.done()
     if progress is not None and done:

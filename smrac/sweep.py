@@ -282,6 +282,21 @@ class Sweep:
             out[r.field] = float(self._sample[where[-1], k])
         return out
 
+    def param_columns(self, first: int, end: int) -> Columns:
+        """The columns ``scenario``, ``controller``, ``force`` and the swept fields of scenarios
+        ``first .. end − 1``: what :meth:`params` gives each of them, at once."""
+        if not 0 <= first <= end <= self.size:
+            raise IndexError((first, end))
+        index = np.arange(first, end)
+        where = np.unravel_index(index, self.shape)
+        out: Columns = {"scenario": index.tolist(), "controller": [self.controllers[i] for i in where[0]],
+                        "force": [self.forces[i] for i in where[1]]}
+        for k, axis in enumerate(self.grid):
+            out[axis.field] = np.asarray(axis.values, dtype=np.float64)[where[2 + k]].tolist()
+        for k, r in enumerate(self.random):
+            out[r.field] = self._sample[where[-1], k].tolist()
+        return out
+
     def config(self, index: int) -> SimConfig:
         """The SimConfig of scenario ``index`` (ConfigError if the combination is not valid)."""
         p = self.params(index)

@@ -237,6 +237,55 @@ def test_an_interrupted_sweep_resumes_without_redoing_its_chunks(tmp_path: pathl
     assert not out.with_name(out.name + ".parts").exists()
 
 
+def test_a_resume_redoes_parts_that_are_broken_or_of_another_chunk(tmp_path: pathlib.Path) -> None:
+    """A truncated, an empty, a garbage part, and a valid part copied from another chunk: each is named in
+    one line before any chunk runs, and redone; the table is the uninterrupted sweep's."""
+    sweep = Sweep(base=SimConfig(), grid=(parse_grid("force_amplitude=4:20:10"),), duration=0.3, chunk=2)
+    whole, _ = run_sweep(sweep, tmp_path / "whole.parquet")
+    out = tmp_path / "cut.parquet"
+    with pytest.raises(_InterruptedError):
+        run_sweep(sweep, out, runner=_failing_after(4, []))
+    parts = out.with_name(out.name + ".parts")
+    part = [parts / f"part-{k:06d}.parquet" for k in range(len(sweep.chunks()))]
+    good = part[0].read_bytes()
+    part[0].write_bytes(good[: len(good) // 2])  # truncated
+    part[1].write_bytes(b"")  # empty
+    part[2].write_bytes(b"PAR1 garbage PAR1")
+    part[4].write_bytes(part[3].read_bytes())  # chunk 3's rows under chunk 4's name
+    events: list[str] = []
+
+    def runner(sweep: Sweep, todo: Sequence[int], progress: Any) -> Iterator[tuple[int, Columns]]:
+        events.append(f"run {list(todo)}")
+        yield from local_runner()(sweep, todo, progress)
+
+    table, resumed = run_sweep(sweep, out, resume=True, runner=runner, notify=events.append)
+    assert resumed == 1  # chunk 3 alone
+    assert events[-1] == "run [0, 1, 2, 4]", events
+    assert len(events) == 5 and [e.split(" ")[1] for e in events[:4]] == [str(part[k]) for k in (0, 1, 2, 4)]
+    assert all("\n" not in e for e in events)
+    assert events[3] == (f"part {part[4]} holds other scenarios than the chunk's (its scenario column differs): "
+                         "redoing chunk 4 (scenarios 8 to 9)")
+    assert events[0].endswith("redoing chunk 0 (scenarios 0 to 1)") and "cannot be read as a part" in events[0]
+    assert _same(table.to_pydict(), whole.to_pydict())
+
+
+def test_a_broken_part_is_one_line_on_the_command_line(tmp_path: pathlib.Path) -> None:
+    out = tmp_path / "s.parquet"
+    argv = ["sweep", "--grid", "force_amplitude=4:20:4", "--duration", "0.3", "--chunk", "2", "--out", str(out)]
+    sweep = Sweep(base=SimConfig(), grid=(parse_grid("force_amplitude=4:20:4"),), duration=0.3, chunk=2)
+    with pytest.raises(_InterruptedError):
+        run_sweep(sweep, out, runner=_failing_after(1, []))
+    part = out.with_name(out.name + ".parts") / "part-000000.parquet"
+    part.write_bytes(part.read_bytes()[:100])
+    code, stdout, stderr = _main([*argv, "--resume"])
+    assert code == 0, stderr
+    assert "Traceback" not in stderr
+    line = next(line for line in stderr.splitlines() if "part-000000" in line)
+    assert line.startswith(f"sweep: part {part} cannot be read as a part (")
+    assert line.endswith(": redoing chunk 0 (scenarios 0 to 1)")
+    assert "0 chunks resumed" not in stdout and pq.read_table(out).num_rows == 4
+
+
 def test_a_resume_of_another_sweep_is_refused(tmp_path: pathlib.Path) -> None:
     out = tmp_path / "s.parquet"
     with pytest.raises(_InterruptedError):

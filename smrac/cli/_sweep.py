@@ -169,7 +169,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
               file=sys.stderr)
     t0 = time.perf_counter()
     try:
-        table, resumed = run_sweep(sweep, args.out, resume=args.resume, runner=runner, progress=progress)
+        table, resumed = run_sweep(sweep, args.out, resume=args.resume, runner=runner, progress=progress,
+                                   notify=lambda line: print(f"sweep: {line}", file=sys.stderr))
     finally:
         bar.close()
     wall = time.perf_counter() - t0
