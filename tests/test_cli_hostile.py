@@ -157,6 +157,43 @@ def test_unwritable_outputs_fail_before_the_run(argv: list[str], message: str,
     assert capsys.readouterr().out == ""  # refused before the run, not after it
 
 
+_SWEEP = ["sweep", "--grid", "kp=300,400", "--duration", "0.2"]
+_WORST = ["worst", "--segments", "2", "--duration", "0.2", "--popsize", "16", "--maxiter", "0"]
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    ([*_SWEEP, "--out", "/proc/x.parquet"], "out = '/proc/x.parquet': cannot be written ("),
+    ([*_SWEEP, "--out", "/proc/x.csv"], "out = '/proc/x.csv': cannot be written ("),
+    ([*_WORST, "--out", "/proc/x.csv"], "out = '/proc/x.csv': cannot be written ("),
+    ([*_WORST, "--out", "/dev/full"], "out = '/dev/full': cannot be written (No space left on device)"),
+], ids=["sweep-parquet", "sweep-csv", "worst-proc", "worst-dev-full"])
+def test_unwritable_sweep_and_worst_outputs_fail_before_the_run(argv: list[str], message: str,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    line = _one_line(capsys, argv)
+    assert line.startswith(f"smrac: error: {message}") and line.endswith(")")
+    assert capsys.readouterr().out == ""  # refused before the sweep or the search, not after it
+
+
+@pytest.mark.parametrize("command", ["sweep", "worst"])
+def test_a_full_disk_fails_sweep_and_worst_before_they_run(command: str, tmp_path: pathlib.Path) -> None:
+    out = tmp_path / ("s.parquet" if command == "sweep" else "w.csv")
+    argv = [*(_SWEEP if command == "sweep" else _WORST), "--out", str(out)]
+    proc = subprocess.run([sys.executable, "-m", "smrac", *argv], capture_output=True, text=True, cwd=REPO,
+                          timeout=300, preexec_fn=lambda: _limited(64))
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr == f"smrac: error: out = '{out}': cannot be written (File too large)\n"
+    assert proc.stdout == "" and list(tmp_path.iterdir()) == []  # no probe, no parts left behind
+
+
+def test_a_sweep_probe_keeps_the_table_already_there(tmp_path: pathlib.Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "s.csv"
+    out.write_text("precious\n", encoding="ascii")
+    assert _main([*_SWEEP, "--grid", "kd=30,40", "--out", str(out), "--figures", "/proc/x"]) == 2
+    assert out.read_text(encoding="ascii") == "precious\n" and list(tmp_path.iterdir()) == [out]
+    assert capsys.readouterr().err.startswith("smrac: error: figures = '/proc/x': cannot be created (")
+
+
 @pytest.mark.parametrize("record", ["/dev/full", "/proc/x.csv"])
 @pytest.mark.parametrize("headless", [True, False], ids=["headless", "served"])
 def test_an_unwritable_recording_fails_before_the_loop(record: str, headless: bool,

@@ -130,6 +130,30 @@ def _check_output_paths(out: str | None, figures: str | None) -> None:
         raise ConfigError("figures", figures, "exists and is not a directory")
 
 
+def _probe_out(out: str, probe: pathlib.Path | None = None) -> None:
+    """Open ``out`` as ``run --out`` opens it (:func:`smrac.recorder.open_csv`: a header written and
+    flushed), so that a read-only or missing place, /dev/full or a full disk is a ConfigError naming
+    ``out`` now rather than a traceback after the run. A file the probe created is removed again;
+    an ``out`` already there is left as run's is (truncated to a header), for the command to overwrite.
+
+    ``probe``: the file to write instead of ``out`` itself, in its folder, for a writer that
+    renames its result into place (a sweep's table), so that an ``out`` already there stays whole.
+    """
+    from smrac.recorder import open_csv
+
+    target = pathlib.Path(out) if probe is None else probe
+    created = not target.exists()
+    try:
+        open_csv(target, field="out").close()
+    except ConfigError as exc:
+        raise ConfigError("out", out, exc.reason) from None
+    except OSError as exc:  # the close's flush: nothing is left to flush after open_csv's own
+        raise ConfigError("out", out, f"cannot be written ({exc.strerror or exc})") from None
+    finally:
+        if created and target.is_file():
+            target.unlink()
+
+
 def _probe_directory(directory: str) -> None:
     """Create ``directory`` and write, flush and remove a file in it: ConfigError if either fails."""
     path = pathlib.Path(directory)

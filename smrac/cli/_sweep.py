@@ -5,13 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import pathlib
 import sys
 import threading
 import time
 from typing import Any
 
-from smrac.cli._commands import _probe_directory
+from smrac.cli._commands import _probe_directory, _probe_out
 from smrac.cli._flags import _number, config_from_args
 from smrac.cli._output import ProgressBar, finite_json
 from smrac.controllers import CONTROLLER_NAMES
@@ -143,6 +144,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from smrac.results import check_out, run_sweep
 
     check_out(args.out)
+    out = pathlib.Path(args.out)
+    _probe_out(args.out, probe=out.with_name(f".{out.name}.probe-{os.getpid()}"))
     if args.figures:
         _probe_directory(args.figures)
     runner = make_runner(args)

@@ -16,7 +16,7 @@ import shlex
 import sys
 from typing import TYPE_CHECKING, Any
 
-from smrac.cli._commands import EXIT_FAILED, _check_output_paths, _probe_directory
+from smrac.cli._commands import EXIT_FAILED, _check_output_paths, _probe_directory, _probe_out
 from smrac.cli._flags import _flag, _number, config_fields, config_from_args
 from smrac.cli._output import ProgressBar, finite_json, json_default
 from smrac.errors import ConfigError
@@ -70,6 +70,8 @@ def cmd_worst(args: argparse.Namespace) -> int:
     _check_output_paths(args.out, args.figures)
     system = base_system(config, space.horizon)
     offline_steps(space.horizon, config.dt)  # ConfigError now, not after the search, if the replay would not fit
+    if args.out:
+        _probe_out(args.out)
     if args.figures:
         _probe_directory(args.figures)
     progress = None if args.json or not sys.stderr.isatty() else ProgressBar(budget.evaluations, unit="runs", rate=True)
