@@ -28,14 +28,17 @@ time on a worker, one thread each, as more would oversubscribe its cores.
 
 A worker that dies loses only the chunks it was running, or had finished and
 not yet sent: the scheduler gives them to another worker. A chunk is given up,
-as a :class:`~smrac.errors.SmracError`, only when ``allowed-failures + 1``
+as a :class:`~smrac.errors.ClusterError`, only when ``allowed-failures + 1``
 workers (4, Dask's default ``distributed.scheduler.allowed-failures`` being 3)
 have died running it. A part is written only when a chunk's rows have arrived
 whole, so the table ends complete with each scenario once. Tasks are not also
 retried on an exception (``retries=``): an exception from
 :func:`~smrac.sweep.run_chunk` is deterministic (a scenario's own ConfigError is
-already a row), so it would only fail again. A scheduler that is lost stops the
-sweep with a SmracError; the parts written stay, for ``--resume``.
+already a row), so it would only fail again. A scheduler that is lost (a chunk
+cancelled, or its result's connection closed) stops the sweep with a
+:class:`~smrac.errors.ClusterError`, as does a chunk given up; the parts written
+stay, for ``--resume``. An exception the chunk itself raised on its worker is
+raised as it is.
 
 The cluster's workers need the same smrac installed (and, for a ``file:PATH``
 force source, the file at the same path).
@@ -52,7 +55,7 @@ from concurrent.futures import CancelledError
 from typing import TYPE_CHECKING, Any
 
 from smrac.batch import default_threads
-from smrac.errors import ConfigError, SmracError
+from smrac.errors import ClusterError, ConfigError
 from smrac.sweep import Columns, Sweep, run_chunk
 
 if TYPE_CHECKING:
@@ -170,7 +173,7 @@ def run_on(client: Client, sweep: Sweep, todo: Sequence[int],
     ``progress(n)`` is told of each finished chunk's n scenarios. The chunks not yet
     yielded are cancelled when the iteration stops early (an error, Ctrl-C, ``close()``).
     """
-    from distributed import KilledWorker, as_completed
+    from distributed import as_completed
 
     spans = sweep.chunks()
     tag = sweep.digest()[:12]
@@ -181,19 +184,17 @@ def run_on(client: Client, sweep: Sweep, todo: Sequence[int],
                                 key=f"smrac-chunk-{tag}-{k}", resources=resources) for k in todo}
     chunk_of = {future.key: k for k, future in pending.items()}
     try:
-        for future in as_completed(list(pending.values()), loop=client.loop):
+        completed = as_completed(list(pending.values()), loop=client.loop)
+        while True:
+            try:
+                future = next(completed)
+            except StopIteration:
+                break
+            except OSError as exc:  # the connection to the scheduler closed while waiting (CommClosedError)
+                raise ClusterError(f"the connection to the Dask scheduler was lost ({_why(exc)}); {_KEPT}") from None
             k = chunk_of[future.key]
             first, end = spans[k]
-            try:
-                rows = future.result()
-            except KilledWorker as exc:
-                raise SmracError(
-                    f"chunk {k} (scenarios {first} to {end - 1}) was given up after {exc.allowed_failures + 1} "
-                    f"workers died running it (Dask's allowed-failures); {_KEPT}") from None
-            except CancelledError as exc:  # the scheduler is gone (or the chunk was cancelled by hand)
-                why = getattr(exc, "reason", None) or "cancelled"
-                raise SmracError(f"chunk {k} (scenarios {first} to {end - 1}) was lost on the cluster ({why}); "
-                                 f"{_KEPT}") from None
+            rows = _rows(future, f"chunk {k} (scenarios {first} to {end - 1})")
             del pending[k]
             future.release()  # its rows leave the worker's memory
             if progress is not None:
@@ -201,7 +202,35 @@ def run_on(client: Client, sweep: Sweep, todo: Sequence[int],
             yield k, rows
     finally:
         if pending:
-            client.cancel(list(pending.values()))
+            with contextlib.suppress(OSError):  # best effort: the scheduler may be gone
+                client.cancel(list(pending.values()))
+
+
+def _rows(future: Any, where: str) -> Columns:
+    """The rows of a finished chunk's ``future``; ClusterError when the cluster failed it (``where``
+    names the chunk). An exception raised by the chunk itself on its worker is raised as it is."""
+    from distributed import KilledWorker
+
+    try:
+        rows: Columns = future.result()
+    except KilledWorker as exc:
+        raise ClusterError(f"{where} was given up after {exc.allowed_failures + 1} workers died running it "
+                           f"(Dask's allowed-failures); {_KEPT}") from None
+    except CancelledError as exc:  # the scheduler is gone (or the chunk was cancelled by hand)
+        why = getattr(exc, "reason", None) or "cancelled"
+        raise ClusterError(f"{where} was lost on the cluster ({why}); {_KEPT}") from None
+    except Exception as exc:
+        if future.status == "error":  # the task raised it: the chunk's own exception, not the cluster's
+            raise
+        # its result could not be fetched: the connection closed (CommClosedError), the scheduler is gone
+        raise ClusterError(f"{where} was lost on the cluster ({_why(exc)}); {_KEPT}") from None
+    return rows
+
+
+def _why(exc: BaseException) -> str:
+    """``exc`` in one short line."""
+    text = " ".join(f"{type(exc).__name__}: {exc}".split())
+    return text if len(text) <= 160 else text[:157] + "..."
 
 
 class DaskRunner:

@@ -7,7 +7,7 @@ and the dashboard can show it as it is.
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "CqlfError", "SimulationError", "SmracError", "UrdfError"]
+__all__ = ["ClusterError", "ConfigError", "CqlfError", "SimulationError", "SmracError", "UrdfError"]
 
 
 class SmracError(Exception):
@@ -40,6 +40,14 @@ class CqlfError(ConfigError):
 
 class SimulationError(SmracError, RuntimeError):
     """The simulation reached a state it cannot continue from (non-finite, no region)."""
+
+
+class ClusterError(SmracError, RuntimeError):
+    """The Dask cluster failed under a sweep (its scheduler lost, a chunk given up): not the input's fault.
+
+    The chunks finished before it are on disk; the command line exits with status 3 and
+    says to rerun with ``--resume``.
+    """
 
 
 def _short(value: object) -> str:

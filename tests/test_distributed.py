@@ -16,6 +16,7 @@ import math
 import multiprocessing
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -30,8 +31,8 @@ import pytest
 
 from smrac import cli
 from smrac.config import SimConfig
-from smrac.distributed import RESOURCE, chunk_threads, dask_runner
-from smrac.errors import ConfigError, SmracError
+from smrac.distributed import RESOURCE, _rows, chunk_threads, dask_runner
+from smrac.errors import ClusterError, ConfigError
 from smrac.results import local_runner, run_sweep
 from smrac.sweep import Sweep, parse_grid
 
@@ -174,7 +175,7 @@ def test_a_worker_killed_mid_sweep_loses_only_its_chunk(cluster: Cluster, tmp_pa
 
 
 def test_a_lost_scheduler_stops_the_sweep_in_one_line_and_resume_completes_it(tmp_path: pathlib.Path) -> None:
-    """SIGKILL the scheduler as the first chunk arrives: the sweep stops with a SmracError naming the chunk
+    """SIGKILL the scheduler as the first chunk arrives: the sweep stops with a ClusterError naming the chunk
     (no hang), the chunks done stay on disk, and --resume in this process completes the table."""
     sweep = Sweep(base=SimConfig(), grid=(parse_grid("force_amplitude=0:20:24"),), duration=2.0, chunk=4)
     want = run_sweep(sweep, tmp_path / "local.parquet", runner=local_runner())[0]
@@ -187,7 +188,7 @@ def test_a_lost_scheduler_stops_the_sweep_in_one_line_and_resume_completes_it(tm
                 os.killpg(lonely.scheduler.pid, signal.SIGKILL)
                 lonely.scheduler.wait()
 
-        with pytest.raises(SmracError, match=r"^chunk \d+ \(scenarios \d+ to \d+\) was lost on the cluster \(.+\); "
+        with pytest.raises(ClusterError, match=r"^chunk \d+ \(scenarios \d+ to \d+\) was lost on the cluster \(.+\); "
                                              r"the chunks done are kept: rerun with --resume$"):
             run_sweep(sweep, out, runner=dask_runner(scheduler=lonely.address), progress=kill_scheduler)
     parts = sorted(out.with_name("dask.parquet.parts").glob("part-*.parquet"))
@@ -195,6 +196,64 @@ def test_a_lost_scheduler_stops_the_sweep_in_one_line_and_resume_completes_it(tm
     got, resumed = run_sweep(sweep, out, resume=True, runner=local_runner())
     assert resumed == len(parts)
     assert_same_table(got, want)
+
+
+def test_a_closed_connection_to_the_scheduler_is_one_line_exit_3_and_resume_completes_it(
+        cluster: Cluster, in_process: pa.Table, tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The second chunk's result cannot be fetched: its connection closed (Dask's CommClosedError, which a
+    scheduler lost mid-gather gives instead of a cancellation). One line naming the chunk, status 3, the
+    first chunk's part kept; --resume without the cluster completes the table."""
+    real = distributed.Future.result
+    calls: list[int] = []
+
+    def result(self: distributed.Future, timeout: float | None = None) -> Any:
+        calls.append(1)
+        if len(calls) == 2:
+            raise distributed.comm.CommClosedError("in <TCP (closed) ConnectionPool.gather>: Stream is closed")
+        return real(self, timeout)
+
+    monkeypatch.setattr(distributed.Future, "result", result)
+    out = tmp_path / "s.parquet"
+    assert _main(["sweep", *SWEEP_FLAGS, "--out", str(out), "--json", "--scheduler", cluster.address]) == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert re.fullmatch(r"smrac: error: chunk \d+ \(scenarios \d+ to \d+\) was lost on the cluster \(CommClosedError: "
+                        r"in <TCP \(closed\) ConnectionPool.gather>: Stream is closed\); the chunks done are kept: "
+                        r"rerun with --resume\n", err), err
+    assert len(list(out.with_name("s.parquet.parts").glob("part-*.parquet"))) == 1
+    monkeypatch.setattr(distributed.Future, "result", real)
+    assert _main(["sweep", *SWEEP_FLAGS, "--out", str(out), "--json", "--resume"]) == 0
+    assert_same_table(pq.read_table(out), in_process)
+
+
+@dataclasses.dataclass
+class _Finished:
+    """A future whose result raises ``error``; ``status`` is Dask's ("error": the task itself raised it)."""
+
+    status: str
+    error: Exception
+
+    def result(self) -> Any:
+        raise self.error
+
+
+def test_a_chunk_s_own_exception_is_not_a_cluster_failure() -> None:
+    own = ValueError("a bug in the chunk")
+    with pytest.raises(ValueError, match="a bug in the chunk"):
+        _rows(_Finished("error", own), "chunk 3 (scenarios 12 to 15)")
+    for status in ("finished", "lost", "pending"):
+        with pytest.raises(ClusterError, match=r"^chunk 3 \(scenarios 12 to 15\) was lost on the cluster "
+                                               r"\(CommClosedError: closed\); the chunks done are kept"):
+            _rows(_Finished(status, distributed.comm.CommClosedError("closed")), "chunk 3 (scenarios 12 to 15)")
+
+
+def test_the_exit_status_of_a_failed_cluster_is_documented(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["sweep", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "3 when the Dask cluster fails under the sweep" in text and "--resume" in text
+    docs = " ".join((pathlib.Path(__file__).parent.parent / "docs" / "sweeps.md").read_text(encoding="utf-8").split())
+    assert "**exit status 3**" in docs
 
 
 def test_local_cluster_of_two_workers_equals_in_process(in_process: pa.Table, tmp_path: pathlib.Path) -> None:

@@ -4,6 +4,8 @@
 Both entry points, the ``smrac`` script and ``python -m smrac``, call :func:`main`
 (and ``python -m app`` is ``smrac dashboard``). Bad input never shows a
 traceback: it prints one line naming the field and value and exits with status 2.
+A Dask cluster that fails under a sweep (its scheduler lost, a chunk given up) is
+one line too, with status 3: rerun with ``--resume``.
 """
 
 from __future__ import annotations
@@ -19,12 +21,13 @@ from smrac.cli._compare import add_compare_arguments, cmd_compare
 from smrac.cli._dashboard import PROG as DASHBOARD_PROG
 from smrac.cli._dashboard import add_dashboard_arguments, cmd_dashboard
 from smrac.cli._flags import _number, add_config_arguments, config_from_args, load_toml
-from smrac.cli._output import EXIT_USAGE, ProgressBar, fail, format_summary, summary_json
+from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, fail, format_summary, summary_json
 from smrac.cli._sweep import add_sweep_arguments, cmd_sweep
 from smrac.cli._worst import add_worst_arguments, cmd_worst
-from smrac.errors import ConfigError, SimulationError, SmracError
+from smrac.errors import ClusterError, ConfigError, SimulationError, SmracError
 
 __all__ = [
+    "EXIT_CLUSTER",
     "EXIT_FAILED",
     "EXIT_USAGE",
     "ProgressBar",
@@ -125,7 +128,7 @@ _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
 
 
 def dispatch(args: argparse.Namespace) -> int:
-    """Run a parsed subcommand, turning user errors into one line and status 2."""
+    """Run a parsed subcommand, turning user errors into one line and status 2 (a failed Dask cluster: 3)."""
     prog = DASHBOARD_PROG if args.command == "dashboard" else "smrac"
     try:
         command = _COMMANDS.get(args.command)
@@ -137,6 +140,9 @@ def dispatch(args: argparse.Namespace) -> int:
     except SimulationError as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return EXIT_FAILED
+    except ClusterError as exc:  # not a usage error: the same command, with --resume, completes it
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_CLUSTER
     except SmracError as exc:
         return fail(str(exc), prog)
     except KeyboardInterrupt:

@@ -8,9 +8,12 @@ import sys
 import time
 from typing import Any
 
-__all__ = ["EXIT_USAGE", "ProgressBar", "fail", "finite_json", "format_summary", "json_default", "summary_json"]
+__all__ = ["EXIT_CLUSTER", "EXIT_USAGE", "ProgressBar", "fail", "finite_json", "format_summary", "json_default",
+           "summary_json"]
 
 EXIT_USAGE = 2
+#: A Dask cluster failed under a sweep (its scheduler lost, a chunk given up): the parts done are kept.
+EXIT_CLUSTER = 3
 
 
 def fail(message: str, prog: str = "smrac") -> int:

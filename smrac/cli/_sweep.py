@@ -14,7 +14,7 @@ from typing import Any
 
 from smrac.cli._commands import _probe_directory, _probe_out
 from smrac.cli._flags import _number, config_from_args
-from smrac.cli._output import ProgressBar, finite_json
+from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, finite_json
 from smrac.controllers import CONTROLLER_NAMES
 from smrac.errors import ConfigError
 from smrac.metrics import FIGURES, NUMERICAL
@@ -34,6 +34,11 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
         "parameters, then the figures of `smrac compare`. Example: smrac sweep --controller paper,certified "
         "--grid force_amplitude=0:20:41 --grid force_omega=0.05:3:30 --duration 20 --out sweep.parquet "
         "--figures maps/")
+    p.epilog = (
+        f"Exit status: 0 when the table is written; {EXIT_USAGE} for bad input (one line naming the flag and "
+        f"value); {EXIT_CLUSTER} when the Dask cluster fails under the sweep (its scheduler lost, a chunk given "
+        "up after its workers died): the chunks done are kept in FILE.parts/, rerun the same command with "
+        "--resume to complete the table.")
     p.add_argument("--controller", dest="controllers", type=_names, default=("paper",), metavar="A,B,...",
                    help=f"controllers (paper): {', '.join(CONTROLLER_NAMES)}")
     p.add_argument("--force", dest="forces", type=_names, default=("paper",), metavar="S,...",
