@@ -60,9 +60,9 @@ from smrac.model import FORCE_TABLE, table
 from smrac.sim import CSV_FORMAT, RunResult, run
 from smrac.system import System, build
 
-__all__ = ["COMPASS", "FIGURE", "MAX_SEGMENTS", "MIN_POPSIZE", "VIOLATION", "Budget", "Excursion", "ForceSpace",
-           "PiecewiseConstant", "WorstForce", "base_system", "excursion", "replay", "score", "search", "within",
-           "write_force_csv"]
+__all__ = ["COMPASS", "FIGURE", "MAX_POPSIZE", "MAX_SEGMENTS", "MIN_POPSIZE", "VIOLATION", "Budget", "Excursion",
+           "ForceSpace", "PiecewiseConstant", "WorstForce", "base_system", "excursion", "replay", "score", "search",
+           "within", "write_force_csv"]
 
 Arr = NDArray[np.float64]
 #: The figure the search maximises (smrac.metrics.FIGURES), and the violation it reports.
@@ -74,6 +74,9 @@ COMPASS: tuple[float, ...] = tuple(math.atan2(math.sin(k * math.pi / 4), math.co
 MAX_SEGMENTS = 1000
 #: scipy's differential evolution needs at least five candidates.
 MIN_POPSIZE = 5
+#: Candidates per generation at most: each is a System and a run of every generation's batch, and the
+#: population and its trials are (popsize, 3 · segments) arrays; 10 000 is far beyond a useful search.
+MAX_POPSIZE = 10_000
 
 
 class ForceSpace(Protocol):
@@ -213,6 +216,9 @@ class Budget:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < least:
                 raise ConfigError(name, value, f"must be a whole number >= {least}")
+        if self.popsize > MAX_POPSIZE:
+            raise ConfigError("popsize", self.popsize, f"must be at most {MAX_POPSIZE} (candidates per generation, "
+                                                       "each one run in every generation's batch)")
 
     @property
     def evaluations(self) -> int:

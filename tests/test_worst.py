@@ -116,6 +116,14 @@ def test_a_bad_space_names_the_field(kwargs: dict[str, float], message: str) -> 
         PiecewiseConstant(**kwargs)  # type: ignore[arg-type]
 
 
+def test_the_population_is_capped_as_the_segments_are() -> None:
+    assert Budget(popsize=10_000).popsize == 10_000
+    with pytest.raises(ValueError, match=r"^popsize = 100000000: must be at most 10000 \(candidates per generation"):
+        Budget(popsize=100_000_000)
+    with pytest.raises(ValueError, match=r"^popsize = 10001: must be at most 10000 "):
+        Budget(popsize=10_001)
+
+
 # --- the search -------------------------------------------------------------------------
 
 
@@ -259,6 +267,9 @@ BAD_WORST = [
     (["--segments", "0"], "smrac: error: segments = 0: must be a whole number >= 1"),
     (["--duration", "0"], "smrac: error: duration = 0.0: must be > 0 s"),
     (["--popsize", "4", "--no-compass"], "smrac: error: popsize = 4: must be a whole number >= 5"),
+    (["--popsize", "100000000", "--out", "/nonexistent/w.csv"],  # the cap comes first: no search, no memory
+     "smrac: error: popsize = 100000000: must be at most 10000 (candidates per generation, each one run in every "
+     "generation's batch)"),
     (["--popsize", "10"], "smrac: error: popsize = 10: must be >= 16 with the 8 compass pushes seeded "
                           "(they fill at most half the first generation)"),
     (["--maxiter", "-1"], "smrac: error: maxiter = -1: must be a whole number >= 0"),
