@@ -333,7 +333,7 @@ class RealtimeLoop:
                 self.events.append((t, "resume"))
                 restart = True
             elif isinstance(command, Reset):
-                self._restart_from_rest()
+                self._restart_from_rest(new_file=True)
                 self.events.append((0.0, "reset"))
                 restart = True
             else:
@@ -352,11 +352,15 @@ class RealtimeLoop:
             return (system.model.n_models != old.model.n_models
                     or system.model.adaptive != old.model.adaptive)
 
-    def _restart_from_rest(self) -> None:
-        """t = 0 and the initial state; the recording goes on in a new file (each one replays)."""
+    def _restart_from_rest(self, new_file: bool = False) -> None:
+        """t = 0 and the initial state; the recording goes on in a new file after a Reset (``new_file``:
+        each file replays), and in the same one, its clock going on, after a controller switch."""
         self._reset_state()
         if self._recorder is not None:
-            self._recorder.rotate()
+            if new_file:
+                self._recorder.rotate()
+            else:
+                self._recorder.carry_on(self._system.config.dt)
 
     def _run(self) -> None:
         chunk = np.empty((self._pacer.max_steps + _FAST_CHUNK, len(LOG_COLUMNS)))

@@ -1,5 +1,9 @@
 """The live loop's CSV recording: every step in the ``smrac run`` schema, flushed often, one file per reset.
 
+A restart from rest that is not a Reset (a switch to a controller of another model
+family) continues the same file: its clock goes on from the last row written, so
+that the file's times still increase and it still replays.
+
 An output that cannot be written is found when the file is opened, not at the
 end: :func:`open_csv` writes and flushes the header at once (so ``/dev/full``,
 a read-only or a missing place fail there, as a ConfigError). A write that
@@ -27,6 +31,7 @@ __all__ = ["FLUSH_EVERY", "CsvRecorder", "keep_whole_rows", "open_csv"]
 
 FLUSH_EVERY = 0.5  # [s] the file is flushed at least this often (a crash loses < 1 s)
 _TAIL = 1 << 16  # [bytes] read back from the end of a failed file to find its last whole row
+_T = CSV_COLUMNS.index("t")
 
 
 def open_csv(path: str | pathlib.Path, field: str = "record") -> TextIO:
@@ -61,6 +66,8 @@ class CsvRecorder:
         self.files: list[pathlib.Path] = []
         self._file: TextIO | None = None
         self._last_flush = 0.0
+        self._shift = 0.0  # [s] added to the rows' t: the file's clock, continued over restarts (carry_on)
+        self._t_last: float | None = None  # the t of the current file's last row written (shifted)
 
     @property
     def is_open(self) -> bool:
@@ -83,7 +90,11 @@ class CsvRecorder:
             return
         try:
             if rows is not None and rows.shape[0]:
+                if self._shift:
+                    rows = rows.copy()
+                    rows[:, _T] += self._shift
                 write_csv(self._file, rows, header=False)
+                self._t_last = float(rows[-1, _T])
             now = time.perf_counter()
             if now - self._last_flush >= FLUSH_EVERY:
                 self._file.flush()
@@ -99,6 +110,12 @@ class CsvRecorder:
         p = self.path
         self._open(p.with_name(f"{p.stem}-{len(self.files) + 1}{p.suffix}"))
 
+    def carry_on(self, dt: float) -> None:
+        """The loop restarted from t = 0 without a Reset (a controller switch): keep writing this file,
+        its clock going on, so that the next row (the loop's t = 0) is written at the last row's t + ``dt``."""
+        if self._t_last is not None:
+            self._shift = self._t_last + dt
+
     def close(self) -> None:
         """Flush and close; SmracError (rows up to the last whole one kept) if the last flush fails."""
         if self._file is None:
@@ -111,6 +128,7 @@ class CsvRecorder:
         self._file = None
 
     def _open(self, path: pathlib.Path) -> None:
+        self._shift, self._t_last = 0.0, None
         self._file = open_csv(path, self.field)
         self._last_flush = time.perf_counter()
         self.files.append(path)

@@ -226,6 +226,35 @@ def test_reset_starts_a_new_recording(tmp_path: pathlib.Path) -> None:
         assert t[0] == 0.0 and np.all(np.diff(t) > 0)  # each file replays on its own
 
 
+def test_a_controller_switch_continues_the_recording(tmp_path: pathlib.Path) -> None:
+    """A switch to a controller of the other family restarts the loop from rest, and used to start a new
+    file each time (200 switches, 201 files): now the file goes on, its clock with it, and only a Reset
+    starts FILE-2.csv."""
+    path = tmp_path / "rec.csv"
+    lp = RealtimeLoop(SimConfig(), scenario="paper", record=path)
+    lp.start()
+    try:
+        assert lp.wait_until(0.1, _POLL)
+        for name in ("compliant", "paper", "stiff", "certified"):
+            before = lp.snapshot().t
+            lp.set_controller(name)
+            assert _poll(lambda before=before: lp.snapshot().t < before)  # restarted from rest: the other family
+            assert lp.wait_until(0.05, _POLL)
+        assert lp.recordings == [path]
+        lp.reset()
+        assert _poll(lambda: len(lp.recordings) == 2)
+        assert lp.wait_until(0.05, _POLL)
+    finally:
+        lp.stop()
+    assert lp.recordings == [path, tmp_path / "rec-2.csv"]
+    t = np.loadtxt(path, delimiter=",", skiprows=1, usecols=COL["t"])
+    assert t[0] == 0.0 and t[-1] > 0.3
+    np.testing.assert_allclose(np.diff(t), 1e-3, rtol=0, atol=1e-9)  # one clock over the four restarts
+    assert read_hand_csv(path, 1e-3).shape[0] == t.shape[0]  # so it still replays
+    t2 = np.loadtxt(tmp_path / "rec-2.csv", delimiter=",", skiprows=1, usecols=COL["t"])
+    assert t2[0] == 0.0 and np.all(np.diff(t2) > 0)
+
+
 def test_headless_rejects_negative_duration() -> None:
     with pytest.raises(ConfigError, match=r"^duration = -1.0: must be >= 0 s$"):
         run_headless(SimConfig(), -1.0)
