@@ -136,10 +136,16 @@ class SimConfig:
             raise ConfigError("dt", self.dt, f"must lie in (0, {MAX_DT}] s")
         if self.duration < 0.0:
             raise ConfigError("duration", self.duration, "must be >= 0 s")
+        if self.duration > 0.0 and self.duration / self.dt <= 0.5:  # round() would make it no step at all
+            raise ConfigError("duration", self.duration, f"rounds to no step at dt = {self.dt:g} s (it is at most "
+                                                         "half a step; 0 asks for none)")
         if not 0.0 <= self.phi < 0.5:
             raise ConfigError("phi", self.phi, "must lie in [0, 0.5)")
         if not self.limit > 0.0:
             raise ConfigError("limit", self.limit, "must be > 0 m")
+        if self.velocity_gain < 0.0:
+            raise ConfigError("velocity_gain", self.velocity_gain, "must be >= 0 s (c of the switching surface "
+                                                                   "|Δ_m1 + c Δ_m2| = (1−φ)L)")
         for name in ("kp", "kd", "f_max", "brake_decel"):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(name, getattr(self, name), "must be > 0")

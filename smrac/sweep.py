@@ -204,6 +204,7 @@ class Sweep:
 
     def _check_values(self) -> None:
         """Each value of each axis, alone on the base, must make a valid SimConfig and a duration that fits."""
+        _with(self.base, {"duration": self.duration})  # a duration that rounds to no step, at the base's dt
         for axis in self.grid:
             for value in axis.values:
                 self._check(axis.field, value)
@@ -217,7 +218,7 @@ class Sweep:
     def _check(self, field: str, value: float) -> None:
         """The value alone on the base: a valid SimConfig, an x_d the arm reaches with its box around it."""
         try:
-            config = _with(self.base, {field: value})
+            config = _with(self.base, {field: value, "duration": self.duration})
             workspace_warnings(config)
         except ConfigError as exc:
             raise ConfigError(f"grid {field}", value, f"{exc.field} = {exc.value!r}: {exc.reason}"

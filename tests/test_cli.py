@@ -43,6 +43,10 @@ BAD_FLAGS = [
     (["--gamma1", "-5"], "gamma1 = -5.0: must be > 0 (Γ positive definite)"),
     (["--gamma2", "0"], "gamma2 = 0.0: must be > 0 (Γ positive definite)"),
     (["--urdf", "/nonexistent/arm.urdf"], "urdf = '/nonexistent/arm.urdf': no such file"),
+    (["--velocity-gain", "-0.5"],
+     "velocity_gain = -0.5: must be >= 0 s (c of the switching surface |Δ_m1 + c Δ_m2| = (1−φ)L)"),
+    (["--duration", "0.0004"],
+     "duration = 0.0004: rounds to no step at dt = 0.001 s (it is at most half a step; 0 asks for none)"),
 ]
 
 

@@ -544,6 +544,16 @@ def test_a_replay_of_a_hand_inside_the_annulus_is_untouched(tmp_path: pathlib.Pa
 # --- 11. found by the fuzz test (tests/test_cli_fuzz.py): numpy's overflow warnings were a second line ---------
 
 
+@pytest.mark.parametrize("text", ["a = " + "[" * 5000 + "]" * 5000, "a = " + "{b = " * 5000 + "1" + "}" * 5000],
+                         ids=["arrays", "tables"])
+def test_a_toml_nested_5000_deep_is_one_line(text: str, tmp_path: pathlib.Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = _toml(tmp_path, text)
+    assert _one_line(capsys, ["run", "--duration", "0", "--config", cfg]) == (
+        f"smrac: error: config = '{cfg}': nests arrays or tables too deeply to be read (no SimConfig field is more "
+        "than a list of matrices)")
+
+
 @pytest.mark.parametrize(("toml", "start"), [
     ("P = [[1e308, 0], [0, 1e308]]", "P = ((1e+308, 0), (0, 1e+308)): has an entry beyond ±1e+150"),
     ("models = [[[0, 1], [-1e200, -9]], [[0, 1], [-20, -25]]]", "models[0] = "),

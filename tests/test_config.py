@@ -54,7 +54,20 @@ _CONSTRUCTOR_CASES: list[tuple[str, dict[str, Any], str]] = [
     ("dt_negative", {"dt": -0.001}, "dt = -0.001: must lie in (0, 0.01] s"),
     ("dt_too_large", {"dt": 0.0101}, "dt = 0.0101: must lie in (0, 0.01] s"),
     ("dt_nan", {"dt": float("nan")}, "dt = nan: must be finite"),
+    ("velocity_gain_negative", {"velocity_gain": -0.05},
+     "velocity_gain = -0.05: must be >= 0 s (c of the switching surface |Δ_m1 + c Δ_m2| = (1−φ)L)"),
+    # 0.0005 / 0.001 = 0.5 steps: round() gives 0 (half to even), so no step would run.
+    ("duration_half_a_step", {"duration": 0.0005},
+     "duration = 0.0005: rounds to no step at dt = 0.001 s (it is at most half a step; 0 asks for none)"),
+    ("duration_below_dt", {"duration": 0.004, "dt": 0.01},
+     "duration = 0.004: rounds to no step at dt = 0.01 s (it is at most half a step; 0 asks for none)"),
 ]
+
+
+def test_a_duration_of_one_step_or_none_is_accepted() -> None:
+    assert SimConfig(duration=0.0).duration == 0.0  # `smrac run --duration 0`: no step, asked for
+    assert SimConfig(duration=0.00051).duration == 0.00051  # 0.51 steps: one
+    assert SimConfig(velocity_gain=0.0).velocity_gain == 0.0
 
 
 @pytest.mark.parametrize(

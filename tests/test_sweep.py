@@ -359,6 +359,11 @@ def test_the_example_sweep_from_the_command_line(tmp_path: pathlib.Path) -> None
     (["--seed", "-1", "--random", "kp=100:200", "--samples", "3"], "seed = -1: must be a whole number >= 0"),
     (["--grid", "kp=1:1000:1000000"], "count 1000000 is more than 10000 values"),
     (["--force", "file:"], "force = 'file:': needs the CSV's path"),
+    (["--grid", "velocity_gain=-1,0"], "grid velocity_gain = -1.0: must be >= 0 s"),
+    (["--duration", "0.0004"], "duration = 0.0004: rounds to no step at dt = 0.001 s"),
+    (["--duration", "0.0004", "--grid", "kp=300,400"], "duration = 0.0004: rounds to no step at dt = 0.001 s"),
+    (["--duration", "0.004", "--grid", "dt=0.001,0.01"],
+     "grid dt = 0.01: duration = 0.004: rounds to no step at dt = 0.01 s"),
 ])
 def test_bad_sweeps_are_one_line_errors_with_status_2(tmp_path: pathlib.Path, argv: list[str], words: str) -> None:
     code, _, stderr = _main(["sweep", "--duration", "1", *(["--out", str(tmp_path / "s.parquet")]

@@ -266,6 +266,10 @@ def test_figures_are_written(tmp_path: pathlib.Path, capsys: pytest.CaptureFixtu
 BAD_WORST = [
     (["--segments", "0"], "smrac: error: segments = 0: must be a whole number >= 1"),
     (["--duration", "0"], "smrac: error: duration = 0.0: must be > 0 s"),
+    (["--duration", "0.0004"], "smrac: error: duration = 0.0004: rounds to no step at dt = 0.001 s (it is at most "
+                               "half a step; 0 asks for none)"),
+    (["--velocity-gain", "-1"], "smrac: error: velocity_gain = -1.0: must be >= 0 s (c of the switching surface "
+                                "|Δ_m1 + c Δ_m2| = (1−φ)L)"),
     (["--popsize", "4", "--no-compass"], "smrac: error: popsize = 4: must be a whole number >= 5"),
     (["--popsize", "100000000", "--out", "/nonexistent/w.csv"],  # the cap comes first: no search, no memory
      "smrac: error: popsize = 100000000: must be at most 10000 (candidates per generation, each one run in every "

@@ -101,6 +101,9 @@ def load_toml(path: str) -> dict[str, Any]:
         data = tomllib.loads(file.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError("config", path, f"is not valid TOML ({exc})") from exc
+    except RecursionError:  # arrays or tables nested thousands deep: tomllib recurses once per level
+        raise ConfigError("config", path, "nests arrays or tables too deeply to be read (no SimConfig field "
+                                          "is more than a list of matrices)") from None
     fields = {f.name for f in dataclasses.fields(SimConfig)}
     out: dict[str, Any] = {}
     for key, value in data.items():
