@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from smrac.layout import QD, Q, T, d_slice, dm_slice, gain_vector
+from smrac.layout import ACT0, QD, SENSE0, Q, T, d_slice, dm_slice, gain_vector
 from smrac.system import System
 
 __all__ = ["NumpyLoop"]
@@ -114,6 +114,7 @@ class NumpyLoop:
         G_x = J_inv.T @ G
         acc = ar + m.kd * (vr - xdot) + m.kp * (xr - x)
         tau = J.T @ (M_x @ acc + C_x @ xdot + G_x - f)
+        tau = np.clip(tau, -np.array(m.tau_max), np.array(m.tau_max))  # what the actuators apply
         z = np.concatenate([q, qd])
 
         def rhs(z: Arr) -> Arr:
@@ -126,4 +127,6 @@ class NumpyLoop:
         z = z + h / 6 * (z1 + 2 * z2 + 2 * z3 + z4)
         s[Q], s[QD] = z[:2], z[2:]
         s[T] = (round(t / h) + 1) * h
+        s[ACT0:ACT0 + 2] = tau
+        s[SENSE0:SENSE0 + 2] = f  # an ideal sensor's state: the force itself
         return s

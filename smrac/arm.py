@@ -110,13 +110,37 @@ def _forward_dynamics(
     q1: float, q2: float, qd1: float, qd2: float,
     tau1: float, tau2: float, fx: float, fy: float,
 ) -> tuple[float, float]:
-    """q̈ = M⁻¹ (τ + Jᵀ F_ext − C q̇ − G)  (eq. `eq1`)."""
+    """q̈ = M⁻¹ (τ + Jᵀ F_ext − C q̇ − G)  (eq. `eq1`): the plant with nothing the model lacks."""
+    return _plant_forward_dynamics(l1, l2, m1, m2, g, 0.0, 0.0, 0.0, q1, q2, qd1, qd2, tau1, tau2, fx, fy)
+
+
+#: [rad/s] Coulomb friction is regularised as f_c·tanh(q̇ / FRICTION_SPEED): a plain sign would make
+#: the fixed-step RK4 chatter at rest. 0.01 rad/s keeps the friction stiffness f_c/(FRICTION_SPEED·M)
+#: within RK4's stability at dt = 1 ms for f_c up to ~30 N m on this arm.
+FRICTION_SPEED = 0.01
+
+
+@kernel
+def _plant_forward_dynamics(
+    l1: float, l2: float, m1: float, m2: float, g: float, armature: float, damping: float, friction: float,
+    q1: float, q2: float, qd1: float, qd2: float,
+    tau1: float, tau2: float, fx: float, fy: float,
+) -> tuple[float, float]:
+    """q̈ of the plant: ``(M + I_a) q̈ = τ + Jᵀ F_ext − C q̇ − G − b q̇ − f_c tanh(q̇ / FRICTION_SPEED)``.
+
+    With ``armature = damping = friction = 0`` it is :func:`_forward_dynamics`, bit for bit
+    (each extra term adds an exact zero).
+    """
     M11, M12, M22 = _mass(l1, l2, m1, m2, q2)
+    M11, M22 = M11 + armature, M22 + armature
     C11, C12, C21, C22 = _coriolis(l1, l2, m2, q2, qd1, qd2)
     G1, G2 = _gravity(l1, l2, m1, m2, g, q1, q2)
     J11, J12, J21, J22 = _jacobian(l1, l2, q1, q2)
     b1 = tau1 + J11 * fx + J21 * fy - C11 * qd1 - C12 * qd2 - G1
     b2 = tau2 + J12 * fx + J22 * fy - C21 * qd1 - C22 * qd2 - G2
+    if damping != 0.0 or friction != 0.0:
+        b1 -= damping * qd1 + friction * math.tanh(qd1 / FRICTION_SPEED)
+        b2 -= damping * qd2 + friction * math.tanh(qd2 / FRICTION_SPEED)
     det = M11 * M22 - M12 * M12
     return (M22 * b1 - M12 * b2) / det, (M11 * b2 - M12 * b1) / det
 

@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import kernel
+from smrac.errors import ConfigError
 from smrac.layout import LOG_COLUMNS
 from smrac.metrics import N_ACC, figures, fold_row
 from smrac.step import OK, status_text, step
@@ -72,7 +73,7 @@ def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_
             if code != OK:
                 break
             s, buf = buf, s
-            fold_row(mine, row, m.xd_x, m.xd_y, limits[b])
+            fold_row(mine, row, m.xd_x, m.xd_y, limits[b], m.tau_max)
             k += 1
         states[b, :] = s
         acc[b, :] = mine
@@ -113,6 +114,9 @@ def run_batch(systems: Sequence[System], threads: int | None = None,
     """
     if not systems:
         return BatchResult([], [], np.zeros(0, np.int64), np.zeros((0, 0)))
+    if any(s.model.plant_external for s in systems):
+        raise ConfigError("plant", "mujoco", "is stepped from Python one step at a time, which the compiled batch "
+                                             "(sweep, worst) cannot do: use smrac run or smrac compare")
     families = {model_family(s) for s in systems}
     if len(families) > 1:
         raise ValueError(f"a batch needs one model family (reference models, rows, cells), got {sorted(families)}")

@@ -97,7 +97,9 @@ class Metrics:
     xr_beyond_mm: float  # largest |x_r − x_d| beyond L (Δ_1 for all but the clamp)
     ee_beyond_mm: float  # largest end-effector |x − x_d| beyond L, per axis
     time_outside_s: float  # time with the end-effector outside the box
-    max_tau: float  # [N m]
+    max_tau: float  # [N m] largest commanded |τ_j|
+    max_torque_ratio: float  # largest commanded |τ_j| / τ_max,j (above 1: saturated)
+    saturated_fraction: float  # share of steps with the applied torque not the commanded one
     max_xr_acc: float  # [m/s²] largest |ẍ_r| (second differences of the logged x_r)
     filter_rms: float  # [m/s²] the filter's intervention u_f − U
     filter_max: float
@@ -112,12 +114,14 @@ def metrics(result: RunResult, controller: str, case: Case) -> Metrics:
     """The comparison's figures, folded from one run's log (the fold a sweep runs in its batch)."""
     cfg = result.system.config
     acc = new_accumulator()
-    fold_log(acc, result.log, float(cfg.x_d[0]), float(cfg.x_d[1]), float(cfg.limit))
+    fold_log(acc, result.log, float(cfg.x_d[0]), float(cfg.x_d[1]), float(cfg.limit), result.system.model.tau_max)
     figures = run_figures(acc, cfg.limit, cfg.dt)
     return Metrics(
         controller=controller, case=case.name, kind=case.kind,
         xr_beyond_mm=figures["xr_beyond_mm"], ee_beyond_mm=figures["ee_beyond_mm"],
-        time_outside_s=figures["time_outside_s"], max_tau=figures["max_tau"], max_xr_acc=figures["max_xr_acc"],
+        time_outside_s=figures["time_outside_s"], max_tau=figures["max_tau"],
+        max_torque_ratio=figures["max_torque_ratio"], saturated_fraction=figures["saturated_fraction"],
+        max_xr_acc=figures["max_xr_acc"],
         filter_rms=figures["filter_rms"], filter_max=figures["filter_max"], effort_rms=figures["effort_rms"],
         status=result.summary.status,
     )
@@ -140,17 +144,22 @@ def compare(base: SimConfig, controllers: Sequence[ControllerName] = tuple(CONTR
     return rows
 
 
-def verdicts(rows: Sequence[Metrics]) -> dict[str, dict[str, float | bool]]:
+def verdicts(rows: Sequence[Metrics]) -> dict[str, dict[str, float | bool | str]]:
     """Per controller: safe on every force (end-effector within 0.1 mm of the box), and the
     effort on the circles relative to ``compliant`` (1.0 = as light)."""
-    out: dict[str, dict[str, float | bool]] = {}
+    out: dict[str, dict[str, float | bool | str]] = {}
     circles = [r for r in rows if r.case.startswith("circle")]
     base = {r.case: r.effort_rms for r in circles if r.controller == "compliant"}
     for name in dict.fromkeys(r.controller for r in rows):
         mine = [r for r in rows if r.controller == name]
         safe = all(r.ee_beyond_mm <= 1e3 * NUMERICAL and r.status == "ok" for r in mine if r.kind == "force")
         ratios = [r.effort_rms / base[r.case] for r in circles if r.controller == name and base.get(r.case)]
+        stopped = sorted({r.status for r in mine if r.kind == "force" and r.status != "ok"})
         out[name] = {"safe_on_every_force": safe,
                      "worst_ee_beyond_mm": max(r.ee_beyond_mm for r in mine if r.kind == "force"),
-                     "effort_vs_compliant": max(ratios) if ratios else math.nan}
+                     "max_torque_ratio": max(r.max_torque_ratio for r in mine),
+                     "saturated_percent": 100.0 * max(r.saturated_fraction for r in mine),
+                     "effort_vs_compliant": max(ratios) if ratios else math.nan,
+                     "why_unsafe": ("" if safe else "stopped: " + "; ".join(stopped) if stopped
+                                    else "the end-effector left the box")}
     return out

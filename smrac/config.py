@@ -21,10 +21,11 @@ from smrac.forces import ForceTable
 from smrac.reference import Partition, as_matrix
 from smrac.stability import check_pd_step
 
-__all__ = ["PAPER_MODELS", "PAPER_P", "ForceKind", "Plane", "SimConfig"]
+__all__ = ["PAPER_MODELS", "PAPER_P", "ForceKind", "Plane", "PlantKind", "SimConfig"]
 
 Matrix2 = tuple[tuple[float, float], tuple[float, float]]
 Plane = Literal["horizontal", "vertical"]
+PlantKind = Literal["smrac", "mujoco"]
 ForceKind = Literal["paper", "constant", "table", "off"]
 SingularBox = Literal["warn", "refuse"]
 
@@ -38,13 +39,13 @@ MAX_DT = 0.01  # [s] the loop's RK4 and zero-order holds are made for dt <= 10 m
 
 
 def _param(default: Any, help: str, unit: str = "", *, flag: bool = True,
-           default_text: str | None = None) -> Any:
+           default_text: str | None = None, nargs: str | None = None) -> Any:
     """A SimConfig field with its documentation: the command line's flags are made from it.
 
     ``flag=False`` keeps a field out of the command line (matrices, partitions and
     scenario-specific values are set in TOML or by their own options).
     """
-    meta = {"help": help, "unit": unit, "flag": flag, "default_text": default_text}
+    meta = {"help": help, "unit": unit, "flag": flag, "default_text": default_text, "nargs": nargs}
     return dataclasses.field(default=default, metadata=meta)
 
 
@@ -110,16 +111,46 @@ class SimConfig:
     controller: ControllerName = _param(
         "paper", "the controller: paper, velocity, certified, compliant, stiff, clamp or cbf (smrac.controllers)")
     brake_decel: float = _param(10.0, "braking deceleration a_b of the safety filter (certified, cbf)", "m/s²")
-    inner_margin: float = _param(0.005, "the filter keeps x_r within L minus this, for the arm's tracking", "m")
+    inner_margin: float = _param(0.0, "an extra margin the certified filter keeps inside L, beyond the derived "
+                                      "tracking margin (cbf: its whole margin, at least CBF_MARGIN)", "m")
     force_table: ForceTable | None = _param(None, "a recorded force (force = table)", flag=False)
     singular_box: SingularBox = _param(
         "warn", "a safety box that reaches the arm's singular point: warn (the paper's own box does) "
                 "or refuse")
+    # --- the plant, the actuators and the sensor: what the controller's model does not know (each
+    # default is the exact plant the controller models, so every figure of the paper's run stays as it is)
+    plant: PlantKind = _param("smrac", "the plant that the controller drives: smrac (our RK4 of the arm's "
+                                       "equations) or mujoco (MuJoCo's own integrator, from the URDF)")
+    payload: float = _param(0.0, "an unknown point mass at the end-effector (plant only)", "kg")
+    plant_mass_scale: float = _param(1.0, "the plant's link masses × this (plant only)")
+    joint_damping: float = _param(0.0, "viscous joint damping (plant only)", "N·m·s/rad")
+    joint_friction: float = _param(0.0, "Coulomb joint friction (plant only)", "N·m")
+    armature: float = _param(0.0, "rotor inertia at each joint (plant only)", "kg·m²")
+    torque_limit: tuple[float, ...] | None = _param(
+        None, "the actuators' torque limit, one value or one per joint; the plant applies the saturated "
+              "torque", "N·m", default_text="the URDF's effort", nargs="+")
+    torque_rate_limit: float = _param(math.inf, "the actuators' torque rate limit", "N·m/s")
+    sensor_noise: float = _param(0.0, "σ of the force sensor's white noise, per axis (seeded)", "N")
+    sensor_bias: tuple[float, float] = _param((0.0, 0.0), "the force sensor's bias", "N")
+    sensor_cutoff: float = _param(0.0, "the force sensor's first-order low-pass cutoff, 0 for none", "Hz")
+    sensor_deadband: float = _param(0.0, "the force sensor's deadband on |F|", "N")
+    sensor_seed: float = _param(0.0, "seed of the sensor noise (a whole number)")
+    # --- what the certificate is asked to cover (docs/safety.md, section 8)
+    payload_max: float = _param(0.0, "the certificate covers any payload in [0, this]", "kg")
+    mass_tolerance: float = _param(0.0, "the certificate covers link masses within ± this fraction", "")
+    sensor_error: float = _param(0.0, "the certificate covers |F_meas − F| ≤ this", "N")
+    speed_limit: float = _param(1.0, "the certified controller's cap on |ẋ_r| per axis (collaborative-speed "
+                                     "practice: 0.25 to 1.5 m/s)", "m/s")
+    accel_limit: float = _param(10.0, "the certified controller's cap on |ẍ_r| per axis; the certificate "
+                                      "checks that the arm can follow it within its torque limits", "m/s²")
 
     def __post_init__(self) -> None:
         _finite(self, "kp", "kd", "dt", "duration", "gamma1", "gamma2", "limit", "phi",
                 "velocity_gain", "force_amplitude", "force_omega", "step_time", "spring_k",
-                "spring_d", "f_max", "elbow", "brake_decel", "inner_margin")
+                "spring_d", "f_max", "elbow", "brake_decel", "inner_margin", "payload", "plant_mass_scale",
+                "joint_damping", "joint_friction", "armature", "sensor_noise", "sensor_cutoff", "sensor_deadband",
+                "sensor_seed", "payload_max", "mass_tolerance", "sensor_error", "accel_limit", "speed_limit")
+        _check_plant(self)
         if self.urdf is not None and not isinstance(self.urdf, str):
             raise ConfigError("urdf", self.urdf, "must be a path (text)")
         if self.plane not in ("horizontal", "vertical"):
@@ -222,6 +253,37 @@ class SimConfig:
             return False
         same_models = np.allclose(np.asarray(self.models, dtype=float), np.asarray(PAPER_MODELS))
         return same_models and all(np.allclose(Q, np.eye(2)) for Q in self.Q_matrices())
+
+
+def _check_plant(cfg: SimConfig) -> None:
+    """The plant, actuator, sensor and declared-uncertainty fields (each a ConfigError naming it)."""
+    if cfg.plant not in ("smrac", "mujoco"):
+        raise ConfigError("plant", cfg.plant, "must be 'smrac' or 'mujoco'")
+    for name in ("payload", "joint_damping", "joint_friction", "armature", "sensor_noise", "sensor_cutoff",
+                 "sensor_deadband", "payload_max", "sensor_error"):
+        if getattr(cfg, name) < 0.0:
+            raise ConfigError(name, getattr(cfg, name), "must be >= 0")
+    if not cfg.plant_mass_scale > 0.0:
+        raise ConfigError("plant_mass_scale", cfg.plant_mass_scale, "must be > 0")
+    if not 0.0 <= cfg.mass_tolerance < 1.0:
+        raise ConfigError("mass_tolerance", cfg.mass_tolerance, "must lie in [0, 1)")
+    if not cfg.accel_limit > 0.0:
+        raise ConfigError("accel_limit", cfg.accel_limit, "must be > 0 m/s²")
+    if not cfg.speed_limit > 0.0:
+        raise ConfigError("speed_limit", cfg.speed_limit, "must be > 0 m/s")
+    if cfg.sensor_seed != int(cfg.sensor_seed) or not 0 <= cfg.sensor_seed < 2**53:
+        raise ConfigError("sensor_seed", cfg.sensor_seed, "must be a whole number in [0, 2^53)")
+    if isinstance(cfg.torque_rate_limit, bool) or not isinstance(cfg.torque_rate_limit, (int, float)) \
+            or not cfg.torque_rate_limit > 0.0:
+        raise ConfigError("torque_rate_limit", cfg.torque_rate_limit, "must be > 0 N·m/s (inf: none)")
+    if cfg.torque_limit is not None:
+        try:
+            limits = np.asarray(cfg.torque_limit, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError("torque_limit", cfg.torque_limit, "must be one number or one per joint") from exc
+        if limits.size == 0 or not np.all(limits > 0.0) or not np.all(np.isfinite(limits)):
+            raise ConfigError("torque_limit", cfg.torque_limit, "must be finite numbers > 0 N·m")
+    _vector(cfg.sensor_bias, "sensor_bias")
 
 
 def _finite(cfg: SimConfig, *names: str) -> None:

@@ -32,6 +32,7 @@ from smrac.certificate import PartitionCertificate, derive_partition
 from smrac.errors import ConfigError
 from smrac.layout import AXES, N_AXES
 from smrac.reference import Cell, Partition
+from smrac.tracking import TrackingCertificate, certify_tracking
 from smrac.urdf import ArmGeometry
 
 if TYPE_CHECKING:  # config.py imports ControllerName from here
@@ -56,6 +57,8 @@ PHI_SLACK = 1e-4
 CONTROLLER_NAMES: tuple[ControllerName, ...] = typing.get_args(ControllerName)
 #: [m] how far beyond the singular band the filter keeps the arm (as the dashboard keeps the hand).
 SINGULAR_CLEARANCE = 0.05
+#: [m] the cbf baseline's margin for the arm's tracking: chosen, not derived (certified derives its own).
+CBF_MARGIN = 0.005
 _EVERYWHERE = Partition(cells=(Cell(rows=((0.0, 0.0, -1.0),), strict=(False,), model=0),))
 
 
@@ -74,7 +77,10 @@ class ControllerPlan:
         brake: a_b [m/s²] of the filter.
         hedge: the reference model sees the filter's deviation too.
         clamp_bound: x_r is clipped to x_d ± this [m]; None for no clamp.
+        accel_cap, speed_cap: the certified controller's caps on |ẍ_r| [m/s²] and |ẋ_r| [m/s] per axis,
+            with the acceleration held over each step; None for none.
         certificate: the partition's certificate (velocity, certified), else None.
+        tracking: the end-effector's certificate (certified: smrac.tracking), else None.
         notes: what the plan changed from the configuration, one line each (shown by every face).
     """
 
@@ -86,7 +92,10 @@ class ControllerPlan:
     brake: float = 1.0
     hedge: bool = False
     clamp_bound: float | None = None
+    accel_cap: float | None = None
+    speed_cap: float | None = None
     certificate: PartitionCertificate | None = None
+    tracking: TrackingCertificate | None = None
     notes: tuple[str, ...] = ()
 
 
@@ -148,9 +157,16 @@ def plan(config: SimConfig, arm: ArmGeometry) -> ControllerPlan:
                      f"{cert.threshold:.5g} m, derived from F_max = {config.f_max:g} N")
         if name == "velocity":
             return ControllerPlan(name, models, partition, certificate=cert, notes=tuple(notes))
-        walls = filter_walls(config, arm)
+        walls, tracking = certified_walls(config, arm)
+        if not tracking.holds:
+            raise ConfigError("controller", name, f"has no end-effector certificate here: {tracking.failures[0]} "
+                                                  "(smrac certify lists every assumption)")
+        for lo, hi in walls:
+            brake.validate(lo, hi, float(config.brake_decel), float(config.dt))
         return ControllerPlan(name, models, partition, filter_walls=walls, brake=float(config.brake_decel),
-                              hedge=True, certificate=cert, notes=(*notes, _walls_note(walls, config)))
+                              hedge=True, accel_cap=float(config.accel_limit), speed_cap=float(config.speed_limit),
+                              certificate=cert, tracking=tracking,
+                              notes=(*notes, _tracking_note(walls, tracking, config), *uncovered(config)))
     fixed = models[1:2] if name == "stiff" else models[:1]
     if name in ("compliant", "stiff"):
         return ControllerPlan(name, fixed, _EVERYWHERE, adaptive=False)
@@ -161,6 +177,58 @@ def plan(config: SimConfig, arm: ArmGeometry) -> ControllerPlan:
         return ControllerPlan(name, fixed, _EVERYWHERE, adaptive=False, filter_walls=walls,
                               brake=float(config.brake_decel), notes=(_walls_note(walls, config),))
     raise ConfigError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
+
+
+def certified_walls(config: SimConfig, arm: ArmGeometry) -> tuple[tuple[tuple[float, float], ...],
+                                                                    TrackingCertificate]:
+    """The certified controller's filter walls and its end-effector certificate (smrac.tracking), once per
+    set of the fields they depend on (~1 s each: a sweep over Γ or the force certifies each once)."""
+    from smrac.system import singular_band
+
+    key = tuple(getattr(config, f) for f in _TRACKING_FIELDS)
+    found = _TRACKING.get(key)
+    if found is None:
+        if len(_TRACKING) >= 256:
+            _TRACKING.clear()
+        found = _TRACKING[key] = certify_tracking(config, arm, singular_band(arm)[1] + SINGULAR_CLEARANCE)
+    return found
+
+
+#: The fields the end-effector certificate depends on (the plant's actual payload, mass scale and sensor
+#: are not among them: it covers the declared ones, and :func:`uncovered` says when a run's are beyond).
+_TRACKING_FIELDS = ("urdf", "plane", "x_d", "kp", "kd", "dt", "limit", "inner_margin", "brake_decel", "accel_limit",
+                    "speed_limit", "f_max", "sensor_error", "payload_max", "mass_tolerance", "armature",
+                    "joint_damping", "joint_friction", "torque_limit", "torque_rate_limit", "elbow")
+_TRACKING: dict[tuple[object, ...], tuple[tuple[tuple[float, float], ...], TrackingCertificate]] = {}
+
+
+def uncovered(config: SimConfig) -> tuple[str, ...]:
+    """What of this run's plant and sensor lies beyond what the certificate was asked to cover, one line each."""
+    out = []
+    if config.payload > config.payload_max:
+        out.append(f"the plant's payload {config.payload:g} kg is beyond payload_max = {config.payload_max:g} kg: "
+                   "the certificate does not cover this run")
+    if abs(config.plant_mass_scale - 1.0) > config.mass_tolerance:
+        out.append(f"the plant's mass scale {config.plant_mass_scale:g} is beyond 1 ± mass_tolerance = "
+                   f"1 ± {config.mass_tolerance:g}: the certificate does not cover this run")
+    bias = math.hypot(*config.sensor_bias)
+    if config.sensor_noise > 0.0 or bias > 0.0 or config.sensor_cutoff > 0.0 or config.sensor_deadband > 0.0:
+        reach = bias + config.sensor_deadband + 4.0 * math.sqrt(2.0) * config.sensor_noise
+        if reach > config.sensor_error:
+            out.append(f"the sensor's bias, deadband and 4σ noise reach {reach:.3g} N, beyond sensor_error = "
+                       f"{config.sensor_error:g} N: the certificate does not cover this run")
+        if config.sensor_cutoff > 0.0:
+            out.append("the sensor's low-pass lags a changing force: sensor_error must bound that lag too "
+                       "(the run's max_sensor_error measures it)")
+    return tuple(out)
+
+
+def _tracking_note(walls: tuple[tuple[float, float], ...], tracking: TrackingCertificate, config: SimConfig) -> str:
+    inner = ", ".join(f"{lo:+.4g} ≤ Δ_1{AXES[a]} ≤ {hi:+.4g} m" for a, (lo, hi) in enumerate(walls))
+    return (f"controller {config.controller}: the braking filter (a_b = {config.brake_decel:g} m/s², "
+            f"|ẍ_r| ≤ {config.accel_limit:g} m/s², |ẋ_r| ≤ {config.speed_limit:g} m/s) keeps {inner}: L less the "
+            f"derived tracking margin {tracking.margin * 1e3:.3g} mm, the wall that faces the base where the "
+            f"torque the arm needs stays within its limits (bound {tracking.torque_ratio:.3f} of τ_max)")
 
 
 def _walls_note(walls: tuple[tuple[float, float], ...], config: SimConfig) -> str:
@@ -181,14 +249,14 @@ def filter_walls(config: SimConfig, arm: ArmGeometry) -> tuple[tuple[float, floa
     """
     from smrac.system import box_reaches_singular, singular_band
 
-    b = float(config.limit) - float(config.inner_margin)
+    b = float(config.limit) - max(float(config.inner_margin), CBF_MARGIN)
     if not b > 0.0:
         raise ConfigError("inner_margin", config.inner_margin, f"leaves no room inside L = {config.limit} m")
     walls = [[-b, b] for _ in range(N_AXES)]
     if box_reaches_singular(config.x_d, config.limit, arm):
         base = [-float(c) for c in config.x_d]  # the base in Δ coordinates
         a = max(range(N_AXES), key=lambda k: abs(base[k]))
-        keep_off = singular_band(arm)[1] + SINGULAR_CLEARANCE + float(config.inner_margin)
+        keep_off = singular_band(arm)[1] + SINGULAR_CLEARANCE + max(float(config.inner_margin), CBF_MARGIN)
         if base[a] < 0.0:
             walls[a][0] = max(walls[a][0], base[a] + keep_off)
         else:

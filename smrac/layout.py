@@ -31,6 +31,7 @@ from __future__ import annotations
 from smrac._jit import kernel
 
 __all__ = [
+    "ACT0",
     "ADMITTANCE",
     "ARM",
     "AXES",
@@ -42,11 +43,13 @@ __all__ = [
     "C_EE",
     "C_F",
     "C_FILTER",
+    "C_FM",
     "C_HAND",
     "C_LYAP",
     "C_Q",
     "C_T",
     "C_TAU",
+    "C_TAU_APPLIED",
     "C_XR",
     "D1",
     "D2",
@@ -70,6 +73,7 @@ __all__ = [
     "QD",
     "QD1",
     "QD2",
+    "SENSE0",
     "Q",
     "T",
     "axis_col",
@@ -97,7 +101,9 @@ GAIN_SLOTS = 2  # K_x,i ∈ R^{1×2} per model and axis
 T = 0
 Q0 = T + 1  # q_j at Q0 + j
 QD0 = Q0 + N_JOINTS  # q̇_j at QD0 + j
-AXIS0 = QD0 + N_JOINTS  # first slot of axis 0
+ACT0 = QD0 + N_JOINTS  # τ applied over the last step, per joint (the torque rate limit starts from it)
+SENSE0 = ACT0 + N_JOINTS  # the force sensor's filter state, per axis
+AXIS0 = SENSE0 + N_AXES  # first slot of axis 0
 AXIS_WIDTH = len(AXIS_SLOTS)
 DM1, DM2, D1, D2 = range(AXIS_WIDTH)
 N_FIXED = AXIS0 + AXIS_WIDTH * N_AXES  # slots before the gains
@@ -176,10 +182,12 @@ CSV_COLUMNS: tuple[str, ...] = (
     "t", *_per_axis("f"),
     *(f"{name}_{ax}" for ax in AXES for name in AXIS_COLUMNS),
     *_per_axis("xr"), *_per_axis("ee"), *_per_joint("q"), *_per_joint("tau"), *_per_axis("hand"),
+    *_per_joint("tau_applied"),
 )
 #: Log columns: the CSV schema, then the Lyapunov function V per axis, then the safety
-#: filter's intervention u_f − U [m/s²] per axis (0 where it does not act).
-LOG_COLUMNS: tuple[str, ...] = (*CSV_COLUMNS, *_per_axis("lyap"), *_per_axis("filter"))
+#: filter's intervention u_f − U [m/s²] per axis (0 where it does not act), then the force
+#: the controller measured (the sensor's output) per axis.
+LOG_COLUMNS: tuple[str, ...] = (*CSV_COLUMNS, *_per_axis("lyap"), *_per_axis("filter"), *_per_axis("fm"))
 #: Column index by name.
 COL: dict[str, int] = {name: k for k, name in enumerate(LOG_COLUMNS)}
 
@@ -189,7 +197,9 @@ C_AXIS0 = COL[f"{AXIS_COLUMNS[0]}_{AXES[0]}"]
 C_XR = COL[f"xr_{AXES[0]}"]  # x_r per axis
 C_EE = COL[f"ee_{AXES[0]}"]  # end-effector x per axis
 C_Q = COL["q1"]  # q per joint
-C_TAU = COL["tau1"]  # τ per joint
+C_TAU = COL["tau1"]  # τ per joint, as commanded
+C_TAU_APPLIED = COL["tau_applied1"]  # τ per joint, as the actuator applied it
+C_FM = COL[f"fm_{AXES[0]}"]  # the measured force per axis
 C_HAND = COL[f"hand_{AXES[0]}"]  # hand point per axis
 C_LYAP = COL[f"lyap_{AXES[0]}"]  # V per axis
 C_FILTER = COL[f"filter_{AXES[0]}"]  # u_f − U per axis

@@ -13,7 +13,10 @@ The figures (:data:`FIGURES`, lengths in mm, times in s):
 - ``ee_max_mm``: the end-effector's largest ``|x − x_d|`` itself, inside the box too (what a
   search for the worst force climbs while no run leaves the box yet);
 - ``time_outside_s``: time with the end-effector more than NUMERICAL outside the box;
-- ``max_tau`` [N m]: the largest |τ_j|;
+- ``max_tau`` [N m]: the largest commanded |τ_j|;
+- ``max_torque_ratio``: the largest commanded |τ_j| / τ_max,j (above 1: the actuator saturated);
+- ``saturated_fraction``: the share of steps on which the applied torque was not the commanded one
+  (a joint at its limit or its rate limit);
 - ``max_xr_acc`` [m/s²]: the largest |ẍ_r|, from second differences of the logged x_r;
 - ``filter_rms``, ``filter_max`` [m/s²]: the braking filter's intervention u_f − U;
 - ``effort_rms`` [N]: RMS |F_ext| over the rows whose hand is inside EFFORT_REGION·L
@@ -29,15 +32,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import kernel
-from smrac.layout import C_EE, C_F, C_FILTER, C_HAND, C_TAU, C_XR, K_REGION, N_AXES, N_JOINTS, axis_col
+from smrac.layout import C_EE, C_F, C_FILTER, C_HAND, C_TAU, C_TAU_APPLIED, C_XR, K_REGION, N_AXES, N_JOINTS, axis_col
 
 __all__ = ["EFFORT_REGION", "FIGURES", "NUMERICAL", "N_ACC", "figures", "fold_log", "fold_row", "new_accumulator"]
 
 NUMERICAL = 1e-4  # [m] 0.1 mm beyond the box counts as numerical, not a violation
 EFFORT_REGION = 0.8  # effort is measured while the hand is inside this fraction of L
 
-FIGURES: tuple[str, ...] = ("xr_beyond_mm", "ee_beyond_mm", "ee_max_mm", "time_outside_s", "max_tau", "max_xr_acc",
-                            "filter_rms", "filter_max", "effort_rms", "switches")
+FIGURES: tuple[str, ...] = ("xr_beyond_mm", "ee_beyond_mm", "ee_max_mm", "time_outside_s", "max_tau",
+                            "max_torque_ratio", "saturated_fraction", "max_xr_acc", "filter_rms", "filter_max",
+                            "effort_rms", "switches")
 
 # The accumulator's slots.
 A_ROWS = 0  # rows folded
@@ -51,7 +55,9 @@ A_FILTER_MAX = 7
 A_EFFORT_SQ = 8  # Σ |F|² over the rows with the hand inside
 A_EFFORT_N = 9
 A_SWITCHES = 10
-A_PREV = 11  # per axis: x_r − x_d of the previous row, then of the one before
+A_TAU_RATIO = 11  # max |τ_j| / τ_max,j
+A_SATURATED = 12  # rows with the applied torque not the commanded one
+A_PREV = 13  # per axis: x_r − x_d of the previous row, then of the one before
 A_REGION = A_PREV + 2 * N_AXES  # per axis: the previous row's region
 N_ACC = A_REGION + N_AXES
 
@@ -63,8 +69,8 @@ def new_accumulator() -> NDArray[np.float64]:
 
 @kernel
 def fold_row(acc: NDArray[np.float64], row: NDArray[np.float64], xd_x: float, xd_y: float,
-             limit: float) -> None:
-    """Fold one log row into ``acc``."""
+             limit: float, tau_max: tuple[float, ...]) -> None:
+    """Fold one log row into ``acc`` (``tau_max``: the actuators' limits per joint [N m])."""
     n = acc[A_ROWS]
     outside = False
     for a in range(N_AXES):
@@ -88,8 +94,13 @@ def fold_row(acc: NDArray[np.float64], row: NDArray[np.float64], xd_x: float, xd
         acc[A_REGION + a] = region
     if outside:
         acc[A_OUTSIDE] += 1.0
+    saturated = False
     for j in range(N_JOINTS):
         acc[A_TAU] = max(acc[A_TAU], abs(row[C_TAU + j]))
+        acc[A_TAU_RATIO] = max(acc[A_TAU_RATIO], abs(row[C_TAU + j]) / tau_max[j])
+        saturated = saturated or row[C_TAU_APPLIED + j] != row[C_TAU + j]
+    if saturated:
+        acc[A_SATURATED] += 1.0
     hand_inside = True
     for a in range(N_AXES):  # a NaN hand (none) is never inside
         if not abs(row[C_HAND + a] - (xd_x if a == 0 else xd_y)) <= EFFORT_REGION * limit:
@@ -102,10 +113,11 @@ def fold_row(acc: NDArray[np.float64], row: NDArray[np.float64], xd_x: float, xd
 
 
 @kernel
-def fold_log(acc: NDArray[np.float64], log: NDArray[np.float64], xd_x: float, xd_y: float, limit: float) -> None:
+def fold_log(acc: NDArray[np.float64], log: NDArray[np.float64], xd_x: float, xd_y: float, limit: float,
+             tau_max: tuple[float, ...]) -> None:
     """Fold every row of ``log`` (n, len(LOG_COLUMNS)) into ``acc``."""
     for k in range(log.shape[0]):
-        fold_row(acc, log[k], xd_x, xd_y, limit)
+        fold_row(acc, log[k], xd_x, xd_y, limit, tau_max)
 
 
 def figures(acc: NDArray[np.float64], limit: float, dt: float) -> dict[str, float]:
@@ -118,6 +130,8 @@ def figures(acc: NDArray[np.float64], limit: float, dt: float) -> dict[str, floa
         "ee_max_mm": 1e3 * float(acc[A_EE]),
         "time_outside_s": float(acc[A_OUTSIDE]) * dt,
         "max_tau": float(acc[A_TAU]),
+        "max_torque_ratio": float(acc[A_TAU_RATIO]),
+        "saturated_fraction": float(acc[A_SATURATED]) / rows if rows else 0.0,
         "max_xr_acc": float(acc[A_ACC]) / dt**2,
         "filter_rms": math.sqrt(float(acc[A_FILTER_SQ]) / filter_n) if filter_n else math.nan,
         "filter_max": float(acc[A_FILTER_MAX]),

@@ -88,6 +88,26 @@ class Model(NamedTuple):
     hedge: bool = False  # the reference model sees r + (u_f − U) (pseudo-control hedging)
     clamp_on: bool = False  # x_r clipped to x_d ± clamp_bound (the industrial clamp)
     clamp_bound: float = math.inf  # [m]
+    # The certified controller's cap on |ẍ_r| per axis [m/s²] and its held step (docs/safety.md, section 8).
+    accel_cap: float = math.inf
+    speed_cap: float = math.inf  # [m/s] its cap on |ẋ_r| per axis
+    # The plant: what the controller's model (l1, l2, m1, m2) does not know. The defaults are that model.
+    pm1: float = math.nan  # the plant's tip masses [kg]; build() sets them (m1, m2 scaled, plus the payload)
+    pm2: float = math.nan
+    armature: float = 0.0  # [kg m²] rotor inertia per joint
+    damping: float = 0.0  # [N m s/rad] viscous
+    friction: float = 0.0  # [N m] Coulomb (regularised: smrac.arm.FRICTION_SPEED)
+    tau_max: tuple[float, ...] = (math.inf, math.inf)  # (N_JOINTS,) [N m] the actuators' limits
+    tau_rate: float = math.inf  # [N m/s]
+    # The force sensor between the human and the controller (the plant feels the true force).
+    sensor_on: bool = False  # False: the controller measures the true force, bit for bit
+    sensor_noise: float = 0.0  # σ [N] per axis
+    sensor_bias_x: float = 0.0  # [N]
+    sensor_bias_y: float = 0.0
+    sensor_alpha: float = 1.0  # the low-pass's per-step gain 1 − exp(−2π f_c dt); 1: no filter
+    sensor_deadband: float = 0.0  # [N] on |F|
+    sensor_seed: int = 0
+    plant_external: bool = False  # the step leaves the arm where it is: another plant moves it (MuJoCo)
 
     @property
     def n_models(self) -> int:

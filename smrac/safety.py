@@ -9,25 +9,34 @@ prints it; the dashboard shows its verdict.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
+from smrac import brake
 from smrac.config import SimConfig
-from smrac.controllers import certified_partition, filter_walls
+from smrac.controllers import certified_partition, certified_walls
 from smrac.errors import ConfigError
 from smrac.system import arm_geometry
 
 __all__ = ["FILTER_ASSUMPTIONS", "SafetyReport", "safety_report"]
 
-#: What the end-effector guarantee rests on beyond the partition's own assumptions.
+#: What the end-effector guarantee rests on beyond the partition's own assumptions (docs/safety.md, 3 and 8).
 FILTER_ASSUMPTIONS = (
-    "the plant is the bare unit mass Δ̈ = U (plant_A = [[0, 1], [0, 0]]): the held, filtered "
-    "acceleration is integrated exactly (docs/safety.md, filter section)",
-    "the filter's walls are a box inside ±(L − inner_margin), one wall moved in to keep the arm "
-    "SINGULAR_CLEARANCE beyond its singular band when the box contains it",
-    "the arm follows x_r within inner_margin: the feedback-linearizing PD is exact (the model in "
-    "the controller is the arm's) and the arm can deliver the torque this takes (not bounded "
-    "here; smrac compare reports max |τ|); checked by adversarial simulation, not proven",
-    "the hand force is saturated at F_max and held over each step, as in the partition's certificate",
+    "the admittance plant is the bare unit mass Δ̈ = U (plant_A = [[0, 1], [0, 0]]): the held, filtered "
+    "acceleration is integrated exactly (docs/safety.md, eqs. B1-B9)",
+    "the reference acceleration is held over each step and capped, |ẍ_r| ≤ accel_limit and |ẋ_r| ≤ speed_limit "
+    "per axis; both caps always meet the braking filter's interval (eq. T1)",
+    "the human force is |F| ≤ F_max and held over each step; the controller measures F_meas with "
+    "|F_meas − F| ≤ sensor_error and saturates it at F_max",
+    "the plant is the arm's URDF with link masses within 1 ± mass_tolerance, a point payload at the "
+    "end-effector in [0, payload_max], and rotor inertia, viscous damping and Coulomb friction each between 0 "
+    "and the configured value",
+    "every step starts from the state the loop left (the run starts at rest at x_d): a live change of a "
+    "setting restarts the argument",
+    "the plant's one-step residual ρ̄ is bounded by seeded sampling of the envelope (eq. T5), times "
+    "SAMPLE_FACTOR: sampled, not proven",
+    "the torque bound (eq. T6) is exact at each point of a q2 grid; between grid points it adds the grid's "
+    "largest step: a sampled Lipschitz margin",
 )
 
 
@@ -36,22 +45,29 @@ class SafetyReport:
     """The certified controller's guarantee for one configuration.
 
     Attributes:
-        feasible: both the partition and the filter can be built here.
-        reason: one line: what holds, or why not.
+        feasible: the partition, the filter and the end-effector certificate all hold here.
+        reason: one line: what holds, or which assumption fails and by how much.
         guarantee: what exactly is guaranteed, in words.
         partition: the certificate of the switching surface (smrac.certificate), as a dict.
+        tracking: the end-effector's certificate (smrac.tracking), as a dict; empty if not reached.
         filter_walls: per axis (lo, hi) of Δ_1 [m]; empty when infeasible.
-        inner_margin, brake_decel: the filter's margin [m] and braking deceleration [m/s²].
-        assumptions: every assumption, the partition's and the filter's.
+        inner_margin, brake_decel: the extra margin [m] and the braking deceleration [m/s²].
+        largest_box: when it does not hold: the largest L around x_d (same settings) for which it does,
+            NaN if none was found; the configured L when it holds.
+        failures: every assumption that fails, one line each.
+        assumptions: every assumption, the partition's and the end-effector's.
     """
 
     feasible: bool
     reason: str
     guarantee: str
     partition: dict[str, Any]
+    tracking: dict[str, Any]
     filter_walls: tuple[tuple[float, float], ...]
     inner_margin: float
     brake_decel: float
+    largest_box: float
+    failures: tuple[str, ...]
     assumptions: tuple[str, ...]
 
     def as_dict(self) -> dict[str, Any]:
@@ -60,27 +76,64 @@ class SafetyReport:
         return out
 
 
-def safety_report(config: SimConfig) -> SafetyReport:
-    """The guarantee of ``controller = certified`` for ``config``'s models, L, φ, F_max and dt."""
+def safety_report(config: SimConfig, *, search_box: bool = True) -> SafetyReport:
+    """The guarantee of ``controller = certified`` for ``config`` (``search_box``: when it fails, also look
+    for the largest L around x_d that holds)."""
     cert, raised = certified_partition(config)
     phi_note = "" if raised is None else f" (at φ = {raised:.4g}, the smallest that holds at dt = {config.dt:g} s)"
+    failures: list[str] = [] if cert.feasible else [f"the switching surface: {cert.reason}"]
     walls: tuple[tuple[float, float], ...] = ()
-    reason = cert.reason
-    feasible = cert.feasible
-    if feasible:
-        try:
-            walls = filter_walls(config, arm_geometry(config.urdf))
-        except ConfigError as exc:
-            feasible, reason = False, f"the filter cannot be built: {exc}"
+    tracking: dict[str, Any] = {}
+    arm = arm_geometry(config.urdf)
+    tracked = None
+    try:
+        walls, tracked = certified_walls(config, arm)
+        tracking = dataclasses.asdict(tracked)
+        failures.extend(tracked.failures)
+        for lo, hi in walls:
+            brake.validate(lo, hi, float(config.brake_decel), float(config.dt))
+    except ConfigError as exc:
+        failures.append(f"the filter cannot be built: {exc}")
+    feasible = not failures
     guarantee = "none"
-    if feasible:
+    if feasible and tracked is not None:
         box = ", ".join(f"{lo:+.4g} ≤ Δ_1{ax} ≤ {hi:+.4g} m" for ax, (lo, hi) in zip("xy", walls, strict=False))
-        guarantee = (f"for every human force with |F| ≤ {config.f_max:g} N: x_r stays in {box} at every step, "
-                     f"so the end-effector stays within ±L = ±{config.limit:g} m of x_d given the inner-loop "
-                     f"margin {config.inner_margin * 1e3:g} mm; the reference model switches on "
-                     f"|Δ_m1 + {cert.velocity_gain:.4g} s·Δ_m2| = {cert.threshold:.5g} m{phi_note} and stays "
-                     f"within {cert.position_bound:.6g} m while the filter is idle")
+        limits = ", ".join(f"{t:g}" for t in tracked.torque_limit)
+        guarantee = (f"for every human force with |F| ≤ {config.f_max:g} N and every plant within the declared "
+                     f"uncertainty: x_r stays in {box} at every step (exact), the end-effector within "
+                     f"{tracked.margin * 1e3:.4g} mm of it (eq. T4), so within ±L = ±{config.limit:g} m of x_d, and "
+                     f"the commanded torque within the limits ({limits} N·m; bound {tracked.torque_ratio:.3f} of "
+                     f"τ_max); the reference model switches on |Δ_m1 + {cert.velocity_gain:.4g} s·Δ_m2| = "
+                     f"{cert.threshold:.5g} m{phi_note} and stays within {cert.position_bound:.6g} m while the "
+                     "filter is idle")
+    largest = float(config.limit) if feasible else (_largest_box(config) if search_box else math.nan)
+    reason = ("holds" if feasible else failures[0]) if failures or feasible else cert.reason
     return SafetyReport(feasible=feasible, reason=reason, guarantee=guarantee, partition=cert.as_dict(),
-                        filter_walls=walls, inner_margin=float(config.inner_margin),
-                        brake_decel=float(config.brake_decel),
+                        tracking=tracking, filter_walls=walls, inner_margin=float(config.inner_margin),
+                        brake_decel=float(config.brake_decel), largest_box=largest, failures=tuple(failures),
                         assumptions=(*cert.assumptions, *FILTER_ASSUMPTIONS))
+
+
+def _holds(config: SimConfig) -> bool:
+    try:
+        report = safety_report(config, search_box=False)
+    except ConfigError:
+        return False
+    return report.feasible
+
+
+def _largest_box(config: SimConfig) -> float:
+    """The largest L below the configured one around x_d whose certificate holds (to 1 mm; NaN if none).
+
+    A smaller box is not always easier (the stiff model must hold F_max within it, x* = F_max/K_2 ≤ L),
+    so L is scanned downward on a grid first, then refined between the last that holds and the one above."""
+    L = float(config.limit)
+    grid = [L * (1.0 - k / 20.0) for k in range(1, 20)]
+    for k, value in enumerate(grid):
+        if _holds(dataclasses.replace(config, limit=value)):
+            lo, hi = value, (L if k == 0 else grid[k - 1])
+            while hi - lo > 1e-3:
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if _holds(dataclasses.replace(config, limit=mid)) else (lo, mid)
+            return lo
+    return math.nan

@@ -15,8 +15,8 @@ from numpy.typing import NDArray
 from smrac.errors import ConfigError, SimulationError
 from smrac.forces import ForceTable
 from smrac.hand import HandWorkspace
-from smrac.layout import AXES, COL, CSV_COLUMNS, LOG_COLUMNS, column
-from smrac.step import OK, simulate, status_text
+from smrac.layout import AXES, COL, CSV_COLUMNS, LOG_COLUMNS, N_JOINTS, QD, Q, column
+from smrac.step import NOT_FINITE, OK, simulate, status_text
 from smrac.system import System, offline_steps
 
 __all__ = ["RunResult", "Summary", "SummaryAccumulator", "read_force_csv", "read_hand_csv", "run", "write_csv"]
@@ -24,6 +24,10 @@ __all__ = ["RunResult", "Summary", "SummaryAccumulator", "read_force_csv", "read
 Arr = NDArray[np.float64]
 XR = [column("xr", a) for a in range(len(AXES))]  # x_r per axis
 EE = [column("ee", a) for a in range(len(AXES))]  # end-effector x per axis
+F = [column("f", a) for a in range(len(AXES))]  # the true force per axis
+FM = [column("fm", a) for a in range(len(AXES))]  # the measured force per axis
+TAU = [COL[f"tau{j + 1}"] for j in range(N_JOINTS)]  # commanded torque per joint
+TAU_APPLIED = [COL[f"tau_applied{j + 1}"] for j in range(N_JOINTS)]
 _CHUNK = 10_000  # steps per compiled call: a progress update every 10 s of a 1 ms run
 CSV_FORMAT = "%.17g"  # round-trips every float64 exactly, so a replay sees the same hand
 _MAX_HEADER = 1 << 20  # [characters] a CSV whose first line is longer is not a smrac log
@@ -42,7 +46,10 @@ class Summary:
     excess of |x − x_d| over L. ``max_tracking_error`` = max ‖x_r(t) − x(t)‖ [m] at the
     same instant; ``max_command_error`` = max ‖x_r(t + dt) − x(t)‖ [m], against the target
     the arm is commanded over each step (it leads x_r by one step, docs/decisions.md,
-    "Step order"). ``max_abs_tau`` = per joint max |τ| [N m].
+    "Step order"). ``max_abs_tau`` = per joint max commanded |τ| [N m]; ``max_torque_ratio`` the
+    largest commanded |τ_j| / τ_max,j (above 1 the actuator saturated), ``saturated_fraction`` the
+    share of steps on which the applied torque was not the commanded one; ``max_sensor_error``
+    = max ‖F_meas − F‖ [N], what the controller measured against the true force.
     """
 
     steps: int
@@ -62,6 +69,9 @@ class Summary:
     max_command_error: float
     max_abs_tau: tuple[float, float]
     max_abs_force: float
+    max_torque_ratio: float
+    saturated_fraction: float
+    max_sensor_error: float
     switches: tuple[int, int]
     status: str
 
@@ -73,7 +83,7 @@ class SummaryAccumulator:
     """Running maxima over log chunks, so that a live loop can summarise hours in O(1) memory."""
 
     def __init__(self, limit: float, threshold: float, x_d: tuple[float, float],
-                 switching_gain: float | None = 0.0) -> None:
+                 switching_gain: float | None = 0.0, tau_max: tuple[float, ...] = (math.inf, math.inf)) -> None:
         self.limit, self.threshold, self.x_d = limit, threshold, x_d
         self.switching_gain = switching_gain
         self.switching_excess = 0.0
@@ -89,6 +99,10 @@ class SummaryAccumulator:
         self._last_ee: Arr | None = None  # x of the previous chunk's last row
         self.max_abs_tau = [0.0, 0.0]
         self.max_abs_force = 0.0
+        self.tau_max = tau_max
+        self.max_torque_ratio = 0.0
+        self.saturated_steps = 0
+        self.max_sensor_error = 0.0
         self.switches = [0, 0]
         self._last_region: list[float | None] = [None, None]
 
@@ -132,10 +146,15 @@ class SummaryAccumulator:
                                       float(np.abs(log[:, COL[f"tau{j + 1}"]]).max()))
         force = float(np.hypot(log[:, COL["f_x"]], log[:, COL["f_y"]]).max())
         self.max_abs_force = max(self.max_abs_force, force)
+        commanded, applied = log[:, TAU], log[:, TAU_APPLIED]
+        self.max_torque_ratio = max(self.max_torque_ratio, float((np.abs(commanded) / np.array(self.tau_max)).max()))
+        self.saturated_steps += int(np.count_nonzero(np.any(applied != commanded, axis=1)))
+        self.max_sensor_error = max(self.max_sensor_error, float(np.linalg.norm(log[:, FM] - log[:, F], axis=1).max()))
 
     @classmethod
     def for_system(cls, system: System) -> SummaryAccumulator:
-        return cls(system.config.limit, system.threshold, system.config.x_d, system.switching_gain)
+        return cls(system.config.limit, system.threshold, system.config.x_d, system.switching_gain,
+                   system.model.tau_max)
 
     def set_limits(self, system: System) -> None:
         """A live change of L, φ or c: the running maxima are measured against the new ones from now on."""
@@ -160,6 +179,9 @@ class SummaryAccumulator:
             max_command_error=self.max_command_error,
             max_abs_tau=(self.max_abs_tau[0], self.max_abs_tau[1]),
             max_abs_force=self.max_abs_force,
+            max_torque_ratio=self.max_torque_ratio,
+            saturated_fraction=self.saturated_steps / self.steps if self.steps else 0.0,
+            max_sensor_error=self.max_sensor_error,
             switches=(self.switches[0], self.switches[1]), status=status,
         )
 
@@ -205,6 +227,8 @@ def run(
     acc = SummaryAccumulator.for_system(system)
     status, done = OK, 0
     start = time.perf_counter()
+    if system.model.plant_external:
+        done, status = _run_mujoco(system, state, hands, log, progress)
     while done < n and status == OK:
         stop = min(n, done + _CHUNK)
         chunk_hands = hands if hands.shape[0] == 1 else np.ascontiguousarray(hands[done:stop])
@@ -220,6 +244,31 @@ def run(
         raise SimulationError(f"simulation stopped: {message}")
     summary = acc.summary(wall, message, sim_time=done * cfg.dt)
     return RunResult(system=system, log=log, state=state, summary=summary)
+
+
+def _run_mujoco(system: System, state: Arr, hands: Arr, log: Arr,
+                progress: Callable[[int, int], None] | None) -> tuple[int, int]:
+    """Every step of ``log`` with MuJoCo as the plant: the compiled step computes the admittance and the
+    applied torque and leaves the arm, MuJoCo moves it (smrac.mujoco_plant). Returns (steps, status)."""
+    from smrac.mujoco_plant import MujocoPlant
+
+    plant_ = MujocoPlant(system)
+    m, table, n = system.model, system.table, log.shape[0]
+    applied = [COL[f"tau_applied{j + 1}"] for j in range(N_JOINTS)]
+    force = [COL[f"f_{ax}"] for ax in AXES]
+    arm = np.r_[Q, QD]
+    for k in range(n):
+        h = 0 if hands.shape[0] == 1 else k
+        _, status = simulate(m, table, state, hands[h:h + 1], log[k:k + 1])
+        if status != OK:
+            return k, status
+        q, qd = plant_.advance(state[Q], state[QD], log[k, applied], log[k, force])
+        state[arm] = np.concatenate([q, qd])
+        if not np.all(np.isfinite(state[arm])):
+            return k, NOT_FINITE
+        if progress is not None and (k + 1) % _CHUNK == 0:
+            progress(k + 1, n)
+    return n, OK
 
 
 def write_csv(target: str | pathlib.Path | TextIO, log: Arr, header: bool = True) -> None:

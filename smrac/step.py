@@ -21,18 +21,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import inline_kernel, kernel
-from smrac.arm import _fk, _forward_dynamics, _jacobian
+from smrac.arm import _fk, _jacobian, _plant_forward_dynamics
 from smrac.brake import filter_acceleration, stopping_point
 from smrac.controller import control_torque
 from smrac.layout import (
+    ACT0,
     C_EE,
     C_F,
     C_FILTER,
+    C_FM,
     C_HAND,
     C_LYAP,
     C_Q,
     C_T,
     C_TAU,
+    C_TAU_APPLIED,
     C_XR,
     COL,
     CSV_COLUMNS,
@@ -54,6 +57,7 @@ from smrac.layout import (
     Q2,
     QD1,
     QD2,
+    SENSE0,
     T,
     axis_col,
     axis_slot,
@@ -110,9 +114,63 @@ def external_force(m: Model, table: Table, t: float, x: float, y: float, vx: flo
 @inline_kernel
 def _arm_rhs(m: Model, tau1: float, tau2: float, fx: float, fy: float,
              q1: float, q2: float, qd1: float, qd2: float) -> tuple[float, float, float, float]:
-    qdd1, qdd2 = _forward_dynamics(m.l1, m.l2, m.m1, m.m2, m.g, q1, q2, qd1, qd2,
-                                   tau1, tau2, fx, fy)
+    """The plant (not the controller's model): its own masses, rotor inertia and joint friction."""
+    qdd1, qdd2 = _plant_forward_dynamics(m.l1, m.l2, m.pm1, m.pm2, m.g, m.armature, m.damping, m.friction,
+                                         q1, q2, qd1, qd2, tau1, tau2, fx, fy)
     return qd1, qd2, qdd1, qdd2
+
+
+@inline_kernel
+def _mix(z: np.uint64) -> np.uint64:
+    """splitmix64's finaliser: a well-mixed 64-bit hash of z."""
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@inline_kernel
+def sensor_noise(seed: int, k: int, a: int) -> float:
+    """A standard normal draw for step k, axis a of a run seeded ``seed``: a counter-based generator
+    (a hash of (seed, k, a), Box–Muller), so that a run, a replay and a batch row draw the same noise
+    whatever order they are stepped in."""
+    base = np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(k) * np.uint64(4) + np.uint64(2 * a)
+    u1 = (float(_mix(base) >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)  # (0, 1)
+    u2 = float(_mix(base + np.uint64(1)) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+@inline_kernel
+def sense(m: Model, s: NDArray[np.float64], out: NDArray[np.float64], fx: float, fy: float) -> tuple[float, float]:
+    """What the force sensor reports of the true F_ext: bias and seeded noise, the first-order low-pass
+    (its state in ``SENSE0``), the deadband on |F|, and the controller's own saturation at F_max."""
+    if not m.sensor_on:
+        out[SENSE0], out[SENSE0 + 1] = fx, fy
+        return fx, fy
+    k = round(s[T] / m.dt)
+    gx = fx + m.sensor_bias_x + m.sensor_noise * sensor_noise(m.sensor_seed, k, 0)
+    gy = fy + m.sensor_bias_y + m.sensor_noise * sensor_noise(m.sensor_seed, k, 1)
+    if m.sensor_alpha < 1.0:
+        gx = s[SENSE0] + m.sensor_alpha * (gx - s[SENSE0])
+        gy = s[SENSE0 + 1] + m.sensor_alpha * (gy - s[SENSE0 + 1])
+    out[SENSE0], out[SENSE0 + 1] = gx, gy
+    norm = math.hypot(gx, gy)
+    if norm <= m.sensor_deadband:
+        return 0.0, 0.0
+    scale = (norm - m.sensor_deadband) / norm
+    if norm - m.sensor_deadband > m.f_max:
+        scale = m.f_max / norm
+    return gx * scale, gy * scale
+
+
+@inline_kernel
+def actuate(m: Model, s: NDArray[np.float64], tau1: float, tau2: float) -> tuple[float, float]:
+    """The torque the actuators apply for a command: within the rate limit of the last step's, then
+    saturated at ±τ_max (each a no-op, bit for bit, at its default of inf)."""
+    if m.tau_rate < math.inf:
+        step = m.tau_rate * m.dt
+        tau1 = min(max(tau1, s[ACT0] - step), s[ACT0] + step)
+        tau2 = min(max(tau2, s[ACT0 + 1] - step), s[ACT0 + 1] + step)
+    return min(max(tau1, -m.tau_max[0]), m.tau_max[0]), min(max(tau2, -m.tau_max[1]), m.tau_max[1])
 
 
 @inline_kernel
@@ -147,14 +205,15 @@ def step(m: Model, table: Table, s: NDArray[np.float64], hand_x: float, hand_y: 
     if abs(J11 * J22 - J12 * J21) < MIN_DET_J:
         return SINGULAR
     vx, vy = J11 * qd1 + J12 * qd2, J21 * qd1 + J22 * qd2
-    # 1. F_ext
+    # 1. F_ext, as the plant feels it and (fmx, fmy) as the controller measures it
     fx, fy = external_force(m, table, t, x, y, vx, vy, hand_x, hand_y)
+    fmx, fmy = sense(m, s, out, fx, fy)
     for k in range(N_FIXED, out.shape[0]):
         out[k] = s[k]  # gains of inactive models stay as they are
     # 2. the admittance, per axis, region held over the step
     xr_next = np.empty((N_AXES, 3))  # per axis: position, velocity, acceleration of x_r after the step
     for a in range(N_AXES):
-        r = fx if a == 0 else fy
+        r = fmx if a == 0 else fmy
         base, c = axis_slot(a), axis_col(a)
         dm1, dm2, d1, d2 = s[base + DM1], s[base + DM2], s[base + D1], s[base + D2]
         i = region_of(m.H, m.strict, m.cell_start, m.cell_model, dm1, dm2)
@@ -170,6 +229,13 @@ def step(m: Model, table: Table, s: NDArray[np.float64], hand_x: float, hand_y: 
         if m.filter_on:
             # The braking-curve filter on the plant's acceleration (docs/safety.md, section 5).
             u_f, held = filter_acceleration(U0, d1, d2, m.filter_lo[a], m.filter_hi[a], m.brake, m.dt)
+        if m.accel_cap < math.inf:
+            # certified: |ẍ_r| ≤ the cap and |ẋ_r| ≤ its own cap after the step, the acceleration held
+            # over every step, so that x_r is the piecewise-quadratic path the tracking bound is derived
+            # for; the two intervals always meet the filter's (docs/safety.md, eq. T1)
+            lo_u = max(-m.accel_cap, (-m.speed_cap - d2) / m.dt)
+            hi_u = min(m.accel_cap, (m.speed_cap - d2) / m.dt)
+            u_f, held = min(max(u_f, lo_u), hi_u), True
         if not held:  # the unfiltered step, bit for bit ...
             ndm1, ndm2, nd1, nd2, nk1, nk2 = admittance_rk4(m, i, r, dm1, dm2, d1, d2, s[g], s[g + 1])
             # ... kept unless it ends outside the filter's set (U varies within the step; the held
@@ -192,11 +258,19 @@ def step(m: Model, table: Table, s: NDArray[np.float64], hand_x: float, hand_y: 
             xr_next[a, 0] = (m.xd_x if a == 0 else m.xd_y) + math.copysign(m.clamp_bound, nd1)
             xr_next[a, 1] = 0.0
             xr_next[a, 2] = 0.0
-    # 4. τ, held over the step
+    # 4. τ, held over the step: commanded from the controller's model and the measured force, then
+    # what the actuators can apply of it
     tau1, tau2 = control_torque(m, q1, q2, qd1, qd2, xr_next[0, 0], xr_next[1, 0], xr_next[0, 1],
-                                xr_next[1, 1], xr_next[0, 2], xr_next[1, 2], fx, fy)
-    # 5. the arm
-    out[Q1], out[Q2], out[QD1], out[QD2] = _arm_rk4(m, tau1, tau2, fx, fy, q1, q2, qd1, qd2)
+                                xr_next[1, 1], xr_next[0, 2], xr_next[1, 2], fmx, fmy)
+    if not (math.isfinite(tau1) and math.isfinite(tau2)):
+        return NOT_FINITE  # before the clip, which would hide it
+    ta1, ta2 = actuate(m, s, tau1, tau2)
+    out[ACT0], out[ACT0 + 1] = ta1, ta2
+    # 5. the arm, under the true force (or left for another plant: smrac.mujoco_plant)
+    if m.plant_external:
+        out[Q1], out[Q2], out[QD1], out[QD2] = q1, q2, qd1, qd2
+    else:
+        out[Q1], out[Q2], out[QD1], out[QD2] = _arm_rk4(m, ta1, ta2, fx, fy, q1, q2, qd1, qd2)
     out[T] = (round(t / m.dt) + 1.0) * m.dt  # k dt exactly, no drift from summing dt
     row[C_T], row[C_F], row[C_F + 1] = t, fx, fy
     for a in range(N_AXES):  # x_r(t) = x_d + Δ_1(t), clipped to the box by the clamp controller
@@ -207,6 +281,8 @@ def step(m: Model, table: Table, s: NDArray[np.float64], hand_x: float, hand_y: 
     row[C_EE], row[C_EE + 1] = x, y
     row[C_Q], row[C_Q + 1] = q1, q2
     row[C_TAU], row[C_TAU + 1] = tau1, tau2
+    row[C_TAU_APPLIED], row[C_TAU_APPLIED + 1] = ta1, ta2
+    row[C_FM], row[C_FM + 1] = fmx, fmy
     row[C_HAND], row[C_HAND + 1] = hand_x, hand_y
     for k in range(out.shape[0]):
         if not math.isfinite(out[k]):

@@ -15,7 +15,7 @@ import pathlib
 import numpy as np
 from numpy.typing import NDArray
 
-from smrac import controllers, cqlf
+from smrac import controllers, cqlf, plant
 from smrac.arm import GRAVITY, inverse_kinematics
 from smrac.config import PAPER_P, SimConfig
 from smrac.errors import ConfigError, CqlfError
@@ -173,6 +173,9 @@ def build(config: SimConfig) -> System:
         brake=plan.brake,
         hedge=plan.hedge, clamp_on=plan.clamp_bound is not None,
         clamp_bound=math.inf if plan.clamp_bound is None else plan.clamp_bound,
+        accel_cap=math.inf if plan.accel_cap is None else plan.accel_cap,
+        speed_cap=math.inf if plan.speed_cap is None else plan.speed_cap,
+        **plant.fields(config, arm), plant_external=config.plant == "mujoco",
     )
     return System(config=config, arm=arm, model=model, cqlf=report, P_source=source, warnings=warnings,
                   plan=plan, table=force_table)

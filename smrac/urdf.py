@@ -9,6 +9,7 @@ link's inertial at its far end — and returns l1, l2, m1, m2.
 from __future__ import annotations
 
 import dataclasses
+import math
 import pathlib
 from xml.etree import ElementTree
 
@@ -33,6 +34,8 @@ class ArmGeometry:
         m1, m2: point masses at the link ends [kg].
         ee_link: name of the end-effector frame in the URDF.
         joint_names: the two revolute joints, base first.
+        effort: each joint's ``<limit effort>`` [N·m], the default torque limit; inf where the URDF
+            gives none (or 0, which URDF uses for "not given").
     """
 
     l1: float
@@ -41,6 +44,7 @@ class ArmGeometry:
     m2: float
     ee_link: str = "ee_link"
     joint_names: tuple[str, str] = ("joint1", "joint2")
+    effort: tuple[float, ...] = (math.inf, math.inf)
 
     @property
     def reach(self) -> float:
@@ -133,8 +137,19 @@ def _geometry_of(robot: object, where: str) -> ArmGeometry:
         masses.append(float(inertial.mass))
     return ArmGeometry(
         l1=lengths[0], l2=lengths[1], m1=masses[0], m2=masses[1],
-        ee_link=tip.child, joint_names=(j1.name, j2.name),
+        ee_link=tip.child, joint_names=(j1.name, j2.name), effort=(_effort(j1), _effort(j2)),
     )
+
+
+def _effort(joint: object) -> float:
+    """A joint's ``<limit effort>`` [N·m]; inf when absent, zero or not a positive finite number."""
+    limit = getattr(joint, "limit", None)
+    effort = getattr(limit, "effort", None)
+    try:
+        value = float(effort)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return math.inf
+    return value if math.isfinite(value) and value > 0.0 else math.inf
 
 
 def _origin(origin: object) -> np.ndarray:

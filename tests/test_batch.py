@@ -27,7 +27,8 @@ def test_batch_equals_sequential_runs() -> None:
         log = np.empty((500, len(LOG_COLUMNS)))
         done, code = simulate(system.model, system.table, expected[b], np.full((1, 2), np.nan), log)
         assert (done, code) == (500, OK)
-        fold_log(folded[b], log, system.config.x_d[0], system.config.x_d[1], system.config.limit)
+        fold_log(folded[b], log, system.config.x_d[0], system.config.x_d[1], system.config.limit,
+                 system.model.tau_max)
     models = numba.typed.List([s.model for s in systems])
     limits = np.array([s.config.limit for s in systems])
     acc, status, done = np.zeros((4, N_ACC)), np.full(4, -1, np.int64), np.zeros(4, np.int64)

@@ -43,7 +43,7 @@ _GRAVITY_HOLD = 1e-4  # [m] G(q) changes within a step while τ is held: ee move
 _SEED = 17
 _ISSUE_HEADER = (
     "t,f_x,f_y,dm1_x,dm2_x,d1_x,d2_x,kx1_x,kx2_x,region_x,dm1_y,dm2_y,d1_y,d2_y,kx1_y,kx2_y,"
-    "region_y,xr_x,xr_y,ee_x,ee_y,q1,q2,tau1,tau2,hand_x,hand_y"
+    "region_y,xr_x,xr_y,ee_x,ee_y,q1,q2,tau1,tau2,hand_x,hand_y,tau_applied1,tau_applied2"
 )
 
 
@@ -164,7 +164,10 @@ def test_a_step_integrates_the_arm_like_solve_ivp_of_pinocchio(vertical: System)
     for _ in range(10):
         s = _random_loop_state(vertical, rng)
         out, row = _one_step(vertical, s)
-        tau = np.array([row[COL["tau1"]], row[COL["tau2"]]])
+        # the plant gets the command saturated at the URDF's effort (random states ask for more)
+        tau = np.array([row[COL["tau_applied1"]], row[COL["tau_applied2"]]])
+        effort = np.array(vertical.arm.effort)
+        np.testing.assert_array_equal(tau, np.clip([row[COL["tau1"]], row[COL["tau2"]]], -effort, effort))
         f = np.array([row[COL["f_x"]], row[COL["f_y"]]])
 
         def rhs(_t: float, y: np.ndarray, tau: np.ndarray = tau, f: np.ndarray = f) -> np.ndarray:

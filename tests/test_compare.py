@@ -33,7 +33,8 @@ from smrac.system import build
 _TOL_SUMMARY = 1e-12
 #: Summary fields that measure the machine, not the run.
 _WALL_CLOCK = {"wall_time", "realtime_factor"}
-_VERDICT_KEYS = {"safe_on_every_force", "worst_ee_beyond_mm", "effort_vs_compliant"}
+_VERDICT_KEYS = {"safe_on_every_force", "worst_ee_beyond_mm", "effort_vs_compliant", "max_torque_ratio",
+                 "saturated_percent", "why_unsafe"}
 _Compared = tuple[dict[str, Any], pathlib.Path, str]  # the parsed JSON, the figures' folder, stderr
 
 
@@ -98,9 +99,15 @@ def test_compare_verdicts(compared: _Compared) -> None:
         safe = all(r["ee_beyond_mm"] <= 1e3 * NUMERICAL and r["status"] == "ok" for r in mine)
         assert verdict["safe_on_every_force"] is safe
         assert verdict["effort_vs_compliant"] is None  # compliant was not run: no ratio
+        everything = [r for r in rows if r["controller"] == name]
+        assert verdict["max_torque_ratio"] == max(r["max_torque_ratio"] for r in everything)
+        assert verdict["saturated_percent"] == 100.0 * max(r["saturated_fraction"] for r in everything)
+        assert (verdict["why_unsafe"] == "") is safe
     assert verdicts["paper"]["safe_on_every_force"] is False
     assert verdicts["paper"]["worst_ee_beyond_mm"] > 50.0  # README: 79.79 mm
     assert verdicts["certified"]["safe_on_every_force"] is True
+    assert verdicts["certified"]["max_torque_ratio"] <= 1.0  # within the URDF's effort: never saturated
+    assert verdicts["certified"]["saturated_percent"] == 0.0
     assert all(r["status"] == "ok" for r in rows if r["controller"] == "certified")
 
 

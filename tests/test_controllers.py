@@ -74,7 +74,8 @@ _FILTER = [COL["filter_x"], COL["filter_y"]]
 _LYAP = [COL["lyap_x"], COL["lyap_y"]]
 #: The state at the start of each step (and the force and V it implies); τ is left out because
 #: row k's τ is computed from the result of step k (the arm is commanded x_r(t + dt)).
-_STATE = [COL[c] for c in CSV_COLUMNS if c not in ("tau1", "tau2", "hand_x", "hand_y")] + _LYAP
+_STATE = [COL[c] for c in CSV_COLUMNS if c not in ("tau1", "tau2", "tau_applied1", "tau_applied2", "hand_x", "hand_y")
+          ] + _LYAP
 _ALL_BUT_FILTER = [k for k, c in enumerate(LOG_COLUMNS) if not c.startswith("filter_")]
 _NOT_HAND = [k for k, c in enumerate(LOG_COLUMNS) if not c.startswith("hand_")]  # hand_*: NaN, no hand coupled
 
@@ -291,7 +292,9 @@ def _first_filter_row(result: RunResult) -> int:
     return int(rows[0]) if rows.size else result.log.shape[0]
 
 
-@pytest.mark.parametrize(("filtered", "plain"), [("certified", "velocity"), ("cbf", "compliant")])
+# certified is not among these: it holds a capped acceleration over every step (docs/safety.md, section 8),
+# so it departs from velocity at the first step; test_certified_holds_a_capped_acceleration checks what it does.
+@pytest.mark.parametrize(("filtered", "plain"), [("cbf", "compliant")])
 def test_a_gentle_force_never_wakes_the_filter(filtered: ControllerName, plain: ControllerName) -> None:
     """The paper's force at 1 N for 60 s: the two logs are identical in every column but the filter's.
 
@@ -313,7 +316,7 @@ _FAR_CASES = [(dt, name) for dt in _DTS for name in ("held (1.0, 0.0)", "held (0
 
 
 @pytest.mark.parametrize(("dt", "case"), _FAR_CASES)
-@pytest.mark.parametrize(("filtered", "plain"), [("certified", "velocity"), ("cbf", "compliant")])
+@pytest.mark.parametrize(("filtered", "plain"), [("cbf", "compliant")])
 def test_the_filter_changes_nothing_until_it_acts(filtered: ControllerName, plain: ControllerName, dt: float,
                                                   case: str) -> None:
     """Bit for bit up to the first step whose filter column is non-zero (docs/safety.md section 5,
@@ -329,10 +332,30 @@ def test_the_filter_changes_nothing_until_it_acts(filtered: ControllerName, plai
 
 
 def test_the_filter_column_marks_the_first_step_that_departs() -> None:
-    a, b = _run("certified", 0.001, "held (1.0, 0.0)"), _run("velocity", 0.001, "held (1.0, 0.0)")
+    a, b = _run("cbf", 0.001, "held (1.0, 0.0)"), _run("compliant", 0.001, "held (1.0, 0.0)")
     k0 = _first_filter_row(a)
-    assert k0 == 507
+    assert 0 < k0 < a.log.shape[0] - 2
     np.testing.assert_array_equal(a.log[: k0 + 1, _STATE], b.log[: k0 + 1, _STATE])
+    assert np.any(a.log[k0 + 1, _STATE] != b.log[k0 + 1, _STATE])
+
+
+@pytest.mark.parametrize("dt", _DTS)
+def test_certified_holds_a_capped_acceleration(dt: float) -> None:
+    """certified: on every force of the family, x_r moves as a double integrator under an acceleration held
+    over each step (Δ_1' = Δ_1 + hΔ_2 + h²u/2, Δ_2' = Δ_2 + hu, to rounding), with |u| ≤ accel_limit and
+    |Δ_2| ≤ speed_limit at every step, and the logged ẍ_r the torque was computed for is that u."""
+    checked = 0
+    for case in FAMILY:
+        result = _run("certified", dt, case)
+        log, cfg = result.log, result.system.config
+        for ax in "xy":
+            d1, d2 = log[:, COL[f"d1_{ax}"]], log[:, COL[f"d2_{ax}"]]
+            u = (d2[1:] - d2[:-1]) / dt
+            np.testing.assert_allclose(d1[1:], d1[:-1] + dt * d2[:-1] + 0.5 * dt * dt * u, rtol=0, atol=1e-12)
+            assert np.abs(u).max() <= cfg.accel_limit * (1 + 1e-9)
+            assert np.abs(d2).max() <= cfg.speed_limit * (1 + 1e-9)
+            checked += u.size
+    assert checked > 10_000
 
 
 #: An admittance RK4 step written here against the compiled one: the same operations in the same
@@ -363,7 +386,7 @@ def _unfiltered_step(m: Model, i: NDArray[np.int64], r: Arr, z: Arr) -> Arr:
 
 
 @pytest.mark.parametrize("dt", _DTS)
-@pytest.mark.parametrize("controller", ["certified", "cbf"])
+@pytest.mark.parametrize("controller", ["cbf"])
 def test_a_zero_filter_column_means_the_unfiltered_step(controller: ControllerName, dt: float) -> None:
     """On every force of the family, every step whose filter column is 0 is the unfiltered step
     (checked against the equations, row by row), and every step whose column is not 0 is not:

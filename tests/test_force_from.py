@@ -35,6 +35,9 @@ _TOL_SAT = 1e-12
 #: commit's tree (git archive 9359eb6, PYTHONPATH to it) gives this digest; the README promises
 #: the paper run's CSV stays bit-identical.
 _PAPER_CSV_SHA256 = "14084dc92f0e3bd8079c0b46a9a2b9be50cbcb21740dbf05dd0a93d2c8330303"
+#: The same run's CSV with the actuators' columns (tau_applied1, tau_applied2) that the torque limits
+#: added at its end: its first 27 columns must still give the digest above, byte for byte.
+_PAPER_CSV_WITH_ACTUATORS_SHA256 = "3231ea8f0ba70a670744c91d084ebba581cf599f2afa47b305521ac954174ada"
 
 
 def _main(argv: list[str]) -> int:
@@ -211,7 +214,7 @@ def test_a_runs_own_csv_replays_its_force(tmp_path: pathlib.Path) -> None:
     assert np.all(np.isfinite(a[:, finite])) and np.all(np.isfinite(b[:, finite]))
     np.testing.assert_array_equal(a[:-1], b[:-1])
     np.testing.assert_array_equal(b[-1, [COL["f_x"], COL["f_y"]]], 0.0)
-    state = [COL[c] for c in CSV_COLUMNS if c not in ("f_x", "f_y", "tau1", "tau2")]
+    state = [COL[c] for c in CSV_COLUMNS if c not in ("f_x", "f_y", "tau1", "tau2", "tau_applied1", "tau_applied2")]
     np.testing.assert_array_equal(a[-1, state], b[-1, state])
 
 
@@ -225,5 +228,12 @@ def test_the_paper_csv_is_bit_identical_to_the_cores(tmp_path: pathlib.Path,
     assert "status: ok" in capsys.readouterr().out
     blob = out.read_bytes()
     assert blob.count(b"\n") == 60_001  # the header and 60 000 rows
-    assert hashlib.sha256(blob).hexdigest() == _PAPER_CSV_SHA256
+    assert hashlib.sha256(blob).hexdigest() == _PAPER_CSV_WITH_ACTUATORS_SHA256
+    legacy = b"".join(b",".join(line.split(b",")[:-2]) + b"\n" for line in blob.splitlines())
+    assert hashlib.sha256(legacy).hexdigest() == _PAPER_CSV_SHA256
+    assert blob.splitlines()[0].endswith(b",hand_x,hand_y,tau_applied1,tau_applied2")
+    # 32 N m at most on this run: the applied torque is the commanded one, to the bit
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(rows[:, [COL["tau1"], COL["tau2"]]],
+                                  rows[:, [COL["tau_applied1"], COL["tau_applied2"]]])
     assert math.isfinite(float(blob.splitlines()[-1].split(b",")[COL["ee_x"]]))

@@ -10,6 +10,11 @@
   - This file is the single source of truth for l1, l2, m1 and m2: smrac
     reads them from here (smrac.urdf.load_arm).
   - Visual geometry is primitive only (no meshes).
+  - effort = 330 N m (joint 1) and 150 N m (joint 2): the torque limits the plant
+    saturates at and the certificate checks (the torque_limit setting overrides them).
+    They are the rated torques of a UR10e's shoulder (size-4 joint, 330 N m) and elbow
+    (size-3 joint, 150 N m), the nearest arm of this class: 1.3 m of reach against the
+    1.7 m here, with a 12.5 kg payload where this arm's tip mass is 1 kg.
 -->
 <robot name="smrac_two_link">
   <material name="base_grey"><color rgba="0.35 0.35 0.38 1"/></material>
@@ -31,7 +36,7 @@
     <child link="link1"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-6.2832" upper="6.2832" effort="200" velocity="20"/>
+    <limit lower="-6.2832" upper="6.2832" effort="330" velocity="20"/>
   </joint>
 
   <link name="link1">
@@ -57,7 +62,7 @@
     <child link="link2"/>
     <origin xyz="0.85 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-6.2832" upper="6.2832" effort="200" velocity="20"/>
+    <limit lower="-6.2832" upper="6.2832" effort="150" velocity="20"/>
   </joint>
 
   <link name="link2">

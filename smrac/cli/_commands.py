@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import pathlib
 import sys
@@ -222,18 +223,35 @@ def cmd_certify(args: argparse.Namespace) -> int:
 
 def _print_safety(report: Any) -> None:
     """The certified controller's section of ``smrac certify``."""
-    p = report.partition
+    p, t = report.partition, report.tracking
     print(f"safety (controller certified, F_max = {p['f_max']:g} N, dt = {p['dt']:g} s): "
-          f"{'holds' if report.feasible else 'NOT feasible'}")
+          f"{'holds' if report.feasible else 'does NOT hold'}")
     print(f"  partition: velocity gain c = 1/|λ_f| = {p['velocity_gain']:.6g} s, x* = F_max/K_2 = "
           f"{p['x_star']:.6g} m, threshold {p['threshold']:.6g} m, one-step overshoot "
           f"{p['overshoot'] * 1e3:.4g} mm, reference bound {p['position_bound']:.7g} m")
     if report.filter_walls:
         walls = ", ".join(f"[{lo:+.4g}, {hi:+.4g}] m" for lo, hi in report.filter_walls)
         print(f"  filter: walls of Δ_1 per axis {walls}; a_b = {report.brake_decel:g} m/s²; "
-              f"inner-loop margin {report.inner_margin * 1e3:g} mm")
-    print(f"  {'guaranteed' if report.feasible else 'why not'}: "
-          f"{report.guarantee if report.feasible else report.reason}")
+              f"extra margin {report.inner_margin * 1e3:g} mm")
+    if t and math.isfinite(t["margin"]):
+        print(f"  tracking (eq. T4): |x − x_r| ≤ {t['margin'] * 1e3:.4g} mm per axis (velocity "
+              f"{t['velocity_margin']:.4g} m/s), from |ẍ_r| ≤ {t['accel_limit']:g} m/s² (loop TV gain "
+              f"{t['tv_gain'][0] * 1e3:.4g} mm per m/s²) and the plant's residual per step "
+              f"{t['residual'][0] * 1e6:.3g} µm, {t['residual'][1] * 1e3:.3g} mm/s (sampled, {t['samples']} samples)")
+        bounds = ", ".join(f"{b:.4g}/{lim:g}" for b, lim in zip(t["torque_bound"], t["torque_limit"], strict=True))
+        found = ", ".join(f"{f:.4g}" for f in t["torque_found"])
+        print(f"  torque (eq. T6): bound/limit per joint {bounds} N·m (largest found in the samples: {found}); "
+              f"|x| from {t['radii'][0]:.3g} to {t['radii'][1]:.3g} m, |ẋ| ≤ {t['speed_bound']:.3g} m/s, PD command "
+              f"≤ {t['command_accel']:.4g} m/s²; rate up to {t['rate_bound']:.3g} N·m/s")
+    if report.feasible:
+        print(f"  guaranteed: {report.guarantee}")
+    else:
+        for failure in report.failures:
+            print(f"  fails: {failure}")
+        if math.isfinite(report.largest_box):
+            print(f"  the largest box around x_d that holds with these settings: L = {report.largest_box:.3f} m")
+        else:
+            print("  no box around x_d holds with these settings (lower accel_limit or speed_limit, or raise K_p)")
     print("  assuming:")
     for assumption in report.assumptions:
         print(f"    - {assumption}")

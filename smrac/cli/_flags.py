@@ -59,7 +59,9 @@ def add_config_arguments(p: argparse.ArgumentParser, skip: tuple[str, ...] = ())
             continue
         kind = hints[field.name]
         options: dict[str, Any] = {"help": _help(field), "dest": field.name}
-        if typing.get_origin(kind) is typing.Literal:
+        if field.metadata.get("nargs"):
+            options.update(type=_number, nargs=field.metadata["nargs"], metavar="N")
+        elif typing.get_origin(kind) is typing.Literal:
             options["choices"] = typing.get_args(kind)
         elif kind is float:
             options["type"] = _number

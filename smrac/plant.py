@@ -1,0 +1,69 @@
+"""The plant, actuator and sensor side of a configuration: what the controller's model does not know.
+
+:func:`fields` gives the :class:`~smrac.model.Model` fields that :func:`smrac.system.build` and the
+certificate (:mod:`smrac.tracking`) both read, so that the two see the same plant.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from smrac.errors import ConfigError
+from smrac.layout import N_JOINTS
+from smrac.model import Model
+from smrac.urdf import ArmGeometry
+
+if TYPE_CHECKING:
+    from smrac.config import SimConfig
+
+__all__ = ["arm_model", "fields", "torque_limits"]
+
+
+def torque_limits(config: SimConfig, arm: ArmGeometry) -> tuple[float, ...]:
+    """τ_max per joint [N m]: ``torque_limit`` (one value for every joint, or one each), else the URDF's effort."""
+    if config.torque_limit is None:
+        return tuple(float(v) for v in arm.effort)
+    limits = tuple(float(v) for v in np.asarray(config.torque_limit, dtype=np.float64).reshape(-1))
+    if len(limits) == 1:
+        return limits * N_JOINTS
+    if len(limits) != N_JOINTS:
+        raise ConfigError("torque_limit", config.torque_limit, f"needs one value or one per joint ({N_JOINTS})")
+    return limits
+
+
+def fields(config: SimConfig, arm: ArmGeometry) -> dict[str, Any]:
+    """The Model's plant, actuator and sensor fields for ``config`` (the defaults: the exact model's plant)."""
+    scale = float(config.plant_mass_scale)
+    cutoff = float(config.sensor_cutoff)
+    bias = (float(config.sensor_bias[0]), float(config.sensor_bias[1]))
+    sensor_on = (config.sensor_noise > 0.0 or bias != (0.0, 0.0) or cutoff > 0.0 or config.sensor_deadband > 0.0)
+    return {
+        "pm1": arm.m1 * scale, "pm2": arm.m2 * scale + float(config.payload),
+        "armature": float(config.armature), "damping": float(config.joint_damping),
+        "friction": float(config.joint_friction),
+        "tau_max": torque_limits(config, arm), "tau_rate": float(config.torque_rate_limit),
+        "sensor_on": bool(sensor_on), "sensor_noise": float(config.sensor_noise),
+        "sensor_bias_x": bias[0], "sensor_bias_y": bias[1],
+        "sensor_alpha": -math.expm1(-2.0 * math.pi * cutoff * float(config.dt)) if cutoff > 0.0 else 1.0,
+        "sensor_deadband": float(config.sensor_deadband), "sensor_seed": int(config.sensor_seed),
+    }
+
+
+def arm_model(config: SimConfig, arm: ArmGeometry) -> Model:
+    """A Model that holds the arm, its PD gains, dt, F_max and the plant (no admittance: placeholders), for
+    the kernels that step the arm alone (the certificate's samples, :mod:`smrac.tracking`)."""
+    from smrac.arm import GRAVITY
+
+    eye = ((1.0, 0.0), (0.0, 1.0))
+    return Model(
+        l1=arm.l1, l2=arm.l2, m1=arm.m1, m2=arm.m2, g=GRAVITY if config.plane == "vertical" else 0.0,
+        kp=float(config.kp), kd=float(config.kd), dt=float(config.dt),
+        xd_x=float(config.x_d[0]), xd_y=float(config.x_d[1]),
+        A=((0.0, 1.0), (0.0, 0.0)), B=(0.0, 1.0), P=eye, A_m=(eye,), Gamma=(eye,), Gamma_inv=(eye,),
+        K_star=((0.0, 0.0),), H=((0.0, 0.0, -1.0),), strict=(False,), cell_start=(0, 1), cell_model=(0,),
+        force_kind=0, force_a=0.0, force_b=0.0, force_t0=0.0, spring_k=0.0, spring_d=0.0,
+        f_max=float(config.f_max), **fields(config, arm),
+    )

@@ -1,0 +1,164 @@
+"""The end-effector certificate (smrac/tracking.py, docs/safety.md section 8) against brute force.
+
+1. The loop's bound (eq. T4) against the recursion it bounds, run on random and on worst-case inputs.
+2. The torque bound (eq. T6) against the controller's own torque at random states of its envelope.
+3. The issue's counterexamples: configurations the old certificate called safe are refused, in one line.
+4. The claim itself: random configurations the certificate accepts, run on plants at the corners of their
+   declared uncertainty under forces at F_max, never leave the box and never saturate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from smrac import forces, plant, tracking
+from smrac.batch import run_batch
+from smrac.cli import main
+from smrac.config import SimConfig
+from smrac.errors import ConfigError
+from smrac.system import arm_geometry, build
+
+ARM = arm_geometry(None)
+
+
+def _phi(kp: float, kd: float, h: float) -> np.ndarray:
+    return np.array([[1.0 - 0.5 * h * h * kp, h - 0.5 * h * h * kd], [-h * kp, 1.0 - h * kd]])
+
+
+@pytest.mark.parametrize(("kp", "kd", "h"), [(400.0, 40.0, 1e-3), (25.0, 10.0, 1e-2), (2000.0, 30.0, 2e-3)])
+def test_the_loop_bound_holds_on_the_recursion_and_is_reached(kp: float, kd: float, h: float) -> None:
+    """ẽ_k+1 = Φẽ_k + b(u_k − u_k+1) + ρ_k from rest (eq. T3): random |u| ≤ ā and |ρ| ≤ ρ̄ never pass the bound
+    of eq. T4, and the sign pattern that aligns every term with the bound's reaches it to 1e-9."""
+    G = tracking.loop_gains(kp, kd, h)
+    assert G is not None
+    Phi, b = _phi(kp, kd, h), np.array([0.5 * h * h, h])
+    a_cap, rho = 7.0, np.array([2e-7, 3e-4])
+    rows = np.array([[1.0, 0.0], [0.0, 1.0], [kp, kd]])
+    bound = a_cap * G[:, 0] + G[:, 1] * rho[0] + G[:, 2] * rho[1]
+    rng = np.random.default_rng(5)
+    n = 4000
+    for trial in range(20):
+        u = rng.choice([-a_cap, a_cap], n) if trial % 2 else rng.uniform(-a_cap, a_cap, n)
+        r = rng.uniform(-1.0, 1.0, (n, 2)) * rho
+        e, prev, worst = np.zeros(2), 0.0, np.zeros(3)
+        for k in range(n):
+            e = -b * u[k] if k == 0 else Phi @ e + b * (prev - u[k]) + r[k - 1]
+            prev = u[k]
+            worst = np.maximum(worst, np.abs(rows @ e))
+        assert np.all(worst <= bound * (1 + 1e-12))
+    # the worst case for the position row: ẽ_K = −b u_K + Σ (Φ^{i−1} − Φ^i) b u_K−i + Σ Φ^j ρ_K−1−j
+    K = 6000
+    powers = [np.eye(2)]
+    for _ in range(K + 1):
+        powers.append(Phi @ powers[-1])
+    u = np.zeros(K + 1)
+    u[K] = -a_cap * np.sign(b[0])
+    for i in range(1, K + 1):
+        u[K - i] = a_cap * np.sign(((powers[i - 1] - powers[i]) @ b)[0])
+    r = np.array([rho * np.sign(powers[j][0]) for j in range(K)])[::-1]  # r[K−1−j] aligned with Φ^j's row
+    e, prev = np.zeros(2), 0.0
+    for k in range(K + 1):
+        e = -b * u[k] if k == 0 else Phi @ e + b * (prev - u[k]) + r[k - 1]
+        prev = u[k]
+    assert e[0] == pytest.approx(bound[0], rel=1e-9)
+
+
+def test_the_torque_bound_holds_at_random_states_of_its_envelope() -> None:
+    """Eq. T6 against the controller's torque, the compiled kernel's, at 20 000 random states."""
+    config = SimConfig(payload_max=0.3, mass_tolerance=0.1, sensor_error=0.5)
+    m = plant.arm_model(config, ARM)
+    radii, speed, accel = (0.35, 1.6), 1.2, 14.0
+    bound, _ = tracking.torque_bound(m, radii, 1.0, speed, accel, config.f_max)
+    _, _, found = tracking.sample_residuals([m], radii, 1.0, speed, accel, 0.0, n=20_000)
+    assert np.all(np.asarray(found) <= bound)
+    assert np.all(np.asarray(found) > 0.5 * bound)  # and it is not vacuous
+
+
+@pytest.mark.parametrize("argv", [
+    ["--dt", "0.01", "--kp", "25", "--kd", "10"],
+    ["--kp", "0.01", "--kd", "0.2"],
+    ["--brake-decel", "40"],
+    ["--torque-rate-limit", "1000"],
+])
+def test_the_issues_counterexamples_are_refused(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    """Each was accepted with "holds" while the arm left the box (or needed torque no actuator has)."""
+    code = main(["run", "--controller", "certified", "--scenario", "constant", "--force", "20", "0",
+                 "--duration", "1", *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and "has no end-effector certificate here" in err[0]
+
+
+def test_certify_names_what_fails_and_by_how_much(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["certify", "--torque-limit", "60"]) in (0, 1)
+    out = capsys.readouterr().out
+    assert "safety (controller certified" in out and "does NOT hold" in out
+    assert "fails:" in out and "N·m" in out
+    assert "SINGULAR_CLEARANCE" not in out
+
+
+def _random_config(rng: np.random.Generator) -> SimConfig | None:
+    wn, zeta = rng.uniform(5.0, 60.0), rng.uniform(0.6, 1.5)
+    L = rng.uniform(0.2, 0.7)
+    angle, radius = rng.uniform(0.3, 2.8), rng.uniform(0.6, 1.2)
+    a_cap = rng.uniform(2.0, 20.0)
+    f_max = rng.uniform(5.0, 30.0)
+    K2 = max(f_max / L * 1.3, 20.0)
+    try:
+        return SimConfig(controller="certified", kp=wn * wn, kd=2.0 * zeta * wn,
+                         dt=float(rng.choice([0.0005, 0.001, 0.002, 0.005])), limit=L,
+                         x_d=(radius * math.cos(angle), radius * math.sin(angle)), accel_limit=a_cap,
+                         brake_decel=rng.uniform(0.5, 1.0) * a_cap, speed_limit=rng.uniform(0.2, 2.0), f_max=f_max,
+                         payload_max=float(rng.choice([0.0, rng.uniform(0.0, 0.5)])),
+                         mass_tolerance=float(rng.choice([0.0, rng.uniform(0.0, 0.3)])),
+                         sensor_error=float(rng.choice([0.0, rng.uniform(0.0, 1.0)])),
+                         models=(((0.0, 1.0), (-5.0, -9.0)), ((0.0, 1.0), (-K2, -2.2 * math.sqrt(K2) - 1.0))),
+                         gamma1=float(rng.uniform(10.0, 2000.0)), gamma2=float(rng.uniform(50.0, 5000.0)),
+                         torque_limit=(float(rng.uniform(40.0, 300.0)),), duration=4.0)
+    except ConfigError:
+        return None
+
+
+def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_plant_set() -> None:
+    """The brute force: seeded random configurations (40 drawn; those the certificate accepts, ten runs each
+    on plants at the corners of the declared set with a sensor bias of the declared size, under pushes at
+    F_max in eight directions, bang-bang and square waves): the end-effector never leaves the box and the
+    commanded torque never passes its limit."""
+    rng = np.random.default_rng(11)
+    accepted, runs, worst_ee, worst_tau = 0, 0, 0.0, 0.0
+    for _ in range(40):
+        base = _random_config(rng)
+        if base is None:
+            continue
+        try:
+            build(base)
+        except ConfigError:
+            continue
+        accepted += 1
+        systems = []
+        for k in range(10):
+            sensor = base.sensor_error * np.array([math.cos(k), math.sin(k)])
+            cfg = dataclasses.replace(base, payload=float(rng.choice([0.0, base.payload_max])),
+                                      plant_mass_scale=float(rng.choice([1 - base.mass_tolerance,
+                                                                         1 + base.mass_tolerance])),
+                                      sensor_bias=(float(sensor[0]), float(sensor[1])))
+            angle = 2.0 * math.pi * k / 8
+            table = (forces.step_force(4.0, cfg.dt, cfg.f_max, (math.cos(angle), math.sin(angle))) if k % 3 == 0 else
+                     forces.bang_bang(4.0, cfg.dt, cfg.f_max, int(rng.integers(1 << 30)),
+                                      mean_hold=float(rng.uniform(0.05, 0.6))) if k % 3 == 1 else
+                     forces.square_wave(4.0, cfg.dt, cfg.f_max, float(rng.uniform(0.2, 3.0))))
+            systems.append(build(dataclasses.replace(cfg, force="table", force_table=table)))
+        result = run_batch(systems)
+        for figures, status in zip(result.figures, result.status, strict=True):
+            runs += 1
+            assert status == "ok"
+            worst_ee = max(worst_ee, figures["ee_beyond_mm"])
+            worst_tau = max(worst_tau, figures["max_torque_ratio"])
+    assert accepted >= 5, f"only {accepted} configurations were certified: the test tests too little"
+    assert worst_ee == 0.0
+    assert worst_tau <= 1.0
+    print(f"{accepted} configurations certified, {runs} runs: 0 mm beyond the box, torque ≤ {worst_tau:.3f} τ_max")
