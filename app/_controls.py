@@ -54,11 +54,16 @@ SLIDERS: tuple[SliderSpec, ...] = (
     SliderSpec("spring_d", "d_s [N·s/m]", 0.0, 20.0, 0.1, "Hand spring damping."),
     SliderSpec("kp", "K_p", 10.0, 2000.0, 10.0, "Arm tracking stiffness (feedback linearization)."),
     SliderSpec("kd", "K_d", 1.0, 200.0, 1.0, "Arm tracking damping."),
+    SliderSpec("payload", "payload [kg]", 0.0, 2.0, 0.05,
+               "An unknown point mass at the end-effector: the plant changes, the controller's model does not."),
+    SliderSpec("sensor_noise", "sensor σ [N]", 0.0, 3.0, 0.05,
+               "White noise on the force the controller measures (seeded); the plant feels the true force."),
 )
 GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("Adaptation and switching", ("gamma1", "gamma2", "phi", "limit")),
     ("Hand spring", ("spring_k", "spring_d")),
     ("Arm controller", ("kp", "kd")),
+    ("Plant and sensor (unknown to the controller)", ("payload", "sensor_noise")),
 )
 
 

@@ -22,6 +22,7 @@ class ReadoutConfig(Protocol):
 
     inner_margin: float
     brake_decel: float
+    accel_limit: float
 
 
 class ReadoutSnapshot(Protocol):
@@ -71,6 +72,12 @@ def walls_text(snap: ReadoutSnapshot) -> str | None:
     if snap.filter_walls is None:
         return None
     walls = ", ".join(f"{AXES[a]} [{lo:+.4g}, {hi:+.4g}] m" for a, (lo, hi) in enumerate(snap.filter_walls))
+    margin = getattr(snap, "tracking_margin", None)
+    if margin is not None:  # certified: derived (docs/safety.md, section 8), plus any extra
+        extra = snap.config.inner_margin * 1000.0
+        return (f"filter walls {walls} · derived tracking margin {margin * 1000.0:.3g} mm"
+                f"{f' + {extra:g} mm extra' if extra else ''} (a_b = {snap.config.brake_decel:g} m/s², "
+                f"|ẍ_r| ≤ {snap.config.accel_limit:g} m/s²)")
     return (f"filter walls {walls} · inner margin {snap.config.inner_margin * 1000.0:g} mm "
             f"(a_b = {snap.config.brake_decel:g} m/s²)")
 

@@ -31,6 +31,7 @@ from app._plots import MAX_POINTS, WINDOW_S, PlotLimits, PlotPanel
 from app._readout import format_error, format_readout
 from app._scene import SceneView
 from app._server import ShareRefusal, make_server
+from app._torque import TorqueBars
 from smrac.hand import HAND_REACH_MARGIN  # the hand point is clamped this far inside the arm's reach
 
 DISPLAY_HZ = 30.0  # scene pose rate; ViserUrdf.update_cfg costs ~1.5 ms, never call it at physics rate
@@ -81,6 +82,7 @@ class Dashboard:
         gui.add_markdown(HELP)
         with gui.add_folder("Status"):
             self.gui_readout = gui.add_markdown(format_readout(snap))
+            self.torques = TorqueBars(gui, snap.tau_max)
             self.gui_error = gui.add_markdown("", visible=False)
         self.controls = ControlPanel(self.server, loop, cfg, snap.scenario)
         self.plots = PlotPanel(self.server, cfg.limit)
@@ -198,6 +200,7 @@ class Dashboard:
         with self.server.atomic():
             self.scene.set_trail(trail["ee_x"], trail["ee_y"])
             self.gui_readout.content = format_readout(snap)
+            self.torques.update(snap.tau, snap.tau_applied, snap.tau_max)
             error = format_error(snap)
             self.gui_error.visible = error is not None
             if error is not None:

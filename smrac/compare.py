@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from smrac import forces
 from smrac.config import SimConfig
 from smrac.controllers import CONTROLLER_NAMES, ControllerName
+from smrac.errors import ConfigError
 from smrac.metrics import NUMERICAL, fold_log, new_accumulator
 from smrac.metrics import figures as run_figures
 from smrac.sim import RunResult, run
@@ -136,12 +137,42 @@ def compare(base: SimConfig, controllers: Sequence[ControllerName] = tuple(CONTR
     for name in controllers:
         for case in cases:
             config = case.configure(dataclasses.replace(base, controller=name))
-            system = build(config)
-            result = run(system, hands=case.hands(config), raise_on_failure=False)
-            rows.append(metrics(result, name, case))
+            try:
+                system = build(config)
+            except ConfigError as exc:  # e.g. certified without a certificate here: a row that says so
+                if name == "paper" or not isinstance(exc, ConfigError) or exc.field != "controller":
+                    raise
+                rows.append(refused(name, case, str(exc)))
+            else:
+                result = run(system, hands=case.hands(config), raise_on_failure=False)
+                rows.append(metrics(result, name, case))
             if progress is not None:
                 progress(len(rows), total)
     return rows
+
+
+def refused(controller: str, case: Case, reason: str) -> Metrics:
+    """The row of a controller that cannot run on this configuration: NaN figures, the reason as its status."""
+    nan = math.nan
+    return Metrics(controller=controller, case=case.name, kind=case.kind, xr_beyond_mm=nan, ee_beyond_mm=nan,
+                   time_outside_s=nan, max_tau=nan, max_torque_ratio=nan, saturated_fraction=nan, max_xr_acc=nan,
+                   filter_rms=nan, filter_max=nan, effort_rms=nan, status=f"refused: {reason}")
+
+
+def _why_unsafe(stopped: list[str]) -> str:
+    """Why a controller is not safe on every force: it could not run, some runs stopped, or the arm left the box."""
+    refused = [s for s in stopped if s.startswith("refused: ")]
+    if refused:
+        return refused[0]
+    if stopped:
+        return "some runs stopped: " + "; ".join(stopped) + " (0.00 mm is not safe when the run ends early)"
+    return "the end-effector left the box"
+
+
+def _nanmax(values: Iterable[float]) -> float:
+    """The largest of the values that are not NaN; NaN if none is (every row refused)."""
+    kept = [v for v in values if not math.isnan(v)]
+    return max(kept) if kept else math.nan
 
 
 def verdicts(rows: Sequence[Metrics]) -> dict[str, dict[str, float | bool | str]]:
@@ -154,12 +185,11 @@ def verdicts(rows: Sequence[Metrics]) -> dict[str, dict[str, float | bool | str]
         mine = [r for r in rows if r.controller == name]
         safe = all(r.ee_beyond_mm <= 1e3 * NUMERICAL and r.status == "ok" for r in mine if r.kind == "force")
         ratios = [r.effort_rms / base[r.case] for r in circles if r.controller == name and base.get(r.case)]
-        stopped = sorted({r.status for r in mine if r.kind == "force" and r.status != "ok"})
+        stopped = sorted({r.status.split(" at t = ")[0] for r in mine if r.kind == "force" and r.status != "ok"})
         out[name] = {"safe_on_every_force": safe,
-                     "worst_ee_beyond_mm": max(r.ee_beyond_mm for r in mine if r.kind == "force"),
-                     "max_torque_ratio": max(r.max_torque_ratio for r in mine),
-                     "saturated_percent": 100.0 * max(r.saturated_fraction for r in mine),
+                     "worst_ee_beyond_mm": _nanmax(r.ee_beyond_mm for r in mine if r.kind == "force"),
+                     "max_torque_ratio": _nanmax(r.max_torque_ratio for r in mine),
+                     "saturated_percent": 100.0 * _nanmax(r.saturated_fraction for r in mine),
                      "effort_vs_compliant": max(ratios) if ratios else math.nan,
-                     "why_unsafe": ("" if safe else "stopped: " + "; ".join(stopped) if stopped
-                                    else "the end-effector left the box")}
+                     "why_unsafe": "" if safe else _why_unsafe(stopped)}
     return out

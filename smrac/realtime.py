@@ -69,7 +69,7 @@ MAX_LIVE_DURATION = 1e9
 
 #: Parameters the live GUI may change, with the SimConfig field each one sets.
 LIVE_PARAMS = ("gamma1", "gamma2", "phi", "limit", "spring_k", "spring_d", "kp", "kd",
-               "velocity_gain", "f_max")
+               "velocity_gain", "f_max", "payload", "sensor_noise")
 
 
 class RealtimeLoop:

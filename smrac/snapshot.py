@@ -13,7 +13,25 @@ from numpy.typing import NDArray
 
 from smrac.arm import _fk, _jacobian
 from smrac.config import SimConfig
-from smrac.layout import C_F, C_FILTER, C_LYAP, D1, DM1, DM2, N_AXES, Q1, Q2, QD, Q, T, axis_slot, gain_slot
+from smrac.layout import (
+    C_F,
+    C_FILTER,
+    C_LYAP,
+    C_TAU,
+    C_TAU_APPLIED,
+    D1,
+    DM1,
+    DM2,
+    N_AXES,
+    N_JOINTS,
+    Q1,
+    Q2,
+    QD,
+    Q,
+    T,
+    axis_slot,
+    gain_slot,
+)
 from smrac.reference import region_of
 from smrac.system import System
 
@@ -78,6 +96,10 @@ class Snapshot:
     filter_now: Arr | None = None  # (N_AXES,) the filter's u_f − U over the last step [m/s²]; None: no filter
     filter_walls: tuple[tuple[float, float], ...] | None = None  # per axis (lo, hi) of Δ_1 [m]
     certificate: dict[str, object] | None = None  # the partition's certificate (velocity, certified)
+    tau: Arr | None = None  # (N_JOINTS,) the torque commanded over the last step [N m]
+    tau_applied: Arr | None = None  # (N_JOINTS,) what the actuators applied of it [N m]
+    tau_max: tuple[float, ...] = ()  # (N_JOINTS,) the actuators' limits [N m]
+    tracking_margin: float | None = None  # [m] the certified controller's derived tracking margin ē
 
 
 def take_snapshot(system: System, state: Arr, last_row: Arr, status: LoopStatus) -> Snapshot:
@@ -113,4 +135,7 @@ def take_snapshot(system: System, state: Arr, last_row: Arr, status: LoopStatus)
             last_row[C_FILTER:C_FILTER + N_AXES]),
         filter_walls=None if plan is None else plan.filter_walls,
         certificate=None if plan is None or plan.certificate is None else plan.certificate.as_dict(),
+        tau=np.nan_to_num(last_row[C_TAU:C_TAU + N_JOINTS]),
+        tau_applied=np.nan_to_num(last_row[C_TAU_APPLIED:C_TAU_APPLIED + N_JOINTS]), tau_max=tuple(m.tau_max),
+        tracking_margin=None if plan is None or plan.tracking is None else plan.tracking.margin,
     )

@@ -329,25 +329,36 @@ def _grid_step(bound: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.abs(np.diff(bound, axis=0)).max(axis=0) if bound.shape[0] > 1 else np.zeros(bound.shape[1])
 
 
-def smallest_radius(m: Model, radii: tuple[float, float], elbow: float, speed: float, accel: float,
-                    f_meas: float, limits: tuple[float, ...]) -> float:
-    """The smallest r in ``radii`` such that the bound over [r, radii[1]] is within ``limits`` (inf if none).
+def feasible_radii(m: Model, radii: tuple[float, float], center: float, elbow: float, speed: float, accel: float,
+                   f_meas: float, limits: tuple[float, ...]) -> tuple[float, float] | None:
+    """The widest [r_lo, r_hi] within ``radii`` around ``center`` (|x_d|) over which the bound of eq. T6 fits
+    ``limits``; None if it does not fit even at the centre.
 
-    The bound over an interval is the largest of its grid values plus the grid's step, so the answer is
-    where the running maximum from the far end first exceeds the limits."""
+    The bound over an interval is the largest of its grid values plus the largest grid step within it, so
+    the interval grows outward from the centre while both running maxima, added, stay within the limits."""
     r, bound, _ = torque_profile(m, radii, elbow, speed, accel, f_meas)
+    lim = np.asarray(limits)[None, :]
     with np.errstate(invalid="ignore"):
-        steps = np.abs(np.diff(bound, axis=0))  # inf next to an inf value
-    steps = np.vstack([steps, np.zeros((1, bound.shape[1]))])
+        steps = np.abs(np.diff(bound, axis=0))
     steps[np.isnan(steps)] = math.inf
-    # sup over [r_k, far] of the bound, plus the largest grid step within it
-    suffix = (np.maximum.accumulate(bound[::-1], axis=0)[::-1]
-              + np.maximum.accumulate(steps[::-1], axis=0)[::-1])
-    ok = np.all(suffix <= np.asarray(limits)[None, :], axis=1)
-    if not ok[-1]:
-        return math.inf
-    bad = np.flatnonzero(~ok)
-    return float(r[0]) if bad.size == 0 else float(r[bad[-1] + 1])
+    c = int(np.clip(np.searchsorted(r, center), 0, r.size - 1))
+    lo = hi = c
+    top, step = bound[c].copy(), np.zeros(bound.shape[1])
+    if not np.all(top <= lim[0]):
+        return None
+    grew = True
+    while grew:
+        grew = False
+        for k in (lo - 1, hi + 1):
+            if not 0 <= k < r.size:
+                continue
+            new_top = np.maximum(top, bound[k])
+            new_step = np.maximum(step, steps[min(k, lo - 1 if k < lo else hi)])
+            if np.all(new_top + new_step <= lim[0]):
+                top, step = new_top, new_step
+                lo, hi = min(lo, k), max(hi, k)
+                grew = True
+    return float(r[lo]), float(r[hi])
 
 
 # --- the fixed point: walls, gap, envelope (eqs. T2–T7) -----------------------------------------
@@ -364,6 +375,23 @@ def _radii(x_d: tuple[float, float], walls: list[list[float]], e: float) -> tupl
     near = math.hypot(*(_interval_distance(lo, hi) for lo, hi in spans))
     far = math.hypot(*(max(abs(lo), abs(hi)) for lo, hi in spans))
     return near, far
+
+
+def _shrink_far_sides(x_d: tuple[float, float], walls: list[list[float]], e: float, r_hi: float) -> list[list[float]]:
+    """The walls with every side that faces away from the base scaled by the largest s in [0, 1] (to 1e-9)
+    that brings the box's farthest point within ``r_hi``; a side at x_d's own coordinate 0 counts as far."""
+    def scaled(s: float) -> list[list[float]]:
+        out = []
+        for k, (lo, hi) in enumerate(walls):
+            far_hi, far_lo = x_d[k] >= 0.0, x_d[k] <= 0.0
+            out.append([lo * s if far_lo else lo, hi * s if far_hi else hi])
+        return out
+
+    lo_s, hi_s = 0.0, 1.0
+    for _ in range(40):
+        mid = 0.5 * (lo_s + hi_s)
+        lo_s, hi_s = (mid, hi_s) if _radii(x_d, scaled(mid), e)[1] <= r_hi else (lo_s, mid)
+    return scaled(lo_s)
 
 
 def _fits(bound: NDArray[np.float64], limits: tuple[float, ...]) -> bool:
@@ -429,24 +457,30 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
             near, far = _radii(x_d, walls, e)
             tau_b, rate = torque_bound(m, (max(near, r_floor), far), elbow, speed, accel, f_meas)
             if not _fits(tau_b, limits):
-                # move the wall that faces the base until the torque fits (T6 is monotone in the radii)
-                hi_r = smallest_radius(m, (max(near, r_floor), far), elbow, speed, accel, f_meas, limits)
-                if not math.isfinite(hi_r):
-                    failures.append(f"even at the box's farthest point (|x| = {far:.3g} m) the arm may need more "
-                                    f"torque than its limits ({', '.join(f'{t:g}' for t in limits)} N·m) to follow "
-                                    f"ā = {a_cap:g} m/s² at {speed:.3g} m/s")
+                # move the walls until the torque fits (T6 over an interval of radii): the wall that faces
+                # the base out to r_lo, and the walls on the far sides in to r_hi
+                found_r = feasible_radii(m, (max(near, r_floor), far), math.hypot(*x_d), elbow, speed, accel,
+                                         f_meas, limits)
+                if found_r is None:
+                    failures.append(f"at x_d itself the arm may need more torque than its limits "
+                                    f"({', '.join(f'{t:g}' for t in limits)} N·m) to follow ā = {a_cap:g} m/s² "
+                                    f"at {speed:.3g} m/s")
                     result = {}
                     break
-                others = math.hypot(*(_interval_distance(x_d[k] + walls[k][0] - e, x_d[k] + walls[k][1] + e)
-                                      for k in range(len(x_d)) if k != facing))
-                need = math.sqrt(max(0.0, hi_r * hi_r - others * others))
-                if base[facing] < 0.0:
-                    walls[facing][0] = max(walls[facing][0], base[facing] + need + e)
-                else:
-                    walls[facing][1] = min(walls[facing][1], base[facing] - need - e)
-                if not walls[facing][0] < 0.0 < walls[facing][1]:
-                    failures.append(f"the wall that keeps the arm where its torque suffices (|x| >= {hi_r:.3g} m) "
-                                    f"leaves no room around x_d")
+                r_lo, r_hi = found_r
+                if r_lo > max(near, r_floor):
+                    others = math.hypot(*(_interval_distance(x_d[k] + walls[k][0] - e, x_d[k] + walls[k][1] + e)
+                                          for k in range(len(x_d)) if k != facing))
+                    need = math.sqrt(max(0.0, r_lo * r_lo - others * others))
+                    if base[facing] < 0.0:
+                        walls[facing][0] = max(walls[facing][0], base[facing] + need + e)
+                    else:
+                        walls[facing][1] = min(walls[facing][1], base[facing] - need - e)
+                if _radii(x_d, walls, e)[1] > r_hi:
+                    walls = _shrink_far_sides(x_d, walls, e, r_hi)
+                if not all(lo < 0.0 < hi for lo, hi in walls):
+                    failures.append(f"the walls that keep the arm where its torque suffices ({r_lo:.3g} m ≤ |x| ≤ "
+                                    f"{r_hi:.3g} m) leave no room around x_d")
                     result = {}
                     break
                 continue  # the envelope again, with the wall moved

@@ -10,6 +10,7 @@ import pytest
 from app._plots import CHARTS, PlotLimits, chart_data
 from app._readout import certificate_text, filter_text, format_error, format_readout, violation_text
 from app._scene import REGION_COLOURS, box_colours, box_segments, trail_segments
+from smrac.config import SimConfig
 from smrac.step import LOG_COLUMNS
 
 
@@ -17,8 +18,9 @@ from smrac.step import LOG_COLUMNS
 class Cfg:
     """The readout's view of a SimConfig."""
 
-    inner_margin: float = 0.005
+    inner_margin: float = 0.0
     brake_decel: float = 10.0
+    accel_limit: float = 10.0
 
 
 @dataclasses.dataclass
@@ -42,6 +44,7 @@ class Snap:
     notes: tuple[str, ...] = ()
     controller: str = "paper"
     certificate: dict[str, object] | None = None
+    tracking_margin: float | None = None
     filter_walls: tuple[tuple[float, float], ...] | None = None
     filter_now: np.ndarray | None = None
     ee_violation: float = 0.0
@@ -103,7 +106,8 @@ def _certified_snapshot(**changes: object) -> Snap:
     fields: dict[str, object] = dict(
         controller="certified", certificate=system.plan.certificate.as_dict(),
         filter_walls=system.plan.filter_walls, filter_now=np.zeros(2), notes=system.notes,
-        switching_gain=system.switching_gain)
+        switching_gain=system.switching_gain,
+        tracking_margin=None if system.plan.tracking is None else system.plan.tracking.margin)
     fields.update(changes)
     return Snap(**fields)  # type: ignore[arg-type]
 
@@ -112,8 +116,13 @@ def test_readout_shows_the_certificate_the_walls_and_the_inner_margin() -> None:
     snap = _certified_snapshot()
     text = format_readout(snap)
     assert "**Controller** `certified`" in text
-    assert ("**Certificate** ✓ holds, |Δ_m1| ≤ 1 m: c = 0.04137 s, θ = 0.998 m, x\\* = 1 m · "
-            "filter walls x [-0.995, +0.995] m, y [-0.2332, +0.995] m · inner margin 5 mm (a_b = 10 m/s²)") in text
+    walls = ", ".join(f"{ax} [{lo:+.4g}, {hi:+.4g}] m"
+                      for ax, (lo, hi) in zip("xy", snap.filter_walls or (), strict=True))
+    margin = snap.tracking_margin
+    assert margin is not None and 0.0 < margin < 0.005
+    assert (f"**Certificate** ✓ holds, |Δ_m1| ≤ 1 m: c = 0.04137 s, θ = 0.998 m, x\\* = 1 m · filter walls {walls} · "
+            f"derived tracking margin {margin * 1e3:.3g} mm (a_b = 10 m/s², |ẍ_r| ≤ 10 m/s²)") in text
+    assert snap.filter_walls is not None and snap.filter_walls[0][1] == pytest.approx(1.0 - margin, abs=1e-9)
     assert "filter idle" in text
     # The plan's notes are plain lines (no warning sign); the warnings keep theirs.
     lines = text.split("  \n")
@@ -222,3 +231,24 @@ def test_every_line_that_can_be_nan_is_left_out_of_the_y_fit() -> None:
             for line in chart.lines:
                 if np.isnan(line.values(history, bare)).any():
                     assert not line.autorange, f"{chart.title}: {line.label}"
+
+
+def test_torque_bars_show_the_command_against_the_limit_and_turn_red_when_saturated() -> None:
+    from app._torque import bar_states
+
+    states = bar_states([-165.0, 30.0], [-150.0, 30.0], (150.0, 60.0))
+    assert states[0] == (100.0, "red", "τ1: -165.0 N·m of ±150 (saturated: -150.0 applied)")
+    assert states[1] == (50.0, "green", "τ2: +30.0 N·m of ±60")
+    assert bar_states(None, None, (float("inf"), 10.0))[0][0] == 0.0  # no finite limit: an empty bar
+
+
+def test_the_notes_say_when_the_plant_is_beyond_what_the_certificate_covers() -> None:
+    from smrac.controllers import uncovered
+
+    assert uncovered(SimConfig()) == ()
+    notes = uncovered(SimConfig(payload=0.5, payload_max=0.2, plant_mass_scale=1.2, mass_tolerance=0.1,
+                                sensor_noise=0.5, sensor_error=0.5))
+    assert len(notes) == 3
+    assert notes[0].startswith("the plant's payload 0.5 kg is beyond payload_max = 0.2 kg")
+    assert "mass scale 1.2 is beyond 1 ± mass_tolerance = 1 ± 0.1" in notes[1]
+    assert "4σ noise reach 2.83 N, beyond sensor_error = 0.5 N" in notes[2]

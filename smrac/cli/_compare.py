@@ -39,21 +39,23 @@ def _mm(value: float) -> str:
 
 
 def format_table(rows: Sequence[Metrics]) -> str:
-    """The comparison as a text table, then one verdict line per controller."""
+    """The comparison as a text table, then one verdict line per controller (and why it is unsafe)."""
     head = (f"{'controller':<10} {'input':<18} {'x_r>L mm':>9} {'ee>box mm':>9} {'out s':>6} {'max|τ|':>8} "
-            f"{'max|ẍ_r|':>9} {'filt rms':>8} {'filt max':>8} {'effort N':>8}  status")
+            f"{'|τ|/τmax':>8} {'% sat':>6} {'max|ẍ_r|':>9} {'filt rms':>8} {'effort N':>8}  status")
     lines = [head, "-" * len(head)]
     for r in rows:
-        lines.append(f"{r.controller:<10} {r.case:<18} {r.xr_beyond_mm:>9.2f} {r.ee_beyond_mm:>9.2f} "
-                     f"{r.time_outside_s:>6.2f} {r.max_tau:>8.4g} {r.max_xr_acc:>9.4g} {r.filter_rms:>8.2f} "
-                     f"{r.filter_max:>8.2f} {_mm(r.effort_rms):>8}  {r.status}")
-    lines += ["", f"{'controller':<10} {'safe on every force':>20} {'worst ee>box mm':>16} "
-                  f"{'effort on circles vs compliant':>31}"]
+        lines.append(f"{r.controller:<10} {r.case:<18} {_mm(r.xr_beyond_mm):>9} {_mm(r.ee_beyond_mm):>9} "
+                     f"{_mm(r.time_outside_s):>6} {r.max_tau:>8.4g} {r.max_torque_ratio:>8.3f} "
+                     f"{100.0 * r.saturated_fraction:>6.1f} {r.max_xr_acc:>9.4g} {_mm(r.filter_rms):>8} "
+                     f"{_mm(r.effort_rms):>8}  {r.status}")
+    lines += ["", f"{'controller':<10} {'safe on every force':>20} {'worst ee>box mm':>16} {'max |τ|/τmax':>13} "
+                  f"{'% steps saturated':>18} {'effort on circles vs compliant':>31}  why unsafe"]
     for name, v in verdicts(rows).items():
         ratio = v["effort_vs_compliant"]
         effort = "—" if math.isnan(float(ratio)) else f"{float(ratio):.3f}×"
         lines.append(f"{name:<10} {'yes' if v['safe_on_every_force'] else 'NO':>20} "
-                     f"{float(v['worst_ee_beyond_mm']):>16.2f} {effort:>31}")
+                     f"{_mm(float(v['worst_ee_beyond_mm'])):>16} {float(v['max_torque_ratio']):>13.3f} "
+                     f"{float(v['saturated_percent']):>18.1f} {effort:>31}  {v['why_unsafe']}")
     return "\n".join(lines)
 
 
