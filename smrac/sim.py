@@ -354,7 +354,7 @@ def _read_columns(path: pathlib.Path, names: tuple[str, ...], field: str = "hand
         raise ConfigError(field, where, "is not a regular file")
     not_ours = f"is not a smrac CSV with {', '.join(names[:-1])} and {names[-1]} columns"
     try:
-        with open(path, encoding="ascii") as fh:
+        with open(path, encoding="utf-8-sig") as fh:  # a BOM (spreadsheets write one) is not data
             header = fh.readline(_MAX_HEADER + 1)
             if len(header) > _MAX_HEADER:
                 raise ConfigError(field, where, f"{not_ours} (its first line is over {_MAX_HEADER} characters)")

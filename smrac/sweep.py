@@ -93,20 +93,21 @@ class RandomAxis:
     high: float
 
 
-def _field(name: str, text: str) -> str:
+def _field(name: str, text: str, kind: str = "grid") -> str:
+    """The swept field ``name`` of the axis ``text``; ``kind`` ("grid" or "random") names the flag in errors."""
     field = name.strip().replace("-", "_")
     if field not in SWEEP_FIELDS:
-        raise ConfigError("grid", text, f"{field!r} is not a field a sweep can vary (one of {', '.join(SWEEP_FIELDS)})")
+        raise ConfigError(kind, text, f"{field!r} is not a field a sweep can vary (one of {', '.join(SWEEP_FIELDS)})")
     return field
 
 
-def _float(text: str, spec: str, what: str) -> float:
+def _float(text: str, spec: str, what: str, kind: str = "grid") -> float:
     try:
         value = float(text)
     except ValueError:
-        raise ConfigError("grid", spec, f"{what} {text!r} is not a number") from None
+        raise ConfigError(kind, spec, f"{what} {text!r} is not a number") from None
     if not math.isfinite(value):
-        raise ConfigError("grid", spec, f"{what} {text!r} is not finite")
+        raise ConfigError(kind, spec, f"{what} {text!r} is not finite")
     return value
 
 
@@ -148,8 +149,8 @@ def parse_random(text: str) -> RandomAxis:
     parts = values.split(":")
     if not sep or len(parts) != 2:
         raise ConfigError("random", text, "must be FIELD=LOW:HIGH")
-    field = _field(name, text)
-    low, high = _float(parts[0], text, "low"), _float(parts[1], text, "high")
+    field = _field(name, text, "random")
+    low, high = _float(parts[0], text, "low", "random"), _float(parts[1], text, "high", "random")
     if not low < high:
         raise ConfigError("random", text, f"needs LOW < HIGH (got {low:g} and {high:g})")
     return RandomAxis(field, low, high)
@@ -174,19 +175,24 @@ class Sweep:
         for name in self.controllers:
             if name not in CONTROLLER_NAMES:
                 raise ConfigError("controller", name, f"must be one of {', '.join(CONTROLLER_NAMES)}")
-        if not self.controllers or len(set(self.controllers)) != len(self.controllers):
+        if not self.controllers:
+            raise ConfigError("controller", "", f"is empty: give one or more of {', '.join(CONTROLLER_NAMES)}")
+        if len(set(self.controllers)) != len(self.controllers):
             raise ConfigError("controller", ",".join(self.controllers), "needs distinct controllers")
         for name in self.forces:
             if name not in FORCE_SOURCES and not name.startswith(FILE_SOURCE):
                 raise ConfigError("force", name, f"must be one of {', '.join(FORCE_SOURCES)} or file:PATH")
             if name == FILE_SOURCE:
                 raise ConfigError("force", name, "needs the CSV's path after file:")
-        if not self.forces or len(set(self.forces)) != len(self.forces):
+        if not self.forces:
+            raise ConfigError("force", "", f"is empty: give one or more of {', '.join(FORCE_SOURCES)} or file:PATH")
+        if len(set(self.forces)) != len(self.forces):
             raise ConfigError("force", ",".join(self.forces), "needs distinct force sources")
         fields = [a.field for a in self.grid] + [a.field for a in self.random]
         twice = sorted({f for f in fields if fields.count(f) > 1})
         if twice:
-            raise ConfigError("grid", twice[0], "is swept twice")
+            kind = "grid" if [a.field for a in self.grid].count(twice[0]) > 1 else "random"
+            raise ConfigError(kind, twice[0], "is swept twice")
         if self.sampler not in SAMPLERS:
             raise ConfigError("sampler", self.sampler, f"must be one of {', '.join(SAMPLERS)}")
         if self.random and self.samples < 1:
@@ -203,27 +209,34 @@ class Sweep:
         self._check_values()
 
     def _check_values(self) -> None:
-        """Each value of each axis, alone on the base, must make a valid SimConfig and a duration that fits."""
-        _with(self.base, {"duration": self.duration})  # a duration that rounds to no step, at the base's dt
+        """Each value of each axis, alone on the base, must make a valid SimConfig and a duration that fits.
+
+        The duration is checked first, against the base's dt (a duration that rounds to no step, or needs
+        too many), unless dt is swept: then against each dt value, named as the axis's.
+        """
+        if "dt" not in self.fields:
+            _with(self.base, {"duration": self.duration})
+            offline_steps(self.duration, self.base.dt)
         for axis in self.grid:
             for value in axis.values:
-                self._check(axis.field, value)
+                self._check(axis.field, value, "grid")
         for r in self.random:
-            self._check(r.field, r.low)
-            self._check(r.field, r.high)
-        offline_steps(self.duration, self.base.dt)
+            self._check(r.field, r.low, "random")
+            self._check(r.field, r.high, "random")
         for name in self.forces:  # a file is read now, so that a bad one fails before the sweep starts
             self._table(name, self.base.dt, self.base.f_max)
 
-    def _check(self, field: str, value: float) -> None:
-        """The value alone on the base: a valid SimConfig, an x_d the arm reaches with its box around it."""
+    def _check(self, field: str, value: float, kind: str) -> None:
+        """The value alone on the base: a valid SimConfig, an x_d the arm reaches with its box around it, and
+        for dt a duration that fits; ``kind`` ("grid" or "random") names the axis in errors."""
         try:
             config = _with(self.base, {field: value, "duration": self.duration})
             workspace_warnings(config)
         except ConfigError as exc:
-            raise ConfigError(f"grid {field}", value, f"{exc.field} = {exc.value!r}: {exc.reason}"
+            raise ConfigError(f"{kind} {field}", value, f"{exc.field} = {exc.value!r}: {exc.reason}"
                               if exc.field != field else exc.reason) from None
-        offline_steps(self.duration, config.dt, field="grid dt", value=config.dt)
+        if field == "dt":
+            offline_steps(self.duration, config.dt, field=f"{kind} dt", value=config.dt)
 
     # --- the scenarios ---------------------------------------------------------------
 

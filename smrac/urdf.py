@@ -63,8 +63,10 @@ def load_arm(path: str | pathlib.Path = DEFAULT_URDF) -> ArmGeometry:
     import yourdfpy  # deferred: it pulls in trimesh
 
     path = pathlib.Path(path)
+    if path.is_dir():
+        raise UrdfError("urdf", str(path), "is a directory, not a URDF file")
     if not path.is_file():
-        raise UrdfError("urdf", str(path), "no such file")
+        raise UrdfError("urdf", str(path), "no such file" if not path.exists() else "is not a regular file")
     try:
         # yourdfpy falls back to a recovering parser that accepts broken XML; refuse it first.
         ElementTree.parse(path)

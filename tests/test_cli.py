@@ -100,6 +100,17 @@ def test_bad_urdf_is_reported(text: str, tmp_path: pathlib.Path,
     assert err.count("\n") == 1
 
 
+@pytest.mark.parametrize("flag", ["--config", "--urdf"])
+def test_a_directory_for_a_file_is_called_a_directory(flag: str, tmp_path: pathlib.Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    what = {"--config": "config", "--urdf": "urdf"}[flag]
+    kind = {"--config": "TOML", "--urdf": "URDF"}[flag]
+    assert _main(["run", "--duration", "0", flag, str(tmp_path)]) == 2
+    assert capsys.readouterr().err == f"smrac: error: {what} = '{tmp_path}': is a directory, not a {kind} file\n"
+    assert _main(["run", "--duration", "0", flag, str(tmp_path / "nowhere")]) == 2
+    assert capsys.readouterr().err == f"smrac: error: {what} = '{tmp_path / 'nowhere'}': no such file\n"
+
+
 def test_argparse_errors_are_one_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert _main(["run", "--phi", "abc"]) == 2
     assert capsys.readouterr().err == "smrac run: error: argument --phi: invalid _number value: 'abc'\n"

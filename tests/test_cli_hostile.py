@@ -554,6 +554,42 @@ def test_a_toml_nested_5000_deep_is_one_line(text: str, tmp_path: pathlib.Path,
         "than a list of matrices)")
 
 
+@pytest.mark.parametrize(("toml", "message"), [
+    ("gamma1 = 1" + "0" * 400, "gamma1 = 1" + "0" * 116 + "...: holds an integer beyond the float range (±1.8e+308), "
+                                                            "too large for any parameter"),
+    ("P = [[1, 0], [0, -1" + "0" * 309 + "]]",
+     "P = [[1, 0], [0, -1" + "0" * 102 + "...: holds an integer beyond the float range (±1.8e+308), too large for "
+                                         "any parameter"),
+    ("gamma1 = 1" + "0" * 5000, "config = '{cfg}': holds an integer of thousands of digits: no parameter can be that "
+                                "large (a float ends at 1.8e+308)"),
+], ids=["400 digits", "in a matrix", "5000 digits"])
+def test_a_toml_integer_beyond_any_float_is_one_line(toml: str, message: str, tmp_path: pathlib.Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = _toml(tmp_path, toml)
+    assert _one_line(capsys, ["run", "--duration", "0", "--config", cfg]) == f"smrac: error: {message.format(cfg=cfg)}"
+
+
+@pytest.mark.parametrize(("flag", "header", "row"), [
+    ("--force-from", "t,f_x,f_y", "0,12,-9\n0.2,0,0"),
+    ("--hand-from", "t,hand_x,hand_y", "0,0.1,0.3\n0.2,0.1,0.31"),
+])
+def test_a_csv_with_a_utf8_bom_is_read(flag: str, header: str, row: str, tmp_path: pathlib.Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """Spreadsheets write a byte-order mark first; it is not data, and the file is as good as without it."""
+    plain, bom = tmp_path / "plain.csv", tmp_path / "bom.csv"
+    plain.write_text(f"{header}\n{row}\n", encoding="ascii")
+    bom.write_text(f"{header}\n{row}\n", encoding="utf-8-sig")
+    assert bom.read_bytes()[:3] == b"\xef\xbb\xbf"
+    scenario = ["--scenario", "replay"] if flag == "--hand-from" else []
+    runs = []
+    for path in (plain, bom):
+        assert _main(["run", *scenario, flag, str(path), "--json"]) == 0, capsys.readouterr().err
+        runs.append(json.loads(capsys.readouterr().out))
+    for run_ in runs:
+        run_.pop("wall_time", None), run_.pop("realtime_factor", None)
+    assert runs[0] == runs[1] and runs[0]["steps"] in (200, 201)  # the replay holds its last row one step
+
+
 @pytest.mark.parametrize(("toml", "start"), [
     ("P = [[1e308, 0], [0, 1e308]]", "P = ((1e+308, 0), (0, 1e+308)): has an entry beyond ±1e+150"),
     ("models = [[[0, 1], [-1e200, -9]], [[0, 1], [-20, -25]]]", "models[0] = "),

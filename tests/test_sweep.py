@@ -364,6 +364,20 @@ def test_the_example_sweep_from_the_command_line(tmp_path: pathlib.Path) -> None
     (["--duration", "0.0004", "--grid", "kp=300,400"], "duration = 0.0004: rounds to no step at dt = 0.001 s"),
     (["--duration", "0.004", "--grid", "dt=0.001,0.01"],
      "grid dt = 0.01: duration = 0.004: rounds to no step at dt = 0.01 s"),
+    (["--force", ""], "force = '': is empty: give one or more of paper, off, step-x"),
+    (["--force", " , "], "force = '': is empty: give one or more of paper"),
+    (["--controller", ","], "controller = '': is empty: give one or more of paper, velocity"),
+    (["--random", "kp=1:x", "--samples", "2"], "random = 'kp=1:x': high 'x' is not a number"),
+    (["--random", "stiffness=0:1", "--samples", "2"], "random = 'stiffness=0:1': 'stiffness' is not a field"),
+    (["--random", "phi=0:0.9", "--samples", "2"], "random phi = 0.9: must lie in [0, 0.5)"),
+    (["--random", "kp=1:5", "--random", "kp=2:3", "--samples", "2"], "random = 'kp': is swept twice"),
+    (["--duration", "0.004", "--random", "dt=0.001:0.01", "--samples", "2"],
+     "random dt = 0.01: duration = 0.004: rounds to no step at dt = 0.01 s"),
+    (["--duration", "1e12", "--grid", "kp=300,400"],
+     "error: duration = 1000000000000.0: needs 1e+15 steps at dt = 0.001 s"),
+    (["--duration", "1e9", "--random", "dt=0.005:0.01", "--samples", "2"],
+     "error: random dt = 0.005: needs 2e+11 steps"),
+    (["--scheduler", ""], "scheduler = '': is empty: give tcp://HOST:PORT, or leave --scheduler out"),
 ])
 def test_bad_sweeps_are_one_line_errors_with_status_2(tmp_path: pathlib.Path, argv: list[str], words: str) -> None:
     code, _, stderr = _main(["sweep", "--duration", "1", *(["--out", str(tmp_path / "s.parquet")]
@@ -371,6 +385,22 @@ def test_bad_sweeps_are_one_line_errors_with_status_2(tmp_path: pathlib.Path, ar
     assert code == 2, stderr
     assert stderr.count("\n") == 1 and stderr.startswith("smrac: error: ") and words in stderr, stderr
     assert "Traceback" not in stderr and not list(tmp_path.glob("*.parts"))
+
+
+def test_a_force_file_whose_path_holds_commas(tmp_path: pathlib.Path) -> None:
+    """A comma ends a file: path only where a source name or another file: follows."""
+    pushes = tmp_path / "pushes, 1,2"
+    pushes.mkdir()
+    push = pushes / "x,y.csv"
+    push.write_text("t,f_x,f_y\n0,12,-9\n0.2,0,0\n", encoding="ascii")
+    out = tmp_path / "s.parquet"
+    code, _, stderr = _main(["sweep", "--force", f"file:{push},paper,file:{push}x", "--grid", "kp=300,400",
+                             "--duration", "0.3", "--out", str(out)])
+    assert code == 2 and stderr == f"smrac: error: force-from = '{push}x': no such file\n", stderr
+    code, _, stderr = _main(["sweep", "--force", f"file:{push},paper", "--grid", "kp=300,400", "--duration", "0.3",
+                             "--out", str(out)])
+    assert code == 0, stderr
+    assert pq.read_table(out)["force"].to_pylist() == [f"file:{push}"] * 2 + ["paper"] * 2
 
 
 def test_a_thread_that_fails_fails_the_batch() -> None:

@@ -97,8 +97,10 @@ def load_toml(path: str) -> dict[str, Any]:
         import tomli as tomllib
 
     file = pathlib.Path(path)
+    if file.is_dir():
+        raise ConfigError("config", path, "is a directory, not a TOML file")
     if not file.is_file():
-        raise ConfigError("config", path, "no such file")
+        raise ConfigError("config", path, "no such file" if not file.exists() else "is not a regular file")
     try:
         data = tomllib.loads(file.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -106,16 +108,35 @@ def load_toml(path: str) -> dict[str, Any]:
     except RecursionError:  # arrays or tables nested thousands deep: tomllib recurses once per level
         raise ConfigError("config", path, "nests arrays or tables too deeply to be read (no SimConfig field "
                                           "is more than a list of matrices)") from None
+    except ValueError:  # int() refuses a literal of over 4300 digits
+        raise ConfigError("config", path, f"holds an integer of thousands of digits: no parameter can be that large "
+                                          f"(a float ends at {sys.float_info.max:.3g})") from None
     fields = {f.name for f in dataclasses.fields(SimConfig)}
     out: dict[str, Any] = {}
     for key, value in data.items():
         if key not in fields:
             raise ConfigError(f"config key {key!r}", value, f"is not a parameter (see {path})")
+        _no_huge_integers(key, value)
         if key == "partition":
             out[key] = _partition(value)
         else:
             out[key] = _tuples(value)
     return out
+
+
+def _no_huge_integers(key: str, value: Any, whole: Any = None) -> None:
+    """ConfigError naming ``key`` when ``value`` holds an integer beyond the float range (TOML's integers
+    have no bound, and every parameter is a float: ``float()`` would raise OverflowError)."""
+    whole = value if whole is None else whole
+    if isinstance(value, list):
+        for item in value:
+            _no_huge_integers(key, item, whole)
+    elif isinstance(value, dict):
+        for item in value.values():
+            _no_huge_integers(key, item, whole)
+    elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > sys.float_info.max:
+        raise ConfigError(key, whole, f"holds an integer beyond the float range (±{sys.float_info.max:.3g}), "
+                                      "too large for any parameter")
 
 
 def _tuples(value: Any) -> Any:

@@ -27,6 +27,21 @@ def _names(text: str) -> tuple[str, ...]:
     return tuple(n.strip() for n in text.split(",") if n.strip())
 
 
+def _sources(text: str) -> tuple[str, ...]:
+    """Force sources, split on commas, but a ``file:`` path may hold commas: a comma ends it only where
+    a source name or another ``file:`` follows (``file:a,b.csv,paper`` is the file ``a,b.csv``, then paper)."""
+    out: list[str] = []
+    for piece in text.split(","):
+        name = piece.strip()
+        if not name:
+            continue  # an empty piece (a trailing comma) is nothing, as in --controller
+        if out and out[-1].startswith(FILE_SOURCE) and name not in FORCE_SOURCES and not name.startswith(FILE_SOURCE):
+            out[-1] = f"{out[-1]},{piece.rstrip()}"
+        else:
+            out.append(name)
+    return tuple(out)
+
+
 def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.description = (
         "Run every scenario of a grid (--grid) or of a seeded random sample (--random, --samples) for each "
@@ -41,9 +56,10 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
         "--resume to complete the table.")
     p.add_argument("--controller", dest="controllers", type=_names, default=("paper",), metavar="A,B,...",
                    help=f"controllers (paper): {', '.join(CONTROLLER_NAMES)}")
-    p.add_argument("--force", dest="forces", type=_names, default=("paper",), metavar="S,...",
+    p.add_argument("--force", dest="forces", type=_sources, default=("paper",), metavar="S,...",
                    help=f"force sources (paper): {', '.join(FORCE_SOURCES)}, or {FILE_SOURCE}PATH for a "
-                        "t,f_x,f_y CSV; paper uses --force-amplitude and --force-omega")
+                        "t,f_x,f_y CSV (PATH may hold commas: only a comma followed by a source name or "
+                        f"{FILE_SOURCE} ends it); paper uses --force-amplitude and --force-omega")
     p.add_argument("--grid", action="append", default=[], metavar="FIELD=START:STOP:COUNT",
                    help="a grid axis, COUNT values from START to STOP, or FIELD=V1,V2,...; repeat for more axes. "
                         f"Fields: {', '.join(SWEEP_FIELDS)}")
@@ -103,6 +119,9 @@ def make_runner(args: argparse.Namespace) -> Any:
     if args.threads is not None and (args.scheduler or args.workers):
         raise ConfigError("threads", args.threads, "sets the in-process batch's threads: a Dask worker runs on "
                                                    "the threads it was started with")
+    if args.scheduler is not None and not args.scheduler.strip():
+        raise ConfigError("scheduler", args.scheduler, "is empty: give tcp://HOST:PORT, or leave --scheduler out "
+                                                       "to run in this process")
     if args.scheduler and args.workers:
         raise ConfigError("workers", args.workers, "starts a local cluster: leave out --scheduler, or this")
     if args.workers is not None and args.workers < 1:
