@@ -57,6 +57,8 @@ class BenchResult:
     steps_numpy: int
     paper_run_s: float  # wall time of 60 s of the paper scenario at the compiled speed
     target_us: float = TARGET_US
+    run_us: float = math.nan  # median µs per step of sim.run (ours: the compiled plant), same run as mujoco_us
+    mujoco_us: float = math.nan  # median µs per step of sim.run with --plant mujoco (NaN: not installed)
 
     def as_dict(self) -> dict[str, object]:
         return dataclasses.asdict(self)
@@ -76,8 +78,26 @@ def bench(repeats: int = 5, steps: int = 60_000, numpy_steps: int = 2_000) -> Be
         compiled.append((time.perf_counter() - t0) / steps * 1e6)
     slow = _time_numpy(system, max(1, repeats // 2), numpy_steps)
     c, s = statistics.median(compiled), statistics.median(slow)
+    ours, theirs = _time_plants(max(1, repeats // 2))
     return BenchResult(c, tuple(compiled), s, tuple(slow), s / c, steps, numpy_steps,
-                       paper_run_s=c * 60_000 / 1e6)
+                       paper_run_s=c * 60_000 / 1e6, run_us=ours, mujoco_us=theirs)
+
+
+def _time_plants(repeats: int, duration: float = 2.0) -> tuple[float, float]:
+    """Median µs per step of sim.run on 2 s of the paper run, our plant and MuJoCo's, alternated in one run."""
+    from smrac.sim import run
+
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return math.nan, math.nan
+    systems = [build(SimConfig(duration=duration, plant=p)) for p in ("smrac", "mujoco")]
+    times: list[list[float]] = [[], []]
+    for _ in range(repeats):
+        for k, system in enumerate(systems):
+            result = run(system)
+            times[k].append(result.summary.wall_time / result.summary.steps * 1e6)
+    return statistics.median(times[0]), statistics.median(times[1])
 
 
 def _time_numpy(system: System, repeats: int, steps: int) -> list[float]:

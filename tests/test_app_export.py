@@ -8,7 +8,7 @@ import numpy as np
 
 from app._controls import export_csv
 from smrac.config import SimConfig
-from smrac.layout import C_HAND, C_T, COL, CSV_COLUMNS, N_AXES
+from smrac.layout import C_HAND, C_T, COL, CSV_COLUMNS, N_AXES, N_JOINTS
 from smrac.realtime import RealtimeLoop
 
 
@@ -24,7 +24,8 @@ def test_export_is_every_recent_step_in_the_run_schema() -> None:
     assert text.splitlines()[0] == ",".join(CSV_COLUMNS)
     data = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1)
     assert not np.any(np.isnan(data[:, :C_HAND]))  # only the hand columns may be NaN (no hand)
-    assert len(CSV_COLUMNS) == C_HAND + N_AXES
+    assert not np.any(np.isnan(data[:, C_HAND + N_AXES:]))  # the applied torque after them
+    assert len(CSV_COLUMNS) == C_HAND + N_AXES + N_JOINTS
     assert data.shape == (30_000, len(CSV_COLUMNS))  # the ring's 30 s at dt = 1 ms
     t = data[:, C_T]
     np.testing.assert_allclose(np.diff(t), 1e-3, rtol=0, atol=1e-9)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -61,10 +63,11 @@ def test_the_check_predicts_the_real_arm() -> None:
     inside = run(build(SimConfig(kp=0.9 * kp_edge, kd=kd, duration=3.0)))
     assert inside.summary.status == "ok"
     assert inside.summary.max_tracking_error < 1e-3  # the paper run's 0.81 mm
-    # Outside, the same arm (the check bypassed on the compiled model) leaves x_r and diverges.
+    # Outside, the same arm (the check bypassed on the compiled model) leaves x_r and diverges: without
+    # torque limits, which would turn the divergence into a saturated oscillation the check is not about.
     system = build(SimConfig(duration=3.0, kd=kd))
     for factor, steps in ((1.5, 3000), (2.0, 3000)):
         log = np.empty((steps, len(LOG_COLUMNS)))
-        done, status = simulate(system.model._replace(kp=factor * kp_edge), system.table, system.initial_state(),
-                                np.full((1, 2), np.nan), log)
+        model = system.model._replace(kp=factor * kp_edge, tau_max=(math.inf, math.inf))
+        done, status = simulate(model, system.table, system.initial_state(), np.full((1, 2), np.nan), log)
         assert status != OK and done < steps, (factor, done)

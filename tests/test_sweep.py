@@ -68,6 +68,10 @@ def _numpy_figures(result: RunResult) -> dict[str, float]:
         "ee_max_mm": 1e3 * float(np.abs(ee).max()),
         "time_outside_s": float(outside.sum() * cfg.dt),
         "max_tau": float(np.abs(log[:, [COL["tau1"], COL["tau2"]]]).max()),
+        "max_torque_ratio": float((np.abs(log[:, [COL["tau1"], COL["tau2"]]])
+                                   / np.asarray(result.system.model.tau_max)).max()),
+        "saturated_fraction": float(np.any(log[:, [COL["tau1"], COL["tau2"]]]
+                                           != log[:, [COL["tau_applied1"], COL["tau_applied2"]]], axis=1).mean()),
         "max_xr_acc": float(np.abs(acc).max()),
         "filter_rms": float(np.sqrt(np.mean(filt**2))), "filter_max": float(np.abs(filt).max()),
         "effort_rms": float(np.sqrt(np.mean(force[inside] ** 2))) if inside.any() else math.nan,
@@ -93,7 +97,7 @@ def test_the_fold_equals_the_figures_computed_with_numpy(case: Any, controller: 
     hands = case.hands(config)
     result = run(build(config), hands=None if hands is None else hands[:8000], raise_on_failure=False)
     acc = new_accumulator()
-    fold_log(acc, result.log, config.x_d[0], config.x_d[1], config.limit)
+    fold_log(acc, result.log, config.x_d[0], config.x_d[1], config.limit, result.system.model.tau_max)
     got, want = figures(acc, config.limit, config.dt), _numpy_figures(result)
     assert got.keys() == set(FIGURES)
     for name in FIGURES:

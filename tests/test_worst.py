@@ -201,16 +201,18 @@ def test_certified_hard_search_finds_nothing_beyond_the_box() -> None:
     assert result.figures["xr_beyond_mm"] == 0.0
 
 
-def test_certified_without_its_margin_is_pushed_out_by_less_than_the_margin() -> None:
-    """The certified figure is 0 because of the 5 mm inner-loop margin: with the walls at L instead, the same
-    search does drive the end-effector out (it is not blind to this controller), by the arm's tracking
-    error at the wall, which must stay below the margin the default keeps."""
+def test_the_search_reaches_the_certified_wall_but_not_beyond_the_box() -> None:
+    """The certified figure is 0 and the search is not blind to it: its closest run takes the end-effector to
+    within a millimetre of the wall, which sits the derived tracking margin inside L (docs/safety.md, section
+    8), and x_r never passes the walls (B6)."""
     duration = 4.0
-    margin_mm = SimConfig().inner_margin * 1e3
-    system = base_system(SimConfig(controller="certified", inner_margin=0.0), duration)
+    system = base_system(SimConfig(controller="certified"), duration)
+    assert system.plan is not None and system.plan.tracking is not None
+    wall_mm = 1e3 * max(hi for _, hi in system.plan.filter_walls or ())
     result = search(system, PiecewiseConstant(8, duration, F_MAX), Budget(popsize=40, maxiter=15), seed=2)
-    assert result.figures["xr_beyond_mm"] == 0.0  # x_r stays inside its walls (proved, docs/safety.md B6)
-    assert NUMERICAL_MM < result.violation_mm < margin_mm
+    assert result.figures["xr_beyond_mm"] == 0.0
+    assert result.violation_mm == 0.0
+    assert wall_mm - 1.0 < result.figures["ee_max_mm"] <= 1e3 * SimConfig().limit
 
 
 def test_search_refuses_a_system_without_a_force_table() -> None:

@@ -274,6 +274,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
               f"{len(r.numpy_runs_us)} x {r.steps_numpy} steps)")
         print(f"ratio numpy / compiled: {r.ratio:.0f}x;  60 s of the paper run: "
               f"{r.paper_run_s * 1e3:.1f} ms")
+        if math.isfinite(r.mujoco_us):
+            print(f"plant, through smrac run: ours {r.run_us:.2f} µs/step, MuJoCo {r.mujoco_us:.1f} µs/step "
+                  f"({r.mujoco_us / r.run_us:.0f}x; MuJoCo is stepped from Python, one mj_step a step)")
     return 0
 
 
