@@ -124,7 +124,9 @@ def write_map(table: pa.Table, x: str, y: str, path: str | pathlib.Path, metric:
             bad = worst > 1e3 * NUMERICAL
             ax.scatter(gx[bad], gy[bad], marker="x", s=14, c="tab:cyan", linewidths=0.8)
         ax.scatter(gx[stop > 0], gy[stop > 0], marker="o", s=10, c="tab:blue")
-        if cert.min() >= 1.0:  # certified everywhere: the outline is the panel's own border
+        if name != "certified":
+            pass  # the outline is the certified controller's own: on another panel it would read as that one's
+        elif cert.min() >= 1.0:  # certified everywhere: the outline is the panel's own border
             for side in ax.spines.values():
                 side.set_edgecolor("tab:green")
                 side.set_linewidth(3.0)

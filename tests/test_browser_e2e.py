@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,11 @@ EFFECT_TIMEOUT = 15.0  # [s] for a server-side effect of a page action
 DRAG_DISTANCE = 0.3  # [m] along +x
 MIN_MOTION = 0.03  # [m] of end-effector travel that counts as "moved"
 ARM_PIXELS = 400  # pixels of each link's colour that count as "the arm is in the picture"
+#: Browser timeouts are this many times one calibration screenshot of the page, taken here with no timeout:
+#: software WebGL takes 1-2 s per screenshot on an idle machine and 40-60 s at load 6 (a fixed 30 s failed).
+CALIBRATION_FACTOR = 5.0
+MIN_BROWSER_TIMEOUT = 30.0  # [s]
+TIMING: dict[str, float] = {}
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +59,11 @@ def page(dash: Dashboard) -> Iterator[Any]:
             page = context.new_page()
             page.goto(f"http://127.0.0.1:{dash.port}")
             wait_for_scene(page, LOAD_TIMEOUT)  # step 1
+            start = time.monotonic()
+            page.screenshot(timeout=0)  # the calibration: how long one screenshot takes on this machine now
+            TIMING["screenshot_s"] = time.monotonic() - start
+            TIMING["timeout_s"] = max(MIN_BROWSER_TIMEOUT, CALIBRATION_FACTOR * TIMING["screenshot_s"])
+            page.set_default_timeout(TIMING["timeout_s"] * 1000.0)
             yield page
         finally:
             context.close()
@@ -67,7 +78,7 @@ def test_screenshot_shows_the_arm(page: Any, tmp_path: Path) -> None:
     from PIL import Image
 
     shot = tmp_path / "dashboard.png"
-    page.screenshot(path=str(shot))
+    page.screenshot(path=str(shot), timeout=TIMING["timeout_s"] * 1000.0)
     if os.environ.get("SMRAC_UPDATE_SCREENSHOT") == "1":  # refresh the README's picture on request
         SCREENSHOT.parent.mkdir(exist_ok=True)
         shutil.copyfile(shot, SCREENSHOT)
@@ -94,7 +105,9 @@ def test_mouse_drag_along_x_pushes_the_arm(page: Any, dash: Dashboard) -> None:
 def test_gamma1_slider_from_the_page_reaches_the_loop(page: Any, dash: Dashboard) -> None:
     slider = dash.controls.sliders["gamma1"]
     before = dash.loop.snapshot().config.gamma1
-    box = page.locator(f'[id="{slider._impl.uuid}"]').bounding_box()
+    control = page.locator(f'[id="{slider._impl.uuid}"]')
+    control.scroll_into_view_if_needed()  # the panel is taller than the window since the torque bars
+    box = control.bounding_box()
     assert box is not None
     page.mouse.click(box["x"] + 0.3 * box["width"], box["y"] + 0.5 * box["height"])
     poll(lambda: slider.value != before, EFFECT_TIMEOUT)

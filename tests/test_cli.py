@@ -274,3 +274,12 @@ def test_certify_and_run_agree_on_a_given_p(tmp_path: pathlib.Path, capsys: pyte
 def test_cvxpy_p_is_strictly_feasible(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert _main(["certify", "--json"]) == 0
     assert max(json.loads(capsys.readouterr().out)["solved"]["max_eig"]) < 0.0
+
+
+def test_a_run_of_no_step_has_no_real_time_factor(capsys: pytest.CaptureFixture[str]) -> None:
+    """`smrac run --duration 0` printed "real-time factor 0" (the issue's small confusion)."""
+    from smrac.cli import main
+
+    assert main(["run", "--duration", "0"]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert "no step simulated, no real-time factor" in first and "real-time factor 0" not in first

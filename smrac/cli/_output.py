@@ -81,9 +81,11 @@ def _clock(seconds: float) -> str:
 def format_summary(summary: Any, scenario: str = "") -> str:
     """The run summary as a short table for a person."""
     s = summary
+    pace = (f"real-time factor {s.realtime_factor:.3g}" if s.steps and math.isfinite(s.realtime_factor)
+            else "no step simulated, no real-time factor")
     lines = [
         f"SMRAC {scenario + ' ' if scenario else ''}run: {s.sim_time:.3f} s simulated in "
-        f"{s.wall_time:.3f} s (real-time factor {s.realtime_factor:.3g}), {s.steps} steps",
+        f"{s.wall_time:.3f} s ({pace}), {s.steps} steps",
         f"  {'axis':<5}{'max|Δ_1| [m]':>14}{'max|Δ_m1| [m]':>15}{'L [m]':>8}"
         f"{'(1−φ)L [m]':>12}{'switches':>10}",
     ]
@@ -102,7 +104,8 @@ def format_summary(summary: Any, scenario: str = "") -> str:
         f"  end-effector beyond the safety box:  {s.ee_violation * 1e3:.2f} mm",
         f"  max tracking error |x_r(t) − x(t)|: {s.max_tracking_error * 1e3:.3f} mm at the same instant "
         f"(the arm leads x_r by one step; against its command x_r(t+dt): {s.max_command_error * 1e3:.3f} mm)",
-        f"  max |τ|: {s.max_abs_tau[0]:.2f}, {s.max_abs_tau[1]:.2f} N·m;  "
+        f"  max |τ|: {s.max_abs_tau[0]:.2f}, {s.max_abs_tau[1]:.2f} N·m commanded, {s.max_torque_ratio:.3f} of the "
+        f"limit at most, saturated on {100.0 * s.saturated_fraction:.1f} % of the steps;  "
         f"max |F_ext|: {s.max_abs_force:.2f} N",
         f"  status: {s.status}",
     ]
