@@ -44,18 +44,21 @@ def write_figures(result: RunResult, directory: str | pathlib.Path) -> list[path
                        label="switching threshold ±(1−φ)L" if sign > 0 else None)
         ax.set_ylabel(f"Δ_1{a} [m]")
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", fontsize=8)
+    # one legend, outside the axes: inside, it sat on the curves
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+    fig.set_size_inches(10, 6)
     axes[0].set_title(f"Admittance output (violation of L: {result.summary.violation * 1e3:.1f} mm)")
     axes[-1].set_xlabel("time [s]")
     paths.append(_save(fig, out / FIGURES[0]))
 
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for ax, a in zip(axes, "xy", strict=False):
-        ax.plot(t, result.column(f"kx1_{a}"), label="stiffness entry K_x(1) [N/m]")
-        ax.plot(t, result.column(f"kx2_{a}"), label="damping entry K_x(2) [N s/m]")
-        ax.set_ylabel(f"axis {a}")
+        ax.plot(t, result.column(f"kx1_{a}"), label="stiffness entry K_x(1) [1/s² = N/(m·kg)]")
+        ax.plot(t, result.column(f"kx2_{a}"), label="damping entry K_x(2) [1/s = N·s/(m·kg)]")
+        ax.set_ylabel(f"K_x, axis {a} [1/s², 1/s]")
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower left", fontsize=8)
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+    fig.set_size_inches(10, 6)
     axes[0].set_title("Adaptive admittance gains (active region's K_x)")
     axes[-1].set_xlabel("time [s]")
     paths.append(_save(fig, out / FIGURES[1]))
@@ -73,13 +76,18 @@ def write_figures(result: RunResult, directory: str | pathlib.Path) -> list[path
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0.0)  # off the path
+    fig.set_size_inches(9, 6.5)
     ax.set_title("End-effector path in the XY plane")
     paths.append(_save(fig, out / FIGURES[2]))
 
     fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(t, result.column("tau1"), label="τ_1 (joint 1)")
-    ax.plot(t, result.column("tau2"), label="τ_2 (joint 2)")
+    ax.plot(t, result.column("tau1"), label="τ_1 (joint 1, commanded)")
+    ax.plot(t, result.column("tau2"), label="τ_2 (joint 2, commanded)")
+    for j, (limit, colour) in enumerate(zip(result.system.model.tau_max, ("C0", "C1"), strict=False)):
+        if np.isfinite(limit) and limit <= 1.5 * float(np.abs(result.column(f"tau{j + 1}")).max()):
+            ax.axhline(limit, color=colour, ls=":", lw=0.8, label=f"±τ_max,{j + 1} = {limit:g} N m")
+            ax.axhline(-limit, color=colour, ls=":", lw=0.8)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("torque [N m]")
     ax.grid(alpha=0.3)
