@@ -147,7 +147,7 @@ class SceneView:
             thickness=0.006,
         )
         self._box_label = scene.add_label(
-            "/safety/label", "±L", position=(0.0, 0.0, OVERLAY_Z), anchor="bottom-left",
+            "/safety/label", "±L", position=(0.0, 0.0, OVERLAY_Z), anchor="bottom-left",  # the top-left corner
             font_screen_scale=0.8,
         )
         self._threshold_centre: tuple[float, float, float] | None = None
@@ -206,7 +206,9 @@ class SceneView:
         self._box.points = box_segments((cx, cy), limit)
         self._threshold_centre = None
         self.set_switching_box((cx, cy), threshold)
-        self._box_label.position = (cx + limit, cy + limit, OVERLAY_Z)
+        # at the box's top-left corner, growing rightward over the box: at the top-right corner it ran
+        # under the docked panel and was cut off
+        self._box_label.position = (cx - limit, cy + limit, OVERLAY_Z)
         text = f"threshold (1−φ)L = {threshold:.3f} m"
         if switching_gain:  # the inner box is where σ = Δ_m1 + cΔ_m2 switches: it moves by −cΔ_m2
             text = f"switching |Δ_m1 + {switching_gain:.3g} s·Δ_m2| = {threshold:.3f} m (inner box moves)"
