@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import Any
 
 from smrac import brake
@@ -76,9 +77,10 @@ class SafetyReport:
         return out
 
 
-def safety_report(config: SimConfig, *, search_box: bool = True) -> SafetyReport:
+def safety_report(config: SimConfig, *, search_box: bool = True,
+                  progress: Callable[[str], None] | None = None) -> SafetyReport:
     """The guarantee of ``controller = certified`` for ``config`` (``search_box``: when it fails, also look
-    for the largest L around x_d that holds)."""
+    for the largest L around x_d that holds, telling ``progress`` what it tries)."""
     cert, raised = certified_partition(config)
     phi_note = "" if raised is None else f" (at φ = {raised:.4g}, the smallest that holds at dt = {config.dt:g} s)"
     failures: list[str] = [] if cert.feasible else [f"the switching surface: {cert.reason}"]
@@ -106,7 +108,7 @@ def safety_report(config: SimConfig, *, search_box: bool = True) -> SafetyReport
                      f"τ_max); the reference model switches on |Δ_m1 + {cert.velocity_gain:.4g} s·Δ_m2| = "
                      f"{cert.threshold:.5g} m{phi_note} and stays within {cert.position_bound:.6g} m while the "
                      "filter is idle")
-    largest = float(config.limit) if feasible else (_largest_box(config) if search_box else math.nan)
+    largest = float(config.limit) if feasible else (_largest_box(config, progress) if search_box else math.nan)
     reason = ("holds" if feasible else failures[0]) if failures or feasible else cert.reason
     return SafetyReport(feasible=feasible, reason=reason, guarantee=guarantee, partition=cert.as_dict(),
                         tracking=tracking, filter_walls=walls, inner_margin=float(config.inner_margin),
@@ -122,7 +124,7 @@ def _holds(config: SimConfig) -> bool:
     return report.feasible
 
 
-def _largest_box(config: SimConfig) -> float:
+def _largest_box(config: SimConfig, progress: Callable[[str], None] | None = None) -> float:
     """The largest L below the configured one around x_d whose certificate holds (to 1 mm; NaN if none).
 
     A smaller box is not always easier (the stiff model must hold F_max within it, x* = F_max/K_2 ≤ L),
@@ -130,6 +132,9 @@ def _largest_box(config: SimConfig) -> float:
     L = float(config.limit)
     grid = [L * (1.0 - k / 20.0) for k in range(1, 20)]
     for k, value in enumerate(grid):
+        if progress is not None:
+            progress(f"certify: the certificate fails at L = {L:g} m; trying L = {value:.3g} m "
+                     f"({k + 1} of {len(grid)})")
         if _holds(dataclasses.replace(config, limit=value)):
             lo, hi = value, (L if k == 0 else grid[k - 1])
             while hi - lo > 1e-3:

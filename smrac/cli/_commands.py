@@ -181,7 +181,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
 
     config = config_from_args(args)
     warnings = workspace_warnings(config)
-    safety = safety_report(config)
+    safety = safety_report(config, progress=lambda line: print(line, file=sys.stderr, flush=True))
     partition = config.resolved_partition()
     try:
         check_partition(config)  # exactly the check a run makes
