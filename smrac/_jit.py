@@ -3,26 +3,51 @@
 Every kernel is compiled by numba in nopython mode and cached on disk next to
 the source, so that only the very first run pays the compile cost.
 
+numba itself is not imported until a kernel is first called: importing it and
+readying it for the first kernel (even one loaded from the cache) takes about a
+second, more than a command that calls no kernel (``smrac --help``, ``smrac run
+--duration 0``) needs in all. Until then :func:`kernel` and :func:`inline_kernel` return a
+:class:`LazyKernel`, which records the function and its options. The first call
+of any of them imports numba, makes the numba dispatcher of every kernel defined
+so far (exactly ``numba.njit(cache=True, nogil=True, ...)(fn)``, as an eager
+decorator would have: the compiled code and its cache are the same), and puts
+each dispatcher in place of its wrapper in the namespace of every loaded module
+(the kernel's own, and any that imported it by name), so that compiled code that
+calls a kernel sees the dispatcher itself, and numba inlines and links it as it
+always did. A kernel defined after that is decorated at once. A wrapper that
+numba meets elsewhere (kept in a container, or captured before the swap) still
+types as its dispatcher (``_numba_type_``) and exposes its ``targetoptions`` and
+``py_func``, which is all numba's inliner reads.
+
 numba keys a cached kernel on its own file only: a kernel that calls kernels
 from another file would keep running their old code after that file is edited.
 So the cache is stamped with a digest of every smrac source file, and cleared
-when the digest changes (:func:`_drop_stale_cache`, run once at import).
+when the digest changes (:func:`_drop_stale_cache`, run once, before numba's
+first load from the cache).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
+import importlib
 import pathlib
+import sys
+import threading
+import types
 from collections.abc import Callable
-from typing import Any, TypeVar
-
-import numba
+from typing import Any, TypeVar, cast
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 _PACKAGE = pathlib.Path(__file__).resolve().parent
 _CACHE = _PACKAGE / "__pycache__"
 _STAMP = _CACHE / "numba-sources.sha256"
+_OPTIONS: dict[str, Any] = {"cache": True, "nogil": True}
+
+_numba: Any = None  # the numba module, once a kernel has been called
+_pending: list[LazyKernel] = []  # kernels defined before that, not yet handed to numba
+_lock = threading.RLock()
 
 
 def _drop_stale_cache() -> None:
@@ -42,13 +67,89 @@ def _drop_stale_cache() -> None:
         pass  # a read-only install: numba then caches elsewhere, or not at all
 
 
-_drop_stale_cache()
+def load_numba() -> Any:
+    """Import numba and hand it every kernel defined so far; the numba module. Idempotent, thread-safe."""
+    global _numba
+    if _numba is not None:
+        return _numba
+    with _lock:
+        if _numba is None:
+            _drop_stale_cache()
+            import numba
+
+            for lazy in _pending:
+                lazy._dispatcher = numba.njit(**lazy._options)(lazy.py_func)
+            _pending.clear()
+            _swap_in_modules()
+            _numba = numba  # last: a thread that sees it set finds every dispatcher in place
+    return _numba
+
+
+def _swap_in_modules() -> None:
+    """Put each dispatcher in place of its wrapper in every loaded module's namespace."""
+    for module in list(sys.modules.values()):
+        if not isinstance(module, types.ModuleType):
+            continue
+        namespace = vars(module)
+        for name, value in list(namespace.items()):
+            if type(value) is LazyKernel:
+                namespace[name] = value._dispatcher
+
+
+class LazyKernel:
+    """A kernel whose numba dispatcher is made on first use (:func:`load_numba`); calls go to it."""
+
+    def __init__(self, fn: Callable[..., Any], options: dict[str, Any]) -> None:
+        functools.update_wrapper(self, fn)
+        self.py_func = fn
+        self._options = options
+        self._dispatcher: Any = None
+
+    @property
+    def dispatcher(self) -> Any:
+        """The numba dispatcher (importing numba on first use)."""
+        if self._dispatcher is None:
+            load_numba()
+        return self._dispatcher
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.dispatcher(*args, **kwargs)
+
+    @property
+    def _numba_type_(self) -> Any:  # what numba's typeof() asks of an object it does not know
+        return load_numba().types.Dispatcher(self.dispatcher)
+
+    def __getattr__(self, name: str) -> Any:  # the dispatcher's own API: targetoptions, signatures, ...
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self.dispatcher, name)
+
+    def __reduce__(self) -> tuple[Callable[[str, str], Any], tuple[str, str]]:
+        return _by_name, (self.__module__, self.__qualname__)
+
+    def __repr__(self) -> str:
+        return f"<smrac kernel {self.__module__}.{self.__qualname__}>"
+
+
+def _by_name(module: str, qualname: str) -> Any:
+    target: Any = importlib.import_module(module)
+    for part in qualname.split("."):
+        target = getattr(target, part)
+    return target
+
+
+def _decorate(fn: Callable[..., Any], options: dict[str, Any]) -> Any:
+    with _lock:
+        if _numba is not None:
+            return _numba.njit(**options)(fn)
+        lazy = LazyKernel(fn, options)
+        _pending.append(lazy)
+        return lazy
 
 
 def kernel(fn: F) -> F:
     """Compile ``fn`` as a cached, nopython numba kernel (no fastmath: results stay IEEE)."""
-    compiled: Any = numba.njit(cache=True, nogil=True)(fn)
-    return compiled
+    return cast(F, _decorate(fn, dict(_OPTIONS)))
 
 
 def inline_kernel(fn: F) -> F:
@@ -58,5 +159,4 @@ def inline_kernel(fn: F) -> F:
     without inlining, each call copies the whole Model struct (its arrays included),
     which cost ~1 µs per step once the Model had grown to the controllers' fields.
     """
-    compiled: Any = numba.njit(cache=True, nogil=True, inline="always")(fn)
-    return compiled
+    return cast(F, _decorate(fn, {**_OPTIONS, "inline": "always"}))

@@ -27,17 +27,20 @@ import os
 import queue
 import threading
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from smrac._jit import kernel
+from smrac._jit import kernel, load_numba
 from smrac.errors import ConfigError
 from smrac.layout import LOG_COLUMNS
 from smrac.metrics import N_ACC, figures, fold_row
 from smrac.step import OK, status_text, step
 from smrac.system import System
+
+if TYPE_CHECKING:
+    import numba
 
 __all__ = ["BatchResult", "default_threads", "model_family", "run_batch", "simulate_batch"]
 
@@ -121,7 +124,7 @@ def run_batch(systems: Sequence[System], threads: int | None = None,
     if len(families) > 1:
         raise ValueError(f"a batch needs one model family (reference models, rows, cells), got {sorted(families)}")
     B = len(systems)
-    models = numba.typed.List([s.model for s in systems])
+    models = load_numba().typed.List([s.model for s in systems])
     distinct: dict[tuple[int, int], int] = {}  # ids of a table's times and forces -> its number
     table_of = np.array([distinct.setdefault((id(s.table[0]), id(s.table[1])), len(distinct)) for s in systems],
                         np.int64)

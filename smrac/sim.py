@@ -222,7 +222,8 @@ def run(
         hands = np.full((1, 2), np.nan)
     state = system.initial_state()
     log = np.empty((n, len(LOG_COLUMNS)))
-    simulate(system.model, system.table, state.copy(), hands[:1], log[:1])  # load or compile before timing
+    if n:  # load or compile before timing (no steps, no kernel: numba is not even imported)
+        simulate(system.model, system.table, state.copy(), hands[:1], log[:1])
     cfg = system.config
     acc = SummaryAccumulator.for_system(system)
     status, done = OK, 0

@@ -47,10 +47,10 @@ __all__ = ["FORCE_SOURCES", "SWEEP_FIELDS", "Axis", "RandomAxis", "Sweep", "pars
 
 Arr = NDArray[np.float64]
 
+_TYPES = typing.get_type_hints(SimConfig)  # once, not per field: each call evaluates every annotation (70 ms)
 #: The fields a sweep can vary: every numeric SimConfig flag, and x_d by component.
 SWEEP_FIELDS: tuple[str, ...] = (
-    *(f.name for f in dataclasses.fields(SimConfig)
-      if f.metadata.get("flag") and typing.get_type_hints(SimConfig)[f.name] is float),
+    *(f.name for f in dataclasses.fields(SimConfig) if f.metadata.get("flag") and _TYPES[f.name] is float),
     "x_d_x", "x_d_y",
 )
 
