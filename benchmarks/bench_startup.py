@@ -1,0 +1,72 @@
+"""Start-up time of the fast commands, against the interpreter's own.
+
+Usage::
+
+    python benchmarks/bench_startup.py [--runs 5]
+
+Runs, alternated in one process so that they share the machine's state,
+``--runs`` times each: ``python -c pass``, ``smrac --help``, ``smrac run
+--duration 0`` and ``smrac certify`` (each as ``python -m smrac ...``, so the
+same interpreter), and prints the median wall time of each and its ratio to
+``python -c pass``.
+One untimed round goes first so that the numba cache and the OS's file cache
+are warm: the target (the issue tracker's) is ≤ 1.0 s median for both commands
+with a warm cache.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+
+COMMANDS: dict[str, list[str]] = {
+    "python -c pass": [sys.executable, "-c", "pass"],
+    "smrac --help": [sys.executable, "-m", "smrac", "--help"],
+    "smrac run --duration 0": [sys.executable, "-m", "smrac", "run", "--duration", "0"],
+    "smrac certify": [sys.executable, "-m", "smrac", "certify"],
+}
+TARGETED = ("smrac run --duration 0", "smrac certify")
+TARGET_S = 1.0
+
+
+def _time(argv: list[str]) -> float:
+    t0 = time.perf_counter()
+    done = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, check=False)
+    elapsed = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise SystemExit(f"{' '.join(argv)} exited with {done.returncode}: {done.stderr.strip()}")
+    return elapsed
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", type=int, default=5, help="timed runs of each command (5)")
+    parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    args = parser.parse_args()
+    for argv in COMMANDS.values():  # warm-up: numba's cache, the OS's page cache
+        _time(argv)
+    times: dict[str, list[float]] = {name: [] for name in COMMANDS}
+    for _ in range(args.runs):
+        for name, argv in COMMANDS.items():
+            times[name].append(_time(argv))
+    medians = {name: statistics.median(t) for name, t in times.items()}
+    base = medians["python -c pass"]
+    if args.json:
+        print(json.dumps({"runs": args.runs, "median_s": medians, "times_s": times,
+                          "ratio": {name: m / base for name, m in medians.items()}, "target_s": TARGET_S}))
+        return 0
+    print(f"start-up, median of {args.runs} wall times (after one warm-up round), same run:")
+    for name, median in medians.items():
+        verdict = ""
+        if name in TARGETED:
+            verdict = f"  (target ≤ {TARGET_S:g} s: {'met' if median <= TARGET_S else 'MISSED'})"
+        print(f"  {name:<24} {median:7.3f} s  {median / base:6.1f}x python -c pass{verdict}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
