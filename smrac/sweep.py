@@ -414,8 +414,19 @@ def _certified(limit: float, phi: float, f_max: float, dt: float, models: Any) -
 
 
 def certified_here(config: SimConfig) -> bool:
-    """Whether the certified controller's partition certificate holds at ``config``'s L, φ, F_max and dt."""
-    return _certified(float(config.limit), float(config.phi), float(config.f_max), float(config.dt), config.models)
+    """Whether the certified controller's whole certificate holds at ``config``: the partition's (L, φ, F_max,
+    dt) and the end-effector's (docs/safety.md, section 8: the tracking margin and the torque, ~1 s once per
+    distinct set of the fields it reads, then cached)."""
+    if not _certified(float(config.limit), float(config.phi), float(config.f_max), float(config.dt), config.models):
+        return False
+    from smrac.controllers import certified_walls
+    from smrac.system import arm_geometry
+
+    try:
+        _, tracking = certified_walls(config, arm_geometry(config.urdf))
+    except SmracError:
+        return False
+    return tracking.holds
 
 
 # --- running a chunk ---------------------------------------------------------------------

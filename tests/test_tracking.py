@@ -162,3 +162,12 @@ def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_pla
     assert worst_ee == 0.0
     assert worst_tau <= 1.0
     print(f"{accepted} configurations certified, {runs} runs: 0 mm beyond the box, torque ≤ {worst_tau:.3f} τ_max")
+
+
+def test_the_sweeps_certified_column_is_the_whole_certificate() -> None:
+    """A sweep's `certified` column said True wherever the partition held, whatever the gains or dt."""
+    from smrac.sweep import certified_here
+
+    assert certified_here(SimConfig())
+    assert not certified_here(SimConfig(kp=0.01, kd=0.2))  # the partition holds, the end-effector's does not
+    assert not certified_here(SimConfig(torque_limit=(60.0,)))
