@@ -181,7 +181,9 @@ def cmd_certify(args: argparse.Namespace) -> int:
 
     config = config_from_args(args)
     warnings = workspace_warnings(config)
-    safety = safety_report(config, progress=lambda line: print(line, file=sys.stderr, flush=True))
+    # the largest-box search's progress, on a terminal only (as the other commands' progress bars)
+    tell = (lambda line: print(line, file=sys.stderr, flush=True)) if sys.stderr.isatty() and not args.json else None
+    safety = safety_report(config, progress=tell)
     partition = config.resolved_partition()
     try:
         check_partition(config)  # exactly the check a run makes
