@@ -21,7 +21,7 @@ import dataclasses
 import io
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
 import viser
@@ -290,42 +290,34 @@ class ControlPanel:
 
     def _choose_scenario(self, name: object, client: viser.ClientHandle | None) -> None:
         """Switch the loop's force source; a refusal is shown and the dropdown put back."""
-        with self._lock:
-            if name == self.accepted_scenario:
-                return
-            try:
-                if name not in SCENARIOS:  # a page can send what its dropdown does not offer
-                    raise ConfigError("scenario", name, f"must be one of {', '.join(SCENARIOS)}")
-                self._loop.set_scenario(str(name))
-            except ConfigError as err:
-                self.rejections += 1
-                message = f"Scenario not applied: {err}"
-            else:
-                self.accepted_scenario = str(name)
-                self.gui_settings.content = f"✓ Scenario {name} applied."
-                return
-        self._reject("Scenario", message, client)
-        self.gui_scenario.value = self.accepted_scenario  # type: ignore[misc, assignment]
+        self._choose("scenario", "Scenario", SCENARIOS, self._loop.set_scenario, self.gui_scenario, name, client)
 
     def _choose_controller(self, name: object, client: viser.ClientHandle | None) -> None:
         """Switch the loop to ``name``; a refusal is shown and the dropdown put back."""
+        self._choose("controller", "Controller", CONTROLLER_NAMES, self._loop.set_controller, self.gui_controller,
+                     name, client)
+
+    def _choose(self, field: str, label: str, options: Sequence[str], apply: Callable[[str], object],
+                dropdown: Any, name: object, client: viser.ClientHandle | None) -> None:
+        """One dropdown's change: applied, or refused with the reason shown and the dropdown put back."""
+        accepted = f"accepted_{field}"
         with self._lock:
-            if name == self.accepted_controller:
+            if name == getattr(self, accepted):
                 return  # our own revert, or no change
             try:
-                if name not in CONTROLLER_NAMES:  # a page can send what its dropdown does not offer
-                    raise ConfigError("controller", name, f"must be one of {', '.join(CONTROLLER_NAMES)}")
-                self._loop.set_controller(str(name))
+                if name not in options:  # a page can send what its dropdown does not offer
+                    raise ConfigError(field, name, f"must be one of {', '.join(options)}")
+                apply(str(name))
             except ConfigError as err:
                 self.rejections += 1
-                message = f"Controller not applied: {err}"  # err names the value, cut short
+                message = f"{label} not applied: {err}"  # err names the value, cut short
             else:
-                self.accepted_controller = str(name)
-                self.gui_settings.content = f"✓ Controller {name} applied."
+                setattr(self, accepted, str(name))
+                self.gui_settings.content = f"✓ {label} {name} applied."
                 return
-        self._reject("Controller", message, client)
-        # Re-enters the callback, which queues a no-change (the ignore: as for the sliders).
-        self.gui_controller.value = self.accepted_controller  # type: ignore[misc]
+        self._reject(label, message, client)
+        # Re-enters the dropdown's callback, which queues a no-change.
+        dropdown.value = getattr(self, accepted)
 
     def _check_range(self, spec: SliderSpec, slider: viser.GuiSliderHandle[float], value: float) -> None:
         """ConfigError unless ``value`` is finite and within the slider's range.
