@@ -10,14 +10,41 @@ from __future__ import annotations
 import argparse
 import sys
 import threading
+import time
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 from smrac.cli import build_parser, format_summary, main
 from smrac.cli._dashboard import install_sigterm
 from smrac.config import SimConfig
 
 __all__ = ["build_parser", "main", "serve"]
+
+
+def _say_when_compiled(loop: Any) -> None:
+    """In the terminal: that the controller compiles (when it takes more than a moment), and when it is done."""
+    from app.dashboard import COMPILE_ESTIMATE
+
+    def watch() -> None:
+        if not loop.compiling.wait(0.0) or _cleared(loop.compiling, 1.5):
+            return  # warm: loaded within a moment, nothing to say
+        print(f"smrac dashboard: compiling the controller (first run on this machine, {COMPILE_ESTIMATE}); "
+              "the page already answers", file=sys.stderr, flush=True)
+        while loop.compiling.is_set():
+            time.sleep(0.2)
+        print(f"smrac dashboard: compiled in {loop.compile_seconds:.0f} s; the loop runs", file=sys.stderr, flush=True)
+
+    threading.Thread(target=watch, name="smrac-compile-watch", daemon=True).start()
+
+
+def _cleared(event: threading.Event, timeout: float) -> bool:
+    """Whether ``event`` is cleared within ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not event.is_set():
+            return True
+        time.sleep(0.05)
+    return not event.is_set()
 
 
 def serve(args: argparse.Namespace, config: SimConfig) -> int:
@@ -31,7 +58,8 @@ def serve(args: argparse.Namespace, config: SimConfig) -> int:
     if warning is not None:
         print(warning, file=sys.stderr)
     scenario = cast(Scenario, args.scenario or "drag")
-    loop = RealtimeLoop(config, scenario=scenario, realtime=True, record=args.record)
+    # warm=False: the page answers at once; a first run on a machine compiles in the loop's thread
+    loop = RealtimeLoop(config, scenario=scenario, realtime=True, record=args.record, warm=False)
     urdf = Path(config.urdf) if config.urdf else DEFAULT_URDF
     install_sigterm()
     dashboard = None
@@ -43,6 +71,7 @@ def serve(args: argparse.Namespace, config: SimConfig) -> int:
         shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
         busy = "" if dashboard.port == args.port else f" (port {args.port} was busy)"
         print(f"SMRAC dashboard: http://{shown}:{dashboard.port}{busy}  (Ctrl-C stops)", flush=True)
+        _say_when_compiled(loop)
         threading.Event().wait(timeout=args.duration)  # None: until Ctrl-C or SIGTERM
     except KeyboardInterrupt:
         print("\nsmrac dashboard: stopping", file=sys.stderr)

@@ -54,6 +54,22 @@ HELP = (
 )
 
 
+#: What a first run on a machine costs to compile, said on the page and in the terminal (measured on this
+#: 2-core machine: 20-70 s idle, 73-219 s at load 2.5-6).
+COMPILE_ESTIMATE = "about a minute here, several on a busy machine"
+
+
+def format_compiling(loop: Any) -> str | None:
+    """The page's banner while the loop's thread compiles its kernels, with the time so far; None after."""
+    compiling = getattr(loop, "compiling", None)
+    if compiling is None or not compiling.is_set():
+        return None
+    started = getattr(loop, "compile_started", None)
+    so_far = "" if started is None else f" {time.perf_counter() - started:.0f} s so far."
+    return (f"**⏳ Compiling the controller** (first run on this machine, {COMPILE_ESTIMATE}).{so_far}  \n"
+            "The arm starts moving when it is done; the page works meanwhile, and later starts take a second.")
+
+
 class Dashboard:
     """Serves the dashboard for a running (or about to run) loop.
 
@@ -201,7 +217,7 @@ class Dashboard:
             self.scene.set_trail(trail["ee_x"], trail["ee_y"])
             self.gui_readout.content = format_readout(snap)
             self.torques.update(snap.tau, snap.tau_applied, snap.tau_max)
-            error = format_error(snap)
+            error = format_compiling(self.loop) or format_error(snap)
             self.gui_error.visible = error is not None
             if error is not None:
                 self.gui_error.content = error

@@ -82,6 +82,8 @@ class RealtimeLoop:
         record: CSV path; every step is written in the ``smrac run`` schema.
         history_s: seconds of log kept for plots.
         stop_at: sim time [s] at which the loop pauses by itself (headless runs).
+        warm: load or compile the kernels now (True), or in the loop's thread before its first step
+            (False: a server can answer while a first run on a machine compiles; see ``compiling``).
 
     Raises:
         ConfigError: when ``config`` or ``scenario`` is invalid.
@@ -89,7 +91,7 @@ class RealtimeLoop:
 
     def __init__(self, config: SimConfig, *, scenario: Scenario = "drag", realtime: bool = True,
                  record: str | pathlib.Path | None = None, history_s: float = 30.0,
-                 stop_at: float | None = None) -> None:
+                 stop_at: float | None = None, warm: bool = True) -> None:
         _check_scenario(scenario)
         check_live_run(config.dt, stop_at)
         self._scenario: Scenario = scenario
@@ -117,8 +119,16 @@ class RealtimeLoop:
         self._dropped = 0.0
         self._last_row: Arr = np.full(len(LOG_COLUMNS), np.nan)
         self._snap: Snapshot
+        self.compiling = threading.Event()
+        """Set while the loop's thread loads or compiles its kernels (``warm=False``), before its first step."""
+        if not warm:
+            self.compiling.set()  # done by the thread, so that a server can answer meanwhile
         self._reset_state()
-        self._warm_up()
+        self.compile_started: float | None = None
+        self.compile_seconds: float | None = None
+        """How long that took [s], once done."""
+        if warm:
+            self._warm_up()
 
     # --- commands (any thread) ---------------------------------------------
 
@@ -363,6 +373,13 @@ class RealtimeLoop:
                 self._recorder.carry_on(self._system.config.dt)
 
     def _run(self) -> None:
+        if self.compiling.is_set():
+            self.compile_started = time.perf_counter()
+            try:
+                self._warm_up()
+            finally:
+                self.compile_seconds = time.perf_counter() - self.compile_started
+                self.compiling.clear()
         chunk = np.empty((self._pacer.max_steps + _FAST_CHUNK, len(LOG_COLUMNS)))
         self._pacer.restart(time.perf_counter(), float(self._state[T]))
         while self._running.is_set():
@@ -454,7 +471,8 @@ class RealtimeLoop:
             violation=max(0.0, max(self._acc.violation)), ee_violation=max(0.0, self._acc.ee_violation),
             steps=self._acc.steps,
         )
-        return take_snapshot(self._system, self._state, self._last_row, status)
+        return take_snapshot(self._system, self._state, self._last_row, status,
+                             compiled=not self.compiling.is_set())
 
 
 def check_live_run(dt: float, duration: float | None) -> None:

@@ -7,6 +7,7 @@ log row and the loop's own status, so that it can be tested without a thread.
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -102,23 +103,30 @@ class Snapshot:
     tracking_margin: float | None = None  # [m] the certified controller's derived tracking margin ē
 
 
-def take_snapshot(system: System, state: Arr, last_row: Arr, status: LoopStatus) -> Snapshot:
-    """The snapshot of ``state`` (with the log row of the step before it) under ``status``."""
+def take_snapshot(system: System, state: Arr, last_row: Arr, status: LoopStatus, *,
+                  compiled: bool = True) -> Snapshot:
+    """The snapshot of ``state`` (with the log row of the step before it) under ``status``.
+
+    ``compiled=False`` runs the kinematics as plain Python (the kernels' ``py_func``), which needs
+    no numba: the live loop's first snapshot, taken before a first run on a machine has compiled.
+    """
     m, cfg, plan = system.model, system.config, system.plan
-    x = np.array(_fk(m.l1, m.l2, state[Q1], state[Q2]))
-    J = np.array(_jacobian(m.l1, m.l2, state[Q1], state[Q2])).reshape(2, 2)
+    kernels: tuple[Any, ...] = (_fk, _jacobian, region_of, axis_slot, gain_slot)
+    fk, jac, region, slot, gain = kernels if compiled else tuple(k.py_func for k in kernels)
+    x = np.array(fk(m.l1, m.l2, state[Q1], state[Q2]))
+    J = np.array(jac(m.l1, m.l2, state[Q1], state[Q2])).reshape(2, 2)
     regions: list[int] = []
     kx = np.zeros((N_AXES, 2))
     dm = np.zeros((N_AXES, 2))
     d1 = np.zeros(N_AXES)
     for a in range(N_AXES):
-        base = axis_slot(a)
+        base = slot(a)
         dm[a] = state[base + DM1], state[base + DM2]
         d1[a] = state[base + D1]
-        i = region_of(m.H, m.strict, m.cell_start, m.cell_model, dm[a, 0], dm[a, 1])
+        i = region(m.H, m.strict, m.cell_start, m.cell_model, dm[a, 0], dm[a, 1])
         regions.append(i + 1)
         if i >= 0:
-            g = gain_slot(a, i, m.n_models)
+            g = gain(a, i, m.n_models)
             kx[a] = state[g], state[g + 1]
     return Snapshot(
         t=float(state[T]), rtf=status.rtf, behind=status.behind, dropped=status.dropped,

@@ -318,3 +318,44 @@ def test_a_refused_scenario_puts_the_dropdown_back(dash: Dashboard, connect: Any
     poll(lambda: dash.controls.gui_scenario.value == "drag", TIMEOUT)
     assert dash.loop.snapshot().scenario == "drag"
     assert "Scenario not applied" in dash.controls.gui_settings.content
+
+
+def test_the_page_answers_while_a_first_run_compiles(monkeypatch: pytest.MonkeyPatch) -> None:
+    """`smrac dashboard` on a cold cache printed nothing for 73-219 s: the loop compiled before the server
+    started. With warm=False (what serve() uses) the server answers first and the page says it compiles; a
+    warm-up made 6 s slow here stands for the compile."""
+    import urllib.request
+
+    from smrac.config import SimConfig
+    from smrac.realtime import RealtimeLoop
+    from smrac.urdf import DEFAULT_URDF
+    from tests.support.dashboard import free_port
+
+    real = RealtimeLoop._warm_up
+
+    def slow(self: RealtimeLoop) -> None:
+        time.sleep(6.0)
+        real(self)
+
+    monkeypatch.setattr(RealtimeLoop, "_warm_up", slow)
+    started = time.monotonic()
+    loop = RealtimeLoop(SimConfig(), scenario="paper", warm=False)
+    dashboard = Dashboard(loop, DEFAULT_URDF, port=free_port())
+    try:
+        loop.start()
+        dashboard.start()
+        with urllib.request.urlopen(f"http://127.0.0.1:{dashboard.port}/", timeout=TIMEOUT) as page:
+            assert page.status == 200
+        answered = time.monotonic() - started
+        assert loop.compiling.is_set()  # the page answered before the loop could run
+        assert answered < 6.0
+        poll(lambda: "Compiling the controller" in dashboard.gui_error.content and dashboard.gui_error.visible,
+             TIMEOUT)
+        assert loop.snapshot().t == 0.0
+        poll(lambda: not loop.compiling.is_set(), 600.0)  # a cold cache on a busy machine: minutes
+        poll(lambda: loop.snapshot().t > 0.1, TIMEOUT)
+        poll(lambda: not dashboard.gui_error.visible, TIMEOUT)
+        assert loop.compile_seconds is not None and loop.compile_seconds >= 6.0
+    finally:
+        dashboard.stop()
+        loop.stop()
