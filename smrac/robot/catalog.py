@@ -1,0 +1,79 @@
+"""The arms smrac knows by name: where each one's URDF is, and which of its links is the end-effector.
+
+=============  ==================================================  ================
+name           URDF                                                end-effector
+=============  ==================================================  ================
+``two_link``   ``urdf/two_link.urdf`` (the paper's arm, Sec. 5.1)  ``ee_link``
+``three_link`` ``urdf/three_link.urdf`` (planar, redundant)        ``ee_link``
+``panda``      Franka Emika Panda, from ``example-robot-data``     ``panda_hand_tcp``
+=============  ==================================================  ================
+
+The Panda's end-effector is ``panda_hand_tcp``, the tool centre point between the fingertips 0.1034 m
+beyond the flange (``panda_link8``): it is the frame Franka's own controller reports as the end-effector
+(``O_T_EE``) with the hand mounted, and the point a person pushing on the gripper moves. The hand and its
+fingers are part of the arm's last body (:mod:`smrac.robot.chain`, fingers at zero opening) whichever
+frame is chosen, so the choice moves only the point of J and p.
+
+The Panda's files come with the ``example-robot-data`` wheel (the ``robots`` extra), under its cmeel
+prefix; they are found through the wheel's metadata, without importing it or pinocchio.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.metadata
+import pathlib
+
+from smrac.errors import ConfigError
+
+__all__ = ["ARMS", "INSTALL_HINT", "ArmSource", "resolve_arm"]
+
+INSTALL_HINT = "pip install 'smrac[robots]'"
+ARMS = ("two_link", "three_link", "panda")
+
+_URDF_DIR = pathlib.Path(__file__).resolve().parent.parent.parent / "urdf"
+_ROBOT_DATA = "example-robot-data"
+_SHARE = pathlib.PurePosixPath("cmeel.prefix/share")  # holds example-robot-data/, what package:// names
+_PANDA = "example-robot-data/robots/panda_description/urdf/panda.urdf"
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmSource:
+    """Where an arm's description is.
+
+    Attributes:
+        urdf: the URDF file.
+        ee_frame: the link taken as the end-effector.
+        package_dirs: the folders that ``package://`` mesh URIs are resolved against (empty: no meshes).
+    """
+
+    urdf: pathlib.Path
+    ee_frame: str
+    package_dirs: tuple[pathlib.Path, ...] = ()
+
+
+def resolve_arm(name: str) -> ArmSource:
+    """The :class:`ArmSource` of the arm called ``name`` (one of :data:`ARMS`).
+
+    Raises:
+        ConfigError: (field ``arm``) an unknown name, or ``panda`` without example-robot-data installed.
+    """
+    if name in ("two_link", "three_link"):
+        return ArmSource(_URDF_DIR / f"{name}.urdf", "ee_link")
+    if name == "panda":
+        share = _robot_data_share()
+        return ArmSource(share / _PANDA, "panda_hand_tcp", (share,))
+    raise ConfigError("arm", name, f"is not a known arm (known: {', '.join(ARMS)})")
+
+
+def _robot_data_share() -> pathlib.Path:
+    """The installed example-robot-data's ``share`` folder, or ConfigError naming the extra."""
+    try:
+        distribution = importlib.metadata.distribution(_ROBOT_DATA)
+    except importlib.metadata.PackageNotFoundError:
+        raise ConfigError("arm", "panda", f"needs the example-robot-data package: {INSTALL_HINT}") from None
+    share = pathlib.Path(str(distribution.locate_file(str(_SHARE))))
+    if not (share / _PANDA).is_file():
+        raise ConfigError("arm", "panda", f"example-robot-data {distribution.version} has no {_PANDA} "
+                          f"under {share}: {INSTALL_HINT}")
+    return share
