@@ -72,11 +72,11 @@ def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_
         mine = np.zeros(acc.shape[1])
         code, k = OK, 0
         while k < n_steps[b]:
-            code = step(m, table, s, math.nan, math.nan, buf, row)
+            code = step(m, table, None, s, math.nan, math.nan, math.nan, buf, row)
             if code != OK:
                 break
             s, buf = buf, s
-            fold_row(mine, row, m.xd_x, m.xd_y, limits[b], m.tau_max)
+            fold_row(mine, row, m.n_joints, m.n_axes, (m.xd_x, m.xd_y, m.xd_z), limits[b], m.tau_max)
             k += 1
         states[b, :] = s
         acc[b, :] = mine

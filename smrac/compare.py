@@ -115,8 +115,9 @@ def metrics(result: RunResult, controller: str, case: Case) -> Metrics:
     """The comparison's figures, folded from one run's log (the fold a sweep runs in its batch)."""
     cfg = result.system.config
     acc = new_accumulator()
-    fold_log(acc, result.log, float(cfg.x_d[0]), float(cfg.x_d[1]), float(cfg.limit), result.system.model.tau_max)
-    figures = run_figures(acc, cfg.limit, cfg.dt)
+    m = result.system.model
+    fold_log(acc, result.log, m.n_joints, m.n_axes, (m.xd_x, m.xd_y, m.xd_z), float(cfg.limit), m.tau_max)
+    figures = run_figures(acc, cfg.limit, cfg.dt, m.n_axes)
     return Metrics(
         controller=controller, case=case.name, kind=case.kind,
         xr_beyond_mm=figures["xr_beyond_mm"], ee_beyond_mm=figures["ee_beyond_mm"],

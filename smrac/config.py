@@ -82,8 +82,12 @@ class SimConfig:
     """
 
     urdf: str | None = _param(None, "the arm's URDF", default_text="urdf/two_link.urdf")
+    arm: str | None = _param(None, "a named arm: two_link, three_link or panda (instead of --urdf)",
+                             default_text="two_link")
+    ee_frame: str | None = _param(None, "the URDF link taken as the end-effector", default_text="the chain's tip")
     plane: Plane = _param("horizontal", "gravity: horizontal (G = 0) or vertical (g along −y)")
-    x_d: tuple[float, float] = _param((0.0, 0.3), "desired end-effector location x_d", "m")
+    x_d: tuple[float, ...] = _param((0.0, 0.3), "desired end-effector location x_d (x y, or x y z for a spatial "
+                                    "arm)", "m", nargs="+")
     kp: float = _param(400.0, "K_p of the Cartesian PD", "1/s²")
     kd: float = _param(40.0, "K_d of the Cartesian PD", "1/s")
     dt: float = _param(0.001, "step", "s")
@@ -141,6 +145,13 @@ class SimConfig:
     sensor_error: float = _param(0.0, "the certificate covers |F_meas − F| ≤ this", "N")
     speed_limit: float = _param(1.0, "the certified controller's cap on |ẋ_r| per axis (collaborative-speed "
                                      "practice: 0.25 to 1.5 m/s)", "m/s")
+    posture: tuple[float, ...] | None = _param(None, "a redundant arm's posture q_0 in the null space, one "
+                                               "value per joint", "rad", nargs="+",
+                                               default_text="the initial configuration")
+    posture_kp: float = _param(25.0, "K_p of the posture task (redundant arms)", "1/s²")
+    posture_kd: float = _param(10.0, "K_d of the posture task (redundant arms)", "1/s")
+    orient_kp: float = _param(400.0, "K_p of a spatial arm's orientation task", "1/s²")
+    orient_kd: float = _param(40.0, "K_d of a spatial arm's orientation task", "1/s")
     accel_limit: float = _param(10.0, "the certified controller's cap on |ẍ_r| per axis; the certificate "
                                       "checks that the arm can follow it within its torque limits", "m/s²")
 
@@ -149,10 +160,21 @@ class SimConfig:
                 "velocity_gain", "force_amplitude", "force_omega", "step_time", "spring_k",
                 "spring_d", "f_max", "elbow", "brake_decel", "inner_margin", "payload", "plant_mass_scale",
                 "joint_damping", "joint_friction", "armature", "sensor_noise", "sensor_cutoff", "sensor_deadband",
-                "sensor_seed", "payload_max", "mass_tolerance", "sensor_error", "accel_limit", "speed_limit")
+                "sensor_seed", "payload_max", "mass_tolerance", "sensor_error", "accel_limit", "speed_limit",
+                "posture_kp", "posture_kd", "orient_kp", "orient_kd")
         _check_plant(self)
         if self.urdf is not None and not isinstance(self.urdf, str):
             raise ConfigError("urdf", self.urdf, "must be a path (text)")
+        for name in ("arm", "ee_frame"):
+            if getattr(self, name) is not None and not isinstance(getattr(self, name), str):
+                raise ConfigError(name, getattr(self, name), "must be a name (text)")
+        if self.arm is not None and self.urdf is not None:
+            raise ConfigError("arm", self.arm, f"names an arm, and urdf = {self.urdf!r} another: give one of them")
+        for name in ("posture_kp", "posture_kd", "orient_kp", "orient_kd"):
+            if getattr(self, name) < 0.0:
+                raise ConfigError(name, getattr(self, name), "must be >= 0")
+        if self.posture is not None:
+            _numbers(self.posture, "posture")
         if self.plane not in ("horizontal", "vertical"):
             raise ConfigError("plane", self.plane, "must be 'horizontal' or 'vertical'")
         if self.singular_box not in ("warn", "refuse"):
@@ -186,7 +208,7 @@ class SimConfig:
         check_pd_step(self.kp, self.kd, self.dt)  # the arm's sampled PD loop must be stable at dt
         if self.elbow not in (1.0, -1.0):
             raise ConfigError("elbow", self.elbow, "must be +1 or -1")
-        _vector(self.x_d, "x_d")
+        _numbers(self.x_d, "x_d", (2, 3))
         force = _vector(self.constant_force, "constant_force")
         if math.hypot(float(force[0]), float(force[1])) > self.f_max:  # math: no overflow warning near 1.8e308
             raise ConfigError("constant_force", self.constant_force,
@@ -293,6 +315,20 @@ def _finite(cfg: SimConfig, *names: str) -> None:
             raise ConfigError(name, value, "must be a number")
         if not math.isfinite(value):
             raise ConfigError(name, value, "must be finite")
+
+
+def _numbers(value: object, field: str, sizes: tuple[int, ...] | None = None) -> np.ndarray:
+    """``value`` as a vector of finite numbers (of one of ``sizes``, when given), or ConfigError."""
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(field, value, "must be numbers") from exc
+    if v.ndim != 1 or (sizes is not None and v.shape[0] not in sizes) or v.shape[0] == 0:
+        wanted = "some" if sizes is None else " or ".join(str(k) for k in sizes)
+        raise ConfigError(field, value, f"must be {wanted} numbers")
+    if not np.all(np.isfinite(v)):
+        raise ConfigError(field, value, "must be finite numbers")
+    return v
 
 
 def _vector(value: object, field: str) -> np.ndarray:

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Literal
 from smrac import brake
 from smrac.certificate import PartitionCertificate, derive_partition
 from smrac.errors import ConfigError
-from smrac.layout import AXES, N_AXES
+from smrac.layout import AXIS_NAMES, N_AXES
 from smrac.reference import Cell, Partition
 from smrac.tracking import TrackingCertificate, certify_tracking
 from smrac.urdf import ArmGeometry
@@ -135,8 +135,9 @@ def certified_partition(config: SimConfig) -> tuple[PartitionCertificate, float 
     return cert, None
 
 
-def plan(config: SimConfig, arm: ArmGeometry) -> ControllerPlan:
-    """The plan of ``config.controller`` on ``arm`` (ConfigError when it cannot be run as configured)."""
+def plan(config: SimConfig, arm: ArmGeometry | None) -> ControllerPlan:
+    """The plan of ``config.controller`` on ``arm`` (None: a chain, smrac.robot; ConfigError when it cannot
+    be run as configured)."""
     name = config.controller
     models = tuple(config.models)
     limit = float(config.limit)
@@ -157,6 +158,8 @@ def plan(config: SimConfig, arm: ArmGeometry) -> ControllerPlan:
                      f"{cert.threshold:.5g} m, derived from F_max = {config.f_max:g} N")
         if name == "velocity":
             return ControllerPlan(name, models, partition, certificate=cert, notes=tuple(notes))
+        if arm is None:
+            raise ConfigError("controller", name, "has an end-effector certificate for the two-link arm only")
         walls, tracking = certified_walls(config, arm)
         if not tracking.holds:
             raise ConfigError("controller", name, f"has no end-effector certificate here: {tracking.failures[0]} "
@@ -224,7 +227,7 @@ def uncovered(config: SimConfig) -> tuple[str, ...]:
 
 
 def _tracking_note(walls: tuple[tuple[float, float], ...], tracking: TrackingCertificate, config: SimConfig) -> str:
-    inner = ", ".join(f"{lo:+.4g} ≤ Δ_1{AXES[a]} ≤ {hi:+.4g} m" for a, (lo, hi) in enumerate(walls))
+    inner = ", ".join(f"{lo:+.4g} ≤ Δ_1{AXIS_NAMES[a]} ≤ {hi:+.4g} m" for a, (lo, hi) in enumerate(walls))
     return (f"controller {config.controller}: the braking filter (a_b = {config.brake_decel:g} m/s², "
             f"|ẍ_r| ≤ {config.accel_limit:g} m/s², |ẋ_r| ≤ {config.speed_limit:g} m/s) keeps {inner}: L less the "
             f"derived tracking margin {tracking.margin * 1e3:.3g} mm, the wall that faces the base where the "
@@ -232,12 +235,12 @@ def _tracking_note(walls: tuple[tuple[float, float], ...], tracking: TrackingCer
 
 
 def _walls_note(walls: tuple[tuple[float, float], ...], config: SimConfig) -> str:
-    inner = ", ".join(f"{lo:+.4g} ≤ Δ_1{AXES[a]} ≤ {hi:+.4g} m" for a, (lo, hi) in enumerate(walls))
+    inner = ", ".join(f"{lo:+.4g} ≤ Δ_1{AXIS_NAMES[a]} ≤ {hi:+.4g} m" for a, (lo, hi) in enumerate(walls))
     return (f"controller {config.controller}: the braking filter (a_b = {config.brake_decel:g} m/s²) keeps {inner} "
             f"(L − {config.inner_margin * 1e3:g} mm; a wall moves in to keep the arm off its singular point)")
 
 
-def filter_walls(config: SimConfig, arm: ArmGeometry) -> tuple[tuple[float, float], ...]:
+def filter_walls(config: SimConfig, arm: ArmGeometry | None) -> tuple[tuple[float, float], ...]:
     """Per axis (lo, hi) [m] of Δ_1 for the braking filter.
 
     Each is ±b, b = L − inner_margin, so that the end-effector, which follows x_r
@@ -245,15 +248,16 @@ def filter_walls(config: SimConfig, arm: ArmGeometry) -> tuple[tuple[float, floa
     band (the paper's does: the base), one wall moves in past the band by
     SINGULAR_CLEARANCE: on the axis along which the base is farthest from x_d, so
     that the least of the box is given up. Without it a push toward the base drives
-    the arm through |det J| = 0 whatever keeps it in the box.
+    the arm through |det J| = 0 whatever keeps it in the box. A chain (``arm`` None) has its box checked
+    clear of singular configurations by sampling instead (smrac.workspace.check_box).
     """
     from smrac.system import box_reaches_singular, singular_band
 
     b = float(config.limit) - max(float(config.inner_margin), CBF_MARGIN)
     if not b > 0.0:
         raise ConfigError("inner_margin", config.inner_margin, f"leaves no room inside L = {config.limit} m")
-    walls = [[-b, b] for _ in range(N_AXES)]
-    if box_reaches_singular(config.x_d, config.limit, arm):
+    walls = [[-b, b] for _ in range(len(config.x_d))]
+    if arm is not None and box_reaches_singular(config.x_d, config.limit, arm):
         base = [-float(c) for c in config.x_d]  # the base in Δ coordinates
         a = max(range(N_AXES), key=lambda k: abs(base[k]))
         keep_off = singular_band(arm)[1] + SINGULAR_CLEARANCE + max(float(config.inner_margin), CBF_MARGIN)

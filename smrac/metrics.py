@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import kernel
-from smrac.layout import C_EE, C_F, C_FILTER, C_HAND, C_TAU, C_TAU_APPLIED, C_XR, K_REGION, N_AXES, N_JOINTS, axis_col
+from smrac.layout import K_REGION, axis_col_of, log_offsets
 
 __all__ = ["EFFORT_REGION", "FIGURES", "NUMERICAL", "N_ACC", "figures", "fold_log", "fold_row", "new_accumulator"]
 
@@ -58,8 +58,9 @@ A_SWITCHES = 10
 A_TAU_RATIO = 11  # max |τ_j| / τ_max,j
 A_SATURATED = 12  # rows with the applied torque not the commanded one
 A_PREV = 13  # per axis: x_r − x_d of the previous row, then of the one before
-A_REGION = A_PREV + 2 * N_AXES  # per axis: the previous row's region
-N_ACC = A_REGION + N_AXES
+MAX_AXES = 3
+A_REGION = A_PREV + 2 * MAX_AXES  # per axis: the previous row's region
+N_ACC = A_REGION + MAX_AXES
 
 
 def new_accumulator() -> NDArray[np.float64]:
@@ -68,16 +69,17 @@ def new_accumulator() -> NDArray[np.float64]:
 
 
 @kernel
-def fold_row(acc: NDArray[np.float64], row: NDArray[np.float64], xd_x: float, xd_y: float,
-             limit: float, tau_max: tuple[float, ...]) -> None:
-    """Fold one log row into ``acc`` (``tau_max``: the actuators' limits per joint [N m])."""
+def fold_row(acc: NDArray[np.float64], row: NDArray[np.float64], n_joints: int, n_axes: int,
+             x_d: tuple[float, float, float], limit: float, tau_max: tuple[float, ...]) -> None:
+    """Fold one log row of an arm with ``n_joints`` joints and ``n_axes`` axes into ``acc``
+    (``x_d`` [m], z unused with 2 axes; ``tau_max``: the actuators' limits per joint [N m])."""
+    (C_F, _, C_XR, C_EE, _, C_TAU, C_HAND, C_TAU_APPLIED, _, C_FILTER, _) = log_offsets(n_joints, n_axes)
     n = acc[A_ROWS]
     outside = False
-    for a in range(N_AXES):
-        x_d = xd_x if a == 0 else xd_y
-        xr = row[C_XR + a] - x_d
+    for a in range(n_axes):
+        xr = row[C_XR + a] - x_d[a]
         acc[A_XR] = max(acc[A_XR], abs(xr))
-        ee = abs(row[C_EE + a] - x_d)
+        ee = abs(row[C_EE + a] - x_d[a])
         acc[A_EE] = max(acc[A_EE], ee)
         outside = outside or ee > limit + NUMERICAL
         # numpy's diff(x, n=2): (x[k] − x[k−1]) − (x[k−1] − x[k−2])
@@ -88,42 +90,44 @@ def fold_row(acc: NDArray[np.float64], row: NDArray[np.float64], xd_x: float, xd
         f = row[C_FILTER + a]
         acc[A_FILTER_SQ] += f * f
         acc[A_FILTER_MAX] = max(acc[A_FILTER_MAX], abs(f))
-        region = row[axis_col(a) + K_REGION]
+        region = row[axis_col_of(n_axes, a) + K_REGION]
         if n >= 1 and region != acc[A_REGION + a]:
             acc[A_SWITCHES] += 1.0
         acc[A_REGION + a] = region
     if outside:
         acc[A_OUTSIDE] += 1.0
     saturated = False
-    for j in range(N_JOINTS):
+    for j in range(n_joints):
         acc[A_TAU] = max(acc[A_TAU], abs(row[C_TAU + j]))
         acc[A_TAU_RATIO] = max(acc[A_TAU_RATIO], abs(row[C_TAU + j]) / tau_max[j])
         saturated = saturated or row[C_TAU_APPLIED + j] != row[C_TAU + j]
     if saturated:
         acc[A_SATURATED] += 1.0
     hand_inside = True
-    for a in range(N_AXES):  # a NaN hand (none) is never inside
-        if not abs(row[C_HAND + a] - (xd_x if a == 0 else xd_y)) <= EFFORT_REGION * limit:
+    for a in range(n_axes):  # a NaN hand (none) is never inside
+        if not abs(row[C_HAND + a] - x_d[a]) <= EFFORT_REGION * limit:
             hand_inside = False
     if hand_inside:
         force = math.hypot(row[C_F], row[C_F + 1])
+        if n_axes == 3:
+            force = math.hypot(force, row[C_F + 2])
         acc[A_EFFORT_SQ] += force * force
         acc[A_EFFORT_N] += 1.0
     acc[A_ROWS] = n + 1.0
 
 
 @kernel
-def fold_log(acc: NDArray[np.float64], log: NDArray[np.float64], xd_x: float, xd_y: float, limit: float,
-             tau_max: tuple[float, ...]) -> None:
+def fold_log(acc: NDArray[np.float64], log: NDArray[np.float64], n_joints: int, n_axes: int,
+             x_d: tuple[float, float, float], limit: float, tau_max: tuple[float, ...]) -> None:
     """Fold every row of ``log`` (n, len(LOG_COLUMNS)) into ``acc``."""
     for k in range(log.shape[0]):
-        fold_row(acc, log[k], xd_x, xd_y, limit, tau_max)
+        fold_row(acc, log[k], n_joints, n_axes, x_d, limit, tau_max)
 
 
-def figures(acc: NDArray[np.float64], limit: float, dt: float) -> dict[str, float]:
+def figures(acc: NDArray[np.float64], limit: float, dt: float, n_axes: int = 2) -> dict[str, float]:
     """The :data:`FIGURES` of an accumulator, for a run with box half-width ``limit`` [m] and step ``dt`` [s]."""
     rows = float(acc[A_ROWS])
-    filter_n = rows * N_AXES
+    filter_n = rows * n_axes
     return {
         "xr_beyond_mm": 1e3 * max(0.0, float(acc[A_XR]) - limit),
         "ee_beyond_mm": 1e3 * max(0.0, float(acc[A_EE]) - limit),

@@ -20,8 +20,21 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FORCE_CONSTANT", "FORCE_OFF", "FORCE_PAPER", "FORCE_TABLE", "NO_TABLE", "Mat2", "Model", "Table", "matrix",
-           "table"]
+__all__ = [
+    "ARM_NONE",
+    "FORCE_CONSTANT",
+    "FORCE_OFF",
+    "FORCE_PAPER",
+    "FORCE_TABLE",
+    "NO_TABLE",
+    "Arm",
+    "ChainArrays",
+    "Mat2",
+    "Model",
+    "Table",
+    "matrix",
+    "table",
+]
 
 # Force sources (Model.force_kind).
 FORCE_OFF, FORCE_PAPER, FORCE_CONSTANT, FORCE_TABLE = 0, 1, 2, 3
@@ -31,6 +44,16 @@ Mat2 = tuple[tuple[float, float], tuple[float, float]]
 #: sample k holds on [t[k], t[k+1]), zero after the last.
 Table = tuple[NDArray[np.float64], NDArray[np.float64]]
 NO_TABLE: Table = (np.zeros(0), np.zeros((0, 2)))
+
+#: A chain's arrays as the compiled step reads them (smrac.robot.chain.Chain.arrays):
+#: (jtype, axis, origin_R, origin_p, mass, com, inertia, ee_R, ee_p).
+ChainArrays = tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                    NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
+                    NDArray[np.float64]]
+#: What the step needs of a chain beside the Model: (the controller's model, the plant, gravity (3,) [m/s²]).
+#: None for the two-link closed form, which numba compiles as its own, unchanged step.
+Arm = tuple[ChainArrays, ChainArrays, NDArray[np.float64]] | None
+ARM_NONE: Arm = None
 
 
 def matrix(value: NDArray[np.float64] | Mat2) -> Mat2:
@@ -108,6 +131,23 @@ class Model(NamedTuple):
     sensor_deadband: float = 0.0  # [N] on |F|
     sensor_seed: int = 0
     plant_external: bool = False  # the step leaves the arm where it is: another plant moves it (MuJoCo)
+    # The arm's dimensions (smrac.layout): the two-link closed form is 2 joints, 2 axes. Any other arm is a
+    # chain (smrac.robot), whose arrays travel beside the Model as an :data:`Arm`; l1, l2, m1, m2 are then unused.
+    n_joints: int = 2
+    n_axes: int = 2  # 2: the task is the base's x, y; 3: x, y, z, with the orientation held (below)
+    xd_z: float = 0.0  # [m] x_d's z, 3 axes only
+    sensor_bias_z: float = 0.0  # [N]
+    # A chain's controller (smrac.controller.chain_control_torque): the posture task in the null space of a
+    # redundant arm, the orientation task of a spatial one, and the damped least squares near a singularity.
+    posture: tuple[float, ...] = ()  # (n_joints,) q_0 [rad]
+    posture_kp: float = 0.0  # [1/s²]
+    posture_kd: float = 0.0  # [1/s]
+    orient_on: bool = False  # 3 axes: the orientation is held at orient_target by a stiff PD of its own
+    orient_target: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)  # R_d, row-major
+    orient_kp: float = 0.0  # [1/s²]
+    orient_kd: float = 0.0  # [1/s]
+    dls_threshold: float = 0.0  # [m²/kg]: below this eigenvalue of J M⁻¹ Jᵀ, Λ is damped
+    dls_max: float = 0.0  # [m²/kg]: the damping's value at the singular point
 
     @property
     def n_models(self) -> int:

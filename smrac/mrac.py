@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import inline_kernel, kernel
-from smrac.layout import gain_slot
+from smrac.layout import gain_slot_of
 from smrac.model import Model
 
 __all__ = ["admittance_rhs", "admittance_rk4", "lyapunov"]
@@ -117,13 +117,13 @@ def admittance_rk4_held(
 @inline_kernel
 def lyapunov(m: Model, state: NDArray[np.float64], a: int, dm1: float, dm2: float,
              d1: float, d2: float) -> float:
-    """V of eq. `lyap` for axis ``a``, its K_x,i read from ``state`` at ``gain_slot(a, i)``."""
+    """V of eq. `lyap` for axis ``a``, its K_x,i read from ``state`` at ``gain_slot_of(.., a, i, ..)``."""
     P, Gi = m.P, m.Gamma_inv
     e1, e2 = d1 - dm1, d2 - dm2
     V = 0.5 * (P[0][0] * e1 * e1 + 2.0 * P[0][1] * e1 * e2 + P[1][1] * e2 * e2)
     for i in range(len(m.A_m)):
         # K̃_i = K_x,i − K*_i ;  ½ K̃_i Γ_i⁻¹ K̃_iᵀ
-        g = gain_slot(a, i, len(m.A_m))
+        g = gain_slot_of(m.n_joints, m.n_axes, a, i, len(m.A_m))
         t1 = state[g] - m.K_star[i][0]
         t2 = state[g + 1] - m.K_star[i][1]
         V += 0.5 * (Gi[i][0][0] * t1 * t1 + (Gi[i][0][1] + Gi[i][1][0]) * t1 * t2

@@ -62,6 +62,7 @@ class MujocoPlant:
         spec.option.timestep = float(m.dt)
         spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
         spec.option.gravity = (0.0, -float(m.g), 0.0)  # the paper's vertical plane: g along −y
+        assert system.arm is not None, "build() runs MuJoCo for the two-link arm only"
         names = list(system.arm.joint_names)
         joints = {j.name: j for j in spec.joints}
         for name, limit in zip(names, m.tau_max, strict=True):

@@ -12,7 +12,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from smrac.errors import ConfigError
-from smrac.layout import N_JOINTS
 from smrac.model import Model
 from smrac.urdf import ArmGeometry
 
@@ -22,29 +21,35 @@ if TYPE_CHECKING:
 __all__ = ["arm_model", "fields", "torque_limits"]
 
 
-def torque_limits(config: SimConfig, arm: ArmGeometry) -> tuple[float, ...]:
-    """τ_max per joint [N m]: ``torque_limit`` (one value for every joint, or one each), else the URDF's effort."""
+def torque_limits(config: SimConfig, effort: tuple[float, ...]) -> tuple[float, ...]:
+    """τ_max per joint [N m]: ``torque_limit`` (one value for every joint, or one each), else the URDF's
+    ``effort`` (one per joint)."""
     if config.torque_limit is None:
-        return tuple(float(v) for v in arm.effort)
+        return tuple(float(v) for v in effort)
     limits = tuple(float(v) for v in np.asarray(config.torque_limit, dtype=np.float64).reshape(-1))
     if len(limits) == 1:
-        return limits * N_JOINTS
-    if len(limits) != N_JOINTS:
-        raise ConfigError("torque_limit", config.torque_limit, f"needs one value or one per joint ({N_JOINTS})")
+        return limits * len(effort)
+    if len(limits) != len(effort):
+        raise ConfigError("torque_limit", config.torque_limit, f"needs one value or one per joint ({len(effort)})")
     return limits
 
 
-def fields(config: SimConfig, arm: ArmGeometry) -> dict[str, Any]:
-    """The Model's plant, actuator and sensor fields for ``config`` (the defaults: the exact model's plant)."""
+def fields(config: SimConfig, arm: ArmGeometry | None, limits: tuple[float, ...] | None = None) -> dict[str, Any]:
+    """The Model's plant, actuator and sensor fields for ``config`` (the defaults: the exact model's plant).
+    ``arm``: the two-link arm, None for a chain (whose plant masses are its arrays: smrac.system.plant_chain),
+    which gives its torque ``limits``."""
     scale = float(config.plant_mass_scale)
     cutoff = float(config.sensor_cutoff)
     bias = (float(config.sensor_bias[0]), float(config.sensor_bias[1]))
     sensor_on = (config.sensor_noise > 0.0 or bias != (0.0, 0.0) or cutoff > 0.0 or config.sensor_deadband > 0.0)
+    if limits is None:
+        limits = torque_limits(config, arm.effort if arm is not None else ())
     return {
-        "pm1": arm.m1 * scale, "pm2": arm.m2 * scale + float(config.payload),
+        "pm1": arm.m1 * scale if arm is not None else math.nan,
+        "pm2": arm.m2 * scale + float(config.payload) if arm is not None else math.nan,
         "armature": float(config.armature), "damping": float(config.joint_damping),
         "friction": float(config.joint_friction),
-        "tau_max": torque_limits(config, arm), "tau_rate": float(config.torque_rate_limit),
+        "tau_max": limits, "tau_rate": float(config.torque_rate_limit),
         "sensor_on": bool(sensor_on), "sensor_noise": float(config.sensor_noise),
         "sensor_bias_x": bias[0], "sensor_bias_y": bias[1],
         "sensor_alpha": -math.expm1(-2.0 * math.pi * cutoff * float(config.dt)) if cutoff > 0.0 else 1.0,

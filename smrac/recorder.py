@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac.errors import ConfigError, SmracError
-from smrac.layout import CSV_COLUMNS
+from smrac.layout import CSV_COLUMNS, PLANAR_TWO_LINK, Layout
 from smrac.sim import write_csv
 
 __all__ = ["FLUSH_EVERY", "CsvRecorder", "keep_whole_rows", "open_csv"]
@@ -34,7 +34,7 @@ _TAIL = 1 << 16  # [bytes] read back from the end of a failed file to find its l
 _T = CSV_COLUMNS.index("t")
 
 
-def open_csv(path: str | pathlib.Path, field: str = "record") -> TextIO:
+def open_csv(path: str | pathlib.Path, field: str = "record", layout: Layout = PLANAR_TWO_LINK) -> TextIO:
     """Open ``path`` for writing with the CSV header written and flushed: the file is known to be writable.
 
     Raises:
@@ -43,7 +43,7 @@ def open_csv(path: str | pathlib.Path, field: str = "record") -> TextIO:
     fh: TextIO | None = None
     try:
         fh = open(path, "w", encoding="ascii", newline="\n")  # noqa: SIM115 (the caller closes it)
-        fh.write(",".join(CSV_COLUMNS) + "\n")
+        fh.write(",".join(layout.CSV_COLUMNS) + "\n")
         fh.flush()
     except OSError as err:
         if fh is not None:
@@ -60,9 +60,10 @@ class CsvRecorder:
     ``field`` names the output in error messages (``record``, ``out``).
     """
 
-    def __init__(self, path: str | pathlib.Path, field: str = "record") -> None:
+    def __init__(self, path: str | pathlib.Path, field: str = "record", layout: Layout = PLANAR_TWO_LINK) -> None:
         self.path = pathlib.Path(path)
         self.field = field
+        self.layout = layout
         self.files: list[pathlib.Path] = []
         self._file: TextIO | None = None
         self._last_flush = 0.0
@@ -93,7 +94,7 @@ class CsvRecorder:
                 if self._shift:
                     rows = rows.copy()
                     rows[:, _T] += self._shift
-                write_csv(self._file, rows, header=False)
+                write_csv(self._file, rows, header=False, layout=self.layout)
                 self._t_last = float(rows[-1, _T])
             now = time.perf_counter()
             if now - self._last_flush >= FLUSH_EVERY:
@@ -129,7 +130,7 @@ class CsvRecorder:
 
     def _open(self, path: pathlib.Path) -> None:
         self._shift, self._t_last = 0.0, None
-        self._file = open_csv(path, self.field)
+        self._file = open_csv(path, self.field, self.layout)
         self._last_flush = time.perf_counter()
         self.files.append(path)
 

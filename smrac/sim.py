@@ -15,19 +15,13 @@ from numpy.typing import NDArray
 from smrac.errors import ConfigError, SimulationError
 from smrac.forces import ForceTable
 from smrac.hand import HandWorkspace
-from smrac.layout import AXES, COL, CSV_COLUMNS, LOG_COLUMNS, N_JOINTS, QD, Q, column
+from smrac.layout import PLANAR_TWO_LINK, Layout
 from smrac.step import NOT_FINITE, OK, simulate, status_text
 from smrac.system import System, offline_steps
 
 __all__ = ["RunResult", "Summary", "SummaryAccumulator", "read_force_csv", "read_hand_csv", "run", "write_csv"]
 
 Arr = NDArray[np.float64]
-XR = [column("xr", a) for a in range(len(AXES))]  # x_r per axis
-EE = [column("ee", a) for a in range(len(AXES))]  # end-effector x per axis
-F = [column("f", a) for a in range(len(AXES))]  # the true force per axis
-FM = [column("fm", a) for a in range(len(AXES))]  # the measured force per axis
-TAU = [COL[f"tau{j + 1}"] for j in range(N_JOINTS)]  # commanded torque per joint
-TAU_APPLIED = [COL[f"tau_applied{j + 1}"] for j in range(N_JOINTS)]
 _CHUNK = 10_000  # steps per compiled call: a progress update every 10 s of a 1 ms run
 CSV_FORMAT = "%.17g"  # round-trips every float64 exactly, so a replay sees the same hand
 _MAX_HEADER = 1 << 20  # [characters] a CSV whose first line is longer is not a smrac log
@@ -37,7 +31,7 @@ _MAX_HEADER = 1 << 20  # [characters] a CSV whose first line is longer is not a 
 class Summary:
     """What a run did, measured on its log.
 
-    Per axis (x, y): ``max_abs_d1`` = max |Δ_1| and ``max_abs_dm1`` = max |Δ_m1| [m],
+    Per axis (x, y, and z for a spatial arm): ``max_abs_d1`` = max |Δ_1| and ``max_abs_dm1`` = max |Δ_m1| [m],
     ``switches`` = region changes. ``violation`` [m] is the largest excess of |Δ_1|
     over L on either axis (0 when the admittance stayed inside); ``ref_violation``
     the same for Δ_m1 over the threshold (1−φ)L; ``switching_excess`` the same for the
@@ -58,8 +52,8 @@ class Summary:
     realtime_factor: float
     limit: float
     threshold: float
-    max_abs_d1: tuple[float, float]
-    max_abs_dm1: tuple[float, float]
+    max_abs_d1: tuple[float, ...]
+    max_abs_dm1: tuple[float, ...]
     violation: float
     violation_axis: str
     ref_violation: float
@@ -67,12 +61,12 @@ class Summary:
     ee_violation: float
     max_tracking_error: float
     max_command_error: float
-    max_abs_tau: tuple[float, float]
+    max_abs_tau: tuple[float, ...]
     max_abs_force: float
     max_torque_ratio: float
     saturated_fraction: float
     max_sensor_error: float
-    switches: tuple[int, int]
+    switches: tuple[int, ...]
     status: str
 
     def as_dict(self) -> dict[str, object]:
@@ -82,37 +76,43 @@ class Summary:
 class SummaryAccumulator:
     """Running maxima over log chunks, so that a live loop can summarise hours in O(1) memory."""
 
-    def __init__(self, limit: float, threshold: float, x_d: tuple[float, float],
-                 switching_gain: float | None = 0.0, tau_max: tuple[float, ...] = (math.inf, math.inf)) -> None:
+    def __init__(self, limit: float, threshold: float, x_d: tuple[float, ...],
+                 switching_gain: float | None = 0.0, tau_max: tuple[float, ...] = (math.inf, math.inf),
+                 layout: Layout = PLANAR_TWO_LINK) -> None:
         self.limit, self.threshold, self.x_d = limit, threshold, x_d
+        self.layout = lay = layout
+        na, nj = lay.n_axes, lay.n_joints
+        self._xr, self._ee, self._f, self._fm = (lay.columns(name) for name in ("xr", "ee", "f", "fm"))
+        self._tau, self._tau_applied = lay.columns("tau"), lay.columns("tau_applied")
         self.switching_gain = switching_gain
         self.switching_excess = 0.0
         self.steps = 0
         self.sim_time = 0.0
-        self.max_abs_d1 = [0.0, 0.0]
-        self.max_abs_dm1 = [0.0, 0.0]
-        self.violation = [0.0, 0.0]
+        self.max_abs_d1 = [0.0] * na
+        self.max_abs_dm1 = [0.0] * na
+        self.violation = [0.0] * na
         self.ref_violation = 0.0
         self.ee_violation = 0.0
         self.max_tracking_error = 0.0
         self.max_command_error = 0.0
         self._last_ee: Arr | None = None  # x of the previous chunk's last row
-        self.max_abs_tau = [0.0, 0.0]
+        self.max_abs_tau = [0.0] * nj
         self.max_abs_force = 0.0
         self.tau_max = tau_max
         self.max_torque_ratio = 0.0
         self.saturated_steps = 0
         self.max_sensor_error = 0.0
-        self.switches = [0, 0]
-        self._last_region: list[float | None] = [None, None]
+        self.switches = [0] * na
+        self._last_region: list[float | None] = [None] * na
 
     def add(self, log: Arr) -> None:
         """Fold log rows (n, len(LOG_COLUMNS)) into the running figures."""
         if log.shape[0] == 0:
             return
+        COL = self.layout.COL
         self.steps += log.shape[0]
         self.sim_time = float(log[-1, COL["t"]])
-        for a, ax in enumerate("xy"):
+        for a, ax in enumerate(self.layout.AXES):
             d1 = float(np.abs(log[:, COL[f"d1_{ax}"]]).max())
             dm1 = float(np.abs(log[:, COL[f"dm1_{ax}"]]).max())
             self.max_abs_d1[a] = max(self.max_abs_d1[a], d1)
@@ -131,7 +131,7 @@ class SummaryAccumulator:
             if last is not None and region[0] != last:
                 self.switches[a] += 1
             self._last_region[a] = float(region[-1])
-        xr_rows, ee_rows = log[:, XR], log[:, EE]
+        xr_rows, ee_rows = log[:, self._xr], log[:, self._ee]
         gap = np.linalg.norm(xr_rows - ee_rows, axis=1)
         self.max_tracking_error = max(self.max_tracking_error, float(gap.max()))
         # x_r(t_k+1) − x(t_k): row k+1's x_r against row k's x, across chunk boundaries too
@@ -141,20 +141,22 @@ class SummaryAccumulator:
             self.max_command_error = max(self.max_command_error,
                                          float(np.linalg.norm(after - before, axis=1).max()))
         self._last_ee = ee_rows[-1:].copy()
-        for j in range(2):
-            self.max_abs_tau[j] = max(self.max_abs_tau[j],
-                                      float(np.abs(log[:, COL[f"tau{j + 1}"]]).max()))
-        force = float(np.hypot(log[:, COL["f_x"]], log[:, COL["f_y"]]).max())
-        self.max_abs_force = max(self.max_abs_force, force)
-        commanded, applied = log[:, TAU], log[:, TAU_APPLIED]
+        for j, col in enumerate(self._tau):
+            self.max_abs_tau[j] = max(self.max_abs_tau[j], float(np.abs(log[:, col]).max()))
+        force = np.hypot(log[:, COL["f_x"]], log[:, COL["f_y"]])
+        if self.layout.n_axes == 3:
+            force = np.hypot(force, log[:, COL["f_z"]])
+        self.max_abs_force = max(self.max_abs_force, float(force.max()))
+        commanded, applied = log[:, self._tau], log[:, self._tau_applied]
         self.max_torque_ratio = max(self.max_torque_ratio, float((np.abs(commanded) / np.array(self.tau_max)).max()))
         self.saturated_steps += int(np.count_nonzero(np.any(applied != commanded, axis=1)))
-        self.max_sensor_error = max(self.max_sensor_error, float(np.linalg.norm(log[:, FM] - log[:, F], axis=1).max()))
+        error = np.linalg.norm(log[:, self._fm] - log[:, self._f], axis=1)
+        self.max_sensor_error = max(self.max_sensor_error, float(error.max()))
 
     @classmethod
     def for_system(cls, system: System) -> SummaryAccumulator:
         return cls(system.config.limit, system.threshold, system.config.x_d, system.switching_gain,
-                   system.model.tau_max)
+                   system.model.tau_max, system.layout)
 
     def set_limits(self, system: System) -> None:
         """A live change of L, φ or c: the running maxima are measured against the new ones from now on."""
@@ -168,21 +170,20 @@ class SummaryAccumulator:
             steps=self.steps, sim_time=sim, wall_time=wall_time,
             realtime_factor=sim / wall_time if wall_time > 0 else math.inf,
             limit=self.limit, threshold=self.threshold,
-            max_abs_d1=(self.max_abs_d1[0], self.max_abs_d1[1]),
-            max_abs_dm1=(self.max_abs_dm1[0], self.max_abs_dm1[1]),
+            max_abs_d1=tuple(self.max_abs_d1), max_abs_dm1=tuple(self.max_abs_dm1),
             violation=max(0.0, self.violation[worst]),
-            violation_axis="xy"[worst] if self.violation[worst] > 0 else "none",
+            violation_axis=self.layout.AXES[worst] if self.violation[worst] > 0 else "none",
             ref_violation=max(0.0, self.ref_violation),
             switching_excess=None if self.switching_gain is None else max(0.0, self.switching_excess),
             ee_violation=max(0.0, self.ee_violation),
             max_tracking_error=self.max_tracking_error,
             max_command_error=self.max_command_error,
-            max_abs_tau=(self.max_abs_tau[0], self.max_abs_tau[1]),
+            max_abs_tau=tuple(self.max_abs_tau),
             max_abs_force=self.max_abs_force,
             max_torque_ratio=self.max_torque_ratio,
             saturated_fraction=self.saturated_steps / self.steps if self.steps else 0.0,
             max_sensor_error=self.max_sensor_error,
-            switches=(self.switches[0], self.switches[1]), status=status,
+            switches=tuple(self.switches), status=status,
         )
 
 
@@ -196,7 +197,7 @@ class RunResult:
     summary: Summary
 
     def column(self, name: str) -> Arr:
-        return self.log[:, COL[name]]
+        return self.log[:, self.system.layout.COL[name]]
 
 
 def run(
@@ -208,7 +209,7 @@ def run(
     """Step ``system`` for ``system.n_steps`` from its initial state.
 
     Args:
-        hands: (n, 2) hand point per step [m] (NaN: no hand), e.g. from
+        hands: (n, n_axes) hand point per step [m] (NaN: no hand), e.g. from
             :func:`read_hand_csv`; None for no hand.
         progress: called as ``progress(done, total)`` after each chunk.
         raise_on_failure: raise SimulationError when the state leaves every
@@ -216,14 +217,15 @@ def run(
             and the log stops at the last good step.
     """
     n = system.n_steps  # ConfigError when it would not fit in memory
-    if hands is not None and hands.shape != (n, 2):
-        raise ConfigError("hands", hands.shape, f"must have shape ({n}, 2), one point per step")
+    lay = system.layout
+    if hands is not None and hands.shape != (n, lay.n_axes):
+        raise ConfigError("hands", hands.shape, f"must have shape ({n}, {lay.n_axes}), one point per step")
     if hands is None:
-        hands = np.full((1, 2), np.nan)
+        hands = np.full((1, lay.n_axes), np.nan)
     state = system.initial_state()
-    log = np.empty((n, len(LOG_COLUMNS)))
+    log = np.empty((n, len(lay.LOG_COLUMNS)))
     if n:  # load or compile before timing (no steps, no kernel: numba is not even imported)
-        simulate(system.model, system.table, state.copy(), hands[:1], log[:1])
+        simulate(system.model, system.table, state.copy(), hands[:1], log[:1], system.robot)
     cfg = system.config
     acc = SummaryAccumulator.for_system(system)
     status, done = OK, 0
@@ -233,7 +235,7 @@ def run(
     while done < n and status == OK:
         stop = min(n, done + _CHUNK)
         chunk_hands = hands if hands.shape[0] == 1 else np.ascontiguousarray(hands[done:stop])
-        k, status = simulate(system.model, system.table, state, chunk_hands, log[done:stop])
+        k, status = simulate(system.model, system.table, state, chunk_hands, log[done:stop], system.robot)
         done += k
         if progress is not None:
             progress(done, n)
@@ -254,16 +256,15 @@ def _run_mujoco(system: System, state: Arr, hands: Arr, log: Arr,
     from smrac.mujoco_plant import MujocoPlant
 
     plant_ = MujocoPlant(system)
-    m, table, n = system.model, system.table, log.shape[0]
-    applied = [COL[f"tau_applied{j + 1}"] for j in range(N_JOINTS)]
-    force = [COL[f"f_{ax}"] for ax in AXES]
-    arm = np.r_[Q, QD]
+    m, table, n, lay = system.model, system.table, log.shape[0], system.layout
+    applied, force = lay.columns("tau_applied"), lay.columns("f")
+    arm = np.r_[lay.Q, lay.QD]
     for k in range(n):
         h = 0 if hands.shape[0] == 1 else k
-        _, status = simulate(m, table, state, hands[h:h + 1], log[k:k + 1])
+        _, status = simulate(m, table, state, hands[h:h + 1], log[k:k + 1], system.robot)
         if status != OK:
             return k, status
-        q, qd = plant_.advance(state[Q], state[QD], log[k, applied], log[k, force])
+        q, qd = plant_.advance(state[lay.Q], state[lay.QD], log[k, applied], log[k, force])
         state[arm] = np.concatenate([q, qd])
         if not np.all(np.isfinite(state[arm])):
             return k, NOT_FINITE
@@ -272,10 +273,11 @@ def _run_mujoco(system: System, state: Arr, hands: Arr, log: Arr,
     return n, OK
 
 
-def write_csv(target: str | pathlib.Path | TextIO, log: Arr, header: bool = True) -> None:
-    """Write log rows in the CSV schema (:data:`~smrac.step.CSV_COLUMNS`)."""
-    rows = log[:, : len(CSV_COLUMNS)]
-    head = ",".join(CSV_COLUMNS) if header else ""
+def write_csv(target: str | pathlib.Path | TextIO, log: Arr, header: bool = True,
+              layout: Layout = PLANAR_TWO_LINK) -> None:
+    """Write log rows in the CSV schema of ``layout`` (the two-link's :data:`~smrac.step.CSV_COLUMNS`)."""
+    rows = log[:, : len(layout.CSV_COLUMNS)]
+    head = ",".join(layout.CSV_COLUMNS) if header else ""
     kwargs: dict[str, Any] = {"fmt": CSV_FORMAT, "delimiter": ",", "header": head, "comments": ""}
     if isinstance(target, (str, pathlib.Path)):
         with open(target, "w", encoding="ascii", newline="\n") as fh:

@@ -111,8 +111,8 @@ def take_snapshot(system: System, state: Arr, last_row: Arr, status: LoopStatus,
     no numba: the live loop's first snapshot, taken before a first run on a machine has compiled.
     """
     m, cfg, plan = system.model, system.config, system.plan
-    kernels: tuple[Any, ...] = (_fk, _jacobian, region_of, axis_slot, gain_slot)
-    fk, jac, region, slot, gain = kernels if compiled else tuple(k.py_func for k in kernels)
+    kernels: tuple[Any, ...] = (_fk, _jacobian, region_of)
+    fk, jac, region = kernels if compiled else tuple(k.py_func for k in kernels)
     x = np.array(fk(m.l1, m.l2, state[Q1], state[Q2]))
     J = np.array(jac(m.l1, m.l2, state[Q1], state[Q2])).reshape(2, 2)
     regions: list[int] = []
@@ -120,13 +120,13 @@ def take_snapshot(system: System, state: Arr, last_row: Arr, status: LoopStatus,
     dm = np.zeros((N_AXES, 2))
     d1 = np.zeros(N_AXES)
     for a in range(N_AXES):
-        base = slot(a)
+        base = axis_slot(a)
         dm[a] = state[base + DM1], state[base + DM2]
         d1[a] = state[base + D1]
         i = region(m.H, m.strict, m.cell_start, m.cell_model, dm[a, 0], dm[a, 1])
         regions.append(i + 1)
         if i >= 0:
-            g = gain(a, i, m.n_models)
+            g = gain_slot(a, i, m.n_models)
             kx[a] = state[g], state[g + 1]
     return Snapshot(
         t=float(state[T]), rtf=status.rtf, behind=status.behind, dropped=status.dropped,

@@ -21,22 +21,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import inline_kernel, kernel
-from smrac.arm import _fk, _jacobian, _plant_forward_dynamics
+from smrac.arm import FRICTION_SPEED, _fk, _jacobian, _plant_forward_dynamics
 from smrac.brake import filter_acceleration, stopping_point
-from smrac.controller import control_torque
+from smrac.controller import chain_control_torque, control_torque
 from smrac.layout import (
-    ACT0,
-    C_EE,
-    C_F,
-    C_FILTER,
-    C_FM,
-    C_HAND,
-    C_LYAP,
-    C_Q,
-    C_T,
-    C_TAU,
-    C_TAU_APPLIED,
-    C_XR,
     COL,
     CSV_COLUMNS,
     D1,
@@ -51,32 +39,33 @@ from smrac.layout import (
     K_KX2,
     K_REGION,
     LOG_COLUMNS,
-    N_AXES,
-    N_FIXED,
-    Q1,
-    Q2,
-    QD1,
-    QD2,
-    SENSE0,
+    Q0,
     T,
-    axis_col,
-    axis_slot,
-    gain_slot,
+    axis_col_of,
+    axis_slot_of,
+    gain_slot_of,
+    log_offsets,
+    state_offsets,
 )
-from smrac.model import FORCE_CONSTANT, FORCE_PAPER, FORCE_TABLE, Model, Table
+from smrac.model import FORCE_CONSTANT, FORCE_PAPER, FORCE_TABLE, Arm, Model, Table
 from smrac.mrac import admittance_rk4, admittance_rk4_held, lyapunov
 from smrac.reference import region_of
+from smrac.robot.dynamics import chain_terms
 
 __all__ = ["COL", "CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "status_text", "step"]
 
 #: |det J| [m²] below which the arm counts as singular and the loop stops: J⁻¹ in the
 #: controller would demand unbounded torque. For l1 = l2 = 0.85 m it is |x| ≈ 12 mm from the base.
 MIN_DET_J = 1e-2
+#: [m] a chain's counterpart: the smallest singular value of its task Jacobian (position rows) below
+#: which the loop stops. Before it, the controller's damped least squares have taken over (smrac.controller).
+MIN_SIGMA_J = 1e-2
 
 OK, NO_REGION, NOT_FINITE, SINGULAR = 0, 1, 2, 3
 STATUS = {OK: "ok", NO_REGION: "the reference state lies in no region of the partition",
           NOT_FINITE: "the state became non-finite",
-          SINGULAR: f"the arm reached a singular configuration (|det J| < {MIN_DET_J} m²)"}
+          SINGULAR: f"the arm reached a singular configuration (|det J| < {MIN_DET_J} m², "
+                    f"or a chain's σ_min(J) < {MIN_SIGMA_J} m)"}
 
 
 
@@ -85,12 +74,13 @@ def status_text(code: int, steps: int, dt: float) -> str:
     return "ok" if code == OK else f"{STATUS[code]} at t = {steps * dt:.4f} s"
 
 @inline_kernel
-def external_force(m: Model, table: Table, t: float, x: float, y: float, vx: float, vy: float,
-                   hand_x: float, hand_y: float) -> tuple[float, float]:
-    """F_ext [N]: the source plus, when a hand is coupled (finite hand point), the spring
-    ``k_s (p_hand − x) − d_s ẋ``; the sum saturated in norm at F_max (Assumption 2).
+def external_force(m: Model, table: Table, t: float, x: float, y: float, z: float, vx: float, vy: float,
+                   vz: float, hand_x: float, hand_y: float, hand_z: float) -> tuple[float, float, float]:
+    """F_ext [N] per axis: the source plus, when a hand is coupled (finite hand point), the spring
+    ``k_s (p_hand − x) − d_s ẋ``; the sum saturated in norm at F_max (Assumption 2). The sources act on
+    x and y; with 2 axes z is 0 and ``hand_z`` unused.
     ``table``: the recorded force that FORCE_TABLE reads (:data:`smrac.model.Table`)."""
-    fx, fy = 0.0, 0.0
+    fx, fy, fz = 0.0, 0.0, 0.0
     if m.force_kind == FORCE_PAPER:
         fx = m.force_a * math.sin(m.force_b * t)
         fy = m.force_a * math.cos(m.force_b * t)
@@ -101,14 +91,17 @@ def external_force(m: Model, table: Table, t: float, x: float, y: float, vx: flo
         k = np.searchsorted(force_t, t + 1e-9 * m.dt, side="right") - 1
         if 0 <= k < force_t.shape[0] - 1:
             fx, fy = force_f[k, 0], force_f[k, 1]
-    if math.isfinite(hand_x) and math.isfinite(hand_y):
+    spatial = m.n_axes == 3
+    if math.isfinite(hand_x) and math.isfinite(hand_y) and (not spatial or math.isfinite(hand_z)):
         fx += m.spring_k * (hand_x - x) - m.spring_d * vx
         fy += m.spring_k * (hand_y - y) - m.spring_d * vy
-    norm = math.hypot(fx, fy)
+        if spatial:
+            fz += m.spring_k * (hand_z - z) - m.spring_d * vz
+    norm = math.hypot(math.hypot(fx, fy), fz) if spatial else math.hypot(fx, fy)
     if norm > m.f_max:
         scale = m.f_max / norm
-        fx, fy = fx * scale, fy * scale
-    return fx, fy
+        fx, fy, fz = fx * scale, fy * scale, fz * scale
+    return fx, fy, fz
 
 
 @inline_kernel
@@ -140,37 +133,46 @@ def sensor_noise(seed: int, k: int, a: int) -> float:
 
 
 @inline_kernel
-def sense(m: Model, s: NDArray[np.float64], out: NDArray[np.float64], fx: float, fy: float) -> tuple[float, float]:
+def sense(m: Model, s: NDArray[np.float64], out: NDArray[np.float64], sense0: int,
+          fx: float, fy: float, fz: float) -> tuple[float, float, float]:
     """What the force sensor reports of the true F_ext: bias and seeded noise, the first-order low-pass
-    (its state in ``SENSE0``), the deadband on |F|, and the controller's own saturation at F_max."""
+    (its state at ``sense0``, one slot per axis), the deadband on |F|, and the controller's own
+    saturation at F_max."""
+    spatial = m.n_axes == 3
     if not m.sensor_on:
-        out[SENSE0], out[SENSE0 + 1] = fx, fy
-        return fx, fy
+        out[sense0], out[sense0 + 1] = fx, fy
+        if spatial:
+            out[sense0 + 2] = fz
+        return fx, fy, fz
     k = round(s[T] / m.dt)
     gx = fx + m.sensor_bias_x + m.sensor_noise * sensor_noise(m.sensor_seed, k, 0)
     gy = fy + m.sensor_bias_y + m.sensor_noise * sensor_noise(m.sensor_seed, k, 1)
+    gz = fz + m.sensor_bias_z + m.sensor_noise * sensor_noise(m.sensor_seed, k, 2) if spatial else 0.0
     if m.sensor_alpha < 1.0:
-        gx = s[SENSE0] + m.sensor_alpha * (gx - s[SENSE0])
-        gy = s[SENSE0 + 1] + m.sensor_alpha * (gy - s[SENSE0 + 1])
-    out[SENSE0], out[SENSE0 + 1] = gx, gy
-    norm = math.hypot(gx, gy)
+        gx = s[sense0] + m.sensor_alpha * (gx - s[sense0])
+        gy = s[sense0 + 1] + m.sensor_alpha * (gy - s[sense0 + 1])
+        if spatial:
+            gz = s[sense0 + 2] + m.sensor_alpha * (gz - s[sense0 + 2])
+    out[sense0], out[sense0 + 1] = gx, gy
+    if spatial:
+        out[sense0 + 2] = gz
+    norm = math.hypot(math.hypot(gx, gy), gz) if spatial else math.hypot(gx, gy)
     if norm <= m.sensor_deadband:
-        return 0.0, 0.0
+        return 0.0, 0.0, 0.0
     scale = (norm - m.sensor_deadband) / norm
     if norm - m.sensor_deadband > m.f_max:
         scale = m.f_max / norm
-    return gx * scale, gy * scale
+    return gx * scale, gy * scale, gz * scale
 
 
 @inline_kernel
-def actuate(m: Model, s: NDArray[np.float64], tau1: float, tau2: float) -> tuple[float, float]:
-    """The torque the actuators apply for a command: within the rate limit of the last step's, then
-    saturated at ±τ_max (each a no-op, bit for bit, at its default of inf)."""
+def actuate(m: Model, last: float, j: int, tau: float) -> float:
+    """The torque joint j's actuator applies for a command: within the rate limit of the last step's
+    (``last``), then saturated at ±τ_max (each a no-op, bit for bit, at its default of inf)."""
     if m.tau_rate < math.inf:
         step = m.tau_rate * m.dt
-        tau1 = min(max(tau1, s[ACT0] - step), s[ACT0] + step)
-        tau2 = min(max(tau2, s[ACT0 + 1] - step), s[ACT0 + 1] + step)
-    return min(max(tau1, -m.tau_max[0]), m.tau_max[0]), min(max(tau2, -m.tau_max[1]), m.tau_max[1])
+        tau = min(max(tau, last - step), last + step)
+    return min(max(tau, -m.tau_max[j]), m.tau_max[j])
 
 
 @inline_kernel
@@ -191,39 +193,99 @@ def _arm_rk4(m: Model, tau1: float, tau2: float, fx: float, fy: float,
 
 
 @inline_kernel
-def step(m: Model, table: Table, s: NDArray[np.float64], hand_x: float, hand_y: float,
-         out: NDArray[np.float64], row: NDArray[np.float64]) -> int:
+def chain_accel(m: Model, plant: tuple, gravity: NDArray[np.float64], q: NDArray[np.float64],
+                qd: NDArray[np.float64], tau: NDArray[np.float64], f: NDArray[np.float64],
+                qdd: NDArray[np.float64]) -> None:
+    """q̈ of a chain plant into ``qdd``: ``(M + I_a) q̈ = τ + J_vᵀ F_ext − h − b q̇ − f_c tanh(q̇ / FRICTION_SPEED)``
+    (the two-link's :func:`smrac.arm._plant_forward_dynamics`, for any chain)."""
+    n = q.shape[0]
+    p, R, J = np.empty(3), np.empty((3, 3)), np.empty((6, n))
+    jdqd, M, h = np.empty(6), np.empty((n, n)), np.empty(n)
+    chain_terms(plant, q, qd, gravity, p, R, J, jdqd, M, h)
+    b = np.empty(n)
+    for j in range(n):
+        M[j, j] += m.armature
+        b[j] = tau[j] + J[0, j] * f[0] + J[1, j] * f[1] + J[2, j] * f[2] - h[j]
+        if m.damping != 0.0 or m.friction != 0.0:
+            b[j] -= m.damping * qd[j] + m.friction * math.tanh(qd[j] / FRICTION_SPEED)
+    qdd[:] = np.linalg.solve(M, b)
+
+
+@inline_kernel
+def _chain_rk4(m: Model, plant: tuple, gravity: NDArray[np.float64], tau: NDArray[np.float64],
+               f: NDArray[np.float64], q: NDArray[np.float64], qd: NDArray[np.float64],
+               q_out: NDArray[np.float64], qd_out: NDArray[np.float64]) -> None:
+    """Classic RK4 over dt of a chain plant with τ and F_ext held (:func:`_arm_rk4` for any chain)."""
+    h = m.dt
+    n = q.shape[0]
+    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    chain_accel(m, plant, gravity, q, qd, tau, f, k1)
+    q2, qd2 = q + 0.5 * h * qd, qd + 0.5 * h * k1
+    chain_accel(m, plant, gravity, q2, qd2, tau, f, k2)
+    q3, qd3 = q + 0.5 * h * qd2, qd + 0.5 * h * k2
+    chain_accel(m, plant, gravity, q3, qd3, tau, f, k3)
+    q4, qd4 = q + h * qd3, qd + h * k3
+    chain_accel(m, plant, gravity, q4, qd4, tau, f, k4)
+    w = h / 6.0
+    q_out[:] = q + w * (qd + 2.0 * qd2 + 2.0 * qd3 + qd4)
+    qd_out[:] = qd + w * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@inline_kernel
+def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float, hand_y: float,
+         hand_z: float, out: NDArray[np.float64], row: NDArray[np.float64]) -> int:
     """Advance state ``s`` by one dt into ``out`` and fill the log ``row``; return a status.
 
-    ``hand_x, hand_y`` [m]: the hand point coupled by the spring, NaN for none.
-    ``s`` and ``out`` may not alias. Status: OK, NO_REGION, NOT_FINITE or SINGULAR.
+    ``arm``: None for the two-link closed form (numba compiles that case as its own step), else the
+    chain's arrays (:data:`smrac.model.Arm`). ``hand_x, hand_y, hand_z`` [m]: the hand point coupled by
+    the spring, NaN for none (``hand_z`` is read with 3 axes only). ``s`` and ``out`` may not alias.
+    Status: OK, NO_REGION, NOT_FINITE or SINGULAR.
     """
     n = len(m.A_m)
-    t, q1, q2, qd1, qd2 = s[T], s[Q1], s[Q2], s[QD1], s[QD2]
-    x, y = _fk(m.l1, m.l2, q1, q2)
-    J11, J12, J21, J22 = _jacobian(m.l1, m.l2, q1, q2)
-    if abs(J11 * J22 - J12 * J21) < MIN_DET_J:
-        return SINGULAR
-    vx, vy = J11 * qd1 + J12 * qd2, J21 * qd1 + J22 * qd2
-    # 1. F_ext, as the plant feels it and (fmx, fmy) as the controller measures it
-    fx, fy = external_force(m, table, t, x, y, vx, vy, hand_x, hand_y)
-    fmx, fmy = sense(m, s, out, fx, fy)
-    for k in range(N_FIXED, out.shape[0]):
+    nj, na = m.n_joints, m.n_axes
+    qd0, act0, sense0, _, n_fixed = state_offsets(nj, na)
+    (c_f, _, c_xr, c_ee, c_q, c_tau, c_hand, c_tau_applied, c_lyap, c_filter,
+     c_fm) = log_offsets(nj, na)
+    t = s[T]
+    z, vz = 0.0, 0.0
+    if arm is None:  # the two-link arm's closed forms
+        q1, q2, qd1, qd2 = s[Q0], s[Q0 + 1], s[qd0], s[qd0 + 1]
+        x, y = _fk(m.l1, m.l2, q1, q2)
+        J11, J12, J21, J22 = _jacobian(m.l1, m.l2, q1, q2)
+        if abs(J11 * J22 - J12 * J21) < MIN_DET_J:
+            return SINGULAR
+        vx, vy = J11 * qd1 + J12 * qd2, J21 * qd1 + J22 * qd2
+    else:  # a chain: every term from one pass of its recursive dynamics (the controller's model)
+        ctrl, plant, gravity = arm
+        q, qd = s[Q0:Q0 + nj], s[qd0:qd0 + nj]
+        p, R, J = np.empty(3), np.empty((3, 3)), np.empty((6, nj))
+        jdqd, M, h = np.empty(6), np.empty((nj, nj)), np.empty(nj)
+        chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, h)
+        Jv = J[:na]
+        if np.linalg.eigvalsh(Jv @ Jv.T)[0] < MIN_SIGMA_J * MIN_SIGMA_J:
+            return SINGULAR
+        v = J[:3] @ qd
+        x, y, z, vx, vy, vz = p[0], p[1], p[2], v[0], v[1], v[2]
+    # 1. F_ext, as the plant feels it and (fmx, fmy, fmz) as the controller measures it
+    fx, fy, fz = external_force(m, table, t, x, y, z, vx, vy, vz, hand_x, hand_y, hand_z)
+    fmx, fmy, fmz = sense(m, s, out, sense0, fx, fy, fz)
+    for k in range(n_fixed, out.shape[0]):
         out[k] = s[k]  # gains of inactive models stay as they are
     # 2. the admittance, per axis, region held over the step
-    xr_next = np.empty((N_AXES, 3))  # per axis: position, velocity, acceleration of x_r after the step
-    for a in range(N_AXES):
-        r = fmx if a == 0 else fmy
-        base, c = axis_slot(a), axis_col(a)
+    xr_next = np.empty((3, 3))  # per axis: position, velocity, acceleration of x_r after the step
+    for a in range(na):
+        r = fmx if a == 0 else (fmy if a == 1 else fmz)
+        x_d = m.xd_x if a == 0 else (m.xd_y if a == 1 else m.xd_z)
+        base, c = axis_slot_of(nj, na, a), axis_col_of(na, a)
         dm1, dm2, d1, d2 = s[base + DM1], s[base + DM2], s[base + D1], s[base + D2]
         i = region_of(m.H, m.strict, m.cell_start, m.cell_model, dm1, dm2)
         if i < 0:
             return NO_REGION
-        g = gain_slot(a, i, n)
+        g = gain_slot_of(nj, na, a, i, n)
         row[c + K_DM1], row[c + K_DM2], row[c + K_D1], row[c + K_D2] = dm1, dm2, d1, d2
         row[c + K_KX1], row[c + K_KX2], row[c + K_REGION] = s[g], s[g + 1], i + 1.0
-        row[C_LYAP + a] = lyapunov(m, s, a, dm1, dm2, d1, d2)
-        row[C_FILTER + a] = 0.0
+        row[c_lyap + a] = lyapunov(m, s, a, dm1, dm2, d1, d2)
+        row[c_filter + a] = 0.0
         U0 = s[g] * d1 + s[g + 1] * d2 + r
         u_f, held = U0, False
         if m.filter_on:
@@ -243,7 +305,7 @@ def step(m: Model, table: Table, s: NDArray[np.float64], hand_x: float, hand_y: 
             held = m.filter_on and not (stopping_point(nd1, max(nd2, 0.0), m.brake) <= m.filter_hi[a]
                                         and stopping_point(nd1, min(nd2, 0.0), m.brake) >= m.filter_lo[a])
         if held:  # with m.hedge the reference model sees the filter's deviation too
-            row[C_FILTER + a] = u_f - U0
+            row[c_filter + a] = u_f - U0
             ndm1, ndm2, nd1, nd2, nk1, nk2 = admittance_rk4_held(m, i, r, r, u_f, True,
                                                                  dm1, dm2, d1, d2, s[g], s[g + 1])
         out[base + DM1], out[base + DM2], out[base + D1], out[base + D2] = ndm1, ndm2, nd1, nd2
@@ -251,39 +313,57 @@ def step(m: Model, table: Table, s: NDArray[np.float64], hand_x: float, hand_y: 
         # 3. x_r = x_d + Δ_1, ẋ_r = Δ_2, ẍ_r = Δ̇_2 = (A Δ + B U)_2 with U = K_x,i Δ + r
         # (held: the plant's acceleration is the filter's, not K_x Δ + r)
         U = u_f if held else nk1 * nd1 + nk2 * nd2 + r
-        xr_next[a, 0] = (m.xd_x if a == 0 else m.xd_y) + nd1
+        xr_next[a, 0] = x_d + nd1
         xr_next[a, 1] = nd2
         xr_next[a, 2] = m.A[1][0] * nd1 + m.A[1][1] * nd2 + m.B[1] * U
         if m.clamp_on and abs(nd1) > m.clamp_bound:  # the industrial clamp: x_r stops at the box
-            xr_next[a, 0] = (m.xd_x if a == 0 else m.xd_y) + math.copysign(m.clamp_bound, nd1)
+            xr_next[a, 0] = x_d + math.copysign(m.clamp_bound, nd1)
             xr_next[a, 1] = 0.0
             xr_next[a, 2] = 0.0
     # 4. τ, held over the step: commanded from the controller's model and the measured force, then
-    # what the actuators can apply of it
-    tau1, tau2 = control_torque(m, q1, q2, qd1, qd2, xr_next[0, 0], xr_next[1, 0], xr_next[0, 1],
-                                xr_next[1, 1], xr_next[0, 2], xr_next[1, 2], fmx, fmy)
-    if not (math.isfinite(tau1) and math.isfinite(tau2)):
-        return NOT_FINITE  # before the clip, which would hide it
-    ta1, ta2 = actuate(m, s, tau1, tau2)
-    out[ACT0], out[ACT0 + 1] = ta1, ta2
-    # 5. the arm, under the true force (or left for another plant: smrac.mujoco_plant)
-    if m.plant_external:
-        out[Q1], out[Q2], out[QD1], out[QD2] = q1, q2, qd1, qd2
+    # what the actuators can apply of it; 5. the arm, under the true force (or left for another
+    # plant: smrac.mujoco_plant)
+    if arm is None:
+        tau1, tau2 = control_torque(m, q1, q2, qd1, qd2, xr_next[0, 0], xr_next[1, 0], xr_next[0, 1],
+                                    xr_next[1, 1], xr_next[0, 2], xr_next[1, 2], fmx, fmy)
+        if not (math.isfinite(tau1) and math.isfinite(tau2)):
+            return NOT_FINITE  # before the clip, which would hide it
+        ta1, ta2 = actuate(m, s[act0], 0, tau1), actuate(m, s[act0 + 1], 1, tau2)
+        out[act0], out[act0 + 1] = ta1, ta2
+        if m.plant_external:
+            out[Q0], out[Q0 + 1], out[qd0], out[qd0 + 1] = q1, q2, qd1, qd2
+        else:
+            out[Q0], out[Q0 + 1], out[qd0], out[qd0 + 1] = _arm_rk4(m, ta1, ta2, fx, fy, q1, q2, qd1, qd2)
+        row[c_q], row[c_q + 1] = q1, q2
+        row[c_tau], row[c_tau + 1] = tau1, tau2
+        row[c_tau_applied], row[c_tau_applied + 1] = ta1, ta2
     else:
-        out[Q1], out[Q2], out[QD1], out[QD2] = _arm_rk4(m, ta1, ta2, fx, fy, q1, q2, qd1, qd2)
+        fm = np.array((fmx, fmy, fmz))
+        tau = chain_control_torque(m, q, qd, p, R, J, jdqd, M, h, xr_next, fm)
+        applied = np.empty(nj)
+        for j in range(nj):
+            if not math.isfinite(tau[j]):
+                return NOT_FINITE
+            applied[j] = actuate(m, s[act0 + j], j, tau[j])
+            out[act0 + j] = applied[j]
+            row[c_q + j], row[c_tau + j], row[c_tau_applied + j] = q[j], tau[j], applied[j]
+        if m.plant_external:
+            out[Q0:Q0 + nj], out[qd0:qd0 + nj] = q, qd
+        else:
+            _chain_rk4(m, plant, gravity, applied, np.array((fx, fy, fz)), q, qd,
+                       out[Q0:Q0 + nj], out[qd0:qd0 + nj])
     out[T] = (round(t / m.dt) + 1.0) * m.dt  # k dt exactly, no drift from summing dt
-    row[C_T], row[C_F], row[C_F + 1] = t, fx, fy
-    for a in range(N_AXES):  # x_r(t) = x_d + Δ_1(t), clipped to the box by the clamp controller
-        d1 = s[axis_slot(a) + D1]
+    row[T], row[c_f], row[c_f + 1] = t, fx, fy
+    row[c_ee], row[c_ee + 1] = x, y
+    row[c_fm], row[c_fm + 1] = fmx, fmy
+    row[c_hand], row[c_hand + 1] = hand_x, hand_y
+    if na == 3:
+        row[c_f + 2], row[c_ee + 2], row[c_fm + 2], row[c_hand + 2] = fz, z, fmz, hand_z
+    for a in range(na):  # x_r(t) = x_d + Δ_1(t), clipped to the box by the clamp controller
+        d1 = s[axis_slot_of(nj, na, a) + D1]
         if m.clamp_on and abs(d1) > m.clamp_bound:
             d1 = math.copysign(m.clamp_bound, d1)
-        row[C_XR + a] = (m.xd_x if a == 0 else m.xd_y) + d1
-    row[C_EE], row[C_EE + 1] = x, y
-    row[C_Q], row[C_Q + 1] = q1, q2
-    row[C_TAU], row[C_TAU + 1] = tau1, tau2
-    row[C_TAU_APPLIED], row[C_TAU_APPLIED + 1] = ta1, ta2
-    row[C_FM], row[C_FM + 1] = fmx, fmy
-    row[C_HAND], row[C_HAND + 1] = hand_x, hand_y
+        row[c_xr + a] = (m.xd_x if a == 0 else (m.xd_y if a == 1 else m.xd_z)) + d1
     for k in range(out.shape[0]):
         if not math.isfinite(out[k]):
             return NOT_FINITE
@@ -292,19 +372,22 @@ def step(m: Model, table: Table, s: NDArray[np.float64], hand_x: float, hand_y: 
 
 @kernel
 def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[np.float64],
-             log: NDArray[np.float64]) -> tuple[int, int]:
+             log: NDArray[np.float64], arm: Arm = None) -> tuple[int, int]:
     """Run ``len(log)`` steps from ``state`` (updated in place), the hand of step k in ``hands[k]``.
 
-    ``hands``: (n, 2) hand points [m] (NaN: no hand) or (1, 2) for one point held
-    throughout; ``log``: (n, len(LOG_COLUMNS)). Returns (steps done, status); on a
-    failure ``state`` is left at the last good state.
+    ``hands``: (n, n_axes) hand points [m] (NaN: no hand) or (1, n_axes) for one point held
+    throughout (2 columns are enough for 2 axes); ``log``: (n, len(LOG_COLUMNS)); ``arm``: a chain's
+    arrays, None for the two-link arm. Returns (steps done, status); on a failure ``state`` is left at
+    the last good state.
     """
     n = log.shape[0]
     buf = np.empty_like(state)
     held = hands.shape[0] == 1
+    spatial = hands.shape[1] > 2
     for k in range(n):
         h = 0 if held else k
-        status = step(m, table, state, hands[h, 0], hands[h, 1], buf, log[k])
+        status = step(m, table, arm, state, hands[h, 0], hands[h, 1], hands[h, 2] if spatial else math.nan,
+                      buf, log[k])
         if status != OK:
             return k, status
         state[:] = buf

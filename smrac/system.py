@@ -11,20 +11,38 @@ import dataclasses
 import functools
 import math
 import pathlib
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from smrac import controllers, cqlf, plant
-from smrac.arm import GRAVITY, inverse_kinematics
+from smrac.arm import GRAVITY
+from smrac.arm import inverse_kinematics as arm_inverse_kinematics
 from smrac.config import PAPER_P, SimConfig
-from smrac.errors import ConfigError, CqlfError
+from smrac.errors import ConfigError, CqlfError, UrdfError
 from smrac.hand import HandWorkspace
-from smrac.layout import N_AXES, Q, gain_vector, n_state
-from smrac.model import FORCE_CONSTANT, FORCE_OFF, FORCE_PAPER, FORCE_TABLE, NO_TABLE, Model, Table, matrix, table
+from smrac.layout import Layout, layout
+from smrac.model import (
+    FORCE_CONSTANT,
+    FORCE_OFF,
+    FORCE_PAPER,
+    FORCE_TABLE,
+    NO_TABLE,
+    Arm,
+    ChainArrays,
+    Model,
+    Table,
+    matrix,
+    table,
+)
 from smrac.reference import Partition, as_matrix
+from smrac.robot.catalog import resolve_arm
+from smrac.robot.chain import Chain, load_chain
+from smrac.robot.dynamics import forward_kinematics
 from smrac.step import MIN_DET_J
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
+from smrac.workspace import check_box, inverse_kinematics, task_axes
 
 __all__ = ["MAX_STEPS", "SINGULAR_CLEARANCE", "System", "box_reaches_singular", "build", "check_partition",
            "hand_workspace", "lyapunov_matrix", "offline_steps", "singular_band", "workspace_warnings"]
@@ -49,16 +67,27 @@ class System:
             (every face shows them).
         plan: what the controller runs (smrac.controllers).
         table: the recorded force the step reads with FORCE_TABLE (empty otherwise).
+        chain: the arm as a chain (smrac.robot), None for the two-link closed forms (``arm``).
+        robot: what the compiled step reads of the chain (smrac.model.Arm), None for the two-link.
+        q0: a chain's initial configuration (IK of x_d from its home posture).
     """
 
     config: SimConfig
-    arm: ArmGeometry
+    arm: ArmGeometry | None
     model: Model
     cqlf: cqlf.CqlfReport
     P_source: str
     warnings: tuple[str, ...] = ()
     plan: controllers.ControllerPlan | None = None
     table: Table = NO_TABLE
+    chain: Chain | None = None
+    robot: Arm = None
+    q0: NDArray[np.float64] | None = None
+
+    @property
+    def layout(self) -> Layout:
+        """The state slots and log columns of this system's arm."""
+        return layout(self.model.n_joints, self.model.n_axes)
 
     @property
     def notes(self) -> tuple[str, ...]:
@@ -84,13 +113,16 @@ class System:
 
     def initial_state(self) -> NDArray[np.float64]:
         """q(0) = IK(x_d), q̇(0) = 0, Δ(0) = Δ_m(0) = 0, K_x,i(0) = 0, t = 0."""
-        s = np.zeros(n_state(self.model.n_models))
-        q = inverse_kinematics(self.arm, np.asarray(self.config.x_d), self.config.elbow)
-        s[Q] = q
+        lay = self.layout
+        s = np.zeros(lay.n_state(self.model.n_models))
+        if self.arm is not None:
+            s[lay.Q] = arm_inverse_kinematics(self.arm, np.asarray(self.config.x_d), self.config.elbow)
+        elif self.q0 is not None:
+            s[lay.Q] = self.q0
         if not self.model.adaptive:  # a fixed admittance: K_x,i = K*_i from the start
-            for a in range(N_AXES):
+            for a in range(lay.n_axes):
                 for i in range(self.model.n_models):
-                    s[gain_vector(a, i, self.model.n_models)] = self.model.K_star[i]
+                    s[lay.gain_vector(a, i, self.model.n_models)] = self.model.K_star[i]
         return s
 
     @property
@@ -117,16 +149,39 @@ def offline_steps(duration: float, dt: float, field: str = "duration", value: ob
 def build(config: SimConfig) -> System:
     """Check ``config`` against the arm and the LMIs, and compile its Model.
 
+    The paper's two-link arm (a URDF of two point masses, :func:`smrac.urdf.load_arm`) runs its closed
+    forms; any other serial arm (:mod:`smrac.robot`) runs as a chain.
+
     Raises:
         ConfigError: an unreachable or near-singular x_d, a safety box beyond the
             arm's reach, a bad partition, a given P that fails the LMI.
         CqlfError: no common P exists for the chosen models.
-        UrdfError: the URDF is missing, malformed or not the planar two-link chain.
+        UrdfError: the URDF is missing or malformed.
     """
+    chain = arm_chain(config)
+    if chain is not None:
+        return _build_chain(config, chain)
     arm = _arm(config.urdf)
+    if len(config.x_d) != 2:
+        raise ConfigError("x_d", tuple(config.x_d), "needs 2 numbers for the planar two-link arm")
     _check_workspace(config, arm)
     warnings = _singular_box_warnings(config, arm)
     plan = controllers.plan(config, arm)
+    fields, report, source, force_table = _admittance(config, plan)
+    model = Model(
+        l1=arm.l1, l2=arm.l2, m1=arm.m1, m2=arm.m2,
+        g=GRAVITY if config.plane == "vertical" else 0.0,
+        xd_x=float(config.x_d[0]), xd_y=float(config.x_d[1]),
+        **fields, **plant.fields(config, arm), plant_external=config.plant == "mujoco",
+    )
+    return System(config=config, arm=arm, model=model, cqlf=report, P_source=source, warnings=warnings,
+                  plan=plan, table=force_table)
+
+
+def _admittance(config: SimConfig, plan: controllers.ControllerPlan
+                ) -> tuple[dict[str, Any], cqlf.CqlfReport, str, Table]:
+    """The Model's fields of the admittance, the controller and the force, which every arm shares; the
+    report on P, its source, and the force table."""
     # The models, partition and Γ the controller runs (the fixed baselines run one model alone).
     runs = config if plan.name == "paper" else dataclasses.replace(
         config, models=plan.models, partition=plan.partition, velocity_gain=0.0,
@@ -153,11 +208,9 @@ def build(config: SimConfig) -> System:
     else:
         kind, fa, fb = FORCE_OFF, 0.0, 0.0
     walls = plan.filter_walls
-    model = Model(
-        l1=arm.l1, l2=arm.l2, m1=arm.m1, m2=arm.m2,
-        g=GRAVITY if config.plane == "vertical" else 0.0,
+    n_axes = len(config.x_d)
+    fields: dict[str, Any] = dict(
         kp=float(config.kp), kd=float(config.kd), dt=float(config.dt),
-        xd_x=float(config.x_d[0]), xd_y=float(config.x_d[1]),
         A=matrix(A), B=(0.0, 1.0), P=matrix(report.P),
         A_m=tuple(matrix(A_m) for A_m in models), Gamma=tuple(matrix(g) for g in gammas),
         Gamma_inv=tuple(matrix(g) for g in np.linalg.inv(gammas)),
@@ -168,17 +221,131 @@ def build(config: SimConfig) -> System:
         force_kind=kind, force_a=float(fa), force_b=float(fb), force_t0=float(config.step_time),
         spring_k=float(config.spring_k), spring_d=float(config.spring_d), f_max=float(config.f_max),
         adaptive=plan.adaptive, filter_on=walls is not None,
-        filter_lo=tuple(float(w[0]) for w in walls) if walls else (-math.inf,) * N_AXES,
-        filter_hi=tuple(float(w[1]) for w in walls) if walls else (math.inf,) * N_AXES,
+        filter_lo=tuple(float(w[0]) for w in walls) if walls else (-math.inf,) * n_axes,
+        filter_hi=tuple(float(w[1]) for w in walls) if walls else (math.inf,) * n_axes,
         brake=plan.brake,
         hedge=plan.hedge, clamp_on=plan.clamp_bound is not None,
         clamp_bound=math.inf if plan.clamp_bound is None else plan.clamp_bound,
         accel_cap=math.inf if plan.accel_cap is None else plan.accel_cap,
         speed_cap=math.inf if plan.speed_cap is None else plan.speed_cap,
-        **plant.fields(config, arm), plant_external=config.plant == "mujoco",
     )
-    return System(config=config, arm=arm, model=model, cqlf=report, P_source=source, warnings=warnings,
-                  plan=plan, table=force_table)
+    return fields, report, source, force_table
+
+
+#: [m²/kg] the controller damps Λ below this eigenvalue of J M⁻¹ Jᵀ (smrac.controller.dls_damping), up to
+#: DLS_MAX at the singular point: about 1/25 of its value at the two-link's x_d, where λ = 0.
+DLS_THRESHOLD = 0.02
+DLS_MAX = 0.01
+
+
+def arm_chain(config: SimConfig) -> Chain | None:
+    """The chain of ``config``'s arm, or None for the paper's two-link arm, which runs its closed forms.
+
+    The closed forms serve a URDF that :func:`smrac.urdf.load_arm` accepts as the paper's point-mass
+    arm, with negligible rotational inertia (≤ 1e-9 kg m²): anything else, a two-joint arm with
+    distributed inertia too, is a chain.
+    """
+    if config.arm is None and config.urdf is None:
+        return None
+    ee_frame: str | None
+    if config.arm is not None:
+        source = resolve_arm(config.arm)
+        path, ee_frame = str(source.urdf), config.ee_frame or source.ee_frame
+        if config.arm == "two_link" and config.ee_frame in (None, source.ee_frame):
+            return None
+    else:
+        path, ee_frame = str(config.urdf), config.ee_frame
+    chain = _chain_cached(path, ee_frame)
+    if chain.n == 2 and float(np.abs(chain.inertia).max()) <= 1e-9:
+        try:
+            arm = _arm(path)
+        except UrdfError:
+            return chain
+        if ee_frame in (None, arm.ee_link):
+            return None
+    return chain
+
+
+@functools.lru_cache(maxsize=8)
+def _chain_cached(path: str, ee_frame: str | None) -> Chain:
+    return load_chain(path, ee_frame)
+
+
+def plant_chain(config: SimConfig, chain: Chain) -> ChainArrays:
+    """The plant's arrays: the chain's masses and inertias × ``plant_mass_scale``, and the payload as a point
+    mass at the end-effector, lumped into the last body (parallel-axis theorem)."""
+    scale = float(config.plant_mass_scale)
+    mass, com, inertia = chain.mass * scale, chain.com.copy(), chain.inertia * scale
+    payload = float(config.payload)
+    if payload > 0.0:
+        k = chain.n - 1
+        total = mass[k] + payload
+        c = (mass[k] * com[k] + payload * chain.ee_p) / total
+        d_body, d_load = com[k] - c, chain.ee_p - c
+        inertia[k] = (inertia[k] + mass[k] * (d_body @ d_body * np.eye(3) - np.outer(d_body, d_body))
+                      + payload * (d_load @ d_load * np.eye(3) - np.outer(d_load, d_load)))
+        mass[k], com[k] = total, c
+    arrays = list(chain.arrays)
+    arrays[4], arrays[5], arrays[6] = mass, com, inertia
+    return cast(ChainArrays, tuple(np.ascontiguousarray(a) for a in arrays))
+
+
+def _build_chain(config: SimConfig, chain: Chain) -> System:
+    """:func:`build` for a chain: its task axes, an initial configuration by IK, the box checked by sampling."""
+    n_axes = task_axes(chain)
+    if len(config.x_d) != n_axes:
+        kind = "a spatial" if n_axes == 3 else "a planar"
+        raise ConfigError("x_d", tuple(config.x_d), f"needs {n_axes} numbers for {kind} arm ({chain.name})")
+    if config.plant == "mujoco":
+        raise ConfigError("plant", "mujoco", f"runs the two-link arm only so far; {chain.name} runs on smrac's "
+                                             "own plant (drop --plant mujoco)")
+    if config.controller == "certified":
+        raise ConfigError("controller", "certified", "has an end-effector certificate for the planar two-link "
+                                                     "arm only (docs/safety.md, section 8); on "
+                                                     f"{chain.name} it is not derived, so it does not run")
+    x_d = np.asarray(config.x_d, dtype=np.float64)
+    seed = home_posture(config, chain)
+    _, R_home = forward_kinematics(chain, seed)
+    R_target = R_home if n_axes == 3 else None
+    q0 = inverse_kinematics(chain, x_d, seed, R_target)
+    if q0 is None:
+        raise ConfigError("x_d", tuple(config.x_d), f"is out of {chain.name}'s reach from its home posture")
+    cover = check_box(chain, q0, x_d, float(config.limit), R_target)
+    posture = q0 if config.posture is None else np.asarray(config.posture, dtype=np.float64)
+    if posture.shape != (chain.n,):
+        raise ConfigError("posture", config.posture, f"needs one value per joint ({chain.n})")
+    plan = controllers.plan(config, None)
+    fields, report, source, force_table = _admittance(config, plan)
+    limits = plant.torque_limits(config, tuple(float(v) for v in chain.effort))
+    model = Model(
+        l1=math.nan, l2=math.nan, m1=math.nan, m2=math.nan, g=0.0,
+        xd_x=float(x_d[0]), xd_y=float(x_d[1]), xd_z=float(x_d[2]) if n_axes == 3 else 0.0,
+        **fields, **plant.fields(config, None, limits), plant_external=config.plant == "mujoco",
+        n_joints=chain.n, n_axes=n_axes, posture=tuple(float(v) for v in posture),
+        posture_kp=float(config.posture_kp), posture_kd=float(config.posture_kd),
+        orient_on=n_axes == 3, orient_target=tuple(float(v) for v in R_home.reshape(-1)),
+        orient_kp=float(config.orient_kp), orient_kd=float(config.orient_kd),
+        dls_threshold=DLS_THRESHOLD, dls_max=DLS_MAX,
+    )
+    gravity = np.array([0.0, -GRAVITY, 0.0] if config.plane == "vertical" else [0.0, 0.0, -GRAVITY])
+    notes = (f"{chain.name}: {chain.n} joints, {n_axes} task axes; the box is covered by sampling "
+             f"({cover.samples} points reached, σ_min(J) = {cover.sigma_min:.3g} m), not proven",)
+    return System(config=config, arm=None, model=model, cqlf=report, P_source=source, warnings=notes,
+                  plan=plan, table=force_table, chain=chain, robot=(chain.arrays, plant_chain(config, chain), gravity),
+                  q0=q0)
+
+
+def home_posture(config: SimConfig, chain: Chain) -> NDArray[np.float64]:
+    """The seed of the initial configuration's IK: the arm's catalogued home, else the middle of each finite
+    joint range with the elbows bent (``elbow``), so that a planar arm does not start stretched out."""
+    if config.arm is not None:
+        home = resolve_arm(config.arm).home
+        if home is not None and len(home) == chain.n:
+            return np.asarray(home, dtype=np.float64)
+    finite = np.isfinite(chain.lower) & np.isfinite(chain.upper)
+    mid = np.where(finite, 0.5 * (np.where(finite, chain.lower, 0.0) + np.where(finite, chain.upper, 0.0)), 0.0)
+    bend = np.where(np.arange(chain.n) > 0, 0.6 * float(config.elbow), 0.0)
+    return np.clip(mid + bend, chain.lower, chain.upper)
 
 
 def check_partition(config: SimConfig) -> None:
@@ -247,7 +414,7 @@ def _cos_at_min_det(arm: ArmGeometry) -> float:
     return math.sqrt(1.0 - s * s)
 
 
-def box_reaches_singular(x_d: tuple[float, float], limit: float, arm: ArmGeometry) -> bool:
+def box_reaches_singular(x_d: tuple[float, ...], limit: float, arm: ArmGeometry) -> bool:
     """Whether the box |x − x_d| ≤ L (per axis) meets a band where |det J| < MIN_DET_J."""
     low, high = singular_band(arm)
     l1, l2 = arm.l1, arm.l2

@@ -68,7 +68,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     steps = system.n_steps  # ConfigError now, not after the run, if it would not fit in memory
     # Both outputs are really written to before the run (the CSV's header is flushed), so that a
     # full disk, /dev/full or a read-only place fails here rather than after minutes of running.
-    out = CsvRecorder(args.out, field="out") if args.out else None
+    out = CsvRecorder(args.out, field="out", layout=system.layout) if args.out else None
     if args.figures:
         _probe_directory(args.figures)
     if out is not None:

@@ -83,6 +83,14 @@ def config_from_args(args: argparse.Namespace, **extra: Any) -> SimConfig:
         if value is not None:
             values[field.name] = tuple(value) if isinstance(value, list) else value
     values.update(extra)
+    if values.get("arm") is not None:  # a named arm's own x_d and box, not the two-link's
+        from smrac.robot.catalog import resolve_arm
+
+        source = resolve_arm(str(values["arm"]))
+        if "x_d" not in values and source.x_d is not None:
+            values["x_d"] = source.x_d
+        if "limit" not in values and source.limit is not None:
+            values["limit"] = source.limit
     try:
         return SimConfig(**values)
     except TypeError as exc:  # a wrongly typed TOML value deep in a field

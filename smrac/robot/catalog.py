@@ -50,6 +50,9 @@ class ArmSource:
     urdf: pathlib.Path
     ee_frame: str
     package_dirs: tuple[pathlib.Path, ...] = ()
+    home: tuple[float, ...] | None = None  # the seed of the initial configuration's IK [rad]
+    x_d: tuple[float, ...] | None = None  # a desired location [m] this arm reaches well, with room for the box
+    limit: float | None = None  # [m] a safety box L around x_d that it covers
 
 
 def resolve_arm(name: str) -> ArmSource:
@@ -58,11 +61,17 @@ def resolve_arm(name: str) -> ArmSource:
     Raises:
         ConfigError: (field ``arm``) an unknown name, or ``panda`` without example-robot-data installed.
     """
-    if name in ("two_link", "three_link"):
-        return ArmSource(_URDF_DIR / f"{name}.urdf", "ee_link")
+    if name == "two_link":
+        return ArmSource(_URDF_DIR / f"{name}.urdf", "ee_link", x_d=(0.0, 0.3))
+    if name == "three_link":
+        return ArmSource(_URDF_DIR / f"{name}.urdf", "ee_link", home=(1.2, -1.4, -1.0), x_d=(0.0, 0.9),
+                         limit=0.4)
     if name == "panda":
         share = _robot_data_share()
-        return ArmSource(share / _PANDA, "panda_hand_tcp", (share,))
+        # home: Franka's own "ready" posture; x_d in front of it and a box of ±0.15 m that it covers
+        return ArmSource(share / _PANDA, "panda_hand_tcp", (share,),
+                         home=(0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398), x_d=(0.45, 0.0, 0.45),
+                         limit=0.15)
     raise ConfigError("arm", name, f"is not a known arm (known: {', '.join(ARMS)})")
 
 
