@@ -306,11 +306,14 @@ def _build_chain(config: SimConfig, chain: Chain) -> System:
     x_d = np.asarray(config.x_d, dtype=np.float64)
     seed = home_posture(config, chain)
     _, R_home = forward_kinematics(chain, seed)
-    R_target = R_home if n_axes == 3 else None
+    orient = n_axes == 3 and chain.n >= 6  # the orientation is held where the arm has joints enough for it
+    R_target = R_home if orient else None
     q0 = inverse_kinematics(chain, x_d, seed, R_target)
     if q0 is None:
         raise ConfigError("x_d", tuple(config.x_d), f"is out of {chain.name}'s reach from its home posture")
     cover = check_box(chain, q0, x_d, float(config.limit), R_target)
+    if cover.near_singular and config.singular_box == "refuse":
+        raise ConfigError("limit", config.limit, cover.singular_text())
     posture = q0 if config.posture is None else np.asarray(config.posture, dtype=np.float64)
     if posture.shape != (chain.n,):
         raise ConfigError("posture", config.posture, f"needs one value per joint ({chain.n})")
@@ -323,13 +326,16 @@ def _build_chain(config: SimConfig, chain: Chain) -> System:
         **fields, **plant.fields(config, None, limits), plant_external=config.plant == "mujoco",
         n_joints=chain.n, n_axes=n_axes, posture=tuple(float(v) for v in posture),
         posture_kp=float(config.posture_kp), posture_kd=float(config.posture_kd),
-        orient_on=n_axes == 3, orient_target=tuple(float(v) for v in R_home.reshape(-1)),
+        orient_on=orient, orient_target=tuple(float(v) for v in R_home.reshape(-1)),
         orient_kp=float(config.orient_kp), orient_kd=float(config.orient_kd),
         dls_threshold=DLS_THRESHOLD, dls_max=DLS_MAX,
     )
     gravity = np.array([0.0, -GRAVITY, 0.0] if config.plane == "vertical" else [0.0, 0.0, -GRAVITY])
-    notes = (f"{chain.name}: {chain.n} joints, {n_axes} task axes; the box is covered by sampling "
-             f"({cover.samples} points reached, σ_min(J) = {cover.sigma_min:.3g} m), not proven",)
+    task = f"{n_axes} task axes" + (" and the orientation" if orient else "")
+    notes = (f"{chain.name}: {chain.n} joints, {task}; the box is covered by sampling "
+             f"({cover.samples} points reached, σ_min(J) = {cover.sigma_min:.3g} m), not proven",
+             *([f"limit = {config.limit:g} {cover.singular_text()}: only the runtime stop guards it there "
+                "(--singular-box refuse rejects such a box)"] if cover.near_singular else []))
     return System(config=config, arm=None, model=model, cqlf=report, P_source=source, warnings=notes,
                   plan=plan, table=force_table, chain=chain, robot=(chain.arrays, plant_chain(config, chain), gravity),
                   q0=q0)

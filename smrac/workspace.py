@@ -32,24 +32,36 @@ __all__ = ["BoxCover", "check_box", "inverse_kinematics", "task_axes"]
 Arr = NDArray[np.float64]
 _orientation_error = cast(Any, orientation_error).py_func  # plain numpy: IK runs once, no compile
 
-#: [m] an IK solution is accepted within this distance of its target (and 1e-6 rad of its orientation).
-IK_TOLERANCE = 1e-9
+#: [m] an IK solution is accepted within this distance of its target (and 1e-9 rad of its orientation).
+IK_TOLERANCE = 1e-12
 #: [m] the smallest singular value of J's position rows the box must keep, with margin over the step's stop.
 BOX_SIGMA_MIN = 0.05
+MAX_IK_STEP = 0.2  # [rad or m] per Newton step
 BOX_SAMPLES = 64  # seeded interior points, beside the corners, edges and faces
 
 
 def task_axes(chain: Chain) -> int:
-    """2 when the arm is planar in the base's xy plane, else 3."""
+    """2 when the arm is planar in the base's xy plane, else 3.
+
+    Raises:
+        ConfigError: (field ``urdf``) an arm planar in another plane (its revolute axes all parallel, not
+            to z), whose task smrac would take as x, y, z where it has two directions only.
+    """
     R = np.eye(3)
+    axes = []
     for j in range(chain.n):
         R = R @ chain.origin_R[j]
-        axis = R @ chain.axis[j]
-        along_z = abs(abs(axis[2]) - 1.0) < 1e-9
-        across_z = abs(axis[2]) < 1e-9
-        if not (along_z if chain.jtype[j] == 0 else across_z):
-            return 3
-    return 2
+        axes.append((int(chain.jtype[j]), R @ chain.axis[j]))
+    revolute = [a for kind, a in axes if kind == 0]
+    if all(abs(abs(a[2]) - 1.0) < 1e-9 for a in revolute) and all(abs(a[2]) < 1e-9 for kind, a in axes if kind):
+        return 2
+    if revolute and all(abs(abs(a @ revolute[0]) - 1.0) < 1e-9 for a in revolute) and all(
+            abs(a @ revolute[0]) < 1e-9 for kind, a in axes if kind):
+        normal = ", ".join(f"{v:.3g}" for v in revolute[0])
+        raise ConfigError("urdf", str(chain.path), f"is a planar arm whose joints turn about ({normal}), not the "
+                                                   "base's z: smrac's planar task is the base's xy plane "
+                                                   "(rotate the base link's joint so that they turn about z)")
+    return 3
 
 
 def _error(chain: Chain, q: Arr, target: Arr, R_target: Arr | None) -> tuple[Arr, Arr]:
@@ -65,18 +77,30 @@ def _error(chain: Chain, q: Arr, target: Arr, R_target: Arr | None) -> tuple[Arr
 
 
 def inverse_kinematics(chain: Chain, target: Arr, seed: Arr, R_target: Arr | None = None,
-                       iterations: int = 200) -> Arr | None:
+                       iterations: int = 300) -> Arr | None:
     """Joint positions that put the end-effector at ``target`` (n_a,) [m] (and its orientation at
-    ``R_target``), from ``seed``, within the joint limits; None when damped Newton does not get there."""
+    ``R_target``), from ``seed``, within the joint limits; None when damped Newton does not get there.
+
+    Each step is damped least squares, at most MAX_IK_STEP [rad] long and halved until the error falls,
+    so that a seed far from the target (a stretched arm) walks there on its own branch."""
+    na = target.shape[0]
     q = np.clip(np.asarray(seed, dtype=np.float64).copy(), chain.lower, chain.upper)
+    e, rows = _error(chain, q, target, R_target)
     for _ in range(iterations):
-        e, rows = _error(chain, q, target, R_target)
-        na = target.shape[0]
-        if np.linalg.norm(e[:na]) < IK_TOLERANCE and (R_target is None or np.linalg.norm(e[na:]) < 1e-6):
+        if np.linalg.norm(e[:na]) < IK_TOLERANCE and (R_target is None or np.linalg.norm(e[na:]) < 1e-9):
             return q
-        damping = 1e-4 + 1e-2 * min(1.0, float(np.linalg.norm(e)))
+        damping = 1e-6 + 1e-2 * min(1.0, float(np.linalg.norm(e)))
         step = rows.T @ np.linalg.solve(rows @ rows.T + damping * np.eye(rows.shape[0]), e)
-        q = np.clip(q + step, chain.lower, chain.upper)
+        step *= min(1.0, MAX_IK_STEP / max(float(np.abs(step).max()), 1e-300))
+        for _ in range(30):
+            trial = np.clip(q + step, chain.lower, chain.upper)
+            e_trial, rows_trial = _error(chain, trial, target, R_target)
+            if np.linalg.norm(e_trial) < np.linalg.norm(e):
+                break
+            step *= 0.5
+        else:
+            return None  # no step lowers the error: a local minimum (out of reach, or a joint limit)
+        q, e, rows = trial, e_trial, rows_trial
     return None
 
 
@@ -93,13 +117,23 @@ class BoxCover:
     sigma_min: float
     where: tuple[float, ...]  # the sample with that σ
 
+    @property
+    def near_singular(self) -> bool:
+        return self.sigma_min < BOX_SIGMA_MIN
+
+    def singular_text(self) -> str:
+        shown = ", ".join(f"{v:.3g}" for v in self.where)
+        return (f"lets the arm near a singular configuration at ({shown}) m (σ_min(J) = {self.sigma_min:.3g} m "
+                f"< {BOX_SIGMA_MIN} m, sampled)")
+
 
 def check_box(chain: Chain, q0: Arr, x_d: Arr, limit: float, R_target: Arr | None = None,
               seed: int = 0) -> BoxCover:
     """Reach the box |x − x_d| ≤ L by continuation from q0 (straight lines from x_d), sampled.
 
     Raises:
-        ConfigError: (field ``limit``) a sample the arm cannot reach, or one where σ(J) < BOX_SIGMA_MIN.
+        ConfigError: (field ``limit``) a sample the arm cannot reach. One where σ(J) < BOX_SIGMA_MIN is
+            reported (:attr:`BoxCover.near_singular`), for the caller's ``singular_box`` policy.
     """
     na = x_d.shape[0]
     unit = [np.array(v, dtype=np.float64) for v in itertools.product((-1.0, 0.0, 1.0), repeat=na) if any(v)]
@@ -119,8 +153,4 @@ def check_box(chain: Chain, q0: Arr, x_d: Arr, limit: float, R_target: Arr | Non
             sigma = sigma_min(chain, q, na)
             if sigma < worst:
                 worst, where = sigma, tuple(float(v) for v in target)
-    if worst < BOX_SIGMA_MIN:
-        shown = ", ".join(f"{v:.3g}" for v in where)
-        raise ConfigError("limit", limit, f"lets the arm near a singular configuration at ({shown}) m "
-                                          f"(σ_min(J) = {worst:.3g} m < {BOX_SIGMA_MIN} m, sampled)")
     return BoxCover(len(points), worst, where)

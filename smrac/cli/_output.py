@@ -89,7 +89,7 @@ def format_summary(summary: Any, scenario: str = "") -> str:
         f"  {'axis':<5}{'max|Δ_1| [m]':>14}{'max|Δ_m1| [m]':>15}{'L [m]':>8}"
         f"{'(1−φ)L [m]':>12}{'switches':>10}",
     ]
-    for a, ax in enumerate("xy"):
+    for a, ax in enumerate("xyz"[:len(s.max_abs_d1)]):
         lines.append(f"  {ax:<5}{s.max_abs_d1[a]:>14.4f}{s.max_abs_dm1[a]:>15.4f}{s.limit:>8.3f}"
                      f"{s.threshold:>12.4f}{s.switches[a]:>10d}")
     if s.violation > 0:
@@ -104,7 +104,7 @@ def format_summary(summary: Any, scenario: str = "") -> str:
         f"  end-effector beyond the safety box:  {s.ee_violation * 1e3:.2f} mm",
         f"  max tracking error |x_r(t) − x(t)|: {s.max_tracking_error * 1e3:.3f} mm at the same instant "
         f"(the arm leads x_r by one step; against its command x_r(t+dt): {s.max_command_error * 1e3:.3f} mm)",
-        f"  max |τ|: {s.max_abs_tau[0]:.2f}, {s.max_abs_tau[1]:.2f} N·m commanded, {s.max_torque_ratio:.3f} of the "
+        f"  max |τ|: {', '.join(f'{v:.2f}' for v in s.max_abs_tau)} N·m commanded, {s.max_torque_ratio:.3f} of the "
         f"limit at most, saturated on {100.0 * s.saturated_fraction:.1f} % of the steps;  "
         f"max |F_ext|: {s.max_abs_force:.2f} N",
         f"  status: {s.status}",
