@@ -9,7 +9,8 @@ Two facts about viser 1.1.1 (docs/viser-notes.md) shape this file:
   for that message, answer with "no share URL", and tell the client why.
 
 The other guards at the boundary (which GUI properties a client may set, no
-uploads, the Host/Origin check, one-line handshake errors) are in ``_guard.py``.
+uploads, the Host/Origin check, one-line handshake errors) are in ``_guard.py``; the thread-safe
+wake-up of viser's loop on every push from our threads is in ``_handoff.py``.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import viser
 from viser import _messages
 
 from app._guard import MessageScreen, OriginPolicy, guard_handshakes, normalize_origin, one_line_handshake_errors
+from app._handoff import route_wakeups_through_loop
 
 LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
 
@@ -111,6 +113,7 @@ def make_server(
     allow_origins = tuple(normalize_origin(origin) for origin in allow_origins)
     one_line_handshake_errors()  # before the server listens
     server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+    route_wakeups_through_loop(server)  # before any of our threads pushes (app/_handoff.py)
     MessageScreen().install(server)
     guard_handshakes(server, OriginPolicy(host, server.get_port(), allow_origins))
     refusal = refuse_share_requests(server)
