@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
+
+# Tests monkeypatch the library in-process, which no digest of the sources sees: no test (nor any command a
+# test starts) reads a result another computed, unless it turns the cache on itself (tests/test_result_cache.py).
+os.environ["SMRAC_NO_RESULT_CACHE"] = "1"
 
 from smrac.config import SimConfig
 from smrac.sim import RunResult, run

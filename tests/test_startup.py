@@ -9,12 +9,14 @@ were loaded, not how long they took, so it holds on a loaded machine too.
 - ``smrac run --duration 0``: a run of no steps calls no kernel, so no numba either; the URDF is
   read with xml.etree, so neither yourdfpy nor trimesh (nor scipy.spatial, networkx under it).
 - ``smrac certify``: the certificate calls compiled kernels and the CQLF is solved with cvxpy, so
-  those two load (and what cvxpy imports: scipy, its solvers), and nothing else of the list.
+  those two load (and what cvxpy imports: scipy, its solvers), and nothing else of the list; a repeat
+  with the same inputs reads the figures from the result cache (smrac/_result_cache.py) and loads neither.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import pathlib
 import subprocess
 import sys
@@ -37,9 +39,9 @@ _SCENE_AND_FRIENDS = ("viser", "yourdfpy", "trimesh", "networkx", "matplotlib", 
                       "mujoco")
 
 
-def _modules(*argv: str) -> tuple[int, set[str]]:
+def _modules(*argv: str, env: dict[str, str] | None = None) -> tuple[int, set[str]]:
     done = subprocess.run([sys.executable, "-c", _PROBE, *argv], cwd=_REPO, capture_output=True, text=True,
-                          timeout=600, check=True)
+                          timeout=600, check=True, env=None if env is None else {**os.environ, **env})
     answer = json.loads(done.stdout.strip().splitlines()[-1])
     return answer["code"], set(answer["modules"])
 
@@ -72,6 +74,15 @@ def test_certify_loads_numba_and_cvxpy_and_nothing_else_heavy() -> None:
     assert code == 0
     assert _loaded(modules, "numba") and _loaded(modules, "cvxpy")  # it needs both: kernels, the CQLF solve
     assert _absent(modules, _SCENE_AND_FRIENDS) == []
+
+
+def test_a_repeated_certify_loads_neither_numba_nor_cvxpy(tmp_path: pathlib.Path) -> None:
+    cache = {"SMRAC_NO_RESULT_CACHE": "0", "SMRAC_CACHE_DIR": str(tmp_path)}
+    code, first = _modules("certify", env=cache)
+    assert code == 0 and _loaded(first, "numba") and _loaded(first, "cvxpy")  # a miss computes
+    code, modules = _modules("certify", env=cache)
+    assert code == 0
+    assert _absent(modules, ("numba", "llvmlite", "cvxpy", "scipy", *_SCENE_AND_FRIENDS)) == []
 
 
 @pytest.mark.parametrize("package", ["smrac", "smrac.cli", "smrac.system", "smrac.sim", "smrac.safety"])

@@ -174,27 +174,17 @@ def _probe_directory(directory: str) -> None:
 def cmd_certify(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from smrac import cqlf
-    from smrac.reference import as_matrix
-    from smrac.safety import safety_report
-    from smrac.system import check_partition, lyapunov_matrix, workspace_warnings
+    from smrac._result_cache import cached
+    from smrac.urdf import DEFAULT_URDF
 
     config = config_from_args(args)
-    warnings = workspace_warnings(config)
     # the largest-box search's progress, on a terminal only (as the other commands' progress bars)
     tell = (lambda line: print(line, file=sys.stderr, flush=True)) if sys.stderr.isatty() and not args.json else None
-    safety = safety_report(config, progress=tell)
-    partition = config.resolved_partition()
-    try:
-        check_partition(config)  # exactly the check a run makes
-        partition_report = {"valid": True, "message": f"{len(partition.cells)} cells: every point of the "
-                                                      "plane lies in exactly one (checked exactly)"}
-    except ConfigError as exc:
-        partition_report = {"valid": False, "message": str(exc)}
-    models = [as_matrix(A, f"models[{i}]") for i, A in enumerate(config.models)]
-    hurwitz = [bool(np.all(np.linalg.eigvals(A).real < 0)) for A in models]
-    used, source = lyapunov_matrix(config)  # exactly the P a run would use
-    solved = used if source == "cvxpy" else cqlf.solve(models, config.Q_matrices())
+    urdf = pathlib.Path(config.urdf) if config.urdf else DEFAULT_URDF
+    # The same inputs, URDF and code give the same figures: kept on disk (smrac/_result_cache.py), a repeat
+    # needs neither numba nor cvxpy.
+    warnings, safety, partition_report, hurwitz, used, source, solved = cached(
+        "certify", lambda: _certify_figures(config, tell), config, files=[urdf] if urdf.is_file() else [])
     data = {
         "feasible": bool(used.feasible),
         "P": used.P.tolist(),
@@ -210,7 +200,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(finite_json(data), allow_nan=False, default=json_default))
     else:
-        print(f"models: {len(models)}, Hurwitz: {', '.join(map(str, hurwitz))}")
+        print(f"models: {len(hurwitz)}, Hurwitz: {', '.join(map(str, hurwitz))}")
         print(f"P ({source}): {used.message}")
         print(f"cvxpy: {solved.message}")
         verdict = "a run would use" if used.feasible else "fails; a run would refuse"
@@ -221,6 +211,33 @@ def cmd_certify(args: argparse.Namespace) -> int:
             print(f"warning: {warning}")
         _print_safety(safety)
     return 0 if used.feasible and partition_report["valid"] else EXIT_FAILED
+
+
+def _certify_figures(config: Any, progress: Any) -> tuple[Any, ...]:
+    """What ``smrac certify`` reports for ``config``: (warnings, safety report, partition report, Hurwitz per
+    model, the P a run would use, its source, cvxpy's P). A pure function of the configuration, its URDF and
+    the code."""
+    import numpy as np
+
+    from smrac import cqlf
+    from smrac.reference import as_matrix
+    from smrac.safety import safety_report
+    from smrac.system import check_partition, lyapunov_matrix, workspace_warnings
+
+    warnings = tuple(workspace_warnings(config))
+    safety = safety_report(config, progress=progress)
+    partition = config.resolved_partition()
+    try:
+        check_partition(config)  # exactly the check a run makes
+        partition_report = {"valid": True, "message": f"{len(partition.cells)} cells: every point of the "
+                                                      "plane lies in exactly one (checked exactly)"}
+    except ConfigError as exc:
+        partition_report = {"valid": False, "message": str(exc)}
+    models = [as_matrix(A, f"models[{i}]") for i, A in enumerate(config.models)]
+    hurwitz = [bool(np.all(np.linalg.eigvals(A).real < 0)) for A in models]
+    used, source = lyapunov_matrix(config)  # exactly the P a run would use
+    solved = used if source == "cvxpy" else cqlf.solve(models, config.Q_matrices())
+    return warnings, safety, partition_report, hurwitz, used, source, solved
 
 
 def _print_safety(report: Any) -> None:
