@@ -14,6 +14,7 @@ Pure numpy; nothing here runs inside the compiled loop.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
@@ -127,20 +128,22 @@ def _real_poles(K: float, D: float) -> tuple[float, float] | None:
 
 
 def _vertices(G: NDArray[np.float64], g: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Vertices of the bounded 2-D polytope ``{z : G z ≤ g}`` (pairwise line intersections)."""
-    points = []
-    n = G.shape[0]
-    for i in range(n):
-        for j in range(i + 1, n):
-            M = G[[i, j]]
-            if abs(np.linalg.det(M)) < 1e-14 * np.abs(M).max() ** 2:
-                continue
-            z = np.linalg.solve(M, g[[i, j]])
-            if np.all(G @ z <= g + _TOL_VERTEX * (1.0 + np.abs(g))):
-                points.append(z)
-    if not points:
+    """Vertices of the bounded 2-D polytope ``{z : G z ≤ g}`` (pairwise line intersections).
+
+    All pairs at once: numpy's det and solve act on a stack matrix by matrix with the same LAPACK
+    calls as on one, so the vertices are bit for bit those of the pair-by-pair loop it replaced
+    (tests/test_certificate.py holds it to that loop), at a third of the cost."""
+    I, J = np.triu_indices(G.shape[0], 1)
+    M = np.stack([G[I], G[J]], axis=1)  # (pairs, 2, 2): the two faces of each pair
+    regular = np.abs(np.linalg.det(M)) >= 1e-14 * np.abs(M).max(axis=(1, 2)) ** 2
+    if not regular.any():
         return np.empty((0, 2))
-    P = np.unique(np.round(np.array(points, dtype=np.float64), 15), axis=0)
+    rhs = np.stack([g[I[regular]], g[J[regular]]], axis=1)
+    z = np.linalg.solve(M[regular], rhs[..., None])[..., 0]
+    points = z[np.all(z @ G.T <= g + _TOL_VERTEX * (1.0 + np.abs(g)), axis=1)]
+    if not len(points):
+        return np.empty((0, 2))
+    P = np.unique(np.round(points, 15), axis=0)
     centre = P.mean(axis=0)
     order = np.argsort(np.arctan2(P[:, 1] - centre[1], P[:, 0] - centre[0]))
     return np.asarray(P[order], dtype=np.float64)
@@ -272,27 +275,14 @@ def derive_partition(K2: float, D2: float, L: float, phi: float, f_max: float, d
         gamma = 4.0 * max(L, x_star) / c + f_max * dt
         beta = 0.0
 
-    def certify(th: float) -> tuple[float, float, float, float] | None:
-        return _certify(c, beta, gamma, th, x_star, f_max, maps)
-
-    found = certify(theta)
+    found = _certify(c, beta, gamma, theta, x_star, f_max, maps)
     if found is None:
         return PartitionCertificate(
             feasible=False, **head, **empty,
             reason="no invariant polytope of the form of eq. D6 was found for the sampled loop")
     s_bar, x_bar, gamma_c, delta = found
     tol = _TOL_VERTEX * L
-    lo, hi = 0.0, L
-    best = nan
-    if (first := certify(lo)) is not None and first[1] <= L + tol:
-        best = lo
-        for _ in range(_BISECT):
-            mid = 0.5 * (lo + hi)
-            got = certify(mid)
-            if got is not None and got[1] <= L + tol:
-                lo = best = mid
-            else:
-                hi = mid
+    best = _largest_threshold(K2, D2, L, f_max, dt, K1, D1)
     feasible = x_bar <= L + tol
     margin = x_star - (theta + delta)
     if feasible:
@@ -308,6 +298,43 @@ def derive_partition(K2: float, D2: float, L: float, phi: float, f_max: float, d
         feasible=feasible, reason=why, **head, overshoot=delta, discrete_margin=margin,
         position_bound=x_bar, sigma_bound=s_bar, fast_row=(beta, gamma_c),
         recommended_threshold=best, recommended_phi=1.0 - best / L if math.isfinite(best) else nan)
+
+
+@functools.lru_cache(maxsize=1024)
+def _largest_threshold(K2: float, D2: float, L: float, f_max: float, dt: float, K1: float, D1: float) -> float:
+    """The largest θ in [0, L] (bisection to 2⁻⁴⁰ L) whose certified x̄ is ≤ L; NaN if not even θ = 0.
+
+    It does not depend on φ, and it is 41 of the 42 vertex checks of :func:`derive_partition`: kept once
+    per set of its inputs, so that a sweep of φ pays one check per value (the caller has already returned
+    for the models, limits and steps this is not defined for)."""
+    lam_f = _real_poles(K2, D2)[1]  # type: ignore[index]
+    c = -1.0 / lam_f
+    x_star = f_max / K2
+    comp = _real_poles(K1, D1)
+    beta, gamma = (0.0, math.inf) if comp is None else (-comp[0], -f_max / comp[1])
+    A1 = np.array([[0.0, 1.0], [-K1, -D1]])
+    A2 = np.array([[0.0, 1.0], [-K2, -D2]])
+    maps = [rk4_map(A1, dt), rk4_map(A2, dt)]
+    if not math.isfinite(gamma):
+        gamma = 4.0 * max(L, x_star) / c + f_max * dt
+        beta = 0.0
+
+    def certify(th: float) -> tuple[float, float, float, float] | None:
+        return _certify(c, beta, gamma, th, x_star, f_max, maps)
+
+    tol = _TOL_VERTEX * L
+    lo, hi = 0.0, L
+    best = math.nan
+    if (first := certify(lo)) is not None and first[1] <= L + tol:
+        best = lo
+        for _ in range(_BISECT):
+            mid = 0.5 * (lo + hi)
+            got = certify(mid)
+            if got is not None and got[1] <= L + tol:
+                lo = best = mid
+            else:
+                hi = mid
+    return best
 
 
 def invariant_set_polygon(cert: PartitionCertificate, v_span: float) -> NDArray[np.float64]:

@@ -116,8 +116,8 @@ def certify_partition(config: SimConfig) -> PartitionCertificate:
 @functools.lru_cache(maxsize=4096)
 def _derive(K2: float, D2: float, L: float, phi: float, f_max: float, dt: float, K1: float,
             D1: float) -> PartitionCertificate:
-    """derive_partition once per set of its inputs (~70 ms each): a sweep over the force, the gains
-    or Γ certifies each (L, φ, F_max, dt) once."""
+    """derive_partition once per set of its inputs (~2 ms each, its φ-independent part once per set of
+    the others): a sweep over the force, the gains or Γ certifies each (L, φ, F_max, dt) once."""
     return derive_partition(K2, D2, L, phi, f_max, dt, K1=K1, D1=D1)
 
 
@@ -128,10 +128,21 @@ def certified_partition(config: SimConfig) -> tuple[PartitionCertificate, float 
     (eq. D5): the certified threshold is then the largest that holds, (1 − φ*) L with φ*
     just above the certificate's smallest.
     """
-    cert = certify_partition(config)
-    if not cert.feasible and math.isfinite(cert.recommended_phi) and cert.recommended_phi > config.phi:
+    models = config.models
+    if len(models) != 2:
+        raise ConfigError("models", len(models), "the certified partition needs the compliant and the stiff model")
+    (K1, D1), (K2, D2) = _stiffness(models[0]), _stiffness(models[1])
+    return partition_with_raised_phi(K2, D2, float(config.limit), float(config.phi), float(config.f_max),
+                                     float(config.dt), K1, D1)
+
+
+def partition_with_raised_phi(K2: float, D2: float, L: float, phi: float, f_max: float, dt: float, K1: float,
+                              D1: float) -> tuple[PartitionCertificate, float | None]:
+    """:func:`certified_partition` of the numbers it reads (no SimConfig to build: a sweep asks it per row)."""
+    cert = _derive(K2, D2, L, phi, f_max, dt, K1, D1)
+    if not cert.feasible and math.isfinite(cert.recommended_phi) and cert.recommended_phi > phi:
         raised = cert.recommended_phi
-        return certify_partition(dataclasses.replace(config, phi=raised * (1.0 + PHI_SLACK))), raised
+        return _derive(K2, D2, L, raised * (1.0 + PHI_SLACK), f_max, dt, K1, D1), raised
     return cert, None
 
 

@@ -403,9 +403,8 @@ def _available_memory() -> int:
     return 0
 
 
-@functools.lru_cache(maxsize=4096)
-def _certified(limit: float, phi: float, f_max: float, dt: float, models: Any) -> bool:
-    config = SimConfig(limit=limit, phi=phi, f_max=f_max, dt=dt, models=models)
+def _certified(config: SimConfig) -> bool:
+    """Whether the partition's certificate holds (as the certified controller would run it) at ``config``."""
     try:
         cert, _ = certified_partition(config)
     except SmracError:
@@ -415,9 +414,9 @@ def _certified(limit: float, phi: float, f_max: float, dt: float, models: Any) -
 
 def certified_here(config: SimConfig) -> bool:
     """Whether the certified controller's whole certificate holds at ``config``: the partition's (L, φ, F_max,
-    dt) and the end-effector's (docs/safety.md, section 8: the tracking margin and the torque, ~1 s once per
-    distinct set of the fields it reads, then cached)."""
-    if not _certified(float(config.limit), float(config.phi), float(config.f_max), float(config.dt), config.models):
+    dt; ~2 ms per new φ, docs/sweeps.md) and the end-effector's (docs/safety.md, section 8: the tracking
+    margin and the torque, ~1 s once per distinct set of the fields it reads, then cached)."""
+    if not _certified(config):
         return False
     from smrac.controllers import certified_walls
     from smrac.system import arm_geometry
