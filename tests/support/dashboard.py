@@ -48,7 +48,10 @@ CHROMIUM_ARGS = (
 )
 SCENE_READY_JS = """() => {
   const m = window.__viserMutable;
+  // viser fades the canvas in from 5 % opacity over five rendered frames once the environment map is
+  // loaded (HDRJPGEnvironment.tsx): a screenshot before the fade ends is washed out, the box invisible.
   return !!(m && m.scene && m.scene.environment && m.camera && m.canvas
+            && m.canvas.style.opacity === "1"
             && m.nodeRefFromName["GIZMO"] !== undefined);
 }""".replace("GIZMO", GIZMO_NAME)
 TWO_FRAMES_JS = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))"
@@ -218,7 +221,8 @@ def launch_chromium(playwright: Any, *, width: int = 1600, height: int = 900) ->
 
 
 def wait_for_scene(page: Any, timeout_s: float = 60.0) -> None:
-    """Wait for the environment and the gizmo node, then two frames (docs/viser-notes.md)."""
+    """Wait for the environment, the end of the canvas's fade-in and the gizmo node, then two frames
+    (docs/viser-notes.md, B3)."""
     page.wait_for_function(SCENE_READY_JS, timeout=timeout_s * 1000.0)
     page.evaluate(TWO_FRAMES_JS)
 
