@@ -35,7 +35,7 @@ from smrac.commands import SCENARIOS, Command, Pause, Reset, Resume, Scenario, S
 from smrac.config import ForceKind, SimConfig
 from smrac.controllers import ControllerName
 from smrac.errors import ConfigError, SmracError
-from smrac.layout import LOG_COLUMNS, T
+from smrac.layout import T
 from smrac.pacing import Pacer, RateMeter
 from smrac.recorder import CsvRecorder
 from smrac.ringlog import RingLog
@@ -100,9 +100,10 @@ class RealtimeLoop:
         self._stop_at = stop_at
         self._commands: queue.SimpleQueue[Command] = queue.SimpleQueue()
         self._lock = threading.Lock()  # guards the state, the ring, the summary and the snapshot
-        self._hand: tuple[float, float] | None = None
-        self._ring = RingLog(max(1, round(history_s / config.dt)), len(LOG_COLUMNS))
-        self._recorder = CsvRecorder(record) if record is not None else None
+        self._hand: tuple[float, ...] | None = None
+        self._width = len(self._system.layout.LOG_COLUMNS)  # the arm's; a live change keeps the arm
+        self._ring = RingLog(max(1, round(history_s / config.dt)), self._width)
+        self._recorder = CsvRecorder(record, layout=self._system.layout) if record is not None else None
         self.events: collections.deque[tuple[float, str]] = collections.deque(maxlen=200)
         self._thread: threading.Thread | None = None
         self._running = threading.Event()
@@ -117,7 +118,7 @@ class RealtimeLoop:
         self._error: str | None = None
         self._behind_until = 0.0
         self._dropped = 0.0
-        self._last_row: Arr = np.full(len(LOG_COLUMNS), np.nan)
+        self._last_row: Arr = np.full(self._width, np.nan)
         self._snap: Snapshot
         self.compiling = threading.Event()
         """Set while the loop's thread loads or compiles its kernels (``warm=False``), before its first step."""
@@ -154,15 +155,19 @@ class RealtimeLoop:
         if self._recorder is not None:
             self._recorder.close()
 
-    def set_hand(self, point: tuple[float, float] | None) -> None:
-        """Couple the hand spring to ``point`` [m] (base frame), or release it (None)."""
+    def set_hand(self, point: tuple[float, ...] | None) -> None:
+        """Couple the hand spring to ``point`` [m] (base frame; x, y, and z for a spatial arm, where a
+        point without z keeps the end-effector's), or release it (None)."""
         if point is None:
             self._hand = None
             return
-        x, y = float(point[0]), float(point[1])
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ConfigError("hand", point, "must be two finite numbers")
-        self._hand = (x, y)
+        n_axes = self._system.model.n_axes
+        values = tuple(float(v) for v in point)
+        if n_axes == 3 and len(values) == 2:
+            values = (*values, float(self._snap.ee[2]))
+        if len(values) != n_axes or not all(math.isfinite(v) for v in values):
+            raise ConfigError("hand", point, f"must be {n_axes} finite numbers")
+        self._hand = values
 
     def check_params(self, **changes: float) -> SimConfig:
         """The configuration ``changes`` would give, validated field by field (ConfigError if bad).
@@ -245,7 +250,7 @@ class RealtimeLoop:
         rows = self.recent_log(window_s)
         stride = max(1, math.ceil(rows.shape[0] / max_points))
         rows = rows[::-1][::stride][::-1]
-        return {name: np.ascontiguousarray(rows[:, k]) for k, name in enumerate(LOG_COLUMNS)}
+        return {name: np.ascontiguousarray(rows[:, k]) for k, name in enumerate(self._system.layout.LOG_COLUMNS)}
 
     def summary(self) -> Summary:
         """The running summary of everything stepped since start or the last reset."""
@@ -287,9 +292,9 @@ class RealtimeLoop:
         its own: a first switch of controller would otherwise compile for seconds (15–30 s on
         a fresh machine) while someone drags the arm.
         """
-        scratch = np.empty((1, len(LOG_COLUMNS)))
-        hands = np.full((1, 2), np.nan)
-        simulate(self._system.model, self._system.table, self._state.copy(), hands, scratch)
+        scratch = np.empty((1, self._width))
+        hands = np.full((1, self._system.model.n_axes), np.nan)
+        simulate(self._system.model, self._system.table, self._state.copy(), hands, scratch, self._system.robot)
         for name in FAMILY_REPRESENTATIVES:
             try:
                 other = build(dataclasses.replace(self._system.config, controller=name, force="off",
@@ -297,7 +302,7 @@ class RealtimeLoop:
             except SmracError:  # e.g. a custom partition: that family cannot be switched to anyway
                 continue
             if model_family(other) != model_family(self._system):
-                simulate(other.model, other.table, other.initial_state(), hands, scratch)
+                simulate(other.model, other.table, other.initial_state(), hands, scratch, other.robot)
 
     def _reset_state(self) -> None:
         with self._lock:
@@ -311,7 +316,7 @@ class RealtimeLoop:
             self._dropped = 0.0
             self._rate.clear()
             self._pending_config = None
-            self._last_row = np.full(len(LOG_COLUMNS), np.nan)
+            self._last_row = np.full(self._width, np.nan)
             self._snap = self._make_snapshot()
 
     def _apply_commands(self) -> bool:
@@ -380,7 +385,7 @@ class RealtimeLoop:
             finally:
                 self.compile_seconds = time.perf_counter() - self.compile_started
                 self.compiling.clear()
-        chunk = np.empty((self._pacer.max_steps + _FAST_CHUNK, len(LOG_COLUMNS)))
+        chunk = np.empty((self._pacer.max_steps + _FAST_CHUNK, self._width))
         self._pacer.restart(time.perf_counter(), float(self._state[T]))
         while self._running.is_set():
             tick = time.perf_counter()
@@ -430,10 +435,10 @@ class RealtimeLoop:
 
     def _advance(self, rows: Arr) -> None:
         hand = self._hand if self._scenario == "drag" else None
-        hands = np.array([hand if hand is not None else (math.nan, math.nan)])
+        hands = np.array([hand if hand is not None else (math.nan,) * self._system.model.n_axes])
         state = self._state.copy()
         try:
-            done, status = simulate(self._system.model, self._system.table, state, hands, rows)
+            done, status = simulate(self._system.model, self._system.table, state, hands, rows, self._system.robot)
         except Exception as exc:  # a bug or a bad model must not kill the thread
             done, status = 0, -1
             state = self._state  # nothing of the failed call is kept

@@ -14,26 +14,9 @@ from numpy.typing import NDArray
 
 from smrac.arm import _fk, _jacobian
 from smrac.config import SimConfig
-from smrac.layout import (
-    C_F,
-    C_FILTER,
-    C_LYAP,
-    C_TAU,
-    C_TAU_APPLIED,
-    D1,
-    DM1,
-    DM2,
-    N_AXES,
-    N_JOINTS,
-    Q1,
-    Q2,
-    QD,
-    Q,
-    T,
-    axis_slot,
-    gain_slot,
-)
+from smrac.layout import D1, DM1, DM2, T
 from smrac.reference import region_of
+from smrac.robot.dynamics import forward_kinematics, jacobian
 from smrac.system import System
 
 __all__ = ["LoopStatus", "Snapshot", "take_snapshot"]
@@ -50,7 +33,7 @@ class LoopStatus:
     dropped: float = 0.0  # [s] of backlog dropped in all since start or reset
     paused: bool = False
     error: str | None = None
-    hand: tuple[float, float] | None = None
+    hand: tuple[float, ...] | None = None
     scenario: str = "drag"
     violation: float = 0.0  # [m] largest |Δ_1| beyond L so far
     ee_violation: float = 0.0  # [m] largest end-effector distance beyond the box so far
@@ -61,8 +44,8 @@ class LoopStatus:
 class Snapshot:
     """The loop's state at one step boundary, for display. Arrays are copies.
 
-    Shapes: ``q`` (N_JOINTS,), Cartesian vectors (N_AXES,), ``dm`` (N_AXES, 2)
-    per axis (Δ_m1, Δ_m2), ``kx`` (N_AXES, 2) the active [stiffness, damping].
+    Shapes: ``q`` (n_joints,), Cartesian vectors (n_axes,), ``dm`` (n_axes, 2)
+    per axis (Δ_m1, Δ_m2), ``kx`` (n_axes, 2) the active [stiffness, damping].
     """
 
     t: float
@@ -94,12 +77,12 @@ class Snapshot:
     switching_gain: float | None = 0.0  # c of σ = Δ_m1 + c Δ_m2 in force; None: no single σ
     controller: str = "paper"
     ee_violation: float = 0.0  # [m] largest end-effector distance beyond the box so far
-    filter_now: Arr | None = None  # (N_AXES,) the filter's u_f − U over the last step [m/s²]; None: no filter
+    filter_now: Arr | None = None  # (n_axes,) the filter's u_f − U over the last step [m/s²]; None: no filter
     filter_walls: tuple[tuple[float, float], ...] | None = None  # per axis (lo, hi) of Δ_1 [m]
     certificate: dict[str, object] | None = None  # the partition's certificate (velocity, certified)
-    tau: Arr | None = None  # (N_JOINTS,) the torque commanded over the last step [N m]
-    tau_applied: Arr | None = None  # (N_JOINTS,) what the actuators applied of it [N m]
-    tau_max: tuple[float, ...] = ()  # (N_JOINTS,) the actuators' limits [N m]
+    tau: Arr | None = None  # (n_joints,) the torque commanded over the last step [N m]
+    tau_applied: Arr | None = None  # (n_joints,) what the actuators applied of it [N m]
+    tau_max: tuple[float, ...] = ()  # (n_joints,) the actuators' limits [N m]
     tracking_margin: float | None = None  # [m] the certified controller's derived tracking margin ē
 
 
@@ -111,39 +94,49 @@ def take_snapshot(system: System, state: Arr, last_row: Arr, status: LoopStatus,
     no numba: the live loop's first snapshot, taken before a first run on a machine has compiled.
     """
     m, cfg, plan = system.model, system.config, system.plan
-    kernels: tuple[Any, ...] = (_fk, _jacobian, region_of)
-    fk, jac, region = kernels if compiled else tuple(k.py_func for k in kernels)
-    x = np.array(fk(m.l1, m.l2, state[Q1], state[Q2]))
-    J = np.array(jac(m.l1, m.l2, state[Q1], state[Q2])).reshape(2, 2)
+    lay = system.layout
+    na, nj = lay.n_axes, lay.n_joints
+    q, qd = state[lay.Q], state[lay.QD]
+    if system.chain is None:
+        kernels: tuple[Any, ...] = (_fk, _jacobian, region_of)
+        fk, jac, region = kernels if compiled else tuple(k.py_func for k in kernels)
+        x = np.array(fk(m.l1, m.l2, q[0], q[1]))
+        J = np.array(jac(m.l1, m.l2, q[0], q[1])).reshape(2, 2)
+    else:  # a chain's build loaded numba already (its IK); the task rows of p and J
+        region = region_of if compiled else region_of.py_func
+        x = forward_kinematics(system.chain, q)[0][:na]
+        J = jacobian(system.chain, q)[:na]
     regions: list[int] = []
-    kx = np.zeros((N_AXES, 2))
-    dm = np.zeros((N_AXES, 2))
-    d1 = np.zeros(N_AXES)
-    for a in range(N_AXES):
-        base = axis_slot(a)
+    kx = np.zeros((na, 2))
+    dm = np.zeros((na, 2))
+    d1 = np.zeros(na)
+    for a in range(na):
+        base = lay.axis_slot(a)
         dm[a] = state[base + DM1], state[base + DM2]
         d1[a] = state[base + D1]
         i = region(m.H, m.strict, m.cell_start, m.cell_model, dm[a, 0], dm[a, 1])
         regions.append(i + 1)
         if i >= 0:
-            g = gain_slot(a, i, m.n_models)
+            g = lay.gain_slot(a, i, m.n_models)
             kx[a] = state[g], state[g + 1]
+    C_F, C_LYAP, C_FILTER, C_TAU, C_TAU_APPLIED = (
+        lay.C_F, lay.C_LYAP, lay.C_FILTER, lay.C_TAU, lay.C_TAU_APPLIED)
     return Snapshot(
         t=float(state[T]), rtf=status.rtf, behind=status.behind, dropped=status.dropped,
-        paused=status.paused, error=status.error, q=state[Q].copy(), ee=x, ee_vel=J @ state[QD],
+        paused=status.paused, error=status.error, q=q.copy(), ee=x, ee_vel=J @ qd,
         xr=np.array(cfg.x_d) + d1, x_d=np.array(cfg.x_d), dm=dm,
-        force=np.nan_to_num(last_row[C_F:C_F + N_AXES]), region=tuple(regions),
+        force=np.nan_to_num(last_row[C_F:C_F + na]), region=tuple(regions),
         hand=None if status.hand is None else np.array(status.hand), kx=kx,
-        lyap=np.array(last_row[C_LYAP:C_LYAP + N_AXES]), violation=status.violation,
+        lyap=np.array(last_row[C_LYAP:C_LYAP + na]), violation=status.violation,
         cqlf_ok=system.cqlf.feasible, cqlf_message=system.cqlf.message, config=cfg,
         scenario=status.scenario, steps=status.steps, warnings=system.warnings, notes=system.notes,
         threshold=system.threshold, switching_gain=system.switching_gain, controller=cfg.controller,
         ee_violation=status.ee_violation,
         filter_now=None if plan is None or plan.filter_walls is None else np.nan_to_num(
-            last_row[C_FILTER:C_FILTER + N_AXES]),
+            last_row[C_FILTER:C_FILTER + na]),
         filter_walls=None if plan is None else plan.filter_walls,
         certificate=None if plan is None or plan.certificate is None else plan.certificate.as_dict(),
-        tau=np.nan_to_num(last_row[C_TAU:C_TAU + N_JOINTS]),
-        tau_applied=np.nan_to_num(last_row[C_TAU_APPLIED:C_TAU_APPLIED + N_JOINTS]), tau_max=tuple(m.tau_max),
+        tau=np.nan_to_num(last_row[C_TAU:C_TAU + nj]),
+        tau_applied=np.nan_to_num(last_row[C_TAU_APPLIED:C_TAU_APPLIED + nj]), tau_max=tuple(m.tau_max),
         tracking_margin=None if plan is None or plan.tracking is None else plan.tracking.margin,
     )

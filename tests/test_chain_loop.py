@@ -79,7 +79,7 @@ def test_the_torque_realises_the_task_and_the_posture_in_pinocchio(orient: bool)
     system = build(config)
     m, chain = system.model, system.chain
     assert chain is not None and m.orient_on is orient
-    na, k = m.n_axes, m.n_axes + (3 if orient else 0)
+    na = m.n_axes
     gravity = system.robot[2]  # type: ignore[index]
     model, data, frame = _pin_model(source.urdf, source.ee_frame, gravity, chain.joint_names)
     rng = np.random.default_rng(_SEED)
@@ -94,7 +94,7 @@ def test_the_torque_realises_the_task_and_the_posture_in_pinocchio(orient: bool)
         chain_terms(chain.arrays, q, qd, gravity, p, R, J, jdqd, M, h)
         tau = chain_control_torque(m, q, qd, p, R, J, jdqd, M, h, xr, fm)
         # pinocchio's own terms and forward dynamics, under the true force (= the measured one here)
-        pp, Mp, hp, Jp, jdqdp = _pin_terms(model, data, frame, q, qd)
+        pp, Mp, _, Jp, jdqdp = _pin_terms(model, data, frame, q, qd)
         rows = [*range(na), *([3, 4, 5] if orient else [])]
         Jt = Jp[rows]
         qdd = pin.aba(model, data, q, qd, tau + Jp[:3].T @ fm)
@@ -182,12 +182,12 @@ def test_arm_errors_are_one_line() -> None:
     _need_panda()
     with pytest.raises(ConfigError, match=r"^x_d = \(0\.0, 0\.3\): needs 3 numbers for a spatial arm"):
         build(dataclasses.replace(SimConfig(arm="panda"), x_d=(0.0, 0.3)))
-    with pytest.raises(ConfigError, match="^controller = 'certified': has an end-effector certificate for the "
-                                          "planar two-link arm only"):
+    with pytest.raises(ConfigError, match=r"^controller = 'certified': has an end-effector certificate for the "
+                                          r"planar two-link arm only"):
         build(SimConfig(arm="three_link", x_d=(0.0, 0.9), limit=0.4, controller="certified"))
     with pytest.raises(ConfigError, match=r"^arm = 'scara': is not a known arm \(known: two_link, three_link, "):
         build(SimConfig(arm="scara"))
-    with pytest.raises(ConfigError, match="^limit = 1.5: puts .* of the safety box out of the arm's reach"):
+    with pytest.raises(ConfigError, match=r"^limit = 1\.5: puts .* of the safety box out of the arm's reach"):
         build(SimConfig(arm="three_link", x_d=(0.0, 0.9), limit=1.5))
-    with pytest.raises(ConfigError, match="^arm = 'three_link': names an arm, and urdf"):
+    with pytest.raises(ConfigError, match=r"^arm = 'three_link': names an arm, and urdf"):
         SimConfig(arm="three_link", urdf=str(DEFAULT_URDF))
