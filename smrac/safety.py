@@ -17,7 +17,7 @@ from smrac import brake
 from smrac.config import SimConfig
 from smrac.controllers import certified_partition, certified_walls
 from smrac.errors import ConfigError
-from smrac.system import arm_geometry
+from smrac.system import arm_chain, arm_geometry
 
 __all__ = ["FILTER_ASSUMPTIONS", "SafetyReport", "safety_report"]
 
@@ -86,16 +86,21 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
     failures: list[str] = [] if cert.feasible else [f"the switching surface: {cert.reason}"]
     walls: tuple[tuple[float, float], ...] = ()
     tracking: dict[str, Any] = {}
-    arm = arm_geometry(config.urdf)
+    chain = arm_chain(config)
     tracked = None
-    try:
-        walls, tracked = certified_walls(config, arm)
-        tracking = dataclasses.asdict(tracked)
-        failures.extend(tracked.failures)
-        for lo, hi in walls:
-            brake.validate(lo, hi, float(config.brake_decel), float(config.dt))
-    except ConfigError as exc:
-        failures.append(f"the filter cannot be built: {exc}")
+    if chain is not None:  # the derivation (docs/safety.md, section 8) is the two-link arm's: nothing is claimed
+        failures.append(f"the end-effector certificate: derived for the planar two-link arm only (docs/safety.md, "
+                        f"section 8); for {chain.name} ({chain.n} joints) the tracking and torque bounds are not "
+                        "derived, so nothing beyond the switching surface is certified")
+    else:
+        try:
+            walls, tracked = certified_walls(config, arm_geometry(config.urdf))
+            tracking = dataclasses.asdict(tracked)
+            failures.extend(tracked.failures)
+            for lo, hi in walls:
+                brake.validate(lo, hi, float(config.brake_decel), float(config.dt))
+        except ConfigError as exc:
+            failures.append(f"the filter cannot be built: {exc}")
     feasible = not failures
     guarantee = "none"
     if feasible and tracked is not None:
@@ -108,7 +113,8 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
                      f"τ_max); the reference model switches on |Δ_m1 + {cert.velocity_gain:.4g} s·Δ_m2| = "
                      f"{cert.threshold:.5g} m{phi_note} and stays within {cert.position_bound:.6g} m while the "
                      "filter is idle")
-    largest = float(config.limit) if feasible else (_largest_box(config, progress) if search_box else math.nan)
+    searched = search_box and chain is None
+    largest = float(config.limit) if feasible else (_largest_box(config, progress) if searched else math.nan)
     reason = ("holds" if feasible else failures[0]) if failures or feasible else cert.reason
     return SafetyReport(feasible=feasible, reason=reason, guarantee=guarantee, partition=cert.as_dict(),
                         tracking=tracking, filter_walls=walls, inner_margin=float(config.inner_margin),

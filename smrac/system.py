@@ -371,7 +371,7 @@ def _arm_cached(path: str) -> ArmGeometry:
 
 
 def arm_geometry(urdf: str | None) -> ArmGeometry:
-    """The arm of a URDF path (None: the project's), read once."""
+    """The two-link arm of a URDF path (None: the project's), read once (a chain: :func:`arm_chain`)."""
     return _arm(urdf)
 
 
@@ -432,6 +432,9 @@ def box_reaches_singular(x_d: tuple[float, ...], limit: float, arm: ArmGeometry)
 
 def workspace_warnings(config: SimConfig) -> tuple[str, ...]:
     """The warnings :func:`build` would attach about the safety box (ConfigError if it would refuse)."""
+    chain = arm_chain(config)
+    if chain is not None:  # a chain's build is its IK and sampled box check
+        return build(dataclasses.replace(config, controller="paper", plant="smrac", duration=0.0)).warnings
     arm = _arm(config.urdf)
     _check_workspace(config, arm)
     return _singular_box_warnings(config, arm)

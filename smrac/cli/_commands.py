@@ -181,6 +181,10 @@ def cmd_certify(args: argparse.Namespace) -> int:
     # the largest-box search's progress, on a terminal only (as the other commands' progress bars)
     tell = (lambda line: print(line, file=sys.stderr, flush=True)) if sys.stderr.isatty() and not args.json else None
     urdf = pathlib.Path(config.urdf) if config.urdf else DEFAULT_URDF
+    if config.arm is not None:
+        from smrac.robot.catalog import resolve_arm
+
+        urdf = resolve_arm(config.arm).urdf
     # The same inputs, URDF and code give the same figures: kept on disk (smrac/_result_cache.py), a repeat
     # needs neither numba nor cvxpy.
     warnings, safety, partition_report, hurwitz, used, source, solved = cached(
@@ -269,6 +273,8 @@ def _print_safety(report: Any) -> None:
             print(f"  fails: {failure}")
         if math.isfinite(report.largest_box):
             print(f"  the largest box around x_d that holds with these settings: L = {report.largest_box:.3f} m")
+        elif not t:
+            print("  no smaller box was searched: the end-effector certificate could not be evaluated here")
         else:
             print("  no box around x_d holds with these settings (lower accel_limit or speed_limit, or raise K_p)")
     print("  assuming:")
