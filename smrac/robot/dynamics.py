@@ -63,8 +63,8 @@ Arr = NDArray[np.float64]
 
 
 @kernel
-def _rotation(R0: Arr, axis: Arr, angle: float, out: Arr) -> None:
-    """out = R0 · Rot(axis, angle) (Rodrigues: Rot = c 1 + s [a]× + (1 − c) a aᵀ)."""
+def _rotate(Ro: Arr, axis: Arr, angle: float) -> None:
+    """Ro ← Ro · Rot(axis, angle), in place (Rodrigues: Rot = c 1 + s [a]× + (1 − c) a aᵀ)."""
     c, s = math.cos(angle), math.sin(angle)
     x, y, z = axis[0], axis[1], axis[2]
     t = 1.0 - c
@@ -72,10 +72,10 @@ def _rotation(R0: Arr, axis: Arr, angle: float, out: Arr) -> None:
     r10, r11, r12 = t * x * y + s * z, c + t * y * y, t * y * z - s * x
     r20, r21, r22 = t * x * z - s * y, t * y * z + s * x, c + t * z * z
     for k in range(3):
-        a0, a1, a2 = R0[k, 0], R0[k, 1], R0[k, 2]
-        out[k, 0] = a0 * r00 + a1 * r10 + a2 * r20
-        out[k, 1] = a0 * r01 + a1 * r11 + a2 * r21
-        out[k, 2] = a0 * r02 + a1 * r12 + a2 * r22
+        a0, a1, a2 = Ro[k, 0], Ro[k, 1], Ro[k, 2]
+        Ro[k, 0] = a0 * r00 + a1 * r10 + a2 * r20
+        Ro[k, 1] = a0 * r01 + a1 * r11 + a2 * r21
+        Ro[k, 2] = a0 * r02 + a1 * r12 + a2 * r22
 
 
 @kernel
@@ -83,31 +83,28 @@ def _poses(c: ChainArrays, q: Arr, Rw: Arr, o: Arr, z: Arr) -> None:
     """Each moving joint's frame in the base frame: rotation Rw (n, 3, 3), origin o (n, 3), axis z (n, 3).
 
     ``T_i = T_{i−1} · T_origin,i · T_motion,i(q_i)``; the axis is fixed in the frame before the motion.
+    Rw[i] holds T_{i−1} · T_origin,i's rotation until the motion is applied.
     """
     jtype, axis, origin_R, origin_p = c[0], c[1], c[2], c[3]
     n = jtype.shape[0]
-    Rp = np.eye(3)
-    Ro = np.empty((3, 3))
-    op0 = op1 = op2 = 0.0
     for i in range(n):
-        if i > 0:
+        oR, op, Ro = origin_R[i], origin_p[i], Rw[i]
+        if i == 0:  # T_{−1} is the base frame
+            Ro[:, :] = oR
+            o[0, 0], o[0, 1], o[0, 2] = op[0], op[1], op[2]
+        else:
             Rp = Rw[i - 1]
-            op0, op1, op2 = o[i - 1, 0], o[i - 1, 1], o[i - 1, 2]
-        oR, op = origin_R[i], origin_p[i]
-        for k in range(3):
-            Ro[k, 0] = Rp[k, 0] * oR[0, 0] + Rp[k, 1] * oR[1, 0] + Rp[k, 2] * oR[2, 0]
-            Ro[k, 1] = Rp[k, 0] * oR[0, 1] + Rp[k, 1] * oR[1, 1] + Rp[k, 2] * oR[2, 1]
-            Ro[k, 2] = Rp[k, 0] * oR[0, 2] + Rp[k, 1] * oR[1, 2] + Rp[k, 2] * oR[2, 2]
+            for k in range(3):
+                Ro[k, 0] = Rp[k, 0] * oR[0, 0] + Rp[k, 1] * oR[1, 0] + Rp[k, 2] * oR[2, 0]
+                Ro[k, 1] = Rp[k, 0] * oR[0, 1] + Rp[k, 1] * oR[1, 1] + Rp[k, 2] * oR[2, 1]
+                Ro[k, 2] = Rp[k, 0] * oR[0, 2] + Rp[k, 1] * oR[1, 2] + Rp[k, 2] * oR[2, 2]
+                o[i, k] = o[i - 1, k] + Rp[k, 0] * op[0] + Rp[k, 1] * op[1] + Rp[k, 2] * op[2]
         a = axis[i]
         for k in range(3):
             z[i, k] = Ro[k, 0] * a[0] + Ro[k, 1] * a[1] + Ro[k, 2] * a[2]
-        o[i, 0] = op0 + Rp[0, 0] * op[0] + Rp[0, 1] * op[1] + Rp[0, 2] * op[2]
-        o[i, 1] = op1 + Rp[1, 0] * op[0] + Rp[1, 1] * op[1] + Rp[1, 2] * op[2]
-        o[i, 2] = op2 + Rp[2, 0] * op[0] + Rp[2, 1] * op[1] + Rp[2, 2] * op[2]
         if jtype[i] == 0:  # revolute: rotate about the axis
-            _rotation(Ro, a, q[i], Rw[i])
+            _rotate(Ro, a, q[i])
         else:  # prismatic: translate along it
-            Rw[i, :, :] = Ro
             for k in range(3):
                 o[i, k] += z[i, k] * q[i]
 
@@ -134,7 +131,8 @@ def _cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> 
 def chain_fk(c: ChainArrays, q: Arr, p: Arr, R: Arr) -> None:
     """Forward kinematics: fills the ee position p (3,) [m] and orientation R (3, 3) in the base frame."""
     n = c[0].shape[0]
-    Rw, o, z = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 3))
+    work = np.empty(15 * n)
+    Rw, o, z = work[: 9 * n].reshape((n, 3, 3)), work[9 * n : 12 * n].reshape((n, 3)), work[12 * n :].reshape((n, 3))
     _poses(c, q, Rw, o, z)
     _ee_pose(c, Rw, o, p, R)
 
@@ -159,11 +157,13 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
     """
     jtype, mass, com, inertia = c[0], c[4], c[5], c[6]
     n = jtype.shape[0]
-    Rw, o, z = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 3))
+    work = np.empty(33 * n)  # one allocation for the work arrays
+    Rw, o, z = work[: 9 * n].reshape((n, 3, 3)), work[9 * n : 12 * n].reshape((n, 3)), work[12 * n : 15 * n].reshape(
+        (n, 3))
     _poses(c, q, Rw, o, z)
     _ee_pose(c, Rw, o, p, R)
     # per body: its f (0:3), n about its com (3:6), d = c_i − o_i (6:9), world inertia (9:18)
-    B = np.empty((n, 18))
+    B = work[15 * n :].reshape((n, 18))
     w0 = w1 = w2 = 0.0  # ω_{i−1}
     al0 = al1 = al2 = 0.0  # α_{i−1}
     a0 = a1 = a2 = 0.0  # a_{i−1}
