@@ -124,7 +124,9 @@ def _mujoco(chain: Chain) -> tuple[Any, Any, int, list[int]]:
 def oracles(request: pytest.FixtureRequest) -> Oracles:
     path, ee = ARMS[request.param]()
     chain = load_chain(path, ee)
-    return Oracles(chain, *_pinocchio(chain), *_mujoco(chain))
+    pin_model, pin_data, frame = _pinocchio(chain)
+    mj_model, mj_data, ee_body, dofs = _mujoco(chain)
+    return Oracles(chain, pin_model, pin_data, frame, mj_model, mj_data, ee_body, dofs)
 
 
 def _states(chain: Chain, seed: int) -> list[tuple[Arr, Arr, Arr, Arr, Arr]]:
