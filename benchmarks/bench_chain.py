@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from smrac._jit import kernel
+from smrac._jit import load_numba
 from smrac.robot import Chain, ChainArrays, chain_terms, load_chain, resolve_arm
 
 ARMS = ("two_link", "three_link", "panda")
@@ -39,11 +39,15 @@ TARGET_US = 10.0
 Arr = NDArray[np.float64]
 
 
-@kernel
-def _compiled_loop(c: ChainArrays, Q: Arr, QD: Arr, gravity: Arr, p: Arr, R: Arr, J: Arr, jdqd: Arr, M: Arr,
-                   h: Arr) -> None:
+def _loop(c: ChainArrays, Q: Arr, QD: Arr, gravity: Arr, p: Arr, R: Arr, J: Arr, jdqd: Arr, M: Arr, h: Arr) -> None:
     for k in range(Q.shape[0]):
         chain_terms(c, Q[k], QD[k], gravity, p, R, J, jdqd, M, h)
+
+
+def _compiled_loop() -> Any:
+    """:func:`_loop` compiled without numba's disk cache: numba would keep, in a cached copy, the
+    chain_terms of when it was cached (it keys a file's cache on that file alone, smrac._jit)."""
+    return load_numba().njit(nogil=True)(_loop)
 
 
 def _pinocchio(chain: Chain) -> tuple[Any, Any, int]:
@@ -85,8 +89,10 @@ def bench(name: str, states: int, rounds: int) -> dict[str, float]:
         for q, qd in zip(qs, qds, strict=True):
             chain_terms(c, q, qd, g, p, R, J, jdqd, M, h)
 
+    loop = _compiled_loop()
+
     def ours_compiled() -> None:
-        _compiled_loop(c, Q, QD, g, p, R, J, jdqd, M, h)
+        loop(c, Q, QD, g, p, R, J, jdqd, M, h)
 
     def pin_three() -> None:
         for q, qd in zip(qs, qds, strict=True):

@@ -30,8 +30,9 @@ the closed-loop step is compiled numba that cannot call them at all; the sweeps 
 step, and from Python they are faster than pinocchio's own ``crba + nle + computeFrameJacobian``
 (``python -m benchmarks.bench_chain``). The tests hold them to pinocchio and MuJoCo to 1e-9.
 :func:`chain_forward_dynamics` solves ``M q̈ = b`` with a Cholesky factorisation written here: M is
-symmetric positive definite and n is small (n ≤ 10), where it is several times faster than
-``np.linalg.solve`` in numba (LAPACK's call and checks, and its allocations, dominate).
+symmetric positive definite and n is small, where it is 4–10 times faster than ``np.linalg.solve``
+in numba (measured for n = 2, 3, 7: 0.09, 0.13, 0.43 µs against 0.95, 0.76, 1.6 µs, on a loaded
+machine; LAPACK's call, its checks and its allocations dominate at this size).
 
 Each kernel allocates its few work arrays with ``np.empty`` per call; the wrappers at the end allocate
 numpy results for everyone else.
@@ -63,48 +64,42 @@ Arr = NDArray[np.float64]
 
 
 @kernel
-def _rotate(Ro: Arr, axis: Arr, angle: float) -> None:
-    """Ro ← Ro · Rot(axis, angle), in place (Rodrigues: Rot = c 1 + s [a]× + (1 − c) a aᵀ)."""
-    c, s = math.cos(angle), math.sin(angle)
-    x, y, z = axis[0], axis[1], axis[2]
-    t = 1.0 - c
-    r00, r01, r02 = c + t * x * x, t * x * y - s * z, t * x * z + s * y
-    r10, r11, r12 = t * x * y + s * z, c + t * y * y, t * y * z - s * x
-    r20, r21, r22 = t * x * z - s * y, t * y * z + s * x, c + t * z * z
-    for k in range(3):
-        a0, a1, a2 = Ro[k, 0], Ro[k, 1], Ro[k, 2]
-        Ro[k, 0] = a0 * r00 + a1 * r10 + a2 * r20
-        Ro[k, 1] = a0 * r01 + a1 * r11 + a2 * r21
-        Ro[k, 2] = a0 * r02 + a1 * r12 + a2 * r22
-
-
-@kernel
 def _poses(c: ChainArrays, q: Arr, Rw: Arr, o: Arr, z: Arr) -> None:
     """Each moving joint's frame in the base frame: rotation Rw (n, 3, 3), origin o (n, 3), axis z (n, 3).
 
-    ``T_i = T_{i−1} · T_origin,i · T_motion,i(q_i)``; the axis is fixed in the frame before the motion.
-    Rw[i] holds T_{i−1} · T_origin,i's rotation until the motion is applied.
+    ``T_i = T_{i−1} · T_origin,i · T_motion,i(q_i)``; the axis is fixed in the frame before the motion,
+    and the motion is a rotation by Rodrigues' formula ``c 1 + s [a]× + (1 − c) a aᵀ`` or a translation.
+    (Elements are indexed in place throughout: a view such as ``Rw[i]`` costs a reference count each.)
     """
     jtype, axis, origin_R, origin_p = c[0], c[1], c[2], c[3]
     n = jtype.shape[0]
     for i in range(n):
-        oR, op, Ro = origin_R[i], origin_p[i], Rw[i]
         if i == 0:  # T_{−1} is the base frame
-            Ro[:, :] = oR
-            o[0, 0], o[0, 1], o[0, 2] = op[0], op[1], op[2]
-        else:
-            Rp = Rw[i - 1]
             for k in range(3):
-                Ro[k, 0] = Rp[k, 0] * oR[0, 0] + Rp[k, 1] * oR[1, 0] + Rp[k, 2] * oR[2, 0]
-                Ro[k, 1] = Rp[k, 0] * oR[0, 1] + Rp[k, 1] * oR[1, 1] + Rp[k, 2] * oR[2, 1]
-                Ro[k, 2] = Rp[k, 0] * oR[0, 2] + Rp[k, 1] * oR[1, 2] + Rp[k, 2] * oR[2, 2]
-                o[i, k] = o[i - 1, k] + Rp[k, 0] * op[0] + Rp[k, 1] * op[1] + Rp[k, 2] * op[2]
-        a = axis[i]
+                Rw[0, k, 0], Rw[0, k, 1], Rw[0, k, 2] = origin_R[0, k, 0], origin_R[0, k, 1], origin_R[0, k, 2]
+                o[0, k] = origin_p[0, k]
+        else:
+            for k in range(3):
+                p0, p1, p2 = Rw[i - 1, k, 0], Rw[i - 1, k, 1], Rw[i - 1, k, 2]
+                Rw[i, k, 0] = p0 * origin_R[i, 0, 0] + p1 * origin_R[i, 1, 0] + p2 * origin_R[i, 2, 0]
+                Rw[i, k, 1] = p0 * origin_R[i, 0, 1] + p1 * origin_R[i, 1, 1] + p2 * origin_R[i, 2, 1]
+                Rw[i, k, 2] = p0 * origin_R[i, 0, 2] + p1 * origin_R[i, 1, 2] + p2 * origin_R[i, 2, 2]
+                o[i, k] = o[i - 1, k] + p0 * origin_p[i, 0] + p1 * origin_p[i, 1] + p2 * origin_p[i, 2]
+        x, y, w = axis[i, 0], axis[i, 1], axis[i, 2]
         for k in range(3):
-            z[i, k] = Ro[k, 0] * a[0] + Ro[k, 1] * a[1] + Ro[k, 2] * a[2]
-        if jtype[i] == 0:  # revolute: rotate about the axis
-            _rotate(Ro, a, q[i])
-        else:  # prismatic: translate along it
+            z[i, k] = Rw[i, k, 0] * x + Rw[i, k, 1] * y + Rw[i, k, 2] * w
+        if jtype[i] == 0:  # revolute: Rw[i] ← Rw[i] · Rot(a, q_i)
+            cq, sq = math.cos(q[i]), math.sin(q[i])
+            t = 1.0 - cq
+            r00, r01, r02 = cq + t * x * x, t * x * y - sq * w, t * x * w + sq * y
+            r10, r11, r12 = t * x * y + sq * w, cq + t * y * y, t * y * w - sq * x
+            r20, r21, r22 = t * x * w - sq * y, t * y * w + sq * x, cq + t * w * w
+            for k in range(3):
+                a0, a1, a2 = Rw[i, k, 0], Rw[i, k, 1], Rw[i, k, 2]
+                Rw[i, k, 0] = a0 * r00 + a1 * r10 + a2 * r20
+                Rw[i, k, 1] = a0 * r01 + a1 * r11 + a2 * r21
+                Rw[i, k, 2] = a0 * r02 + a1 * r12 + a2 * r22
+        else:  # prismatic: translate along the axis
             for k in range(3):
                 o[i, k] += z[i, k] * q[i]
 
@@ -113,12 +108,11 @@ def _poses(c: ChainArrays, q: Arr, Rw: Arr, o: Arr, z: Arr) -> None:
 def _ee_pose(c: ChainArrays, Rw: Arr, o: Arr, p: Arr, R: Arr) -> None:
     """p, R of the ee frame from the last joint frame's pose: ``T_ee = T_{n−1} · (ee_R, ee_p)``."""
     ee_R, ee_p = c[7], c[8]
-    n = Rw.shape[0]
-    Rn = Rw[n - 1]
+    i = Rw.shape[0] - 1
     for k in range(3):
-        p[k] = o[n - 1, k] + Rn[k, 0] * ee_p[0] + Rn[k, 1] * ee_p[1] + Rn[k, 2] * ee_p[2]
+        p[k] = o[i, k] + Rw[i, k, 0] * ee_p[0] + Rw[i, k, 1] * ee_p[1] + Rw[i, k, 2] * ee_p[2]
         for m in range(3):
-            R[k, m] = Rn[k, 0] * ee_R[0, m] + Rn[k, 1] * ee_R[1, m] + Rn[k, 2] * ee_R[2, m]
+            R[k, m] = Rw[i, k, 0] * ee_R[0, m] + Rw[i, k, 1] * ee_R[1, m] + Rw[i, k, 2] * ee_R[2, m]
 
 
 @kernel
@@ -187,17 +181,15 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
             a0, a1, a2 = a0 + 2.0 * x0, a1 + 2.0 * x1, a2 + 2.0 * x2
         op0, op1, op2 = o[i, 0], o[i, 1], o[i, 2]
         # the body: d = Rw c, I = Rw I Rwᵀ, f and n
-        Ri, ci, Ii = Rw[i], com[i], inertia[i]
-        d0 = Ri[0, 0] * ci[0] + Ri[0, 1] * ci[1] + Ri[0, 2] * ci[2]
-        d1 = Ri[1, 0] * ci[0] + Ri[1, 1] * ci[1] + Ri[1, 2] * ci[2]
-        d2 = Ri[2, 0] * ci[0] + Ri[2, 1] * ci[1] + Ri[2, 2] * ci[2]
-        Iw = B[i, 9:18]
+        d0 = Rw[i, 0, 0] * com[i, 0] + Rw[i, 0, 1] * com[i, 1] + Rw[i, 0, 2] * com[i, 2]
+        d1 = Rw[i, 1, 0] * com[i, 0] + Rw[i, 1, 1] * com[i, 1] + Rw[i, 1, 2] * com[i, 2]
+        d2 = Rw[i, 2, 0] * com[i, 0] + Rw[i, 2, 1] * com[i, 1] + Rw[i, 2, 2] * com[i, 2]
         for r in range(3):
-            t0 = Ri[r, 0] * Ii[0, 0] + Ri[r, 1] * Ii[1, 0] + Ri[r, 2] * Ii[2, 0]
-            t1 = Ri[r, 0] * Ii[0, 1] + Ri[r, 1] * Ii[1, 1] + Ri[r, 2] * Ii[2, 1]
-            t2 = Ri[r, 0] * Ii[0, 2] + Ri[r, 1] * Ii[1, 2] + Ri[r, 2] * Ii[2, 2]
+            t0 = Rw[i, r, 0] * inertia[i, 0, 0] + Rw[i, r, 1] * inertia[i, 1, 0] + Rw[i, r, 2] * inertia[i, 2, 0]
+            t1 = Rw[i, r, 0] * inertia[i, 0, 1] + Rw[i, r, 1] * inertia[i, 1, 1] + Rw[i, r, 2] * inertia[i, 2, 1]
+            t2 = Rw[i, r, 0] * inertia[i, 0, 2] + Rw[i, r, 1] * inertia[i, 1, 2] + Rw[i, r, 2] * inertia[i, 2, 2]
             for s in range(3):
-                Iw[3 * r + s] = t0 * Ri[s, 0] + t1 * Ri[s, 1] + t2 * Ri[s, 2]
+                B[i, 9 + 3 * r + s] = t0 * Rw[i, s, 0] + t1 * Rw[i, s, 1] + t2 * Rw[i, s, 2]
         x0, x1, x2 = _cross(al0, al1, al2, d0, d1, d2)
         y0, y1, y2 = _cross(w0, w1, w2, d0, d1, d2)
         y0, y1, y2 = _cross(w0, w1, w2, y0, y1, y2)
@@ -205,13 +197,13 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
         B[i, 0] = m * (a0 + x0 + y0 - g0)
         B[i, 1] = m * (a1 + x1 + y1 - g1)
         B[i, 2] = m * (a2 + x2 + y2 - g2)
-        Iw0 = Iw[0] * w0 + Iw[1] * w1 + Iw[2] * w2
-        Iw1 = Iw[3] * w0 + Iw[4] * w1 + Iw[5] * w2
-        Iw2 = Iw[6] * w0 + Iw[7] * w1 + Iw[8] * w2
+        Iw0 = B[i, 9] * w0 + B[i, 10] * w1 + B[i, 11] * w2
+        Iw1 = B[i, 12] * w0 + B[i, 13] * w1 + B[i, 14] * w2
+        Iw2 = B[i, 15] * w0 + B[i, 16] * w1 + B[i, 17] * w2
         y0, y1, y2 = _cross(w0, w1, w2, Iw0, Iw1, Iw2)
-        B[i, 3] = Iw[0] * al0 + Iw[1] * al1 + Iw[2] * al2 + y0
-        B[i, 4] = Iw[3] * al0 + Iw[4] * al1 + Iw[5] * al2 + y1
-        B[i, 5] = Iw[6] * al0 + Iw[7] * al1 + Iw[8] * al2 + y2
+        B[i, 3] = B[i, 9] * al0 + B[i, 10] * al1 + B[i, 11] * al2 + y0
+        B[i, 4] = B[i, 12] * al0 + B[i, 13] * al1 + B[i, 14] * al2 + y1
+        B[i, 5] = B[i, 15] * al0 + B[i, 16] * al1 + B[i, 17] * al2 + y2
         B[i, 6], B[i, 7], B[i, 8] = d0, d1, d2
 
     # The ee point: J's columns and J̇q̇ = (a_ee, α_{n−1}), r = p − o_{n−1}.
@@ -253,14 +245,13 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
         # add body i to the composite: I_O += I_c + m (|c|² 1 − c cᵀ), c = o_i + d
         m = mass[i]
         c0, c1, c2 = o[i, 0] + d0, o[i, 1] + d1, o[i, 2] + d2
-        Iw = B[i, 9:18]
         mcc = m * (c0 * c0 + c1 * c1 + c2 * c2)
-        I00 += Iw[0] + mcc - m * c0 * c0
-        I11 += Iw[4] + mcc - m * c1 * c1
-        I22 += Iw[8] + mcc - m * c2 * c2
-        I01 += Iw[1] - m * c0 * c1
-        I02 += Iw[2] - m * c0 * c2
-        I12 += Iw[5] - m * c1 * c2
+        I00 += B[i, 9] + mcc - m * c0 * c0
+        I11 += B[i, 13] + mcc - m * c1 * c1
+        I22 += B[i, 17] + mcc - m * c2 * c2
+        I01 += B[i, 10] - m * c0 * c1
+        I02 += B[i, 11] - m * c0 * c2
+        I12 += B[i, 14] - m * c1 * c2
         mc += m
         e0, e1, e2 = e0 + m * c0, e1 + m * c1, e2 + m * c2
         # the composite's force under a unit q̈_i
