@@ -8,6 +8,7 @@ takes it (pinocchio: buildReducedModel; MuJoCo: the branch's joints deleted, so 
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import pathlib
 from typing import Any
@@ -292,3 +293,55 @@ def test_two_link_matches_the_closed_forms() -> None:
                two_link.forward_dynamics(arm, q, qd, tau, f[:2], two_link.GRAVITY))
         # planar: the ee stays in the plane and turns about z only
         assert ours["p"][2] == 0.0 and np.all(ours["J"][2] == 0.0) and np.all(ours["J"][3:5] == 0.0)
+
+
+_PROBE = """
+import numpy as np
+from smrac.robot import load_chain, resolve_arm
+from smrac._robot_probe import probe
+p, R = np.empty(3), np.empty((3, 3))
+probe(load_chain(resolve_arm("two_link").urdf).arrays, np.array([0.3, 0.5]), p, R)
+print(repr(p.tolist()))
+"""
+_CALLER = """
+from smrac._jit import kernel
+from smrac.robot.dynamics import chain_fk
+
+
+@kernel
+def probe(c, q, p, R):
+    chain_fk(c, q, p, R)
+"""
+
+
+def test_an_edited_robot_kernel_reaches_a_cached_caller(tmp_path: pathlib.Path) -> None:
+    """A kernel in smrac/ that calls smrac/robot's (as smrac/step.py will) links them into its own cache,
+    which numba keys on the caller's file alone; smrac._jit's stamp must cover smrac/robot to clear it.
+
+    In a private copy of the package with such a caller: run it (compiling and caching it), move the
+    ee 0.85 m further along the last link in dynamics.py, run again: p must move by 0.85 (cos, sin)(q1 + q2).
+    """
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    repo = pathlib.Path(__file__).resolve().parent.parent
+    shutil.copytree(repo / "smrac", tmp_path / "smrac", ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(repo / "urdf", tmp_path / "urdf")
+    (tmp_path / "smrac" / "_robot_probe.py").write_text(_CALLER, encoding="utf-8")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"} | {"PYTHONPATH": str(tmp_path)}
+
+    def probe() -> Arr:
+        out = subprocess.run([sys.executable, "-c", _PROBE], cwd=tmp_path, env=env, capture_output=True,
+                             text=True, timeout=300, check=True)
+        return np.array(ast.literal_eval(out.stdout.strip()))  # a list of three floats
+
+    before = probe()
+    dynamics = tmp_path / "smrac" / "robot" / "dynamics.py"
+    source = dynamics.read_text(encoding="utf-8")
+    line = "        p[k] = o[i, k] + Rw[i, k, 0] * ee_p[0]"
+    assert source.count(line) == 1
+    dynamics.write_text(source.replace(line, "        p[k] = o[i, k] + Rw[i, k, 0] * 2.0 * ee_p[0]"), encoding="utf-8")
+    after = probe()
+    np.testing.assert_allclose(after - before, [0.85 * np.cos(0.8), 0.85 * np.sin(0.8), 0.0], rtol=0, atol=1e-12)
