@@ -186,6 +186,10 @@ def test_refuses_a_closed_loop(write: Write) -> None:
     _urdf_says(path, "link 'link2' has two parents ('j2' and 'loop'): a closed loop, not a serial chain")
 
 
+def test_refuses_two_links_of_one_name(write: Write) -> None:
+    _urdf_says(write(_arm(extra=_link("link1"))), "has two links named 'link1'")
+
+
 def test_refuses_a_tree_without_a_root(write: Write) -> None:
     path = write(_arm(extra=_joint("loop", "tip", "base", "fixed")))
     _urdf_says(path, "has no root link: its joints form a loop")

@@ -39,8 +39,9 @@ mujoco = pytest.importorskip("mujoco")
 Arr = NDArray[np.float64]
 DATA = pathlib.Path(__file__).resolve().parent / "data"
 
-#: Relative agreement with the oracles, scaled by the oracle's norm: float rounding in sweeps of
-#: at most 7 joints stays near 1e-14; 1e-9 leaves room for MuJoCo's diagonalised inertias.
+#: Relative agreement with the oracles, scaled by the oracle's norm. Float rounding in sweeps of at most
+#: 7 joints: the worst seen over these states is 4e-15 (the twisted chain against pinocchio); 1e-9 leaves
+#: room for other machines' libm and MuJoCo's diagonalised inertias, and still catches any wrong term.
 _TOLERANCE = 1e-9
 #: Central differences with step 1e-6 are exact to O(h²) ~ 1e-12 plus rounding ~ 1e-10.
 _FD_TOLERANCE = 1e-6

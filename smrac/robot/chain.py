@@ -250,7 +250,12 @@ def load_chain(path: str | pathlib.Path, ee_frame: str | None = None, base_frame
 
 
 def _chain(root: ElementTree.Element, path: pathlib.Path, ee_frame: str | None, base_frame: str | None) -> Chain:
-    link_elements = {e.get("name", ""): e for e in root.findall("link")}
+    link_elements: dict[str, ElementTree.Element] = {}
+    for e in root.findall("link"):
+        name = e.get("name")
+        if name is None or name in link_elements:
+            raise _RefusedError("has a <link> without a name" if name is None else f"has two links named {name!r}")
+        link_elements[name] = e
     links = list(link_elements)
     joints = [_read_joint(e) for e in root.findall("joint")]
     parent_of: dict[str, _Joint] = {}
