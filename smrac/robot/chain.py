@@ -236,10 +236,10 @@ def load_chain(path: str | pathlib.Path, ee_frame: str | None = None, base_frame
 
     Raises:
         UrdfError: the file is missing, a directory or malformed XML; a number is unparsable or not
-            finite; a link has two parents (a closed loop); a frame does not exist or the ee is not below
-            the base; the tree branches before its tip and no ee_frame is given; a joint is floating,
-            planar or of no known type; no moving joint lies between base and ee; a moving link has no
-            ``<inertial>``.
+            finite; two links share a name; a link has two parents (a closed loop); a frame does not exist
+            or the ee is not below the base; the tree branches before its tip and no ee_frame is given; a
+            joint is floating, planar or of no known type; no moving joint lies between base and ee; a
+            moving link has no ``<inertial>``.
     """
     path = pathlib.Path(path)
     root = _parse(path)
@@ -266,13 +266,13 @@ def _chain(root: ElementTree.Element, path: pathlib.Path, ee_frame: str | None, 
                 raise _RefusedError(f"joint {joint.name!r} names link {end!r}, which is not a <link>")
         if joint.child in parent_of:
             raise _RefusedError(f"link {joint.child!r} has two parents ({parent_of[joint.child].name!r} and "
-                           f"{joint.name!r}): a closed loop, not a serial chain")
+                                f"{joint.name!r}): a closed loop, not a serial chain")
         parent_of[joint.child] = joint
         children[joint.parent].append(joint)
     roots = [name for name in links if name not in parent_of]
     if len(roots) != 1:
         raise _RefusedError(f"has {len(roots)} root links ({_listed(roots)}), needs one" if roots
-                       else "has no root link: its joints form a loop")
+                            else "has no root link: its joints form a loop")
 
     for field, frame in (("base_frame", base_frame), ("ee_frame", ee_frame)):
         if frame is not None and frame not in link_elements:
@@ -283,7 +283,7 @@ def _chain(root: ElementTree.Element, path: pathlib.Path, ee_frame: str | None, 
         while children[ee]:
             if len(children[ee]) > 1:
                 raise _RefusedError(f"branches at link {ee!r} (into {_listed([j.child for j in children[ee]])}) "
-                               "before its tip: name the end-effector link with ee_frame")
+                                    "before its tip: name the end-effector link with ee_frame")
             ee = children[ee][0].child
     else:
         ee = ee_frame
@@ -366,7 +366,7 @@ def _chain(root: ElementTree.Element, path: pathlib.Path, ee_frame: str | None, 
 def _check_kind(joint: _Joint) -> None:
     if joint.kind in _REFUSED:
         raise _RefusedError(f"joint {joint.name!r} is {joint.kind}: only revolute, continuous, prismatic and fixed "
-                       "joints make a serial arm")
+                            "joints make a serial arm")
     if joint.kind not in _MOVING and joint.kind != "fixed":
         raise _RefusedError(f"joint {joint.name!r} has type {joint.kind!r}, "
                             "not revolute, continuous, prismatic or fixed")
