@@ -21,9 +21,9 @@ types as its dispatcher (``_numba_type_``) and exposes its ``targetoptions`` and
 
 numba keys a cached kernel on its own file only: a kernel that calls kernels
 from another file would keep running their old code after that file is edited.
-So the cache is stamped with a digest of every smrac source file, subpackages
-included, and cleared (every ``__pycache__`` under smrac) when the digest changes
-(:func:`_drop_stale_cache`, run once, before numba's first load from the cache).
+So the cache is stamped with a digest of every smrac source file (subpackages too), and cleared
+when the digest changes (:func:`_drop_stale_cache`, run once, before numba's
+first load from the cache).
 """
 
 from __future__ import annotations
@@ -50,14 +50,9 @@ _pending: list[LazyKernel] = []  # kernels defined before that, not yet handed t
 _lock = threading.RLock()
 
 
-def _sources() -> list[pathlib.Path]:
-    """Every smrac source file, subpackages included (smrac/robot's kernels are called from smrac/step.py)."""
-    return sorted(_PACKAGE.rglob("*.py"))
-
-
 def _drop_stale_cache() -> None:
     digest = hashlib.sha256()
-    for path in _sources():
+    for path in sorted(_PACKAGE.rglob("*.py")):
         digest.update(path.relative_to(_PACKAGE).as_posix().encode())
         digest.update(path.read_bytes())
     stamp = digest.hexdigest()
