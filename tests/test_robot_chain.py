@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from smrac.errors import ConfigError, UrdfError
-from smrac.robot import ARMS, ArmSource, Chain, load_chain, resolve_arm
+from smrac.robot import ARMS, Chain, load_chain, resolve_arm
 from smrac.robot import catalog as catalog_module
 
 DATA = pathlib.Path(__file__).resolve().parent / "data"
@@ -278,7 +278,7 @@ def test_catalog_names_the_project_arms() -> None:
     assert ARMS == ("two_link", "three_link", "panda")
     for name in ("two_link", "three_link"):
         source = resolve_arm(name)
-        assert source == ArmSource(REPO / "urdf" / f"{name}.urdf", "ee_link", ())
+        assert (source.urdf, source.ee_frame, source.package_dirs) == (REPO / "urdf" / f"{name}.urdf", "ee_link", ())
         assert isinstance(load_chain(source.urdf, source.ee_frame), Chain)
 
 
