@@ -19,16 +19,18 @@ f_ee      force at the ee point (3,)                   N
 :func:`chain_terms` computes all of them in one forward and one backward sweep over the joints
 (Featherstone, *Rigid Body Dynamics Algorithms*, 2008): the forward sweep carries each joint frame's
 pose, angular velocity ω_i, and, at q̈ = 0, its angular acceleration α_i and its origin's classical
-acceleration a_i (eq. 5.7's recursion, written for points in the base frame rather than spatial vectors
-in link frames); the backward sweep is the recursive Newton–Euler algorithm for h (RNEA, Table 5.1, with
-gravity as ``f_i = m_i (a_ci − g)``) interleaved with the composite-rigid-body algorithm for M (CRBA,
-Table 6.2, each composite inertia kept about the base origin so that it adds without transforms).
-J̇q̇ is the ee point's acceleration of the same forward sweep, without gravity.
+acceleration a_i (written for points in the base frame rather than as spatial vectors in link frames);
+the backward sweep is the recursive Newton–Euler algorithm for h (RNEA, ch. 5, with gravity as
+``f_i = m_i (a_ci − g)``) interleaved with the composite-rigid-body algorithm for M (CRBA, ch. 6, each
+composite inertia kept about the base origin so that it adds without transforms). J̇q̇ is the ee
+point's acceleration in the same forward sweep, without gravity.
 
-Why our own kernels and not pinocchio's: pinocchio's Python bindings cost about a microsecond a call, and
-the closed-loop step is compiled numba that cannot call them at all; the sweeps below compile into that
-step, and from Python they are faster than pinocchio's own ``crba + nle + computeFrameJacobian``
-(``python -m benchmarks.bench_chain``). The tests hold them to pinocchio and MuJoCo to 1e-9.
+Why our own kernels and not pinocchio's: the closed-loop step is compiled numba, which cannot call
+pinocchio's bindings at all, and the sweeps below compile into it (0.6–1.3 µs a call for two to seven
+joints). From Python, numba's dispatch of the 18 arguments (about 1.7 µs) dominates: one
+``chain_terms`` call, all six terms, costs about as much as pinocchio's ``crba + nonLinearEffects +
+computeFrameJacobian`` for two and three joints and less for the Panda (``python -m
+benchmarks.bench_chain``). The tests hold them to pinocchio and MuJoCo to 1e-9 (4e-15 seen).
 :func:`chain_forward_dynamics` solves ``M q̈ = b`` with a Cholesky factorisation written here: M is
 symmetric positive definite and n is small, where it is 4–10 times faster than ``np.linalg.solve``
 in numba (measured for n = 2, 3, 7: 0.09, 0.13, 0.43 µs against 0.95, 0.76, 1.6 µs, on a loaded
