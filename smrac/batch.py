@@ -34,8 +34,9 @@ from numpy.typing import NDArray
 
 from smrac._jit import kernel, load_numba
 from smrac.errors import ConfigError
-from smrac.layout import LOG_COLUMNS
+from smrac.layout import log_offsets
 from smrac.metrics import N_ACC, figures, fold_row
+from smrac.model import Arm
 from smrac.step import OK, status_text, step
 from smrac.system import System
 
@@ -52,7 +53,7 @@ SLICES_PER_THREAD = 8  # a thread takes 1/8 of its share at a time, so that the 
 def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_f: Arr,
                    table_start: NDArray[np.int64], table_of: NDArray[np.int64], states: Arr,
                    n_steps: NDArray[np.int64], acc: Arr, status: NDArray[np.int64], done: NDArray[np.int64],
-                   lo: int, hi: int) -> None:
+                   arm: Arm, lo: int, hi: int) -> None:
     """Step scenario b from ``states[b]`` for ``n_steps[b]`` steps under ``models[b]``, for lo ≤ b < hi.
 
     Its force table is number ``u = table_of[b]`` of the distinct tables, rows ``table_start[u]`` to
@@ -60,7 +61,7 @@ def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_
     (scenarios share a recorded force without copies);
     ``limits[b]`` is its L [m] for the figures. Out: ``states[b]`` (the last good state),
     ``acc[b]`` (zeroed, then the folded figures), ``status[b]``, ``done[b]`` (steps taken).
-    No hand is coupled.
+    No hand is coupled. ``arm``: the chain every scenario runs (smrac.model.Arm), None for the two-link arm.
     """
     for b in range(lo, hi):
         m = models[b]
@@ -68,11 +69,11 @@ def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_
         table = (tables_t[table_start[u]:table_start[u + 1]], tables_f[table_start[u]:table_start[u + 1]])
         s = states[b].copy()
         buf = np.empty_like(s)
-        row = np.empty(len(LOG_COLUMNS))
+        row = np.empty(log_offsets(m.n_joints, m.n_axes)[10] + m.n_axes)
         mine = np.zeros(acc.shape[1])
         code, k = OK, 0
         while k < n_steps[b]:
-            code = step(m, table, None, s, math.nan, math.nan, math.nan, buf, row)
+            code = step(m, table, arm, s, math.nan, math.nan, math.nan, buf, row)
             if code != OK:
                 break
             s, buf = buf, s
@@ -82,6 +83,15 @@ def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_
         acc[b, :] = mine
         status[b] = code
         done[b] = k
+
+
+def _arm_key(system: System) -> bytes:
+    """What identifies the arrays of a system's arm (its model's and plant's masses, gravity); empty for the
+    two-link arm."""
+    if system.robot is None:
+        return b""
+    ctrl, plant, gravity = system.robot
+    return b"".join(np.ascontiguousarray(a).tobytes() for a in (*ctrl, *plant, gravity))
 
 
 def model_family(system: System) -> tuple[int, int, int]:
@@ -117,6 +127,16 @@ def run_batch(systems: Sequence[System], threads: int | None = None,
     """
     if not systems:
         return BatchResult([], [], np.zeros(0, np.int64), np.zeros((0, 0)))
+    groups: dict[bytes, list[int]] = {}  # by the arm the compiled step reads: each group is one batch
+    for b, s in enumerate(systems):
+        groups.setdefault(_arm_key(s), []).append(b)
+    if len(groups) > 1:
+        parts = [(members, run_batch([systems[b] for b in members], threads, progress)) for members in groups.values()]
+        order = sorted((b, k, part) for members, part in parts for k, b in enumerate(members))
+        return BatchResult(figures=[part.figures[k] for _, k, part in order],
+                           status=[part.status[k] for _, k, part in order],
+                           steps=np.array([part.steps[k] for _, k, part in order], np.int64),
+                           states=np.array([part.states[k] for _, k, part in order]))
     if any(s.model.plant_external for s in systems):
         raise ConfigError("plant", "mujoco", "is stepped from Python one step at a time, which the compiled batch "
                                              "(sweep, worst) cannot do: use smrac run or smrac compare")
@@ -138,7 +158,8 @@ def run_batch(systems: Sequence[System], threads: int | None = None,
     limits = np.array([s.config.limit for s in systems])
     acc = np.zeros((B, N_ACC))
     status, done = np.zeros(B, np.int64), np.zeros(B, np.int64)
-    arrays = (models, limits, tables_t, tables_f, table_start, table_of, states, n_steps, acc, status, done)
+    arrays = (models, limits, tables_t, tables_f, table_start, table_of, states, n_steps, acc, status, done,
+              systems[0].robot)
     workers = max(1, min(threads or default_threads(), B))
     size = max(1, B // (SLICES_PER_THREAD * workers))
     slices = queue.SimpleQueue[tuple[int, int]]()
@@ -175,6 +196,6 @@ def run_batch(systems: Sequence[System], threads: int | None = None,
     if unfinished.size:  # cannot happen: every slice ran, or its failure was raised above
         raise AssertionError(f"scenario {int(unfinished[0])} of the batch was not run")
     return BatchResult(
-        figures=[figures(acc[b], s.config.limit, s.config.dt) for b, s in enumerate(systems)],
+        figures=[figures(acc[b], s.config.limit, s.config.dt, s.model.n_axes) for b, s in enumerate(systems)],
         status=[status_text(int(status[b]), int(done[b]), s.config.dt) for b, s in enumerate(systems)],
         steps=done, states=states)

@@ -29,7 +29,7 @@ from smrac.step import LOG_COLUMNS, simulate
 from smrac.sweep import Axis, Sweep, iter_chunks, run_chunk
 from smrac.system import System, build
 
-__all__ = ["BenchResult", "SweepBenchResult", "bench", "bench_sweep"]
+__all__ = ["ArmBenchResult", "BenchResult", "SweepBenchResult", "bench", "bench_arm", "bench_sweep"]
 
 TARGET_US = 15.0  # the core's speed target: at most 15 µs per step
 BASELINE = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "numpy_loop.py"
@@ -114,6 +114,76 @@ def _time_numpy(system: System, repeats: int, steps: int) -> list[float]:
             state = loop.step(state)
         times.append((time.perf_counter() - t0) / steps * 1e6)
     return times
+
+
+# --- any arm: the closed loop against pinocchio's dynamics terms ------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmBenchResult:
+    arm: str
+    joints: int
+    axes: int
+    step_us: float  # median µs per closed-loop step (the controller's terms, the admittance, the plant's RK4)
+    step_runs_us: tuple[float, ...]
+    pinocchio_us: float  # median µs per state of pinocchio's crba + nle + frame Jacobian from Python (NaN: none)
+    ratio: float  # step_us / pinocchio_us
+    steps: int
+    repeats: int
+
+    def as_dict(self) -> dict[str, object]:
+        return dataclasses.asdict(self)
+
+
+def bench_arm(config: SimConfig, repeats: int = 5, steps: int = 5_000) -> ArmBenchResult:
+    """µs per closed-loop step of ``config``'s arm under the paper's force, and, in the same run on the states
+    the loop visited, pinocchio's own ``crba + nonLinearEffects + computeFrameJacobian`` called from Python."""
+    system = build(dataclasses.replace(config, duration=steps * float(config.dt)))
+    lay = system.layout
+    hands = np.full((1, lay.n_axes), np.nan)
+    log = np.empty((steps, len(lay.LOG_COLUMNS)))
+    simulate(system.model, system.table, system.initial_state(), hands, log[:10], system.robot)  # load or compile
+    ours, theirs = [], []
+    q = qd = np.zeros((0, lay.n_joints))
+    for _ in range(repeats):
+        state = system.initial_state()
+        t0 = time.perf_counter()
+        done, _ = simulate(system.model, system.table, state, hands, log, system.robot)
+        ours.append((time.perf_counter() - t0) / max(done, 1) * 1e6)
+        q = log[:done, lay.columns("q")]
+        qd = np.gradient(q, float(config.dt), axis=0) if done > 1 else np.zeros_like(q)
+        theirs.append(_time_pinocchio(system, q, qd))
+    step_us, pin_us = statistics.median(ours), statistics.median(theirs)
+    name = system.chain.name if system.chain is not None else "two_link (closed forms)"
+    return ArmBenchResult(name, lay.n_joints, lay.n_axes, step_us, tuple(ours), pin_us, step_us / pin_us, steps,
+                          repeats)
+
+
+def _time_pinocchio(system: System, q: np.ndarray, qd: np.ndarray) -> float:
+    """µs per state of pinocchio's dynamics terms on ``q``, ``qd`` (NaN without pinocchio)."""
+    try:
+        import pinocchio as pin
+    except ImportError:
+        return math.nan
+    from smrac.urdf import DEFAULT_URDF
+
+    path = str(system.chain.path) if system.chain is not None else str(system.config.urdf or DEFAULT_URDF)
+    ee = system.chain.ee_frame if system.chain is not None else (system.arm.ee_link if system.arm else "ee_link")
+    model = pin.buildModelFromUrdf(path)
+    joints = system.chain.joint_names if system.chain is not None else None
+    if joints is not None:
+        off = [model.getJointId(n) for n in model.names[1:] if n not in joints]
+        if off:
+            model = pin.buildReducedModel(model, off, pin.neutral(model))
+    data, frame, world = model.createData(), model.getFrameId(ee), pin.LOCAL_WORLD_ALIGNED
+    rows = [np.ascontiguousarray(v) for v in q[::max(1, q.shape[0] // 2000)]]
+    rates = [np.ascontiguousarray(v) for v in qd[::max(1, q.shape[0] // 2000)]]
+    t0 = time.perf_counter()
+    for a, b in zip(rows, rates, strict=True):
+        pin.crba(model, data, a)
+        pin.nonLinearEffects(model, data, a, b)
+        pin.computeFrameJacobian(model, data, a, frame, world)
+    return (time.perf_counter() - t0) / max(len(rows), 1) * 1e6
 
 
 # --- the sweep: many scenarios per core, threads, and Dask ----------------------------------------

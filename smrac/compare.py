@@ -3,7 +3,7 @@
 The battery (all forces |F| ≤ F_max, all seeded): the paper's force, a step on x
 and on the diagonal, a ±F_max square wave at 0.25 Hz, a chirp from 0.05 to 3 Hz,
 random bang-bang, band-limited noise; and three hand paths through the spring
-(a slow and a fast circle of 0.5 m about x_d, and a push out to 1.3 L and back).
+(a slow and a fast circle of radius L/2 through x_d, and a push out to 1.3 L and back).
 The battery is fixed here and never tuned to a controller.
 """
 
@@ -49,11 +49,19 @@ def _table(make: Callable[[float, float, float], forces.ForceTable]) -> Callable
                                            duration=FORCE_S)
 
 
+def _in_plane(cfg: SimConfig, x: Arr, y: Arr) -> Arr:
+    """Hand points (n, n_axes): x, y, and a spatial arm's z held at x_d's."""
+    columns = [x, y] if len(cfg.x_d) == 2 else [x, y, np.full_like(x, cfg.x_d[2])]
+    return np.column_stack(columns)
+
+
 def _circle(hz: float) -> Callable[[SimConfig], Arr]:
     def hands(cfg: SimConfig) -> Arr:
+        """A circle of radius L/2 through x_d (0.5 m in the paper's box), in the x, y plane."""
         t = np.arange(round(PATH_S / cfg.dt)) * cfg.dt
         w = 2.0 * math.pi * hz
-        return np.column_stack([cfg.x_d[0] + 0.5 * np.sin(w * t), cfg.x_d[1] + 0.5 * (1.0 - np.cos(w * t))])
+        radius = 0.5 * cfg.limit
+        return _in_plane(cfg, cfg.x_d[0] + radius * np.sin(w * t), cfg.x_d[1] + radius * (1.0 - np.cos(w * t)))
     return hands
 
 
@@ -61,7 +69,7 @@ def _push(cfg: SimConfig) -> Arr:
     """Out along +x to 1.3 L in PATH_S/2 and back, smoothly (a raised cosine)."""
     t = np.arange(round(PATH_S / cfg.dt)) * cfg.dt
     reach = 1.3 * cfg.limit * 0.5 * (1.0 - np.cos(2.0 * math.pi * t / PATH_S))
-    return np.column_stack([cfg.x_d[0] + reach, np.full_like(t, cfg.x_d[1])])
+    return _in_plane(cfg, cfg.x_d[0] + reach, np.full_like(t, cfg.x_d[1]))
 
 
 def _seeded(make: Callable[..., forces.ForceTable], seed: int, duration: float, dt: float,

@@ -17,9 +17,10 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from smrac._jit import inline_kernel
+from smrac._jit import inline_kernel, kernel
 from smrac.arm import _coriolis, _fk, _gravity, _jacobian, _jacobian_dot, _mass
 from smrac.model import Model
+from smrac.robot.dynamics import cholesky_factor, cholesky_solve, smallest_eigenvalue
 
 __all__ = ["chain_control_torque", "control_torque", "dls_damping", "orientation_error"]
 
@@ -91,12 +92,11 @@ def dls_damping(m: Model, smallest: float) -> float:
     return m.dls_max * (1.0 - ratio * ratio)
 
 
-@inline_kernel
+@kernel
 def chain_control_torque(
     m: Model, q: NDArray[np.float64], qd: NDArray[np.float64], p: NDArray[np.float64], R: NDArray[np.float64],
-    J: NDArray[np.float64],
-    jdqd: NDArray[np.float64], M: NDArray[np.float64], h: NDArray[np.float64], xr: NDArray[np.float64],
-    fm: NDArray[np.float64],
+    J: NDArray[np.float64], jdqd: NDArray[np.float64], M: NDArray[np.float64], h: NDArray[np.float64],
+    xr: NDArray[np.float64], fm: NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """τ (n,) [N m] of the operational-space form of eq. `controleff` for any chain (docs/decisions.md,
     "Redundant and spatial arms"): the task is the first n_a linear rows of the geometric Jacobian J (6, n),
@@ -110,39 +110,80 @@ def chain_control_torque(
     which is ``J_tᵀ F + Nᵀ τ₀`` with F = Λ(a − J̇q̇) + J̄ᵀh − F̂, τ₀ = M q̈₀ + h and the dynamically
     consistent N = I − J̄ J_t. For a square, non-singular J_t it is :func:`control_torque`'s law.
     ``p``, ``R``: the end-effector's position and orientation; ``xr``: (3, 3) x_r's position, velocity and
-    acceleration per axis; ``fm``: (3,) the measured force.
+    acceleration per axis; ``fm``: (3,) the measured force. Small and dense: plain loops and Cholesky
+    factorisations, no LAPACK. A kernel of its own, not inlined: compiled and cached once for every caller
+    (the step's single runs and its batches), which halves a chain's first compile.
     """
     n = q.shape[0]
     na = m.n_axes
     k = na + 3 if m.orient_on else na
-    rows = np.empty(k, dtype=np.int64)
-    for a in range(na):
-        rows[a] = a
-    if m.orient_on:
-        rows[na], rows[na + 1], rows[na + 2] = 3, 4, 5
-    Jt = np.empty((k, n))
+    rows = (0, 1, 2, 3, 4, 5) if na == 3 else (0, 1, 3, 4, 5, 5)  # J's rows of the task, in order
+    work = np.empty(k * n + 2 * k * k + 2 * k + 2 * n + n * n)
+    at = 0
+    Jt = work[at:at + k * n].reshape((k, n))
+    at += k * n
     for r in range(k):
-        Jt[r] = J[rows[r]]
-    v = J @ qd
-    b = np.empty(k)  # a − J̇_t q̇
+        for j in range(n):
+            Jt[r, j] = J[rows[r], j]
+    b = work[at:at + k]  # a − J̇_t q̇ − J_t q̈₀
+    at += k
     for a in range(na):
-        b[a] = xr[a, 2] + m.kd * (xr[a, 1] - v[a]) + m.kp * (xr[a, 0] - p[a]) - jdqd[a]
+        v = 0.0
+        for j in range(n):
+            v += J[a, j] * qd[j]
+        b[a] = xr[a, 2] + m.kd * (xr[a, 1] - v) + m.kp * (xr[a, 0] - p[a]) - jdqd[a]
     if m.orient_on:
-        ex, ey, ez = orientation_error(R, m.orient_target)
-        b[na] = m.orient_kp * ex - m.orient_kd * v[3] - jdqd[3]
-        b[na + 1] = m.orient_kp * ey - m.orient_kd * v[4] - jdqd[4]
-        b[na + 2] = m.orient_kp * ez - m.orient_kd * v[5] - jdqd[5]
-    qdd0 = np.zeros(n)
+        e = orientation_error(R, m.orient_target)
+        for r in range(3):
+            w = 0.0
+            for j in range(n):
+                w += J[3 + r, j] * qd[j]
+            b[na + r] = m.orient_kp * e[r] - m.orient_kd * w - jdqd[3 + r]
+    qdd0 = work[at:at + n]
+    at += n
+    qdd0[:] = 0.0
     if len(m.posture) == n:
         for j in range(n):
             qdd0[j] = m.posture_kp * (m.posture[j] - q[j]) - m.posture_kd * qd[j]
-    b -= Jt @ qdd0
-    minv_jt = np.linalg.solve(M, Jt.T)  # M⁻¹ J_tᵀ (n, k)
-    lam_inv = Jt @ minv_jt
-    damping = dls_damping(m, np.linalg.eigvalsh(lam_inv)[0])
+    for r in range(k):
+        for j in range(n):
+            b[r] -= Jt[r, j] * qdd0[j]
+    L = work[at:at + n * n].reshape((n, n))  # M = L Lᵀ
+    at += n * n
+    L[:, :] = M
+    cholesky_factor(L)
+    lam_inv = work[at:at + k * k].reshape((k, k))  # J_t M⁻¹ J_tᵀ
+    at += k * k
+    col = work[at:at + n]
+    at += n
+    for r in range(k):
+        cholesky_solve(L, Jt[r], col)  # M⁻¹ J_tᵀ e_r
+        for c in range(k):
+            s = 0.0
+            for j in range(n):
+                s += Jt[c, j] * col[j]
+            lam_inv[c, r] = s
+    test = work[at:at + k * k].reshape((k, k))
+    at += k * k
+    test[:, :] = lam_inv
+    for r in range(k):
+        test[r, r] -= m.dls_threshold
+    damping = 0.0
+    if m.dls_threshold > 0.0 and not cholesky_factor(test):  # its smallest eigenvalue is under the threshold
+        damping = dls_damping(m, smallest_eigenvalue(lam_inv))
     for r in range(k):
         lam_inv[r, r] += damping
-    F = np.linalg.solve(lam_inv, b)  # Λ (a − J̇_t q̇ − J_t q̈₀)
+    cholesky_factor(lam_inv)
+    F = work[at:at + k]
+    cholesky_solve(lam_inv, b, F)  # Λ (a − J̇_t q̇ − J_t q̈₀)
     for a in range(na):
         F[a] -= fm[a]
-    return Jt.T @ F + M @ qdd0 + h
+    tau = np.empty(n)
+    for j in range(n):
+        s = h[j]
+        for r in range(k):
+            s += Jt[r, j] * F[r]
+        for c in range(n):
+            s += M[j, c] * qdd0[c]
+        tau[j] = s
+    return tau

@@ -38,7 +38,7 @@ from smrac.urdf import ArmGeometry
 if TYPE_CHECKING:  # config.py imports ControllerName from here
     from smrac.config import SimConfig
 
-__all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "SINGULAR_CLEARANCE", "ControllerName", "ControllerPlan",
+__all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "FILTER_SINGULAR_CLEARANCE", "ControllerName", "ControllerPlan",
            "certified_partition", "certify_partition", "filter_walls", "plan"]
 
 ControllerName = Literal["paper", "velocity", "certified", "compliant", "stiff", "clamp", "cbf"]
@@ -56,7 +56,7 @@ CONTROLLERS: dict[str, str] = {
 PHI_SLACK = 1e-4
 CONTROLLER_NAMES: tuple[ControllerName, ...] = typing.get_args(ControllerName)
 #: [m] how far beyond the singular band the filter keeps the arm (as the dashboard keeps the hand).
-SINGULAR_CLEARANCE = 0.05
+FILTER_SINGULAR_CLEARANCE = 0.05
 #: [m] the cbf baseline's margin for the arm's tracking: chosen, not derived (certified derives its own).
 CBF_MARGIN = 0.005
 _EVERYWHERE = Partition(cells=(Cell(rows=((0.0, 0.0, -1.0),), strict=(False,), model=0),))
@@ -204,7 +204,7 @@ def certified_walls(config: SimConfig, arm: ArmGeometry) -> tuple[tuple[tuple[fl
     if found is None:
         if len(_TRACKING) >= 256:
             _TRACKING.clear()
-        found = _TRACKING[key] = certify_tracking(config, arm, singular_band(arm)[1] + SINGULAR_CLEARANCE)
+        found = _TRACKING[key] = certify_tracking(config, arm, singular_band(arm)[1] + FILTER_SINGULAR_CLEARANCE)
     return found
 
 
@@ -257,7 +257,7 @@ def filter_walls(config: SimConfig, arm: ArmGeometry | None) -> tuple[tuple[floa
     Each is ±b, b = L − inner_margin, so that the end-effector, which follows x_r
     within the margin, stays in ±L. When the box contains the arm's inner singular
     band (the paper's does: the base), one wall moves in past the band by
-    SINGULAR_CLEARANCE: on the axis along which the base is farthest from x_d, so
+    FILTER_SINGULAR_CLEARANCE: on the axis along which the base is farthest from x_d, so
     that the least of the box is given up. Without it a push toward the base drives
     the arm through |det J| = 0 whatever keeps it in the box. A chain (``arm`` None) has its box checked
     clear of singular configurations by sampling instead (smrac.workspace.check_box).
@@ -271,7 +271,7 @@ def filter_walls(config: SimConfig, arm: ArmGeometry | None) -> tuple[tuple[floa
     if arm is not None and box_reaches_singular(config.x_d, config.limit, arm):
         base = [-float(c) for c in config.x_d]  # the base in Δ coordinates
         a = max(range(N_AXES), key=lambda k: abs(base[k]))
-        keep_off = singular_band(arm)[1] + SINGULAR_CLEARANCE + max(float(config.inner_margin), CBF_MARGIN)
+        keep_off = singular_band(arm)[1] + FILTER_SINGULAR_CLEARANCE + max(float(config.inner_margin), CBF_MARGIN)
         if base[a] < 0.0:
             walls[a][0] = max(walls[a][0], base[a] + keep_off)
         else:

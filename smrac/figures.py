@@ -3,9 +3,10 @@ comparison's figures, as PNG."""
 
 from __future__ import annotations
 
+import itertools
 import pathlib
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,12 +30,14 @@ def write_figures(result: RunResult, directory: str | pathlib.Path) -> list[path
     out = pathlib.Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     cfg = result.system.config
+    lay = result.system.layout
     t = result.column("t")
     L, thr = cfg.limit, cfg.threshold
     paths = []
+    rows = lay.n_axes
 
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for ax, a in zip(axes, "xy", strict=False):
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 3 * rows), sharex=True)
+    for ax, a in zip(axes, lay.AXES, strict=True):
         ax.plot(t, result.column(f"d1_{a}"), label=f"admittance Δ_1{a}", lw=1.4)
         ax.plot(t, result.column(f"dm1_{a}"), "--", label=f"reference Δ_m1{a}", lw=1.0)
         for sign in (1, -1):
@@ -46,25 +49,74 @@ def write_figures(result: RunResult, directory: str | pathlib.Path) -> list[path
         ax.grid(alpha=0.3)
     # one legend, outside the axes: inside, it sat on the curves
     axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
-    fig.set_size_inches(10, 6)
+    fig.set_size_inches(10, 3 * rows)
     axes[0].set_title(f"Admittance output (violation of L: {result.summary.violation * 1e3:.1f} mm)")
     axes[-1].set_xlabel("time [s]")
     paths.append(_save(fig, out / FIGURES[0]))
 
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for ax, a in zip(axes, "xy", strict=False):
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 3 * rows), sharex=True)
+    for ax, a in zip(axes, lay.AXES, strict=True):
         ax.plot(t, result.column(f"kx1_{a}"), label="stiffness entry K_x(1) [1/s² = N/(m·kg)]")
         ax.plot(t, result.column(f"kx2_{a}"), label="damping entry K_x(2) [1/s = N·s/(m·kg)]")
         ax.set_ylabel(f"K_x, axis {a} [1/s², 1/s]")
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
-    fig.set_size_inches(10, 6)
+    fig.set_size_inches(10, 3 * rows)
     axes[0].set_title("Adaptive admittance gains (active region's K_x)")
     axes[-1].set_xlabel("time [s]")
     paths.append(_save(fig, out / FIGURES[1]))
 
-    fig, ax = plt.subplots(figsize=(6.5, 6.5))
+    paths.append(_path_figure(plt, result, out / FIGURES[2]))
+
+    # the torques, at most four joints to a panel so that a 7-joint arm stays readable
+    groups = [list(range(j, min(j + 4, lay.n_joints))) for j in range(0, lay.n_joints, 4)]
+    fig, axes = plt.subplots(len(groups), 1, figsize=(8, 4 * len(groups)), sharex=True, squeeze=False)
+    for ax, joints in zip(axes[:, 0], groups, strict=True):
+        for j in joints:
+            colour = f"C{j % 10}"
+            torque = result.column(f"tau{j + 1}")
+            ax.plot(t, torque, color=colour, label=f"τ_{j + 1} (joint {j + 1}, commanded)")
+            limit = result.system.model.tau_max[j]
+            if np.isfinite(limit) and limit <= 1.5 * float(np.abs(torque).max()):
+                ax.axhline(limit, color=colour, ls=":", lw=0.8, label=f"±τ_max,{j + 1} = {limit:g} N m")
+                ax.axhline(-limit, color=colour, ls=":", lw=0.8)
+        ax.set_ylabel("torque [N m]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[0, 0].set_title("Joint torques")
+    paths.append(_save(fig, out / FIGURES[3]))
+    return paths
+
+
+def _path_figure(plt: Any, result: RunResult, path: pathlib.Path) -> pathlib.Path:
+    """The end-effector's path and x_r's with the box: in the XY plane, or in 3-D for a spatial arm."""
+    cfg = result.system.config
+    L, thr = cfg.limit, cfg.threshold
     xd = np.asarray(cfg.x_d)
+    if len(xd) == 3:
+        fig = plt.figure(figsize=(9, 7))
+        ax = fig.add_subplot(projection="3d")
+        for half, style, colour, label in ((L, "-", "crimson", "safety box ±L"),
+                                           (thr, ":", "orange", "threshold ±(1−φ)L")):
+            first = True
+            for u, v in _cube_edges():
+                ends = xd + half * np.array([u, v])
+                ax.plot(ends[:, 0], ends[:, 1], ends[:, 2], style, color=colour, lw=0.8,
+                        label=label if first else None)
+                first = False
+        ax.plot(result.column("xr_x"), result.column("xr_y"), result.column("xr_z"), lw=0.8, label="reference x_r")
+        ax.plot(result.column("ee_x"), result.column("ee_y"), result.column("ee_z"), "--", lw=0.8,
+                label="end-effector x")
+        ax.scatter(*xd, color="k", marker="+", s=80, label="x_d")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
+        ax.set_box_aspect((1, 1, 1))
+        ax.legend(loc="upper left", bbox_to_anchor=(1.05, 1.0), fontsize=8, borderaxespad=0.0)
+        ax.set_title("End-effector path in 3-D")
+        return _save(fig, path)
+    fig, ax = plt.subplots(figsize=(6.5, 6.5))
     for half, style, label in ((L, "-", "safety box ±L"), (thr, ":", "threshold ±(1−φ)L")):
         bx = xd[0] + half * np.array([-1, 1, 1, -1, -1])
         by = xd[1] + half * np.array([-1, -1, 1, 1, -1])
@@ -79,22 +131,13 @@ def write_figures(result: RunResult, directory: str | pathlib.Path) -> list[path
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0.0)  # off the path
     fig.set_size_inches(9, 6.5)
     ax.set_title("End-effector path in the XY plane")
-    paths.append(_save(fig, out / FIGURES[2]))
+    return _save(fig, path)
 
-    fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(t, result.column("tau1"), label="τ_1 (joint 1, commanded)")
-    ax.plot(t, result.column("tau2"), label="τ_2 (joint 2, commanded)")
-    for j, (limit, colour) in enumerate(zip(result.system.model.tau_max, ("C0", "C1"), strict=False)):
-        if np.isfinite(limit) and limit <= 1.5 * float(np.abs(result.column(f"tau{j + 1}")).max()):
-            ax.axhline(limit, color=colour, ls=":", lw=0.8, label=f"±τ_max,{j + 1} = {limit:g} N m")
-            ax.axhline(-limit, color=colour, ls=":", lw=0.8)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("torque [N m]")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("Joint torques")
-    paths.append(_save(fig, out / FIGURES[3]))
-    return paths
+
+def _cube_edges() -> list[tuple[Any, Any]]:
+    """The 12 edges of the cube [−1, 1]³, as pairs of corners."""
+    corners = [np.array(c, dtype=float) for c in itertools.product((-1.0, 1.0), repeat=3)]
+    return [(a, b) for i, a in enumerate(corners) for b in corners[i + 1:] if np.sum(a != b) == 1]
 
 
 def _save(fig: object, path: pathlib.Path) -> pathlib.Path:

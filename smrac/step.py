@@ -50,7 +50,7 @@ from smrac.layout import (
 from smrac.model import FORCE_CONSTANT, FORCE_PAPER, FORCE_TABLE, Arm, Model, Table
 from smrac.mrac import admittance_rk4, admittance_rk4_held, lyapunov
 from smrac.reference import region_of
-from smrac.robot.dynamics import chain_terms
+from smrac.robot.dynamics import chain_terms, cholesky_factor, cholesky_solve
 
 __all__ = ["COL", "CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "status_text", "step"]
 
@@ -194,41 +194,65 @@ def _arm_rk4(m: Model, tau1: float, tau2: float, fx: float, fy: float,
 
 @inline_kernel
 def chain_accel(m: Model, plant: tuple, gravity: NDArray[np.float64], q: NDArray[np.float64],
-                qd: NDArray[np.float64], tau: NDArray[np.float64], f: NDArray[np.float64],
-                qdd: NDArray[np.float64]) -> None:
+                qd: NDArray[np.float64], tau: NDArray[np.float64], f: NDArray[np.float64], qdd: NDArray[np.float64],
+                p: NDArray[np.float64], R: NDArray[np.float64], J: NDArray[np.float64], jdqd: NDArray[np.float64],
+                M: NDArray[np.float64], h: NDArray[np.float64], b: NDArray[np.float64]) -> None:
     """q̈ of a chain plant into ``qdd``: ``(M + I_a) q̈ = τ + J_vᵀ F_ext − h − b q̇ − f_c tanh(q̇ / FRICTION_SPEED)``
-    (the two-link's :func:`smrac.arm._plant_forward_dynamics`, for any chain)."""
+    (the two-link's :func:`smrac.arm._plant_forward_dynamics`, for any chain). ``p`` .. ``b``: work arrays,
+    overwritten (passed one by one: a tuple of arrays costs numba a reference count per array per call)."""
     n = q.shape[0]
-    p, R, J = np.empty(3), np.empty((3, 3)), np.empty((6, n))
-    jdqd, M, h = np.empty(6), np.empty((n, n)), np.empty(n)
     chain_terms(plant, q, qd, gravity, p, R, J, jdqd, M, h)
-    b = np.empty(n)
     for j in range(n):
         M[j, j] += m.armature
         b[j] = tau[j] + J[0, j] * f[0] + J[1, j] * f[1] + J[2, j] * f[2] - h[j]
         if m.damping != 0.0 or m.friction != 0.0:
             b[j] -= m.damping * qd[j] + m.friction * math.tanh(qd[j] / FRICTION_SPEED)
-    qdd[:] = np.linalg.solve(M, b)
+    cholesky_factor(M)
+    cholesky_solve(M, b, qdd)
 
 
-@inline_kernel
+@kernel
 def _chain_rk4(m: Model, plant: tuple, gravity: NDArray[np.float64], tau: NDArray[np.float64],
                f: NDArray[np.float64], q: NDArray[np.float64], qd: NDArray[np.float64],
                q_out: NDArray[np.float64], qd_out: NDArray[np.float64]) -> None:
-    """Classic RK4 over dt of a chain plant with τ and F_ext held (:func:`_arm_rk4` for any chain)."""
+    """Classic RK4 over dt of a chain plant with τ and F_ext held (:func:`_arm_rk4` for any chain). A kernel
+    of its own, compiled once for every caller."""
     h = m.dt
     n = q.shape[0]
-    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    chain_accel(m, plant, gravity, q, qd, tau, f, k1)
-    q2, qd2 = q + 0.5 * h * qd, qd + 0.5 * h * k1
-    chain_accel(m, plant, gravity, q2, qd2, tau, f, k2)
-    q3, qd3 = q + 0.5 * h * qd2, qd + 0.5 * h * k2
-    chain_accel(m, plant, gravity, q3, qd3, tau, f, k3)
-    q4, qd4 = q + h * qd3, qd + h * k3
-    chain_accel(m, plant, gravity, q4, qd4, tau, f, k4)
+    p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6)
+    M, hv, b = np.empty((n, n)), np.empty(n), np.empty(n)
+    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)  # q̈ at the four stages
+    r2, r3, r4 = np.empty(n), np.empty(n), np.empty(n)  # q̇ at stages 2-4 (stage 1's is qd)
+    qs = np.empty(n)  # a stage's q; its q̇ is r2, r3 or r4
+    chain_accel(m, plant, gravity, q, qd, tau, f, k1, p, R, J, jdqd, M, hv, b)
+    for j in range(n):
+        qs[j], r2[j] = q[j] + 0.5 * h * qd[j], qd[j] + 0.5 * h * k1[j]
+    chain_accel(m, plant, gravity, qs, r2, tau, f, k2, p, R, J, jdqd, M, hv, b)
+    for j in range(n):
+        qs[j], r3[j] = q[j] + 0.5 * h * r2[j], qd[j] + 0.5 * h * k2[j]
+    chain_accel(m, plant, gravity, qs, r3, tau, f, k3, p, R, J, jdqd, M, hv, b)
+    for j in range(n):
+        qs[j], r4[j] = q[j] + h * r3[j], qd[j] + h * k3[j]
+    chain_accel(m, plant, gravity, qs, r4, tau, f, k4, p, R, J, jdqd, M, hv, b)
     w = h / 6.0
-    q_out[:] = q + w * (qd + 2.0 * qd2 + 2.0 * qd3 + qd4)
-    qd_out[:] = qd + w * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    for j in range(n):
+        q_out[j] = q[j] + w * (qd[j] + 2.0 * r2[j] + 2.0 * r3[j] + r4[j])
+        qd_out[j] = qd[j] + w * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+
+@inline_kernel
+def _singular(J: NDArray[np.float64], na: int) -> bool:
+    """σ_min of J's position rows below MIN_SIGMA_J: J_v J_vᵀ − MIN_SIGMA_J² I is not positive definite."""
+    n = J.shape[1]
+    G = np.empty((na, na))
+    for r in range(na):
+        for c in range(na):
+            s = 0.0
+            for j in range(n):
+                s += J[r, j] * J[c, j]
+            G[r, c] = s
+        G[r, r] -= MIN_SIGMA_J * MIN_SIGMA_J
+    return not cholesky_factor(G)
 
 
 @inline_kernel
@@ -258,14 +282,17 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     else:  # a chain: every term from one pass of its recursive dynamics (the controller's model)
         ctrl, plant, gravity = arm
         q, qd = s[Q0:Q0 + nj], s[qd0:qd0 + nj]
-        p, R, J = np.empty(3), np.empty((3, 3)), np.empty((6, nj))
-        jdqd, M, h = np.empty(6), np.empty((nj, nj)), np.empty(nj)
+        p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, nj)), np.empty(6)
+        M, h = np.empty((nj, nj)), np.empty(nj)
         chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, h)
-        Jv = J[:na]
-        if np.linalg.eigvalsh(Jv @ Jv.T)[0] < MIN_SIGMA_J * MIN_SIGMA_J:
+        if _singular(J, na):
             return SINGULAR
-        v = J[:3] @ qd
-        x, y, z, vx, vy, vz = p[0], p[1], p[2], v[0], v[1], v[2]
+        x, y, z = p[0], p[1], p[2]
+        vx, vy, vz = 0.0, 0.0, 0.0
+        for j in range(nj):
+            vx += J[0, j] * qd[j]
+            vy += J[1, j] * qd[j]
+            vz += J[2, j] * qd[j]
     # 1. F_ext, as the plant feels it and (fmx, fmy, fmz) as the controller measures it
     fx, fy, fz = external_force(m, table, t, x, y, z, vx, vy, vz, hand_x, hand_y, hand_z)
     fmx, fmy, fmz = sense(m, s, out, sense0, fx, fy, fz)

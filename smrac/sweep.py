@@ -51,7 +51,7 @@ _TYPES = typing.get_type_hints(SimConfig)  # once, not per field: each call eval
 #: The fields a sweep can vary: every numeric SimConfig flag, and x_d by component.
 SWEEP_FIELDS: tuple[str, ...] = (
     *(f.name for f in dataclasses.fields(SimConfig) if f.metadata.get("flag") and _TYPES[f.name] is float),
-    "x_d_x", "x_d_y",
+    "x_d_x", "x_d_y", "x_d_z",
 )
 
 #: Force sources by name: what each makes of (duration, dt, f_max). "paper" is the paper's
@@ -374,11 +374,12 @@ def _fingerprint(source: str) -> str:
 
 
 def _with(base: SimConfig, values: dict[str, Any]) -> SimConfig:
-    """``base`` with swept values; x_d_x and x_d_y set the components of x_d."""
+    """``base`` with swept values; x_d_x, x_d_y (and x_d_z for a spatial arm) set the components of x_d."""
     values = dict(values)
-    x = values.pop("x_d_x", base.x_d[0])
-    y = values.pop("x_d_y", base.x_d[1])
-    return dataclasses.replace(base, **values, x_d=(float(x), float(y)))
+    x_d = [float(values.pop(f"x_d_{ax}", v)) for ax, v in zip("xyz", base.x_d, strict=False)]
+    if "x_d_z" in values:
+        raise ConfigError("x_d_z", values["x_d_z"], "is swept, but the arm is planar: its x_d has no z")
+    return dataclasses.replace(base, **values, x_d=tuple(x_d))
 
 
 @functools.lru_cache(maxsize=256)

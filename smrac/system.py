@@ -44,11 +44,22 @@ from smrac.step import MIN_DET_J
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
 from smrac.workspace import check_box, inverse_kinematics, task_axes
 
-__all__ = ["MAX_STEPS", "SINGULAR_CLEARANCE", "System", "box_reaches_singular", "build", "check_partition",
-           "hand_workspace", "lyapunov_matrix", "offline_steps", "singular_band", "workspace_warnings"]
+__all__ = [
+    "MAX_STEPS",
+    "XD_SINGULAR_CLEARANCE",
+    "System",
+    "box_reaches_singular",
+    "build",
+    "check_partition",
+    "hand_workspace",
+    "lyapunov_matrix",
+    "offline_steps",
+    "singular_band",
+    "workspace_warnings",
+]
 
 #: x_d must keep this distance [m] from the singular set (|x| = |l1 − l2| or l1 + l2).
-SINGULAR_CLEARANCE = 0.1
+XD_SINGULAR_CLEARANCE = 0.1
 #: An offline run keeps its whole log in memory (~230 B a step): at most 83 min at dt = 1 ms.
 MAX_STEPS = 5_000_000
 
@@ -275,7 +286,7 @@ def plant_chain(config: SimConfig, chain: Chain) -> ChainArrays:
     """The plant's arrays: the chain's masses and inertias × ``plant_mass_scale``, and the payload as a point
     mass at the end-effector, lumped into the last body (parallel-axis theorem)."""
     scale = float(config.plant_mass_scale)
-    mass, com, inertia = chain.mass * scale, chain.com.copy(), chain.inertia * scale
+    mass, com, inertia = (np.array(a, dtype=np.float64) for a in (chain.mass * scale, chain.com, chain.inertia * scale))
     payload = float(config.payload)
     if payload > 0.0:
         k = chain.n - 1
@@ -285,9 +296,11 @@ def plant_chain(config: SimConfig, chain: Chain) -> ChainArrays:
         inertia[k] = (inertia[k] + mass[k] * (d_body @ d_body * np.eye(3) - np.outer(d_body, d_body))
                       + payload * (d_load @ d_load * np.eye(3) - np.outer(d_load, d_load)))
         mass[k], com[k] = total, c
+    for a in (mass, com, inertia):
+        a.setflags(write=False)  # as the chain's own: one type for numba, one compiled step
     arrays = list(chain.arrays)
     arrays[4], arrays[5], arrays[6] = mass, com, inertia
-    return cast(ChainArrays, tuple(np.ascontiguousarray(a) for a in arrays))
+    return cast(ChainArrays, tuple(arrays))
 
 
 def _build_chain(config: SimConfig, chain: Chain) -> System:
@@ -392,10 +405,10 @@ def _check_workspace(config: SimConfig, arm: ArmGeometry) -> None:
         raise ConfigError("x_d", tuple(config.x_d),
                           f"is out of reach (|x_d| = {radius:.4g} m, reach {inner:.4g}..{outer:.4g} m)")
     clearance = min(radius - inner, outer - radius)
-    if clearance < SINGULAR_CLEARANCE:
+    if clearance < XD_SINGULAR_CLEARANCE:
         raise ConfigError("x_d", tuple(config.x_d),
                           f"is {clearance:.3g} m from a singular configuration "
-                          f"(needs >= {SINGULAR_CLEARANCE} m)")
+                          f"(needs >= {XD_SINGULAR_CLEARANCE} m)")
     L = config.limit
     corners = [(x_d[0] + sx * L, x_d[1] + sy * L) for sx in (-1, 1) for sy in (-1, 1)]
     far = max(corners, key=lambda c: math.hypot(*c))

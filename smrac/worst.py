@@ -55,7 +55,6 @@ from smrac.batch import BatchResult, run_batch
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.forces import ForceTable
-from smrac.layout import AXES, COL, N_AXES, column
 from smrac.model import FORCE_TABLE, table
 from smrac.sim import CSV_FORMAT, RunResult, run
 from smrac.system import System, build
@@ -408,7 +407,7 @@ class Excursion:
     """Where a run's end-effector went furthest from x_d, per axis against L.
 
     Attributes:
-        axis: "x" or "y"; sign: +1 or −1 (the side of x_d).
+        axis: "x", "y" or "z"; sign: +1 or −1 (the side of x_d).
         time: [s] of the row; beyond_mm: |x − x_d| − L there [mm] (negative: inside the box).
     """
 
@@ -423,10 +422,11 @@ def excursion(result: RunResult) -> Excursion:
     x_d, limit = result.system.config.x_d, result.system.config.limit
     if result.log.shape[0] == 0:
         return Excursion("x", 1, 0.0, -1e3 * limit)
-    offsets = np.column_stack([result.log[:, column("ee", a)] - x_d[a] for a in range(N_AXES)])
+    lay = result.system.layout
+    offsets = np.column_stack([result.log[:, lay.column("ee", a)] - x_d[a] for a in range(lay.n_axes)])
     row, a = np.unravel_index(int(np.argmax(np.abs(offsets))), offsets.shape)
     value = float(offsets[row, a])
-    return Excursion(AXES[a], 1 if value >= 0.0 else -1, float(result.log[row, COL["t"]]),
+    return Excursion(lay.AXES[a], 1 if value >= 0.0 else -1, float(result.log[row, lay.COL["t"]]),
                      1e3 * (abs(value) - limit))
 
 

@@ -191,3 +191,15 @@ def test_arm_errors_are_one_line() -> None:
         build(SimConfig(arm="three_link", x_d=(0.0, 0.9), limit=1.5))
     with pytest.raises(ConfigError, match=r"^arm = 'three_link': names an arm, and urdf"):
         SimConfig(arm="three_link", urdf=str(DEFAULT_URDF))
+
+
+def test_the_smallest_eigenvalue_is_numpys() -> None:
+    from smrac.robot.dynamics import smallest_eigenvalue
+
+    rng = np.random.default_rng(_SEED)
+    for k in (1, 2, 3, 6):
+        for _ in range(20):
+            A = rng.normal(size=(k, k))
+            A = A @ A.T * rng.uniform(1e-3, 1e3) + rng.normal() * np.eye(k)
+            expected = float(np.linalg.eigvalsh(A)[0])
+            assert abs(smallest_eigenvalue(A) - expected) <= 1e-12 * max(1.0, float(np.abs(A).max()))

@@ -93,6 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="µs per step of the closed loop, compiled vs numpy (--sweep: of a sweep)")
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--repeats", type=int, default=5)
+    bench.add_argument("--arm", default=None, help="time this arm's closed loop (two_link, three_link, panda) beside "
+                                                   "pinocchio's dynamics terms on the same states")
+    bench.add_argument("--urdf", default=None, help="time the arm of this URDF (with --ee-frame)")
+    bench.add_argument("--ee-frame", dest="ee_frame", default=None, help="the URDF's end-effector link")
     bench.add_argument("--sweep", action="store_true",
                        help="instead: µs per scenario-step per core of a batch on 1 and 2 threads, the scaling, "
                             "and a local Dask cluster's overhead (with Dask installed)")

@@ -289,6 +289,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise ConfigError("repeats", args.repeats, "must be >= 1")
     if args.sweep:
         return _bench_sweep(args)
+    if args.arm is not None or args.urdf is not None:
+        return _bench_arm(args)
     r = bench(repeats=args.repeats)
     if args.json:
         print(json.dumps(r.as_dict()))
@@ -302,6 +304,25 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if math.isfinite(r.mujoco_us):
             print(f"plant, through smrac run: ours {r.run_us:.2f} µs/step, MuJoCo {r.mujoco_us:.1f} µs/step "
                   f"({r.mujoco_us / r.run_us:.0f}x; MuJoCo is stepped from Python, one mj_step a step)")
+    return 0
+
+
+def _bench_arm(args: argparse.Namespace) -> int:
+    from smrac.bench import bench_arm
+    from smrac.cli._flags import config_from_args
+
+    config = config_from_args(argparse.Namespace(arm=args.arm, urdf=args.urdf, ee_frame=args.ee_frame))
+    r = bench_arm(config, repeats=args.repeats)
+    if args.json:
+        print(json.dumps(finite_json(r.as_dict()), allow_nan=False))
+        return 0
+    print(f"{r.arm} ({r.joints} joints, {r.axes} task axes), closed loop, compiled: {r.step_us:.2f} µs/step "
+          f"(median of {r.repeats} x {r.steps} steps; required ≤ 50 µs, goal ≤ 10 µs)")
+    if math.isfinite(r.pinocchio_us):
+        print(f"pinocchio's crba + nonLinearEffects + computeFrameJacobian from Python, same states: "
+              f"{r.pinocchio_us:.2f} µs/state; ratio ours / pinocchio {r.ratio:.2f} (goal ≤ 1.0)")
+    else:
+        print("pinocchio is not installed: no ratio (pip install 'smrac[test]')")
     return 0
 
 

@@ -55,11 +55,14 @@ __all__ = [
     "chain_fk",
     "chain_forward_dynamics",
     "chain_terms",
+    "cholesky_factor",
+    "cholesky_solve",
     "forward_dynamics",
     "forward_kinematics",
     "jacobian",
     "jacobian_dot_qd",
     "mass_matrix",
+    "smallest_eigenvalue",
 ]
 
 Arr = NDArray[np.float64]
@@ -281,30 +284,85 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
 
 
 @kernel
+def cholesky_factor(A: Arr) -> bool:
+    """A = L Lᵀ in place (L in the lower triangle) for symmetric A (k, k); False, A half-overwritten, when A
+    is not positive definite. The test is exact for the factorisation as computed: a pivot ≤ 0 fails."""
+    k = A.shape[0]
+    for j in range(k):
+        s = A[j, j]
+        for i in range(j):
+            s -= A[j, i] * A[j, i]
+        if not s > 0.0:
+            return False
+        ljj = math.sqrt(s)
+        A[j, j] = ljj
+        for i in range(j + 1, k):
+            t = A[i, j]
+            for r in range(j):
+                t -= A[i, r] * A[j, r]
+            A[i, j] = t / ljj
+    return True
+
+
+@kernel
+def cholesky_solve(L: Arr, b: Arr, x: Arr) -> None:
+    """x = (L Lᵀ)⁻¹ b for the lower-triangular L of :func:`cholesky_factor` (x may be b)."""
+    k = b.shape[0]
+    for i in range(k):  # L y = b
+        t = b[i]
+        for r in range(i):
+            t -= L[i, r] * x[r]
+        x[i] = t / L[i, i]
+    for i in range(k - 1, -1, -1):  # Lᵀ x = y
+        t = x[i]
+        for r in range(i + 1, k):
+            t -= L[r, i] * x[r]
+        x[i] = t / L[i, i]
+
+
+@kernel
+def smallest_eigenvalue(A: Arr) -> float:
+    """The smallest eigenvalue of a small symmetric matrix A (k, k), by cyclic Jacobi rotations on a copy
+    (to ~1e-15 relative): the few lines numba compiles in a blink, where LAPACK's eigvalsh costs it tens of
+    seconds per caller."""
+    k = A.shape[0]
+    B = A.copy()
+    scale = 0.0
+    for i in range(k):
+        for j in range(k):
+            scale += B[i, j] * B[i, j]
+    for _ in range(50):
+        off = 0.0
+        for i in range(k):
+            for j in range(i + 1, k):
+                off += B[i, j] * B[i, j]
+        if off <= 1e-30 * scale:
+            break
+        for p in range(k):
+            for r in range(p + 1, k):
+                if B[p, r] == 0.0:
+                    continue
+                theta = (B[r, r] - B[p, p]) / (2.0 * B[p, r])
+                t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                sn = t * c
+                for i in range(k):  # B ← Gᵀ B G, columns p and r, then rows p and r
+                    bip, bir = B[i, p], B[i, r]
+                    B[i, p], B[i, r] = c * bip - sn * bir, sn * bip + c * bir
+                for i in range(k):
+                    bpi, bri = B[p, i], B[r, i]
+                    B[p, i], B[r, i] = c * bpi - sn * bri, sn * bpi + c * bri
+    least = B[0, 0]
+    for i in range(1, k):
+        least = min(least, B[i, i])
+    return least
+
+
+@kernel
 def _cholesky_solve(M: Arr, b: Arr, x: Arr) -> None:
     """x = M⁻¹ b for symmetric positive definite M (n, n), by M = L Lᵀ; M is overwritten with L."""
-    n = b.shape[0]
-    for j in range(n):
-        s = M[j, j]
-        for k in range(j):
-            s -= M[j, k] * M[j, k]
-        ljj = math.sqrt(s)
-        M[j, j] = ljj
-        for i in range(j + 1, n):
-            t = M[i, j]
-            for k in range(j):
-                t -= M[i, k] * M[j, k]
-            M[i, j] = t / ljj
-    for i in range(n):  # L y = b
-        t = b[i]
-        for k in range(i):
-            t -= M[i, k] * x[k]
-        x[i] = t / M[i, i]
-    for i in range(n - 1, -1, -1):  # Lᵀ x = y
-        t = x[i]
-        for k in range(i + 1, n):
-            t -= M[k, i] * x[k]
-        x[i] = t / M[i, i]
+    cholesky_factor(M)
+    cholesky_solve(M, b, x)
 
 
 @kernel
