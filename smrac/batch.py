@@ -152,7 +152,9 @@ def run_batch(systems: Sequence[System], threads: int | None = None,
     lengths = [tables[u][0].shape[0] for u in range(len(tables))]
     table_start = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
     tables_t = np.concatenate([tables[u][0] for u in range(len(tables))]).astype(np.float64)
-    tables_f = np.concatenate([tables[u][1].reshape(-1, 2) for u in range(len(tables))]).astype(np.float64)
+    width = max(tables[u][1].shape[1] for u in range(len(tables)))  # 3 if any table has f_z: the rest padded
+    tables_f = np.concatenate([np.pad(tables[u][1], ((0, 0), (0, width - tables[u][1].shape[1])))
+                               for u in range(len(tables))]).astype(np.float64)
     states = np.array([s.initial_state() for s in systems])
     n_steps = np.array([s.n_steps for s in systems], np.int64)
     limits = np.array([s.config.limit for s in systems])

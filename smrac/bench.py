@@ -151,7 +151,7 @@ def bench_arm(config: SimConfig, repeats: int = 5, steps: int = 5_000) -> ArmBen
         done, _ = simulate(system.model, system.table, state, hands, log, system.robot)
         ours.append((time.perf_counter() - t0) / max(done, 1) * 1e6)
         q = log[:done, lay.columns("q")]
-        qd = np.gradient(q, float(config.dt), axis=0) if done > 1 else np.zeros_like(q)
+        qd = np.asarray(np.gradient(q, float(config.dt), axis=0)) if done > 1 else np.zeros_like(q)
         theirs.append(_time_pinocchio(system, q, qd))
     step_us, pin_us = statistics.median(ours), statistics.median(theirs)
     name = system.chain.name if system.chain is not None else "two_link (closed forms)"

@@ -1,4 +1,4 @@
-"""Human forces as tables: a recorded ``t,f_x,f_y`` CSV, and the battery ``smrac compare`` runs.
+"""Human forces as tables: a recorded ``t,f_x,f_y[,f_z]`` CSV, and the battery ``smrac compare`` runs.
 
 A :class:`ForceTable` is a zero-order hold: sample k holds on [t_k, t_{k+1}); after
 the last sample the force is zero (write a last row at the time the force should end).
@@ -25,7 +25,8 @@ class ForceTable:
 
     Attributes:
         t: (n,) sample times [s], from 0, strictly increasing.
-        f: (n, 2) (f_x, f_y) [N] held from each time to the next.
+        f: (n, 2) (f_x, f_y) or (n, 3) (f_x, f_y, f_z) [N] held from each time to the next (f_z acts on a
+            spatial arm only).
         source: where it came from (a path, or the battery's name), for messages.
     """
 
@@ -35,8 +36,8 @@ class ForceTable:
 
     def __post_init__(self) -> None:
         t, f = np.asarray(self.t, dtype=np.float64), np.asarray(self.f, dtype=np.float64)
-        if t.ndim != 1 or t.shape[0] < 1 or f.shape != (t.shape[0], 2):
-            raise ConfigError("force-from", self.source, "needs rows of t, f_x, f_y")
+        if t.ndim != 1 or t.shape[0] < 1 or f.ndim != 2 or f.shape[0] != t.shape[0] or f.shape[1] not in (2, 3):
+            raise ConfigError("force-from", self.source, "needs rows of t, f_x, f_y (and optionally f_z)")
         if not np.all(np.isfinite(t)) or t[0] != 0.0:
             raise ConfigError("force-from", self.source, "must start at t = 0 with finite times")
         bad = np.flatnonzero(np.diff(t) <= 0.0)
@@ -47,7 +48,8 @@ class ForceTable:
         if rows.size:
             k = int(rows[0])
             raise ConfigError("force-from", self.source,
-                              f"row {k + 1} (t = {t[k]:g} s) has force ({f[k, 0]:g}, {f[k, 1]:g}): must be finite")
+                              f"row {k + 1} (t = {t[k]:g} s) has force ({', '.join(f'{v:g}' for v in f[k])}): "
+                              "must be finite")
         object.__setattr__(self, "t", np.ascontiguousarray(t))
         object.__setattr__(self, "f", np.ascontiguousarray(f))
 

@@ -40,7 +40,7 @@ __all__ = [
 FORCE_OFF, FORCE_PAPER, FORCE_CONSTANT, FORCE_TABLE = 0, 1, 2, 3
 
 Mat2 = tuple[tuple[float, float], tuple[float, float]]
-#: A recorded force for FORCE_TABLE: times (n,) strictly increasing from 0 [s] and forces (n, 2) [N];
+#: A recorded force for FORCE_TABLE: times (n,) strictly increasing from 0 [s] and forces (n, 2) or (n, 3) [N];
 #: sample k holds on [t[k], t[k+1]), zero after the last.
 Table = tuple[NDArray[np.float64], NDArray[np.float64]]
 NO_TABLE: Table = (np.zeros(0), np.zeros((0, 2)))
@@ -64,7 +64,8 @@ def matrix(value: NDArray[np.float64] | Mat2) -> Mat2:
 
 def table(t: NDArray[np.float64], f: NDArray[np.float64]) -> Table:
     """A force table as the compiled step reads it: contiguous float64 arrays (n,) and (n, 2)."""
-    return np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(f, dtype=np.float64).reshape(-1, 2)
+    f = np.ascontiguousarray(f, dtype=np.float64)
+    return np.ascontiguousarray(t, dtype=np.float64), f.reshape(f.shape[0], -1) if f.ndim == 2 else f.reshape(-1, 2)
 
 
 class Model(NamedTuple):

@@ -330,7 +330,7 @@ def read_hand_csv(path: str | pathlib.Path, dt: float, n_steps: int | None = Non
 
 
 def read_force_csv(path: str | pathlib.Path) -> ForceTable:
-    """A recorded human force (columns t, f_x, f_y) as a zero-order-hold table.
+    """A recorded human force (columns t, f_x, f_y, and f_z if the file has one) as a zero-order-hold table.
 
     t starts at 0 and increases strictly; each sample holds until the next, and the
     force is zero after the last (the step saturates it at F_max like every source).
@@ -339,12 +339,14 @@ def read_force_csv(path: str | pathlib.Path) -> ForceTable:
         ConfigError (field force-from): the file is missing or not such a CSV, its times do
             not start at 0 or do not increase, or a force is not finite (naming the row).
     """
-    data = _read_columns(pathlib.Path(path), ("t", "f_x", "f_y"), field="force-from")
+    data = _read_columns(pathlib.Path(path), ("t", "f_x", "f_y"), field="force-from", optional=("f_z",))
     return ForceTable(data[:, 0], data[:, 1:], source=str(path))
 
 
-def _read_columns(path: pathlib.Path, names: tuple[str, ...], field: str = "hand-from") -> Arr:
-    """The named columns (rows, len(names)) of a CSV with a header line; ConfigError (field hand-from) if none.
+def _read_columns(path: pathlib.Path, names: tuple[str, ...], field: str = "hand-from",
+                  optional: tuple[str, ...] = ()) -> Arr:
+    """The named columns (rows, len(names)) of a CSV with a header line, then those of ``optional`` it has;
+    ConfigError (field hand-from) if none.
 
     Checks for data rows itself, so that numpy's "input contained no data" warning never appears.
     """
@@ -366,7 +368,8 @@ def _read_columns(path: pathlib.Path, names: tuple[str, ...], field: str = "hand
                 raise ConfigError(field, where, not_ours)
             if not _skip_to_data(fh):
                 raise ConfigError(field, where, "has no rows")
-            return np.loadtxt(fh, delimiter=",", usecols=[columns.index(n) for n in names], ndmin=2)
+            wanted = [*names, *(n for n in optional if n in columns)]
+            return np.loadtxt(fh, delimiter=",", usecols=[columns.index(n) for n in wanted], ndmin=2)
     except ConfigError:
         raise
     except UnicodeDecodeError as exc:  # before ValueError, which it is a kind of

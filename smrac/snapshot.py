@@ -7,7 +7,7 @@ log row and the loop's own status, so that it can be tested without a thread.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -103,7 +103,7 @@ def take_snapshot(system: System, state: Arr, last_row: Arr, status: LoopStatus,
         x = np.array(fk(m.l1, m.l2, q[0], q[1]))
         J = np.array(jac(m.l1, m.l2, q[0], q[1])).reshape(2, 2)
     else:  # a chain's build loaded numba already (its IK); the task rows of p and J
-        region = region_of if compiled else region_of.py_func
+        region = region_of if compiled else cast(Any, region_of).py_func
         x = forward_kinematics(system.chain, q)[0][:na]
         J = jacobian(system.chain, q)[:na]
     regions: list[int] = []

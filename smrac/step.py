@@ -77,8 +77,9 @@ def status_text(code: int, steps: int, dt: float) -> str:
 def external_force(m: Model, table: Table, t: float, x: float, y: float, z: float, vx: float, vy: float,
                    vz: float, hand_x: float, hand_y: float, hand_z: float) -> tuple[float, float, float]:
     """F_ext [N] per axis: the source plus, when a hand is coupled (finite hand point), the spring
-    ``k_s (p_hand − x) − d_s ẋ``; the sum saturated in norm at F_max (Assumption 2). The sources act on
-    x and y; with 2 axes z is 0 and ``hand_z`` unused.
+    ``k_s (p_hand − x) − d_s ẋ``; the sum saturated in norm at F_max (Assumption 2). The paper's and the
+    constant force act on x and y, a table's f_z on a spatial arm's z; with 2 axes z is 0 and ``hand_z``
+    unused.
     ``table``: the recorded force that FORCE_TABLE reads (:data:`smrac.model.Table`)."""
     fx, fy, fz = 0.0, 0.0, 0.0
     if m.force_kind == FORCE_PAPER:
@@ -91,6 +92,8 @@ def external_force(m: Model, table: Table, t: float, x: float, y: float, z: floa
         k = np.searchsorted(force_t, t + 1e-9 * m.dt, side="right") - 1
         if 0 <= k < force_t.shape[0] - 1:
             fx, fy = force_f[k, 0], force_f[k, 1]
+            if m.n_axes == 3 and force_f.shape[1] > 2:
+                fz = force_f[k, 2]
     spatial = m.n_axes == 3
     if math.isfinite(hand_x) and math.isfinite(hand_y) and (not spatial or math.isfinite(hand_z)):
         fx += m.spring_k * (hand_x - x) - m.spring_d * vx

@@ -22,7 +22,10 @@ entries                bounds            meaning
 =====================  ================  ==============================================
 
 and the force is ``F(t) = a_k (cos θ_k, sin θ_k)`` on segment k, zero from T on, so
-|F| <= F_max by construction (:func:`within`) and the step's saturation never acts.
+|F| <= F_max by construction (:func:`within`) and the step's saturation never acts. For a spatial
+arm (``axes = 3``) an elevation ψ_k ∈ [−π/2, π/2] per segment comes after the azimuths, ``z`` is
+(4K,), the force ``a_k (cos ψ_k cos θ_k, cos ψ_k sin θ_k, sin ψ_k)``, and the seeded pushes are
+the compass and ±z.
 
 The driver is :func:`scipy.optimize.differential_evolution` with
 ``vectorized=True, updating="deferred"``: each generation is one
@@ -59,9 +62,9 @@ from smrac.model import FORCE_TABLE, table
 from smrac.sim import CSV_FORMAT, RunResult, run
 from smrac.system import System, build
 
-__all__ = ["COMPASS", "FIGURE", "MAX_POPSIZE", "MAX_SEGMENTS", "MIN_POPSIZE", "VIOLATION", "Budget", "Excursion",
-           "ForceSpace", "PiecewiseConstant", "WorstForce", "base_system", "excursion", "replay", "score", "search",
-           "within", "write_force_csv"]
+__all__ = ["COMPASS", "COMPASS_3D", "FIGURE", "MAX_POPSIZE", "MAX_SEGMENTS", "MIN_POPSIZE", "VIOLATION", "Budget",
+           "Excursion", "ForceSpace", "PiecewiseConstant", "WorstForce", "base_system", "excursion", "replay", "score",
+           "search", "within", "write_force_csv"]
 
 Arr = NDArray[np.float64]
 #: The figure the search maximises (smrac.metrics.FIGURES), and the violation it reports.
@@ -69,6 +72,8 @@ FIGURE = "ee_max_mm"
 VIOLATION = "ee_beyond_mm"
 #: The seeded constant pushes: F_max along these directions [rad] (+x first, counter-clockwise).
 COMPASS: tuple[float, ...] = tuple(math.atan2(math.sin(k * math.pi / 4), math.cos(k * math.pi / 4)) for k in range(8))
+#: A spatial arm's seeded pushes: (azimuth, elevation) [rad], the compass in the x, y plane, then up and down.
+COMPASS_3D: tuple[tuple[float, float], ...] = (*((a, 0.0) for a in COMPASS), (0.0, math.pi / 2), (0.0, -math.pi / 2))
 #: Segments at most: 3 decision variables each; beyond a few hundred the search is hopeless anyway.
 MAX_SEGMENTS = 1000
 #: scipy's differential evolution needs at least five candidates.
@@ -101,8 +106,9 @@ class ForceSpace(Protocol):
         """The force of ``z`` as a table: times (n,) from 0 and forces (n, 2), a closing zero row at horizon."""
         ...
 
-    def constant(self, angle: float) -> Arr:
-        """The ``z`` of a constant push at F_max along ``angle`` [rad] over the whole horizon."""
+    def constant(self, angle: float, elevation: float = 0.0) -> Arr:
+        """The ``z`` of a constant push at F_max along ``angle`` [rad] (and ``elevation`` above the x, y plane,
+        3 axes) over the whole horizon."""
         ...
 
     def describe(self) -> str:
@@ -114,8 +120,20 @@ class ForceSpace(Protocol):
         ...
 
 
+def _norms(f: Arr) -> tuple[Arr, Arr]:
+    """Each row's norm as the compiled step's saturation computes it (libm's hypot, nested for 3 axes) and as
+    Python's math.hypot does."""
+    libm = np.hypot(f[:, 0], f[:, 1])
+    if f.shape[1] == 3:
+        libm = np.hypot(libm, f[:, 2])
+        python = np.array([math.hypot(math.hypot(x, y), z) for x, y, z in f])
+    else:
+        python = np.array([math.hypot(x, y) for x, y in f])
+    return libm, python
+
+
 def within(f: Arr, f_max: float) -> Arr:
-    """``f`` (n, 2) with every row's norm at most ``f_max`` in floating point.
+    """``f`` (n, 2) or (n, 3) with every row's norm at most ``f_max`` in floating point.
 
     A row above is scaled onto the circle, and then moved toward zero by ulps until its
     norm is at most ``f_max`` both as libm's ``hypot`` gives it (numba's ``math.hypot``,
@@ -126,11 +144,12 @@ def within(f: Arr, f_max: float) -> Arr:
     the space, and a replay's logged force is the table's.
     """
     f = np.array(f, dtype=np.float64)
-    norm = np.hypot(f[:, 0], f[:, 1])
+    norm = _norms(f)[0]
     over = norm > f_max
     f[over] *= (f_max / norm[over])[:, None]
     for _ in range(8):  # an ulp or two suffice; the bound is a guard
-        over = (np.hypot(f[:, 0], f[:, 1]) > f_max) | np.array([math.hypot(x, y) > f_max for x, y in f], dtype=bool)
+        libm, python = _norms(f)
+        over = (libm > f_max) | (python > f_max)
         if not over.any():
             return f
         f[over] = np.nextafter(f[over], 0.0)
@@ -146,11 +165,15 @@ class PiecewiseConstant:
         segments: K >= 1.
         horizon: T [s], the length of the run; the force is zero from T on.
         f_max: F_max [N], the bound on |F|.
+        axes: 2, directions on the circle; 3 (a spatial arm), on the sphere: each segment gains an
+            elevation ψ_k ∈ [−π/2, π/2] above the x, y plane, after the azimuths, and
+            F = a_k (cos ψ_k cos θ_k, cos ψ_k sin θ_k, sin ψ_k).
     """
 
     segments: int
     horizon: float
     f_max: float
+    axes: int = 2
 
     def __post_init__(self) -> None:
         if isinstance(self.segments, bool) or not isinstance(self.segments, int) or self.segments < 1:
@@ -162,18 +185,21 @@ class PiecewiseConstant:
             raise ConfigError("duration", self.horizon, "must be > 0 s")
         if not (math.isfinite(self.f_max) and self.f_max > 0.0):
             raise ConfigError("f_max", self.f_max, "must be > 0 N")
+        if self.axes not in (2, 3):
+            raise ConfigError("axes", self.axes, "must be 2 or 3")
 
     @property
     def dimension(self) -> int:
-        return 3 * self.segments
+        return (self.axes + 1) * self.segments
 
     @property
     def bounds(self) -> list[tuple[float, float]]:
         K = self.segments
-        return [(0.0, 1.0)] * K + [(-math.pi, math.pi)] * K + [(0.0, self.f_max)] * K
+        elevation = [(-math.pi / 2, math.pi / 2)] * K if self.axes == 3 else []
+        return [(0.0, 1.0)] * K + [(-math.pi, math.pi)] * K + elevation + [(0.0, self.f_max)] * K
 
     def table(self, z: Arr) -> tuple[Arr, Arr]:
-        """Times (n,) and forces (n, 2) of ``z``: one row per segment of positive length, then (T, 0)."""
+        """Times (n,) and forces (n, axes) of ``z``: one row per segment of positive length, then (T, 0)."""
         K, T = self.segments, self.horizon
         z = np.asarray(z, dtype=np.float64)
         if z.shape != (self.dimension,):
@@ -184,21 +210,28 @@ class PiecewiseConstant:
         ends[-1] = T  # exactly, whatever the rounding of the sum
         starts = np.concatenate([[0.0], ends[:-1]])
         keep = ends > starts  # a zero-length segment holds no step: drop it, so that t increases strictly
-        theta, a = z[K:2 * K], np.clip(z[2 * K:], 0.0, self.f_max)
-        f = within(np.column_stack([a * np.cos(theta), a * np.sin(theta)])[keep], self.f_max)
-        return np.append(starts[keep], T), np.vstack([f, np.zeros((1, 2))])
+        theta, a = z[K:2 * K], np.clip(z[-K:], 0.0, self.f_max)
+        if self.axes == 3:
+            psi = z[2 * K:3 * K]
+            rows = np.column_stack([a * np.cos(psi) * np.cos(theta), a * np.cos(psi) * np.sin(theta), a * np.sin(psi)])
+        else:
+            rows = np.column_stack([a * np.cos(theta), a * np.sin(theta)])
+        f = within(rows[keep], self.f_max)
+        return np.append(starts[keep], T), np.vstack([f, np.zeros((1, self.axes))])
 
-    def constant(self, angle: float) -> Arr:
+    def constant(self, angle: float, elevation: float = 0.0) -> Arr:
         K = self.segments
-        return np.concatenate([np.ones(K), np.full(K, angle), np.full(K, self.f_max)])
+        tilt = [np.full(K, elevation)] if self.axes == 3 else []
+        return np.concatenate([np.ones(K), np.full(K, angle), *tilt, np.full(K, self.f_max)])
 
     def describe(self) -> str:
-        return (f"{self.segments} held segments over {self.horizon:g} s (free switching times, directions, "
-                f"magnitudes in [0, {self.f_max:g}] N)")
+        where = "on the sphere" if self.axes == 3 else "in the x, y plane"
+        return (f"{self.segments} held segments over {self.horizon:g} s (free switching times, directions "
+                f"{where}, magnitudes in [0, {self.f_max:g}] N)")
 
     def as_dict(self) -> dict[str, object]:
         return {"family": "piecewise-constant", "segments": self.segments, "horizon_s": self.horizon,
-                "f_max": self.f_max}
+                "f_max": self.f_max, "axes": self.axes}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,8 +273,9 @@ class WorstForce:
         best_per_generation: the best violation so far [mm] after each generation (the first: the initial one).
         stopped: runs that stopped before the horizon, by reason (the arm at its singular point, a
             non-finite state); they score 0, and are not candidates for the worst.
-        seeded: the compass pushes in the first generation (0 or 8).
-        compass_mm: the violation [mm] of each seeded push, along :data:`COMPASS` (0 for one whose run stopped).
+        seeded: the compass pushes in the first generation (0, 8, or 10 for a spatial arm).
+        compass_mm: the violation [mm] of each seeded push, along :data:`COMPASS` (:data:`COMPASS_3D` for a
+            spatial arm; 0 for one whose run stopped).
         space, budget, seed: what was searched, with which budget and seed.
     """
 
@@ -266,7 +300,7 @@ class WorstForce:
 def base_system(config: SimConfig, duration: float) -> System:
     """``config`` with a (zero) force table over ``duration`` [s], compiled once: each candidate is a copy
     of it with its own table (the model's force kind is then FORCE_TABLE, as a ``--force-from`` run's)."""
-    placeholder = ForceTable(np.array([0.0, duration]), np.zeros((2, 2)), source="worst-force search")
+    placeholder = ForceTable(np.array([0.0, duration]), np.zeros((2, len(config.x_d))), source="worst-force search")
     return build(dataclasses.replace(config, force="table", force_table=placeholder, duration=duration))
 
 
@@ -297,14 +331,15 @@ def search(system: System, space: ForceSpace, budget: Budget = Budget(), seed: i
                          f"system's ({system.config.duration}, {system.config.f_max})")
     if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
         raise ConfigError("threads", threads, "must be a whole number >= 1")
-    seeded = len(COMPASS) if compass else 0
+    pushes = COMPASS_3D if getattr(space, "axes", 2) == 3 else tuple((a, 0.0) for a in COMPASS)
+    seeded = len(pushes) if compass else 0
     if 2 * seeded > budget.popsize:
         raise ConfigError("popsize", budget.popsize, f"must be >= {2 * seeded} with the {seeded} compass "
                                                      "pushes seeded (they fill at most half the first generation)")
     rng = np.random.default_rng(seed)
     init = _latin_hypercube(rng, budget.popsize, space.bounds)
-    for k, angle in enumerate(COMPASS[:seeded]):
-        init[k] = space.constant(angle)
+    for k, (angle, elevation) in enumerate(pushes[:seeded]):
+        init[k] = space.constant(angle) if elevation == 0.0 else space.constant(angle, elevation)
 
     done, lock = [0], threading.Lock()
 
@@ -431,7 +466,9 @@ def excursion(result: RunResult) -> Excursion:
 
 
 def write_force_csv(path: str, force: ForceTable) -> None:
-    """``force`` as a ``--force-from`` CSV (header ``t,f_x,f_y``), 17 significant digits: it reads back exactly."""
+    """``force`` as a ``--force-from`` CSV (header ``t,f_x,f_y[,f_z]``), 17 significant digits: it reads back
+    exactly."""
+    header = "t,f_x,f_y" + (",f_z" if force.f.shape[1] == 3 else "")
     with open(path, "w", encoding="ascii", newline="\n") as fh:
         np.savetxt(fh, np.column_stack([force.t, force.f]), fmt=CSV_FORMAT, delimiter=",",
-                   header="t,f_x,f_y", comments="")
+                   header=header, comments="")

@@ -203,3 +203,39 @@ def test_the_smallest_eigenvalue_is_numpys() -> None:
             A = A @ A.T * rng.uniform(1e-3, 1e3) + rng.normal() * np.eye(k)
             expected = float(np.linalg.eigvalsh(A)[0])
             assert abs(smallest_eigenvalue(A) - expected) <= 1e-12 * max(1.0, float(np.abs(A).max()))
+
+
+def test_the_worst_force_space_on_the_sphere_keeps_every_force_within_f_max() -> None:
+    import math
+
+    from smrac.worst import COMPASS_3D, PiecewiseConstant
+
+    space = PiecewiseConstant(6, 2.0, 20.0, axes=3)
+    assert space.dimension == 24
+    lo, hi = np.array(space.bounds).T
+    rng = np.random.default_rng(_SEED)
+    for _ in range(200):
+        t, f = space.table(rng.uniform(lo, hi))
+        assert f.shape == (t.shape[0], 3) and np.all(f[-1] == 0.0)
+        assert all(math.hypot(math.hypot(x, y), z) <= 20.0 for x, y, z in f)
+        assert np.all(np.hypot(np.hypot(f[:, 0], f[:, 1]), f[:, 2]) <= 20.0)
+    azimuth, elevation = COMPASS_3D[-2]
+    _, up = space.table(space.constant(azimuth, elevation))
+    np.testing.assert_allclose(up[0], (0.0, 0.0, 20.0), atol=1e-12)
+
+
+def test_a_force_file_with_f_z_pushes_a_spatial_arm_along_z(tmp_path: pathlib.Path) -> None:
+    _need_panda()
+    from smrac.sim import read_force_csv
+
+    path = tmp_path / "up.csv"
+    path.write_text("t,f_x,f_y,f_z\n0,0,0,15\n1,0,0,0\n", encoding="ascii")
+    table = read_force_csv(path)
+    assert table.f.shape == (2, 3)
+    config = SimConfig(arm="panda", x_d=(0.45, 0.0, 0.45), limit=0.15, force="table", force_table=table,
+                       duration=0.6)
+    result = run(build(config))
+    assert result.summary.status == "ok"
+    np.testing.assert_array_equal(result.column("f_z")[:10], 15.0)
+    assert result.column("ee_z")[-1] - 0.45 > 0.01  # it rose
+    assert abs(result.column("ee_x")[-1] - 0.45) < 5e-3 and abs(result.column("ee_y")[-1]) < 5e-3

@@ -65,7 +65,7 @@ def cmd_worst(args: argparse.Namespace) -> int:
     if args.threads is not None and args.threads < 1:
         raise ConfigError("threads", args.threads, "must be a whole number >= 1")
     config = config_from_args(args)
-    space = PiecewiseConstant(args.segments, float(args.duration), float(config.f_max))
+    space = PiecewiseConstant(args.segments, float(args.duration), float(config.f_max), axes=len(config.x_d))
     budget = Budget(args.popsize, args.maxiter)
     _check_output_paths(args.out, args.figures)
     system = base_system(config, space.horizon)
@@ -101,13 +101,14 @@ def cmd_worst(args: argparse.Namespace) -> int:
         except OSError as exc:
             failures.append(f"figures = {args.figures!r}: writing failed ({exc.strerror or exc})")
     threads = args.threads or default_threads()
+    notes = system.notes
     if args.json:
-        print(json.dumps(finite_json(_as_dict(result, where, replay_mm, threads, system.notes, system.warnings)),
+        print(json.dumps(finite_json(_as_dict(result, where, replay_mm, threads, notes, system.warnings)),
                          allow_nan=False, default=json_default))
     else:
         command = _replay_command(args, config.controller)
         print(_text(result, where, threads, command if args.out else f"write it with --out FILE.csv, then {command}"))
-        for note in system.notes:
+        for note in notes:
             print(f"  note: {note}")
         for warning in system.warnings:
             print(f"  warning: {warning}")
@@ -136,12 +137,15 @@ def _text(result: WorstForce, where: Excursion, threads: int, command: str) -> s
         + ("" if result.status == "ok" else f"; that run stopped: {result.status}"),
     ]
     if result.compass_mm:
-        from smrac.worst import COMPASS
+        from smrac.worst import COMPASS_3D
 
         best = max(range(len(result.compass_mm)), key=lambda k: result.compass_mm[k])
+        azimuth, elevation = COMPASS_3D[best]
+        along = (f"{math.degrees(azimuth):.0f}°" if elevation == 0.0
+                 else ("+z" if elevation > 0.0 else "−z"))
         if result.compass_mm[best] > 0.0:
             lines.append(f"  the best constant push at F_max (seeded): {result.compass_mm[best]:.2f} mm, along "
-                         f"{math.degrees(COMPASS[best]):.0f}°")
+                         f"{along}")
         else:
             lines.append("  the constant pushes at F_max (seeded): none left the box")
     lines += [
