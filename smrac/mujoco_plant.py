@@ -4,7 +4,10 @@ MuJoCo compiles the same URDF with its own parser, and steps it with its own RK4
 rotor inertia (``armature``), viscous ``damping``, dry friction (``frictionloss``, a constraint, where our
 plant regularises Coulomb friction) and motor actuators whose ``ctrlrange`` is the torque limits. The
 payload is a point-mass body at the end-effector; ``plant_mass_scale`` scales every link's mass and
-inertia. The human force acts at link 2's centre of mass, its tip, through ``xfrc_applied``.
+inertia. On the two-link arm the human force acts at link 2's centre of mass, its tip, through
+``xfrc_applied``; on any other chain (:mod:`smrac.robot.chain`: its joints, the rest welded) at the
+end-effector point, through ``xfrc_applied`` on a body whose centre of mass is that point, and gravity is
+the chain's (``System.robot[2]``).
 
 Each step the compiled step (:func:`smrac.step.step`, with ``Model.plant_external``) computes the
 admittance and the torque the actuators apply and leaves the arm where it is; :meth:`MujocoPlant.advance`
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import pathlib
 from typing import TYPE_CHECKING, Any
+from xml.etree import ElementTree
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +34,8 @@ __all__ = ["INSTALL_HINT", "MujocoPlant", "load_mujoco"]
 INSTALL_HINT = "pip install -e '.[mujoco]'"
 #: The inertia given to the payload's point mass [kg m²]: MuJoCo needs a positive one.
 _POINT_INERTIA = 1e-12
+#: The body, at a chain's end-effector frame, that the human force acts on (and the payload's mass).
+_FORCE_BODY = "smrac_ee_point"
 
 
 def load_mujoco() -> Any:
@@ -51,49 +57,12 @@ class MujocoPlant:
     def __init__(self, system: System) -> None:
         mujoco = load_mujoco()
         self._mj = mujoco
-        cfg, m = system.config, system.model
-        from smrac.urdf import DEFAULT_URDF
-
-        path = pathlib.Path(cfg.urdf) if cfg.urdf else DEFAULT_URDF
-        try:
-            spec = mujoco.MjSpec.from_file(str(path))
-        except Exception as exc:  # mujoco raises ValueError with its parser's message
-            raise ConfigError("urdf", str(path), f"MuJoCo cannot compile it ({exc})") from exc
-        spec.option.timestep = float(m.dt)
-        spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
-        spec.option.gravity = (0.0, -float(m.g), 0.0)  # the paper's vertical plane: g along −y
-        assert system.arm is not None, "build() runs MuJoCo for the two-link arm only"
-        names = list(system.arm.joint_names)
-        joints = {j.name: j for j in spec.joints}
-        for name, limit in zip(names, m.tau_max, strict=True):
-            joint = joints[name]
-            joint.armature = float(m.armature)
-            joint.damping = np.array([float(m.damping), 0.0, 0.0])  # linear damping only
-            joint.frictionloss = float(m.friction)
-            joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE  # the model has no joint stops either
-            actuator = spec.add_actuator()
-            actuator.name = f"motor_{name}"
-            actuator.target = name
-            actuator.trntype = mujoco.mjtTrn.mjTRN_JOINT
-            if np.isfinite(limit):
-                actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-                actuator.ctrlrange = np.array([-float(limit), float(limit)])
-            else:
-                actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
-        scale = float(cfg.plant_mass_scale)
-        for body in spec.bodies:
-            if body.mass > 0.0:
-                body.mass = body.mass * scale
-                body.inertia = np.asarray(body.inertia) * scale
-        if cfg.payload > 0.0:  # a point mass at the end-effector frame
-            spec.body(system.arm.ee_link).add_body(name="payload", pos=[0.0, 0.0, 0.0], mass=float(cfg.payload),
-                                                   inertia=[_POINT_INERTIA] * 3)
-        try:
-            self.model = spec.compile()
-        except Exception as exc:
-            raise ConfigError("urdf", str(path), f"MuJoCo cannot compile it ({exc})") from exc
+        if system.chain is None:
+            self.model, tip, names = _two_link_model(mujoco, system)
+        else:
+            self.model, tip, names = _chain_model(mujoco, system)
         self.data = mujoco.MjData(self.model)
-        self._tip = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "link2")
+        self._tip = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, tip)
         ids = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
         self._qpos = _as_slice([int(self.model.jnt_qposadr[i]) for i in ids])
         self._qvel = _as_slice([int(self.model.jnt_dofadr[i]) for i in ids])
@@ -107,9 +76,111 @@ class MujocoPlant:
         d.qpos[self._qpos] = q
         d.qvel[self._qvel] = qd
         d.ctrl[:] = tau
-        self._force[0], self._force[1] = force[0], force[1]
+        self._force[: len(force)] = force  # (f_x, f_y) or (f_x, f_y, f_z)
         self._mj.mj_step(self.model, d)
         return d.qpos[self._qpos].copy(), d.qvel[self._qvel].copy()
+
+
+def _two_link_model(mujoco: Any, system: System) -> tuple[Any, str, list[str]]:
+    """The paper's two-link arm as MuJoCo compiles its URDF: (model, the body the force acts on, joints)."""
+    cfg, m = system.config, system.model
+    from smrac.urdf import DEFAULT_URDF
+
+    path = pathlib.Path(cfg.urdf) if cfg.urdf else DEFAULT_URDF
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except Exception as exc:  # mujoco raises ValueError with its parser's message
+        raise ConfigError("urdf", str(path), f"MuJoCo cannot compile it ({exc})") from exc
+    spec.option.timestep = float(m.dt)
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    spec.option.gravity = (0.0, -float(m.g), 0.0)  # the paper's vertical plane: g along −y
+    assert system.arm is not None, "build() runs MuJoCo for the two-link arm only"
+    names = list(system.arm.joint_names)
+    _joints_and_motors(mujoco, spec, names, system)
+    scale = float(cfg.plant_mass_scale)
+    for body in spec.bodies:
+        if body.mass > 0.0:
+            body.mass = body.mass * scale
+            body.inertia = np.asarray(body.inertia) * scale
+    if cfg.payload > 0.0:  # a point mass at the end-effector frame
+        spec.body(system.arm.ee_link).add_body(name="payload", pos=[0.0, 0.0, 0.0], mass=float(cfg.payload),
+                                               inertia=[_POINT_INERTIA] * 3)
+    return _compiled(spec, path), "link2", names
+
+
+def _chain_model(mujoco: Any, system: System) -> tuple[Any, str, list[str]]:
+    """Any chain (smrac.robot.chain) as MuJoCo compiles its URDF: (model, the body the force acts on, joints).
+
+    The URDF loses its visual and collision elements (no mesh is loaded, no contact can arise) and keeps
+    its static bodies apart (``fusestatic`` off), so that the end-effector frame stays a body. Every joint
+    off the base→ee path (the Panda's fingers) is deleted, which welds its bodies where the joint is at
+    zero, as the chain lumps them; so are the equalities that couple such joints (a finger mimic).
+    """
+    chain, cfg = system.chain, system.config
+    assert chain is not None and system.robot is not None
+    root = ElementTree.parse(chain.path).getroot()
+    for link in root.findall("link"):
+        for e in link.findall("visual") + link.findall("collision"):
+            link.remove(e)
+    try:
+        spec = mujoco.MjSpec.from_string(ElementTree.tostring(root, encoding="unicode"))
+    except Exception as exc:  # mujoco raises ValueError with its parser's message
+        raise ConfigError("urdf", str(chain.path), f"MuJoCo cannot compile it ({exc})") from exc
+    spec.compiler.fusestatic = False
+    spec.option.timestep = float(system.model.dt)
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    spec.option.gravity = tuple(float(v) for v in system.robot[2])  # the chain's own, as our plant's
+    names = list(chain.joint_names)
+    for joint in list(spec.joints):
+        if joint.name not in names:
+            spec.delete(joint)
+    for equality in list(spec.equalities):
+        spec.delete(equality)
+    _joints_and_motors(mujoco, spec, names, system)
+    scale = float(cfg.plant_mass_scale)
+    for body in spec.bodies:  # the mass and the inertia tensor, given in full or about principal axes
+        if body.mass > 0.0:
+            body.mass = body.mass * scale
+            body.inertia = np.asarray(body.inertia) * scale
+            if np.all(np.isfinite(body.fullinertia)):
+                body.fullinertia = np.asarray(body.fullinertia) * scale
+    # The force acts at the end-effector point: MuJoCo applies xfrc_applied at a body's centre of mass, so
+    # it goes on a body whose centre of mass is the ee frame's origin, at every stage of RK4 (where our
+    # plant takes J_v(q)ᵀ F). That body is the payload's point mass, or massless without one.
+    payload = float(cfg.payload)
+    spec.body(chain.ee_frame).add_body(name=_FORCE_BODY, pos=[0.0, 0.0, 0.0], ipos=[0.0, 0.0, 0.0],
+                                       mass=payload, inertia=[_POINT_INERTIA if payload > 0.0 else 0.0] * 3,
+                                       explicitinertial=True)
+    return _compiled(spec, chain.path), _FORCE_BODY, names
+
+
+def _joints_and_motors(mujoco: Any, spec: Any, names: list[str], system: System) -> None:
+    """The plant's armature, damping and friction on each of ``names``, no joint stops, and a motor on each
+    whose ctrlrange is the torque limit (none where it is inf)."""
+    m = system.model
+    joints = {j.name: j for j in spec.joints}
+    for name, limit in zip(names, m.tau_max, strict=True):
+        joint = joints[name]
+        joint.armature = float(m.armature)
+        joint.damping = np.array([float(m.damping), 0.0, 0.0])  # linear damping only
+        joint.frictionloss = float(m.friction)
+        joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE  # the model has no joint stops either
+        actuator = spec.add_actuator()
+        actuator.name = f"motor_{name}"
+        actuator.target = name
+        actuator.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        if np.isfinite(limit):
+            actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            actuator.ctrlrange = np.array([-float(limit), float(limit)])
+        else:
+            actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+
+
+def _compiled(spec: Any, path: pathlib.Path) -> Any:
+    try:
+        return spec.compile()
+    except Exception as exc:
+        raise ConfigError("urdf", str(path), f"MuJoCo cannot compile it ({exc})") from exc
 
 
 def _as_slice(indices: list[int]) -> slice | list[int]:

@@ -296,9 +296,6 @@ def _build_chain(config: SimConfig, chain: Chain) -> System:
     if len(config.x_d) != n_axes:
         kind = "a spatial" if n_axes == 3 else "a planar"
         raise ConfigError("x_d", tuple(config.x_d), f"needs {n_axes} numbers for {kind} arm ({chain.name})")
-    if config.plant == "mujoco":
-        raise ConfigError("plant", "mujoco", f"runs the two-link arm only so far; {chain.name} runs on smrac's "
-                                             "own plant (drop --plant mujoco)")
     if config.controller == "certified":
         raise ConfigError("controller", "certified", "has an end-effector certificate for the planar two-link "
                                                      "arm only (docs/safety.md, section 8); on "
