@@ -3,7 +3,8 @@
 The battery (all forces |F| ≤ F_max, all seeded): the paper's force, a step on x
 and on the diagonal, a ±F_max square wave at 0.25 Hz, a chirp from 0.05 to 3 Hz,
 random bang-bang, band-limited noise; and three hand paths through the spring
-(a slow and a fast circle of 0.5 m about x_d, and a push out to 1.3 L and back).
+(a slow and a fast circle of 0.5 m about x_d, and a push out to 1.3 L and back;
+for a spatial arm they lie in the x-y plane at x_d's height).
 The battery is fixed here and never tuned to a controller.
 """
 
@@ -53,7 +54,7 @@ def _circle(hz: float) -> Callable[[SimConfig], Arr]:
     def hands(cfg: SimConfig) -> Arr:
         t = np.arange(round(PATH_S / cfg.dt)) * cfg.dt
         w = 2.0 * math.pi * hz
-        return np.column_stack([cfg.x_d[0] + 0.5 * np.sin(w * t), cfg.x_d[1] + 0.5 * (1.0 - np.cos(w * t))])
+        return _hand_path(cfg, cfg.x_d[0] + 0.5 * np.sin(w * t), cfg.x_d[1] + 0.5 * (1.0 - np.cos(w * t)))
     return hands
 
 
@@ -61,7 +62,13 @@ def _push(cfg: SimConfig) -> Arr:
     """Out along +x to 1.3 L in PATH_S/2 and back, smoothly (a raised cosine)."""
     t = np.arange(round(PATH_S / cfg.dt)) * cfg.dt
     reach = 1.3 * cfg.limit * 0.5 * (1.0 - np.cos(2.0 * math.pi * t / PATH_S))
-    return np.column_stack([cfg.x_d[0] + reach, np.full_like(t, cfg.x_d[1])])
+    return _hand_path(cfg, cfg.x_d[0] + reach, np.full_like(t, cfg.x_d[1]))
+
+
+def _hand_path(cfg: SimConfig, x: Arr, y: Arr) -> Arr:
+    """Hand points (n, n_axes) of a path in the x-y plane: a spatial arm's hand at x_d's height."""
+    columns = [x, y] + ([np.full_like(x, cfg.x_d[2])] if len(cfg.x_d) == 3 else [])
+    return np.column_stack(columns)
 
 
 def _seeded(make: Callable[..., forces.ForceTable], seed: int, duration: float, dt: float,
