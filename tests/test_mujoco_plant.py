@@ -92,8 +92,8 @@ def test_the_batch_commands_refuse_the_mujoco_plant(command: list[str], out: str
 #: Both plants integrate the same equations with classic RK4 at the same dt, τ and F held over the step,
 #: so what is left is rounding in two different dynamics algorithms (our CRBA/RNEA against MuJoCo's),
 #: carried by the closed loop for 1 000 steps: measured near 1e-13 m. 1e-9 m is the issue's bar, with room
-#: for MuJoCo's diagonalised inertias; any modelling difference (a force at a body origin instead of the
-#: ee point, a finger left free, gravity along another axis) is 1e-5 m or more.
+#: for MuJoCo's diagonalised inertias. A modelling difference is far above it: the Panda's force applied
+#: at the hand body's centre of mass, 0.1 m from the ee point, moves the ee by 4e-3 m in this run.
 _CHAIN_AGREEMENT = 1e-9
 #: A mismatch the controller does not know moves the arm by at least this much [m] in 1 s.
 _MISMATCH_EFFECT = 1e-4
