@@ -3,7 +3,8 @@
 The battery (all forces |F| ≤ F_max, all seeded): the paper's force, a step on x
 and on the diagonal, a ±F_max square wave at 0.25 Hz, a chirp from 0.05 to 3 Hz,
 random bang-bang, band-limited noise; and three hand paths through the spring
-(a slow and a fast circle of radius L/2 through x_d, and a push out to 1.3 L and back).
+(a slow and a fast circle of radius L/2 through x_d, and a push out to 1.3 L and back;
+for a spatial arm they lie in the x-y plane at x_d's height).
 The battery is fixed here and never tuned to a controller.
 """
 
