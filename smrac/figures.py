@@ -112,6 +112,10 @@ def _path_figure(plt: Any, result: RunResult, path: pathlib.Path) -> pathlib.Pat
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
+        points = np.column_stack([result.column(f"{kind}_{a}") for kind in ("xr", "ee") for a in "xyz"])
+        half = max(L, float(np.nanmax(np.abs(points.reshape(-1, 2, 3) - xd)))) * 1.05
+        for setter, centre in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), xd, strict=True):
+            setter(centre - half, centre + half)  # equal scales: the cube looks a cube
         ax.set_box_aspect((1, 1, 1))
         ax.legend(loc="upper left", bbox_to_anchor=(1.05, 1.0), fontsize=8, borderaxespad=0.0)
         ax.set_title("End-effector path in 3-D")

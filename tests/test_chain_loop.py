@@ -239,3 +239,25 @@ def test_a_force_file_with_f_z_pushes_a_spatial_arm_along_z(tmp_path: pathlib.Pa
     np.testing.assert_array_equal(result.column("f_z")[:10], 15.0)
     assert result.column("ee_z")[-1] - 0.45 > 0.01  # it rose
     assert abs(result.column("ee_x")[-1] - 0.45) < 5e-3 and abs(result.column("ee_y")[-1]) < 5e-3
+
+
+def test_smrac_run_on_a_named_arm_writes_its_csv_and_figures(tmp_path: pathlib.Path) -> None:
+    from smrac import cli
+
+    out, figures = tmp_path / "run.csv", tmp_path / "figures"
+    assert cli.main(["run", "--arm", "three_link", "--duration", "0.2", "--out", str(out),
+                     "--figures", str(figures)]) == 0
+    header = out.read_text(encoding="ascii").splitlines()[0].split(",")
+    assert header[header.index("q1"):header.index("q1") + 6] == ["q1", "q2", "q3", "tau1", "tau2", "tau3"]
+    assert header[-3:] == ["tau_applied1", "tau_applied2", "tau_applied3"] and "ee_z" not in header
+    assert sorted(p.name for p in figures.iterdir()) == ["admittance.png", "gains.png", "path.png", "torques.png"]
+
+
+def test_smrac_certify_on_a_chain_claims_nothing_beyond_the_switching_surface(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from smrac import cli
+
+    cli.main(["certify", "--arm", "three_link"])
+    out = capsys.readouterr().out
+    assert "does NOT hold" in out and "derived for the planar two-link arm only" in out
+    assert "guaranteed:" not in out
