@@ -76,9 +76,9 @@ EXPORT_BUSY_BODY = "The previous CSV is still being sent to this page; try again
 
 
 def export_csv(loop: Any) -> bytes:
-    """The loop's last EXPORT_WINDOW_S seconds as CSV bytes, the ``smrac run`` schema."""
+    """The loop's last EXPORT_WINDOW_S seconds as CSV bytes, the ``smrac run`` schema of the loop's arm."""
     buffer = io.StringIO()
-    write_csv(buffer, loop.recent_log(EXPORT_WINDOW_S))
+    write_csv(buffer, loop.recent_log(EXPORT_WINDOW_S), layout=loop.system.layout)
     return buffer.getvalue().encode("ascii")
 
 

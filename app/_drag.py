@@ -23,14 +23,15 @@ from typing import Literal
 
 from smrac.hand import HandWorkspace
 
-Point = tuple[float, float]
-"""A world XY point in the arm's base frame [m]."""
+Point = tuple[float, ...]
+"""A world point in the arm's base frame [m]: (x, y) for a planar arm, (x, y, z) for a spatial one."""
 
 GrabResult = Literal["granted", "already_owner", "refused"]
 
 
 Workspace = HandWorkspace
-"""The annulus the hand point is clamped to (:class:`smrac.hand.HandWorkspace`, shared with the replay).
+"""The annulus (a spherical shell for a 3-D point) the hand point is clamped to
+(:class:`smrac.hand.HandWorkspace`, shared with the replay).
 
 Clamping happens here, on the server: viser's ``translation_limits`` are
 relative to the first pose drawn, not world coordinates (docs/viser-notes.md).

@@ -1,4 +1,5 @@
-"""The end-effector gizmo: one XY-plane handle per connected client.
+"""The end-effector gizmo: one handle per connected client, in the XY plane for a planar arm, in x, y and z
+for a spatial one.
 
 Each client gets its own transform-controls node (client-scoped, same name
 for everyone), so one person's drag never moves the handle under another
@@ -40,25 +41,28 @@ class GizmoSet:
     Args:
         ownership: the arbitration every drag phase goes through.
         scale: arrow length of each gizmo [m].
+        n_axes: the task axes the hand moves in: 2 (the XY plane, at GIZMO_Z) or 3 (x, y and z).
     """
 
-    def __init__(self, ownership: HandOwnership, *, scale: float = GIZMO_SCALE) -> None:
+    def __init__(self, ownership: HandOwnership, *, scale: float = GIZMO_SCALE, n_axes: int = 2) -> None:
         self._ownership = ownership
         self._scale = scale
+        self.n_axes = n_axes
         self._lock = threading.Lock()
         self._gizmos: dict[int, viser.TransformControlsHandle] = {}
         self.refusals = 0
         """Drags refused because someone else held the hand (for tests)."""
 
-    def attach(self, client: viser.ClientHandle, position: tuple[float, float]) -> None:
-        """Give ``client`` its gizmo at the end-effector ``position`` [m]."""
+    def attach(self, client: viser.ClientHandle, position: tuple[float, ...]) -> None:
+        """Give ``client`` its gizmo at the end-effector ``position`` (n_axes,) [m]."""
+        n = self.n_axes
         gizmo = client.scene.add_transform_controls(
             GIZMO_NAME,
             scale=self._scale,
-            active_axes=(True, True, False),
+            active_axes=(True, True, n == 3),
             disable_rotations=True,
             depth_test=False,
-            position=(position[0], position[1], GIZMO_Z),
+            position=self._where(position),
         )
         client_id = client.client_id
         ownership = self._ownership
@@ -66,7 +70,7 @@ class GizmoSet:
         # async: phases arrive in order on viser's event loop; nothing here blocks.
         @gizmo.on_update
         async def _(event: viser.TransformControlsEvent) -> None:
-            x, y = (float(v) for v in event.target.position[:2])
+            point = tuple(float(v) for v in event.target.position[:n])
             if event.phase == "start":
                 if ownership.grab(client_id) == "refused":
                     self.refusals += 1
@@ -78,8 +82,8 @@ class GizmoSet:
                             auto_close_seconds=5.0,
                         )
             elif event.phase == "update":
-                if math.isfinite(x) and math.isfinite(y):  # a page could send anything
-                    ownership.move(client_id, (x, y))
+                if all(math.isfinite(v) for v in point):  # a page could send anything
+                    ownership.move(client_id, point)
             elif event.phase == "end":
                 ownership.release(client_id)
             else:
@@ -100,7 +104,7 @@ class GizmoSet:
         A gizmo under a drag is left alone: setting its position from the
         server would make it jump under the user's mouse (docs/viser-notes.md).
         """
-        position = np.array([ee[0], ee[1], GIZMO_Z])
+        position = self._where(ee)
         with self._lock:
             items = list(self._gizmos.items())
         for client_id, gizmo in items:
@@ -109,3 +113,9 @@ class GizmoSet:
             if np.allclose(gizmo.position, position, atol=1e-4):
                 continue
             gizmo.position = position
+
+    def _where(self, point: np.ndarray | tuple[float, ...]) -> np.ndarray:
+        """A gizmo's pose (3,) for an end-effector or hand ``point`` [m]: on the arm's plane for 2 axes."""
+        if self.n_axes == 2:
+            return np.array([point[0], point[1], GIZMO_Z])
+        return np.array([point[0], point[1], point[2]], dtype=np.float64)

@@ -16,7 +16,7 @@ import numpy.typing as npt
 import viser
 import viser.uplot as uplot
 
-from smrac.layout import AXES
+from smrac.layout import AXIS_NAMES as AXES_ALL  # "xyz": a planar arm's charts take the first two
 
 History = Mapping[str, npt.NDArray[np.float64]]
 WINDOW_S = 10.0  # [s] rolling window
@@ -65,7 +65,7 @@ def filter_wall(history: History, axis: str, side: int, limits: PlotLimits) -> n
     n = len(history["t"])
     if limits.walls is None:
         return np.full(n, np.nan)
-    return np.full(n, limits.walls[AXES.index(axis)][side])
+    return np.full(n, limits.walls[AXES_ALL.index(axis)][side])
 
 
 def switching_variable(history: History, axis: str, limits: PlotLimits) -> npt.NDArray[np.float64]:
@@ -127,37 +127,66 @@ def _gain_chart(axis: str) -> Chart:
     )
 
 
-CHARTS: tuple[tuple[str, tuple[Chart, ...]], ...] = (
-    ("Δ", (_delta_chart("x"), _delta_chart("y"))),
-    ("Gains", (_gain_chart("x"), _gain_chart("y"))),
-    (
-        "Force",
+_AXIS_STROKES = (_BLUE, _ORANGE, _GREEN)  # x, y, z
+_JOINT_STROKES = (_BLUE, _ORANGE, _GREEN, _PURPLE)  # within one torque chart
+JOINTS_PER_CHART = 4  # a 7-joint arm's torques: τ1–τ4 and τ5–τ7, four lines at most in one chart
+
+
+def _torque_charts(n_joints: int) -> tuple[Chart, ...]:
+    """The joint torques, JOINTS_PER_CHART joints a chart (one chart, titled as today, up to that many)."""
+    if n_joints <= JOINTS_PER_CHART:
+        groups = [range(n_joints)]
+    else:
+        groups = [range(k, min(k + JOINTS_PER_CHART, n_joints)) for k in range(0, n_joints, JOINTS_PER_CHART)]
+    charts = []
+    for group in groups:
+        lines = tuple(Line(f"τ{j + 1}", _col(f"tau{j + 1}"), _JOINT_STROKES[k % len(_JOINT_STROKES)])
+                      for k, j in enumerate(group))
+        title = "Joint torques" if len(groups) == 1 else f"Joint torques τ{group[0] + 1}–τ{group[-1] + 1}"
+        charts.append(Chart(title, "[N·m]", lines))
+    return tuple(charts)
+
+
+def charts(n_axes: int = 2, n_joints: int = 2) -> tuple[tuple[str, tuple[Chart, ...]], ...]:
+    """The tabs and their charts for an arm with ``n_axes`` task axes and ``n_joints`` joints."""
+    axes = AXES_ALL[:n_axes]
+    strokes = dict(zip(axes, _AXIS_STROKES, strict=False))
+    v_sum = " + ".join(f"V_{a}" for a in axes)
+    return (
+        ("Δ", tuple(_delta_chart(a) for a in axes)),
+        ("Gains", tuple(_gain_chart(a) for a in axes)),
         (
-            Chart("F_ext", "[N]", (Line("F_x", _col("f_x"), _BLUE), Line("F_y", _col("f_y"), _ORANGE))),
-            Chart("Joint torques", "[N·m]", (Line("τ1", _col("tau1"), _BLUE), Line("τ2", _col("tau2"), _ORANGE))),
-        ),
-    ),
-    (
-        "Region, V",
-        (
-            Chart(
-                "Region (1 compliant, 2 stiff)",
-                "",
-                (Line("x", _col("region_x"), _BLUE), Line("y", _col("region_y"), _ORANGE, dash=(4.0, 3.0))),
-                y_range=(0.8, 2.2),
+            "Force",
+            (
+                Chart("F_ext", "[N]", tuple(Line(f"F_{a}", _col(f"f_{a}"), strokes[a]) for a in axes)),
+                *_torque_charts(n_joints),
             ),
-            Chart(
-                "Lyapunov function V(t)",
-                "",
-                (
-                    Line("V_x", _col("lyap_x"), _BLUE),
-                    Line("V_y", _col("lyap_y"), _ORANGE),
-                    Line("V = V_x + V_y", lambda h, lim: h["lyap_x"] + h["lyap_y"], _PURPLE),
+        ),
+        (
+            "Region, V",
+            (
+                Chart(
+                    "Region (1 compliant, 2 stiff)",
+                    "",
+                    tuple(Line(a, _col(f"region_{a}"), strokes[a], dash=None if k == 0 else (4.0 + k, 3.0))
+                          for k, a in enumerate(axes)),
+                    y_range=(0.8, 2.2),
+                ),
+                Chart(
+                    "Lyapunov function V(t)",
+                    "",
+                    (
+                        *(Line(f"V_{a}", _col(f"lyap_{a}"), strokes[a]) for a in axes),
+                        Line(f"V = {v_sum}", lambda h, lim: np.sum([h[f"lyap_{a}"] for a in axes], axis=0), _PURPLE),
+                    ),
                 ),
             ),
         ),
-    ),
-)
+    )
+
+
+CHARTS: tuple[tuple[str, tuple[Chart, ...]], ...] = charts(2, 2)
+"""The two-link arm's tabs."""
 
 
 def _series(chart: Chart) -> tuple[uplot.Series, ...]:
@@ -183,9 +212,12 @@ class PlotPanel:
 
     Args:
         server: the viser server.
+        limit: the safety limit L [m] (the phase plane's scale).
+        n_axes, n_joints: the arm's task axes and joints (the charts' series).
     """
 
-    def __init__(self, server: viser.ViserServer, limit: float = 1.0) -> None:
+    def __init__(self, server: viser.ViserServer, limit: float = 1.0, *, n_axes: int = 2,
+                 n_joints: int = 2) -> None:
         gui = server.gui
         self._handles: list[tuple[Chart, viser.GuiUplotHandle]] = []
         self._last_t: float | None = None
@@ -195,9 +227,9 @@ class PlotPanel:
         # A panel of its own, docked left: the charts stay in view beside the
         # scene while the controls on the right are in use.
         panel = gui.add_panel()
-        for tab_name, charts in CHARTS:
+        for tab_name, tab_charts in charts(n_axes, n_joints):
             with panel.add_tab(tab_name):
-                for chart in charts:
+                for chart in tab_charts:
                     y_scale = uplot.Scale(auto=chart.y_range is None)
                     if chart.y_range is not None:
                         y_scale["range"] = chart.y_range
@@ -213,7 +245,7 @@ class PlotPanel:
         from app._phase import PhasePlane  # here: _phase builds on this module's types
 
         with panel.add_tab("Phase plane"):
-            self.phase = PhasePlane(server, limit)
+            self.phase = PhasePlane(server, limit, AXES_ALL[:n_axes])
         panel.dock_left()
         panel.set_width(PANEL_WIDTH)
 

@@ -5,13 +5,14 @@ Kept free of viser so the tests can check the wording directly.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
 
-from smrac.layout import AXES
+from smrac.layout import AXIS_NAMES as AXES  # x, y and z: a planar arm's readout has two
 
 REGION_NAMES = {1: "1 · compliant", 2: "2 · stiff"}
 VIOLATION_TOLERANCE = 0.0  # [m] any positive excess over L is reported, never rounded away
@@ -111,9 +112,11 @@ def filter_text(snap: ReadoutSnapshot) -> str:
 
 def format_readout(snap: ReadoutSnapshot) -> str:
     """The status panel, in markdown."""
-    fx, fy = (float(v) for v in np.asarray(snap.force)[:2])
-    ex, ey = (float(v) for v in np.asarray(snap.ee)[:2])
-    rx, ry = (int(r) for r in np.asarray(snap.region)[:2])
+    n = len(np.asarray(snap.ee))  # the arm's task axes: 2 (x, y) or 3 (x, y, z)
+    force = [float(v) for v in np.asarray(snap.force)[:n]]
+    ee = [float(v) for v in np.asarray(snap.ee)[:n]]
+    regions = [int(r) for r in np.asarray(snap.region)[:n]]
+    magnitude = float(np.hypot(force[0], force[1])) if n == 2 else math.hypot(*force)
     state = "paused" if snap.paused else "running"
     lines = [
         f"**Sim time** {snap.t:8.2f} s · **RTF** {snap.rtf:.3f} · {state} · scenario `{snap.scenario}`",
@@ -124,9 +127,9 @@ def format_readout(snap: ReadoutSnapshot) -> str:
     lines += [
         f"**Controller** `{snap.controller}`",
         f"**Certificate** {certificate_text(snap)}",
-        f"**Region** x: {region_name(rx)} · y: {region_name(ry)}",
-        f"**F_ext** ({fx:+.2f}, {fy:+.2f}) N · |F| {float(np.hypot(fx, fy)):.2f} N",
-        f"**End-effector** ({ex:+.3f}, {ey:+.3f}) m",
+        "**Region** " + " · ".join(f"{AXES[a]}: {region_name(r)}" for a, r in enumerate(regions)),
+        f"**F_ext** ({', '.join(f'{v:+.2f}' for v in force)}) N · |F| {magnitude:.2f} N",
+        f"**End-effector** ({', '.join(f'{v:+.3f}' for v in ee)}) m",
         f"**Largest violation** Δ_1: {violation_text(snap.violation)} · "
         f"end-effector: {violation_text(snap.ee_violation, 'the box')}",
         filter_text(snap),

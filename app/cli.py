@@ -11,7 +11,6 @@ import argparse
 import sys
 import threading
 import time
-from pathlib import Path
 from typing import Any, cast
 
 from smrac.cli import build_parser, format_summary, main
@@ -49,10 +48,10 @@ def _cleared(event: threading.Event, timeout: float) -> bool:
 
 def serve(args: argparse.Namespace, config: SimConfig) -> int:
     """Serve the dashboard for ``args.duration`` seconds, or until Ctrl-C / SIGTERM."""
+    from app._robot import ArmVisual, dashboard_arm
     from app._server import exposure_warning
     from app.dashboard import Dashboard
     from smrac.realtime import RealtimeLoop, Scenario
-    from smrac.urdf import DEFAULT_URDF
 
     warning = exposure_warning(args.host)
     if warning is not None:
@@ -60,11 +59,14 @@ def serve(args: argparse.Namespace, config: SimConfig) -> int:
     scenario = cast(Scenario, args.scenario or "drag")
     # warm=False: the page answers at once; a first run on a machine compiles in the loop's thread
     loop = RealtimeLoop(config, scenario=scenario, realtime=True, record=args.record, warm=False)
-    urdf = Path(config.urdf) if config.urdf else DEFAULT_URDF
+    arm = dashboard_arm(loop.system)
+    if isinstance(arm, ArmVisual) and arm.geometry == "collision":
+        print("smrac dashboard: the arm's visual meshes cannot be read here; drawing its collision meshes",
+              file=sys.stderr)
     install_sigterm()
     dashboard = None
     try:
-        dashboard = Dashboard(loop, urdf, host=args.host, port=args.port,
+        dashboard = Dashboard(loop, arm, host=args.host, port=args.port,
                               allow_origins=tuple(args.allow_origin or ()))
         loop.start()
         dashboard.start()

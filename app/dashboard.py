@@ -29,10 +29,12 @@ from app._drag import HandOwnership, Workspace
 from app._gizmo import GizmoSet
 from app._plots import MAX_POINTS, WINDOW_S, PlotLimits, PlotPanel
 from app._readout import format_error, format_readout
+from app._robot import ArmVisual
 from app._scene import SceneView
 from app._server import ShareRefusal, make_server
 from app._torque import TorqueBars
-from smrac.hand import HAND_REACH_MARGIN  # the hand point is clamped this far inside the arm's reach
+from smrac.hand import HAND_REACH_MARGIN, chain_reach  # the hand point is clamped this far inside the arm's reach
+from smrac.robot.chain import PRISMATIC
 
 DISPLAY_HZ = 30.0  # scene pose rate; ViserUrdf.update_cfg costs ~1.5 ms, never call it at physics rate
 DRAG_DISPLAY_HZ = 60.0  # while a hand is held: halves the wait from motion to scene (~10 % of a core)
@@ -44,6 +46,11 @@ PUBLISHED_KEPT = 256  # display frames and hand events remembered for the latenc
 CAMERA_POSITION = (0.0, -1.55, 3.1)  # [m] oblique view of the XY plane, +x to the right on screen
 CAMERA_LOOK_AT = (0.0, 0.35, 0.0)
 CAMERA_FOV = 0.9  # [rad] vertical
+#: A spatial arm's camera, from x_d: in front of it, to its right and above, so that +x comes toward the
+#: viewer and to the right, +y goes to the right and into the picture, +z is up on screen.
+SPATIAL_CAMERA_OFFSET = (1.05, -1.05, 0.45)  # [m]
+SPATIAL_LOOK_BELOW = 0.1  # [m] the camera looks this far below x_d (the arm's base stays in the picture)
+SPATIAL_GIZMO_SCALE = 0.22  # [m] the Panda's box is ±0.15 m: the two-link's 0.35 m arrows would swamp it
 
 HELP = (
     "**Drag the handle at the arm's tip** (the arrows or the square) to pull the "
@@ -52,6 +59,33 @@ HELP = (
     "threshold (1−φ)L. Each axis's edges turn **green** in the compliant region Ω1 "
     "and **red** in the stiff region Ω2. The faint sphere is the reference x_r."
 )
+HELP_SPATIAL = (
+    "**Drag the handle at the arm's tip** (the arrows, in x, y and z, or the squares) to pull the "
+    "end-effector through a spring, F = sat(k_s (p_hand − x) − d_s ẋ); the hand's orientation is held. "
+    "The cube is the safety limit ±L around x_d; the inner cube is the switching "
+    "threshold (1−φ)L. The outline of each face turns **green** while its axis (the face's normal) is in "
+    "the compliant region Ω1 and **red** in the stiff region Ω2. The faint sphere is the reference x_r."
+)
+
+
+def camera_pose(x_d: Any, n_axes: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(position, look_at) [m] of the first view: the two-link's for a planar arm, else one aimed at x_d."""
+    if n_axes == 2:
+        return CAMERA_POSITION, CAMERA_LOOK_AT
+    x = np.asarray(x_d, dtype=np.float64)[:3]
+    look = (float(x[0]), float(x[1]), float(x[2]) - SPATIAL_LOOK_BELOW)
+    position = tuple(float(v + o) for v, o in zip(look, SPATIAL_CAMERA_OFFSET, strict=True))
+    return position, look  # type: ignore[return-value]
+
+
+def arm_reach(system: Any) -> float:
+    """The arm's outer reach [m]: the two-link's from its URDF, a chain's bounded by its offsets."""
+    if system.arm is not None:
+        return float(system.arm.reach)
+    chain = system.chain
+    travel = [max(abs(lo), abs(hi)) for kind, lo, hi in zip(chain.jtype, chain.lower, chain.upper, strict=True)
+              if kind == PRISMATIC]
+    return chain_reach(chain.origin_p, chain.ee_p, travel)
 
 
 #: What a first run on a machine costs to compile, said on the page and in the terminal (measured on this
@@ -75,49 +109,58 @@ class Dashboard:
 
     Args:
         loop: a ``smrac.realtime.RealtimeLoop``; the caller starts and stops it.
-        urdf_path: the arm's URDF.
+        urdf_path: the arm's URDF (the two-link's, drawn by ViserUrdf as it is), or its
+            :class:`~app._robot.ArmVisual` (any chain: meshes loaded, q mapped onto the URDF's joints).
         host: interface to bind; loopback unless the user asked otherwise.
         port: preferred port; viser moves to the next free one if busy.
         allow_origins: further web origins whose pages may open the websocket.
     """
 
-    def __init__(self, loop: Any, urdf_path: Path, *, host: str = "127.0.0.1", port: int = 8080,
+    def __init__(self, loop: Any, urdf_path: Path | ArmVisual, *, host: str = "127.0.0.1", port: int = 8080,
                  allow_origins: tuple[str, ...] = ()) -> None:
         self.loop = loop
         snap = loop.snapshot()
         cfg = snap.config
+        system = loop.system
+        self.n_axes = n_axes = int(system.model.n_axes)
+        n_joints = int(system.model.n_joints)
+        camera_position, camera_look_at = camera_pose(cfg.x_d, n_axes)
         self.server: viser.ViserServer
         self.share_refusal: ShareRefusal
         self.server, self.share_refusal = make_server(host, port, allow_origins=allow_origins)
-        self.server.initial_camera.position = CAMERA_POSITION
-        self.server.initial_camera.look_at = CAMERA_LOOK_AT
+        self.server.initial_camera.position = camera_position
+        self.server.initial_camera.look_at = camera_look_at
         self.server.initial_camera.fov = CAMERA_FOV
         self.server.scene.set_up_direction("+z")
 
         gui = self.server.gui
-        gui.add_markdown(HELP)
+        gui.add_markdown(HELP if n_axes == 2 else HELP_SPATIAL)
         with gui.add_folder("Status"):
             self.gui_readout = gui.add_markdown(format_readout(snap))
             self.torques = TorqueBars(gui, snap.tau_max)
             self.gui_error = gui.add_markdown("", visible=False)
         self.controls = ControlPanel(self.server, loop, cfg, snap.scenario)
-        self.plots = PlotPanel(self.server, cfg.limit)
+        self.plots = PlotPanel(self.server, cfg.limit, n_axes=n_axes, n_joints=n_joints)
 
-        self.scene = SceneView(self.server, urdf_path, x_d=cfg.x_d, limit=cfg.limit, phi=cfg.phi)
+        self.scene = SceneView(self.server, urdf_path, x_d=cfg.x_d, limit=cfg.limit, phi=cfg.phi,
+                               n_joints=n_joints)
         # The hand stays a little inside the reach read from the URDF.
-        reach = loop.system.arm.reach
+        reach = arm_reach(system)
         self.ownership = HandOwnership(self._set_hand, Workspace(r_max=reach - HAND_REACH_MARGIN))
-        self.gizmos = GizmoSet(self.ownership)
+        if n_axes == 2:
+            self.gizmos = GizmoSet(self.ownership)
+        else:
+            self.gizmos = GizmoSet(self.ownership, scale=SPATIAL_GIZMO_SCALE, n_axes=n_axes)
 
         @self.server.on_client_connect
         async def _(client: viser.ClientHandle) -> None:
             # Queue-only work: fine on the event loop, and ordered with disconnects.
             client.camera.up_direction = (0.0, 0.0, 1.0)
-            client.camera.position = CAMERA_POSITION
-            client.camera.look_at = CAMERA_LOOK_AT
+            client.camera.position = camera_position
+            client.camera.look_at = camera_look_at
             client.camera.fov = CAMERA_FOV
             ee = self.loop.snapshot().ee
-            self.gizmos.attach(client, (float(ee[0]), float(ee[1])))
+            self.gizmos.attach(client, tuple(float(v) for v in ee[:n_axes]))
 
         @self.server.on_client_disconnect
         async def _(client: viser.ClientHandle) -> None:
@@ -130,13 +173,13 @@ class Dashboard:
         self.frames = 0
         """Display frames drawn so far (for tests and the benchmark)."""
         self.display_errors = 0
-        self.hand_events: collections.deque[tuple[float, tuple[float, float] | None]] = \
+        self.hand_events: collections.deque[tuple[float, tuple[float, ...] | None]] = \
             collections.deque(maxlen=PUBLISHED_KEPT)
         """(time.monotonic(), hand point) of each hand change that reached the loop."""
         self.published: collections.deque[tuple[float, float, float]] = collections.deque(maxlen=PUBLISHED_KEPT)
         """(time.monotonic(), ee_x, ee_y) of each scene pose sent, for the latency benchmark."""
 
-    def _set_hand(self, point: tuple[float, float] | None) -> None:
+    def _set_hand(self, point: tuple[float, ...] | None) -> None:
         self.loop.set_hand(point)
         self.hand_events.append((time.monotonic(), point))
         self._wake.set()  # the display rate may change
@@ -202,7 +245,7 @@ class Dashboard:
             self.scene.set_geometry(cfg.x_d, cfg.limit, snap.threshold, c)
             if c:  # the surface is on σ = Δ_m1 + cΔ_m2: in position it sits at ±(1−φ)L − cΔ_m2
                 centre = np.asarray(cfg.x_d, dtype=np.float64) - c * snap.dm[:, 1]
-                self.scene.set_switching_box((float(centre[0]), float(centre[1])), snap.threshold)
+                self.scene.set_switching_box(tuple(float(v) for v in centre), snap.threshold)
             self.scene.pose(snap)
             self.gizmos.follow(np.asarray(snap.ee))
         self.published.append((time.monotonic(), float(snap.ee[0]), float(snap.ee[1])))
@@ -214,7 +257,7 @@ class Dashboard:
         limits = PlotLimits(limit=float(cfg.limit), threshold=float(snap.threshold),
                             switching_gain=snap.switching_gain, walls=snap.filter_walls)
         with self.server.atomic():
-            self.scene.set_trail(trail["ee_x"], trail["ee_y"])
+            self.scene.set_trail(trail["ee_x"], trail["ee_y"], trail.get("ee_z"))
             self.gui_readout.content = format_readout(snap)
             self.torques.update(snap.tau, snap.tau_applied, snap.tau_max)
             error = format_compiling(self.loop) or format_error(snap)

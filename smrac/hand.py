@@ -1,4 +1,5 @@
-"""Where a hand point may be: the annulus around the arm's base that the dashboard and a replay clamp it to.
+"""Where a hand point may be: the annulus around the arm's base that the dashboard and a replay clamp it to
+(for a spatial arm's 3-D point, the spherical shell of the same radii).
 
 One implementation, :func:`clamp_hands`, serves both: the dashboard's drag
 (``app._drag``, one point at a time) and :func:`smrac.sim.read_hand_csv` (a
@@ -12,9 +13,9 @@ import dataclasses
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["HAND_MIN_RADIUS", "HAND_REACH_MARGIN", "HandWorkspace", "clamp_hands"]
+__all__ = ["HAND_MIN_RADIUS", "HAND_REACH_MARGIN", "HandWorkspace", "chain_reach", "clamp_hands"]
 
-Point = tuple[float, float]
+Point = tuple[float, ...]
 
 HAND_MIN_RADIUS = 0.05  # [m] keeps the hand off the base, where the two-link Jacobian is singular for l1 = l2
 HAND_REACH_MARGIN = 0.05  # [m] the hand point stays this far inside the arm's reach
@@ -74,17 +75,42 @@ class HandWorkspace:
         return cls(r_max=reach - HAND_REACH_MARGIN)
 
     def clamp(self, point: Point) -> Point:
-        """Return ``point`` moved radially into ``[r_min, r_max]`` (unchanged when inside).
+        """Return ``point`` (x, y), or (x, y, z) [m], moved radially into ``[r_min, r_max]`` (unchanged when inside).
 
         Raises:
             ValueError: a coordinate is not finite.
         """
+        if len(point) == 3:
+            return self._clamp_3d(point)
         x, y = float(point[0]), float(point[1])
         if not (np.isfinite(x) and np.isfinite(y)):
             raise ValueError(f"hand point must be finite, got {point!r}")
         cx, cy = clamp_hands((x, y), self.r_min, self.r_max)
         return (float(cx), float(cy))
 
+    def _clamp_3d(self, point: Point) -> Point:
+        """:meth:`clamp` of a 3-D point: into the spherical shell ``r_min ≤ |p| ≤ r_max`` about the base."""
+        p = np.array([float(v) for v in point])
+        if not np.isfinite(p).all():
+            raise ValueError(f"hand point must be finite, got {point!r}")
+        r = float(np.linalg.norm(p))
+        if r == 0.0:
+            return (self.r_min, 0.0, 0.0)
+        if r > self.r_max * (1.0 + _ROUNDING):
+            p *= self.r_max / r
+        elif r < self.r_min * (1.0 - _ROUNDING):
+            p *= self.r_min / r
+        return (float(p[0]), float(p[1]), float(p[2]))
+
     def clamp_many(self, points: ArrayLike) -> NDArray[np.float64]:
         """:func:`clamp_hands` with this annulus (NaN rows: no hand, left alone)."""
         return clamp_hands(points, self.r_min, self.r_max)
+
+
+def chain_reach(origin_p: ArrayLike, ee_p: ArrayLike, prismatic_travel: ArrayLike = ()) -> float:
+    """An upper bound [m] on how far a serial arm's end-effector gets from its base: the lengths of its
+    joint offsets (``Chain.origin_p`` (n, 3), ``Chain.ee_p`` (3,)) plus its prismatic joints' largest travel."""
+    offsets = float(np.linalg.norm(np.asarray(origin_p, dtype=np.float64), axis=-1).sum())
+    travel = np.abs(np.asarray(prismatic_travel, dtype=np.float64))
+    return offsets + float(np.linalg.norm(np.asarray(ee_p, dtype=np.float64))) + float(
+        travel[np.isfinite(travel)].sum())

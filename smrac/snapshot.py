@@ -103,7 +103,7 @@ def take_snapshot(system: System, state: Arr, last_row: Arr, status: LoopStatus,
         x = np.array(fk(m.l1, m.l2, q[0], q[1]))
         J = np.array(jac(m.l1, m.l2, q[0], q[1])).reshape(2, 2)
     else:  # a chain's build loaded numba already (its IK); the task rows of p and J
-        region = region_of if compiled else region_of.py_func
+        region = region_of if compiled else getattr(region_of, "py_func")  # noqa: B009 (a numba dispatcher's)
         x = forward_kinematics(system.chain, q)[0][:na]
         J = jacobian(system.chain, q)[:na]
     regions: list[int] = []

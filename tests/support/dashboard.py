@@ -80,13 +80,13 @@ def free_port() -> int:
 def running_dashboard(scenario: str = "drag", config: Any = None) -> Iterator[Any]:
     """A started loop and dashboard on a free port, both stopped on exit (``config``: a SimConfig,
     the defaults if None)."""
+    from app._robot import dashboard_arm
     from app.dashboard import Dashboard
     from smrac.config import SimConfig
     from smrac.realtime import RealtimeLoop
-    from smrac.urdf import DEFAULT_URDF
 
     loop = RealtimeLoop(config or SimConfig(), scenario=scenario)  # type: ignore[arg-type]
-    dashboard = Dashboard(loop, DEFAULT_URDF, port=free_port())
+    dashboard = Dashboard(loop, dashboard_arm(loop.system), port=free_port())
     loop.start()
     dashboard.start()
     try:
