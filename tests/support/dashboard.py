@@ -184,10 +184,10 @@ class StandInClient:
     def drag_start(self) -> None:
         self.send(_messages.TransformControlsDragStartMessage(GIZMO_NAME, owner=self.gizmo_owner()))
 
-    def drag_to(self, x: float, y: float) -> None:
+    def drag_to(self, x: float, y: float, z: float = 0.0) -> None:
         self.send(
             _messages.TransformControlsUpdateMessage(
-                GIZMO_NAME, (1.0, 0.0, 0.0, 0.0), (x, y, 0.0), owner=self.gizmo_owner()
+                GIZMO_NAME, (1.0, 0.0, 0.0, 0.0), (x, y, z), owner=self.gizmo_owner()
             )
         )
 
@@ -227,9 +227,11 @@ def wait_for_scene(page: Any, timeout_s: float = 60.0) -> None:
     page.evaluate(TWO_FRAMES_JS)
 
 
-def gizmo_point(page: Any, local_x: float) -> tuple[float, float]:
-    """Page pixels of the point ``local_x`` [m] along the gizmo's x arrow."""
-    x, y = page.evaluate(PROJECT_JS, [GIZMO_NAME, [local_x, 0.0, 0.0]])
+def gizmo_point(page: Any, local_x: float, axis: int = 0) -> tuple[float, float]:
+    """Page pixels of the point ``local_x`` [m] along the gizmo's arrow of ``axis`` (0 x, 1 y, 2 z)."""
+    local = [0.0, 0.0, 0.0]
+    local[axis] = local_x
+    x, y = page.evaluate(PROJECT_JS, [GIZMO_NAME, local])
     return float(x), float(y)
 
 
@@ -239,9 +241,18 @@ def mouse_drag_x(page: Any, distance: float, *, steps: int = 10) -> Iterator[Non
 
     The button stays down inside the ``with`` block and is released on exit.
     """
-    grip = ARROW_GRIP * GIZMO_SCALE
-    start = gizmo_point(page, grip)
-    end = gizmo_point(page, grip + distance)
+    with mouse_drag_axis(page, 0, distance, steps=steps):
+        yield
+
+
+@contextlib.contextmanager
+def mouse_drag_axis(page: Any, axis: int, distance: float, *, scale: float = GIZMO_SCALE,
+                    steps: int = 10) -> Iterator[None]:
+    """Drag the gizmo's arrow of ``axis`` (0 x, 1 y, 2 z; the gizmo's arrows are ``scale`` [m] long) by
+    ``distance`` [m] with the mouse. The button stays down inside the ``with`` block, released on exit."""
+    grip = ARROW_GRIP * scale
+    start = gizmo_point(page, grip, axis)
+    end = gizmo_point(page, grip + distance, axis)
     page.mouse.move(*start)
     page.mouse.down()
     page.mouse.move(*end, steps=steps)
