@@ -302,3 +302,29 @@ def test_a_spatial_chains_hand_and_snapshot() -> None:
     assert snap.force[2] > 0.0 and snap.ee[2] > source.x_d[2]  # pulled up
     history = loop.history(window_s=0.3, max_points=50)
     assert {"ee_z", "tau7", "region_z", "dm1_z"} <= set(history)
+
+
+def test_a_served_planar_chain_keeps_the_planar_view_and_drags_in_x() -> None:
+    from app._robot import ArmVisual as Visual
+    from tests.support.dashboard import StandInClient, poll, running_dashboard
+
+    config = SimConfig(arm="three_link", x_d=(0.0, 0.9), limit=0.4)
+    with running_dashboard("drag", config) as dash:
+        assert isinstance(dash.scene.arm, Visual) and dash.n_axes == 2 and dash.gizmos.n_axes == 2
+        titles = [chart.title for chart, _ in dash.plots._handles]
+        assert titles == [chart.title for _, tab in charts(2, 3) for chart in tab]
+        assert not any("_z" in title for title in titles) and "Joint torques" in titles
+        loop = dash.loop
+        client = StandInClient(dash.port)
+        try:
+            client.register()
+            ee0 = loop.snapshot().ee.copy()
+            client.drag_start()
+            client.drag_to(float(ee0[0]) + 0.2, float(ee0[1]))
+            snap = poll(lambda: (s := loop.snapshot()).ee[0] > ee0[0] + 0.02 and s, 30.0)
+            assert snap.hand is not None and snap.hand.shape == (2,) and snap.force[0] > 0.0
+            client.drag_end()
+            poll(lambda: loop.snapshot().hand is None, 30.0)
+        finally:
+            client.close()
+        assert dash.display_errors == 0

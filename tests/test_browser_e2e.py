@@ -8,9 +8,7 @@ The dashboard's four acceptance steps, against the real loop and a real viser se
    turns positive along x and the end-effector moves in +x;
 4. change the Γ1 slider from the page; the loop receives the new value.
 
-Then the same for the Panda (``smrac dashboard --arm panda``, issue 14): its page loads with its meshes,
-the gizmo's z arrow dragged up with the mouse lifts the end-effector, and mouse up releases the hand
-(a screenshot during the drag is saved as docs/dashboard-panda.png with SMRAC_UPDATE_SCREENSHOT=1).
+The Panda's page is driven the same way in ``tests/test_browser_panda.py``.
 
 It skips only when /usr/bin/chromium is absent (``.ci/run`` installs it).
 """
@@ -30,9 +28,7 @@ import pytest
 from app.dashboard import Dashboard
 from tests.support.dashboard import (
     CHROMIUM,
-    TWO_FRAMES_JS,
     launch_chromium,
-    mouse_drag_axis,
     mouse_drag_x,
     poll,
     running_dashboard,
@@ -45,9 +41,6 @@ pytestmark = pytest.mark.skipif(
 
 ROOT = Path(__file__).resolve().parents[1]
 SCREENSHOT = ROOT / "docs" / "dashboard.png"
-PANDA_SCREENSHOT = ROOT / "docs" / "dashboard-panda.png"
-PANDA_LIFT = 0.2  # [m] the z arrow is dragged this far up
-PANDA_MIN_RISE = 0.02  # [m] of end-effector travel in z that counts as "followed"
 LOAD_TIMEOUT = 90.0  # [s] the page needs 5-8 s here; SwiftShader under load can take longer
 EFFECT_TIMEOUT = 15.0  # [s] for a server-side effect of a page action
 DRAG_DISTANCE = 0.3  # [m] along +x
@@ -66,7 +59,7 @@ def dash() -> Iterator[Dashboard]:
         yield dashboard
 
 
-def _open_page(dash: Dashboard) -> Iterator[Any]:
+def open_page(dash: Dashboard, load_timeout: float = LOAD_TIMEOUT) -> Iterator[Any]:
     """A headless Chromium page on ``dash``, its scene ready and its timeouts calibrated (in TIMING)."""
     sync_api = pytest.importorskip("playwright.sync_api")
     with sync_api.sync_playwright() as playwright:
@@ -74,7 +67,7 @@ def _open_page(dash: Dashboard) -> Iterator[Any]:
         try:
             page = context.new_page()
             page.goto(f"http://127.0.0.1:{dash.port}")
-            wait_for_scene(page, LOAD_TIMEOUT)  # step 1
+            wait_for_scene(page, load_timeout)  # step 1
             start = time.monotonic()
             page.screenshot(timeout=0)  # the calibration: how long one screenshot takes on this machine now
             TIMING["screenshot_s"] = time.monotonic() - start
@@ -87,7 +80,7 @@ def _open_page(dash: Dashboard) -> Iterator[Any]:
 
 @pytest.fixture(scope="module")
 def page(dash: Dashboard) -> Iterator[Any]:
-    yield from _open_page(dash)
+    yield from open_page(dash)
 
 
 def _count_colour(image: np.ndarray, rgb: tuple[int, int, int], tolerance: int) -> int:
@@ -135,51 +128,3 @@ def test_gamma1_slider_from_the_page_reaches_the_loop(page: Any, dash: Dashboard
     poll(lambda: dash.loop.snapshot().config.gamma1 == slider.value, EFFECT_TIMEOUT)
     assert dash.loop.snapshot().config.gamma1 != before
 
-
-# --- the Panda ------------------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def panda_dash() -> Iterator[Dashboard]:
-    from smrac.config import SimConfig
-    from smrac.errors import ConfigError
-    from smrac.robot.catalog import resolve_arm
-
-    try:
-        source = resolve_arm("panda")
-    except ConfigError:
-        pytest.skip("example-robot-data is not installed")
-    with running_dashboard("drag", SimConfig(arm="panda", x_d=source.x_d, limit=source.limit)) as dashboard:
-        yield dashboard
-
-
-@pytest.fixture(scope="module")
-def panda_page(panda_dash: Dashboard) -> Iterator[Any]:
-    yield from _open_page(panda_dash)
-
-
-def test_panda_mouse_drag_along_z_lifts_the_end_effector(panda_page: Any, panda_dash: Dashboard,
-                                                         tmp_path: Path) -> None:
-    from PIL import Image
-
-    from app._scene import REGION_COLOURS
-    from app.dashboard import SPATIAL_GIZMO_SCALE
-
-    loop = panda_dash.loop
-    poll(lambda: loop.snapshot().hand is None, EFFECT_TIMEOUT)
-    ee0 = loop.snapshot().ee.copy()
-    shot = tmp_path / "dashboard-panda.png"
-    with mouse_drag_axis(panda_page, 2, PANDA_LIFT, scale=SPATIAL_GIZMO_SCALE):
-        snap = poll(lambda: (s := loop.snapshot()).ee[2] > ee0[2] + PANDA_MIN_RISE and s, EFFECT_TIMEOUT)
-        assert snap.hand is not None and snap.hand[2] > ee0[2] and snap.force[2] > 0.0
-        assert abs(snap.ee[0] - ee0[0]) < PANDA_MIN_RISE and abs(snap.ee[1] - ee0[1]) < PANDA_MIN_RISE
-        poll(lambda: loop.snapshot().ee[2] > ee0[2] + 2.0 * PANDA_MIN_RISE, EFFECT_TIMEOUT)  # well under way
-        panda_page.evaluate(TWO_FRAMES_JS)
-        panda_page.screenshot(path=str(shot), timeout=TIMING["timeout_s"] * 1000.0)
-    poll(lambda: loop.snapshot().hand is None, EFFECT_TIMEOUT)  # released on mouse up
-    if os.environ.get("SMRAC_UPDATE_SCREENSHOT") == "1":
-        PANDA_SCREENSHOT.parent.mkdir(exist_ok=True)
-        shutil.copyfile(shot, PANDA_SCREENSHOT)
-    image = np.asarray(Image.open(shot).convert("RGB"))
-    green = _count_colour(image, REGION_COLOURS[1], 40)  # the cube's compliant faces
-    assert green >= ARM_PIXELS, f"cube pixels: green {green}"

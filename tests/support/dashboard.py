@@ -132,6 +132,7 @@ class StandInClient:
             compression=None,
         )
         self.received: collections.deque[dict[str, Any]] = collections.deque(maxlen=keep)
+        self._owner: str | None = None
         self._lock = threading.Lock()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -171,7 +172,13 @@ class StandInClient:
         )
 
     def gizmo_owner(self, timeout: float = 10.0) -> str:
-        """The owner stamp of our gizmo, which every gizmo message must echo."""
+        """The owner stamp of our gizmo, which every gizmo message must echo.
+
+        Kept once seen: the bounded ring of received messages drops the gizmo's within seconds on a
+        busy page (the Panda's charts and frames).
+        """
+        if self._owner is not None:
+            return self._owner
 
         def find() -> str | None:
             for m in self.messages("TransformControlsMessage"):
@@ -179,7 +186,8 @@ class StandInClient:
                     return str(m.get("owner", ""))
             return None
 
-        return str(poll(find, timeout))
+        self._owner = str(poll(find, timeout))
+        return self._owner
 
     def drag_start(self) -> None:
         self.send(_messages.TransformControlsDragStartMessage(GIZMO_NAME, owner=self.gizmo_owner()))
