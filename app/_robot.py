@@ -123,3 +123,34 @@ def dashboard_arm(system: Any) -> pathlib.Path | ArmVisual:
         return pathlib.Path(config.urdf) if config.urdf else DEFAULT_URDF
     package_dirs = resolve_arm(config.arm).package_dirs if config.arm else ()
     return load_arm_visual(system.chain.path, package_dirs, system.chain.joint_names)
+
+
+_MOVING = ("revolute", "continuous", "prismatic")
+
+
+def joint_transform(joint: yourdfpy.Joint, value: float) -> npt.NDArray[np.float64]:
+    """T_parent_child (4, 4) of a URDF ``joint`` at ``value`` [rad or m]: its origin, then its motion (as
+    yourdfpy's ``_forward_kinematics_joint``: a rotation about ``axis`` or a translation along it)."""
+    import trimesh.transformations as tra
+
+    origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin, dtype=np.float64)
+    if joint.type == "prismatic":
+        return origin @ tra.translation_matrix(value * np.asarray(joint.axis, dtype=np.float64))
+    if joint.type in ("revolute", "continuous"):
+        return origin @ tra.rotation_matrix(float(value), joint.axis)
+    return origin
+
+
+def moving_joint_values(urdf: yourdfpy.URDF, configuration: npt.NDArray[np.float64]) -> dict[str, float]:
+    """Each moving joint's value for the actuated ``configuration``, mimic joints included."""
+    actuated = list(urdf.actuated_joint_names)
+    values: dict[str, float] = {}
+    for name, joint in urdf.joint_map.items():
+        if joint.type not in _MOVING:
+            continue
+        if joint.mimic is not None:
+            leader = float(configuration[actuated.index(joint.mimic.joint)]) if joint.mimic.joint in actuated else 0.0
+            values[name] = leader * joint.mimic.multiplier + joint.mimic.offset
+        else:
+            values[name] = float(configuration[actuated.index(name)])
+    return values

@@ -22,8 +22,9 @@ import numpy as np
 import numpy.typing as npt
 import viser
 from viser.extras import ViserUrdf
+from viser.transforms import SO3
 
-from app._robot import COLLISION_GREY, ArmVisual
+from app._robot import COLLISION_GREY, ArmVisual, joint_transform, moving_joint_values
 
 RGB = tuple[int, int, int]
 
@@ -315,11 +316,32 @@ class SceneView:
         q = np.array(q, dtype=np.float64)
         if self._q is not None and np.array_equal(q, self._q):
             return
-        # A chain at rest still drifts by rounding; its frames cost ~12 ms to re-pose (the Panda's, measured)
+        # A chain at rest still drifts by rounding: re-posing it for that would send frames for nothing
         if self.arm is not None and self._q is not None and np.abs(q - self._q).max() < POSE_TOLERANCE:
             return
+        first = self._q is None
         self._q = q
-        self._urdf.update_cfg(q if self.arm is None else self.arm.configuration(q))
+        if self.arm is None or first:
+            self._urdf.update_cfg(q if self.arm is None else self.arm.configuration(q))
+        else:
+            self._pose_moving_frames(self.arm.configuration(q))
+
+    def _pose_moving_frames(self, configuration: npt.NDArray[np.float64]) -> None:
+        """``ViserUrdf.update_cfg`` for the moving joints' frames only, from their own transforms.
+
+        ``update_cfg`` recomputes yourdfpy's whole scene graph and every joint's frame, fixed ones
+        included: ~12 ms a frame for the Panda (measured), ~2 ms this way. Its first call posed the
+        fixed frames, which never move. Reads ViserUrdf's private ``_joint_map_values`` and
+        ``_joint_frames`` (the frames it made, one per joint in that order; docs/viser-notes.md V25).
+        """
+        values = moving_joint_values(self._urdf._urdf, configuration)
+        for joint, frame in zip(self._urdf._joint_map_values, self._urdf._joint_frames, strict=True):
+            value = values.get(joint.name)
+            if value is None:
+                continue
+            T = joint_transform(joint, value)
+            frame.wxyz = SO3.from_matrix(T[:3, :3]).wxyz
+            frame.position = T[:3, 3]
 
     def pose(self, snap: SceneSnapshot) -> None:
         """Re-pose the arm and the per-frame markers (call at display rate)."""

@@ -328,3 +328,35 @@ def test_a_served_planar_chain_keeps_the_planar_view_and_drags_in_x() -> None:
         finally:
             client.close()
         assert dash.display_errors == 0
+
+
+_POSE_TOLERANCE = 1e-9  # float64 transforms of the same joints, two ways
+
+
+@needs_panda
+def test_the_fast_pose_of_a_chain_is_viser_urdfs_own() -> None:
+    import viser
+    from viser.extras import ViserUrdf
+
+    from app._scene import SceneView
+    from smrac.robot.chain import load_chain
+    from tests.support.dashboard import free_port
+
+    source = resolve_arm("panda")
+    chain = load_chain(source.urdf, source.ee_frame)
+    arm = load_arm_visual(source.urdf, source.package_dirs, chain.joint_names)
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        scene = SceneView(server, arm, x_d=source.x_d, limit=0.15, phi=0.0, n_joints=7)
+        reference = ViserUrdf(server, arm.urdf, root_node_name="/reference")
+        rng = np.random.default_rng(14)
+        for q in rng.uniform(-2.5, 2.5, size=(5, 7)):
+            scene.pose_arm(q)  # the fast path: only the first pose went through update_cfg
+            reference.update_cfg(arm.configuration(q))
+            for ours, theirs in zip(scene._urdf._joint_frames, reference._joint_frames, strict=True):
+                assert not np.isnan(ours.position).any()
+                np.testing.assert_allclose(ours.position, theirs.position, atol=_POSE_TOLERANCE)
+                sign = np.sign(np.dot(ours.wxyz, theirs.wxyz))  # q and −q are one rotation
+                np.testing.assert_allclose(sign * np.asarray(ours.wxyz), theirs.wxyz, atol=_POSE_TOLERANCE)
+    finally:
+        server.stop()
