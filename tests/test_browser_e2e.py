@@ -8,6 +8,8 @@ The dashboard's four acceptance steps, against the real loop and a real viser se
    turns positive along x and the end-effector moves in +x;
 4. change the Γ1 slider from the page; the loop receives the new value.
 
+The Panda's page is driven the same way in ``tests/test_browser_panda.py``.
+
 It skips only when /usr/bin/chromium is absent (``.ci/run`` installs it).
 """
 
@@ -24,7 +26,14 @@ import numpy as np
 import pytest
 
 from app.dashboard import Dashboard
-from tests.support.dashboard import CHROMIUM, launch_chromium, mouse_drag_x, poll, running_dashboard, wait_for_scene
+from tests.support.dashboard import (
+    CHROMIUM,
+    launch_chromium,
+    mouse_drag_x,
+    poll,
+    running_dashboard,
+    wait_for_scene,
+)
 
 pytestmark = pytest.mark.skipif(
     not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is absent (apt-get install chromium)"
@@ -50,15 +59,15 @@ def dash() -> Iterator[Dashboard]:
         yield dashboard
 
 
-@pytest.fixture(scope="module")
-def page(dash: Dashboard) -> Iterator[Any]:
+def open_page(dash: Dashboard, load_timeout: float = LOAD_TIMEOUT) -> Iterator[Any]:
+    """A headless Chromium page on ``dash``, its scene ready and its timeouts calibrated (in TIMING)."""
     sync_api = pytest.importorskip("playwright.sync_api")
     with sync_api.sync_playwright() as playwright:
         context = launch_chromium(playwright)
         try:
             page = context.new_page()
             page.goto(f"http://127.0.0.1:{dash.port}")
-            wait_for_scene(page, LOAD_TIMEOUT)  # step 1
+            wait_for_scene(page, load_timeout)  # step 1
             start = time.monotonic()
             page.screenshot(timeout=0)  # the calibration: how long one screenshot takes on this machine now
             TIMING["screenshot_s"] = time.monotonic() - start
@@ -67,6 +76,11 @@ def page(dash: Dashboard) -> Iterator[Any]:
             yield page
         finally:
             context.close()
+
+
+@pytest.fixture(scope="module")
+def page(dash: Dashboard) -> Iterator[Any]:
+    yield from open_page(dash)
 
 
 def _count_colour(image: np.ndarray, rgb: tuple[int, int, int], tolerance: int) -> int:
@@ -113,3 +127,4 @@ def test_gamma1_slider_from_the_page_reaches_the_loop(page: Any, dash: Dashboard
     poll(lambda: slider.value != before, EFFECT_TIMEOUT)
     poll(lambda: dash.loop.snapshot().config.gamma1 == slider.value, EFFECT_TIMEOUT)
     assert dash.loop.snapshot().config.gamma1 != before
+

@@ -80,13 +80,13 @@ def free_port() -> int:
 def running_dashboard(scenario: str = "drag", config: Any = None) -> Iterator[Any]:
     """A started loop and dashboard on a free port, both stopped on exit (``config``: a SimConfig,
     the defaults if None)."""
+    from app._robot import dashboard_arm
     from app.dashboard import Dashboard
     from smrac.config import SimConfig
     from smrac.realtime import RealtimeLoop
-    from smrac.urdf import DEFAULT_URDF
 
     loop = RealtimeLoop(config or SimConfig(), scenario=scenario)  # type: ignore[arg-type]
-    dashboard = Dashboard(loop, DEFAULT_URDF, port=free_port())
+    dashboard = Dashboard(loop, dashboard_arm(loop.system), port=free_port())
     loop.start()
     dashboard.start()
     try:
@@ -132,6 +132,7 @@ class StandInClient:
             compression=None,
         )
         self.received: collections.deque[dict[str, Any]] = collections.deque(maxlen=keep)
+        self._owner: str | None = None
         self._lock = threading.Lock()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -171,7 +172,13 @@ class StandInClient:
         )
 
     def gizmo_owner(self, timeout: float = 10.0) -> str:
-        """The owner stamp of our gizmo, which every gizmo message must echo."""
+        """The owner stamp of our gizmo, which every gizmo message must echo.
+
+        Kept once seen: the bounded ring of received messages drops the gizmo's within seconds on a
+        busy page (the Panda's charts and frames).
+        """
+        if self._owner is not None:
+            return self._owner
 
         def find() -> str | None:
             for m in self.messages("TransformControlsMessage"):
@@ -179,15 +186,16 @@ class StandInClient:
                     return str(m.get("owner", ""))
             return None
 
-        return str(poll(find, timeout))
+        self._owner = str(poll(find, timeout))
+        return self._owner
 
     def drag_start(self) -> None:
         self.send(_messages.TransformControlsDragStartMessage(GIZMO_NAME, owner=self.gizmo_owner()))
 
-    def drag_to(self, x: float, y: float) -> None:
+    def drag_to(self, x: float, y: float, z: float = 0.0) -> None:
         self.send(
             _messages.TransformControlsUpdateMessage(
-                GIZMO_NAME, (1.0, 0.0, 0.0, 0.0), (x, y, 0.0), owner=self.gizmo_owner()
+                GIZMO_NAME, (1.0, 0.0, 0.0, 0.0), (x, y, z), owner=self.gizmo_owner()
             )
         )
 
@@ -227,9 +235,11 @@ def wait_for_scene(page: Any, timeout_s: float = 60.0) -> None:
     page.evaluate(TWO_FRAMES_JS)
 
 
-def gizmo_point(page: Any, local_x: float) -> tuple[float, float]:
-    """Page pixels of the point ``local_x`` [m] along the gizmo's x arrow."""
-    x, y = page.evaluate(PROJECT_JS, [GIZMO_NAME, [local_x, 0.0, 0.0]])
+def gizmo_point(page: Any, local_x: float, axis: int = 0) -> tuple[float, float]:
+    """Page pixels of the point ``local_x`` [m] along the gizmo's arrow of ``axis`` (0 x, 1 y, 2 z)."""
+    local = [0.0, 0.0, 0.0]
+    local[axis] = local_x
+    x, y = page.evaluate(PROJECT_JS, [GIZMO_NAME, local])
     return float(x), float(y)
 
 
@@ -239,9 +249,18 @@ def mouse_drag_x(page: Any, distance: float, *, steps: int = 10) -> Iterator[Non
 
     The button stays down inside the ``with`` block and is released on exit.
     """
-    grip = ARROW_GRIP * GIZMO_SCALE
-    start = gizmo_point(page, grip)
-    end = gizmo_point(page, grip + distance)
+    with mouse_drag_axis(page, 0, distance, steps=steps):
+        yield
+
+
+@contextlib.contextmanager
+def mouse_drag_axis(page: Any, axis: int, distance: float, *, scale: float = GIZMO_SCALE,
+                    steps: int = 10) -> Iterator[None]:
+    """Drag the gizmo's arrow of ``axis`` (0 x, 1 y, 2 z; the gizmo's arrows are ``scale`` [m] long) by
+    ``distance`` [m] with the mouse. The button stays down inside the ``with`` block, released on exit."""
+    grip = ARROW_GRIP * scale
+    start = gizmo_point(page, grip, axis)
+    end = gizmo_point(page, grip + distance, axis)
     page.mouse.move(*start)
     page.mouse.down()
     page.mouse.move(*end, steps=steps)
