@@ -287,8 +287,9 @@ def write_csv(target: str | pathlib.Path | TextIO, log: Arr, header: bool = True
 
 
 def read_hand_csv(path: str | pathlib.Path, dt: float, n_steps: int | None = None,
-                  workspace: HandWorkspace | None = None) -> Arr:
-    """Hand points per step (n, 2) from a recorded CSV (columns t, hand_x, hand_y).
+                  workspace: HandWorkspace | None = None, n_axes: int = 2) -> Arr:
+    """Hand points per step (n, n_axes) from a recorded CSV (columns t, hand_x, hand_y, and hand_z for a
+    spatial arm's ``n_axes = 3``).
 
     Each step takes the latest recorded sample at or before its time (a
     zero-order hold, as the live loop holds the latest drag point). ``n_steps``
@@ -304,7 +305,7 @@ def read_hand_csv(path: str | pathlib.Path, dt: float, n_steps: int | None = Non
             recording is too long for an offline run.
     """
     where = str(path)
-    data = _read_columns(pathlib.Path(path), ("t", "hand_x", "hand_y"))
+    data = _read_columns(pathlib.Path(path), ("t", "hand_x", "hand_y", *(("hand_z",) if n_axes == 3 else ())))
     t_rec = data[:, 0]
     if not np.all(np.isfinite(t_rec)) or t_rec[0] < 0:
         raise ConfigError("hand-from", where, "has times that are negative or not finite")
@@ -315,15 +316,20 @@ def read_hand_csv(path: str | pathlib.Path, dt: float, n_steps: int | None = Non
     if infinite.size:
         k = int(infinite[0])
         raise ConfigError("hand-from", where,
-                          f"row {k + 1} (t = {t_rec[k]:g} s) has hand ({data[k, 1]:g}, {data[k, 2]:g}): "
+                          f"row {k + 1} (t = {t_rec[k]:g} s) has hand ({', '.join(f'{v:g}' for v in data[k, 1:])}): "
                           "a hand point must be finite, or NaN for no hand")
-    points = (workspace or HandWorkspace()).clamp_many(data[:, 1:])
+    space = workspace or HandWorkspace()
+    if n_axes == 3:  # NaN rows (no hand) stay; the rest into the shell, as the dashboard clamps a drag
+        points = np.array([row if np.isnan(row).any() else space.clamp(tuple(row)) for row in data[:, 1:]],
+                          dtype=np.float64).reshape(-1, 3)
+    else:
+        points = space.clamp_many(data[:, 1:])
     if n_steps is None:
         n_steps = offline_steps(float(t_rec[-1]), dt, field="hand-from", value=where) + 1
     t = np.arange(n_steps) * dt
     # Small tolerance so that t_k = k*dt picks row k of a log written at the same dt.
     idx = np.searchsorted(t_rec, t + 1e-9 * dt, side="right") - 1
-    hands = np.full((n_steps, 2), np.nan)
+    hands = np.full((n_steps, n_axes), np.nan)
     ok = idx >= 0
     hands[ok] = points[idx[ok]]
     return hands

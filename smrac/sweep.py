@@ -420,8 +420,10 @@ def certified_here(config: SimConfig) -> bool:
     if not _certified(config):
         return False
     from smrac.controllers import certified_walls
-    from smrac.system import arm_geometry
+    from smrac.system import arm_chain, arm_geometry
 
+    if arm_chain(config) is not None:
+        return False  # the end-effector certificate is derived for the two-link arm only (smrac.safety)
     try:
         _, tracking = certified_walls(config, arm_geometry(config.urdf))
     except SmracError:

@@ -21,7 +21,7 @@ from smrac.arm import GRAVITY
 from smrac.arm import inverse_kinematics as arm_inverse_kinematics
 from smrac.config import PAPER_P, SimConfig
 from smrac.errors import ConfigError, CqlfError, UrdfError
-from smrac.hand import HandWorkspace
+from smrac.hand import HandWorkspace, chain_reach
 from smrac.layout import Layout, layout
 from smrac.model import (
     FORCE_CONSTANT,
@@ -320,8 +320,13 @@ def _build_chain(config: SimConfig, chain: Chain) -> System:
     R_target = R_home if orient else None
     q0 = inverse_kinematics(chain, x_d, seed, R_target)
     if q0 is None:
-        raise ConfigError("x_d", tuple(config.x_d), f"is out of {chain.name}'s reach from its home posture")
-    cover = check_box(chain, q0, x_d, float(config.limit), R_target)
+        home = ", ".join(f"{v:.3g}" for v in forward_kinematics(chain, seed)[0][:n_axes])
+        hint = f"its end-effector is at ({home}) m there: try --x-d {home.replace(',', '')}"
+        raise ConfigError("x_d", tuple(config.x_d), f"is out of {chain.name}'s reach from its home posture ({hint})")
+    try:
+        cover = check_box(chain, q0, x_d, float(config.limit), R_target)
+    except ConfigError as exc:
+        raise ConfigError("limit", config.limit, f"{str(exc).split(': ', 1)[1]}; a smaller --limit may fit") from None
     if cover.near_singular and config.singular_box == "refuse":
         raise ConfigError("limit", config.limit, cover.singular_text())
     posture = q0 if config.posture is None else np.asarray(config.posture, dtype=np.float64)
@@ -391,6 +396,10 @@ def _arm(urdf: str | None) -> ArmGeometry:
 
 def hand_workspace(config: SimConfig) -> HandWorkspace:
     """The annulus a hand point is clamped to for this configuration's arm (as the dashboard clamps a drag)."""
+    chain = arm_chain(config)
+    if chain is not None:
+        travel = np.where(chain.jtype == 1, np.maximum(np.abs(chain.lower), np.abs(chain.upper)), 0.0)
+        return HandWorkspace.for_reach(chain_reach(chain.origin_p, chain.ee_p, travel))
     return HandWorkspace.for_reach(_arm(config.urdf).reach)
 
 

@@ -141,7 +141,11 @@ def test_stop_signal_stops_thread_and_server_cleanly(sig: signal.Signals, tmp_pa
     record = tmp_path / "live.csv"
     proc, _ = _start_server("--record", str(record))
     # The recording reaches the disk while running (flushed at least every second) ...
-    poll(lambda: record.exists() and len(record.read_text().splitlines()) > 1, 10.0)
+    try:
+        poll(lambda: record.exists() and len(record.read_text().splitlines()) > 1, 10.0)
+    except TimeoutError:
+        proc.kill()  # a failed test must not leave its server running (one ran on for 35 min)
+        raise
     rows_before = len(record.read_text().splitlines())
     proc.send_signal(sig)
     try:

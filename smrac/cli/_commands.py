@@ -61,7 +61,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     hands = None
     if scenario == "replay":
         n = offline_steps(config.duration, config.dt) if args.duration is not None else None
-        hands = read_hand_csv(args.hand_from, config.dt, n, workspace=hand_workspace(config))
+        hands = read_hand_csv(args.hand_from, config.dt, n, workspace=hand_workspace(config), n_axes=len(config.x_d))
         if args.duration is None:
             config = dataclasses.replace(config, duration=hands.shape[0] * config.dt)
     system = build(config)
