@@ -27,13 +27,13 @@ def test_batch_equals_sequential_runs() -> None:
         log = np.empty((500, len(LOG_COLUMNS)))
         done, code = simulate(system.model, system.table, expected[b], np.full((1, 2), np.nan), log)
         assert (done, code) == (500, OK)
-        fold_log(folded[b], log, system.config.x_d[0], system.config.x_d[1], system.config.limit,
+        fold_log(folded[b], log, 2, 2, (system.config.x_d[0], system.config.x_d[1], 0.0), system.config.limit,
                  system.model.tau_max)
     models = numba.typed.List([s.model for s in systems])
     limits = np.array([s.config.limit for s in systems])
     acc, status, done = np.zeros((4, N_ACC)), np.full(4, -1, np.int64), np.zeros(4, np.int64)
     arrays = (models, limits, NO_TABLE[0], NO_TABLE[1], np.zeros(2, np.int64), np.zeros(4, np.int64),
-              states, np.full(4, 500, np.int64), acc, status, done)
+              states, np.full(4, 500, np.int64), acc, status, done, None)
     simulate_batch(*arrays, 0, 1)
     simulate_batch(*arrays, 1, 4)
     assert np.all(status == OK) and np.all(done == 500)

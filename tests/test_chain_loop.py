@@ -238,7 +238,8 @@ def test_a_force_file_with_f_z_pushes_a_spatial_arm_along_z(tmp_path: pathlib.Pa
     assert result.summary.status == "ok"
     np.testing.assert_array_equal(result.column("f_z")[:10], 15.0)
     assert result.column("ee_z")[-1] - 0.45 > 0.01  # it rose
-    assert abs(result.column("ee_x")[-1] - 0.45) < 5e-3 and abs(result.column("ee_y")[-1]) < 5e-3
+    # the z axis's admittance alone moved: x_r stayed at x_d on x and y, bit for bit
+    assert np.all(result.column("xr_x") == 0.45) and np.all(result.column("xr_y") == 0.0)
 
 
 def test_smrac_run_on_a_named_arm_writes_its_csv_and_figures(tmp_path: pathlib.Path) -> None:

@@ -126,7 +126,7 @@ def _random_loop_state(system: System, rng: np.random.Generator) -> np.ndarray:
 def _one_step(system: System, s: np.ndarray, hand: tuple[float, float] = (math.nan, math.nan),
               ) -> tuple[np.ndarray, np.ndarray]:
     out, row = np.empty_like(s), np.empty(len(LOG_COLUMNS))
-    assert step(system.model, system.table, s, hand[0], hand[1], out, row) == OK
+    assert step(system.model, system.table, None, s, hand[0], hand[1], math.nan, out, row) == OK
     assert np.all(np.isfinite(out))
     return out, row
 
@@ -199,18 +199,20 @@ def test_only_the_active_models_gains_move(vertical: System) -> None:
 def test_the_external_force_sources() -> None:
     paper = build(SimConfig())
     for t in (0.0, 1.3, 17.0):
-        f = external_force(paper.model, paper.table, t, 0.1, 0.3, 0.0, 0.0, math.nan, math.nan)
+        f = external_force(paper.model, paper.table, t, 0.1, 0.3, 0.0, 0.0, 0.0, 0.0,
+                           math.nan, math.nan, math.nan)[:2]
         np.testing.assert_allclose(f, (7.5 * math.sin(0.5 * t), 7.5 * math.cos(0.5 * t)),
                                    rtol=0, atol=_TOL_FORCE)
     const = build(SimConfig(force="constant", constant_force=(3.0, -4.0), step_time=2.0))
-    assert external_force(const.model, const.table, 1.999, 0.0, 0.3, 0.0, 0.0, math.nan, math.nan) == (0.0, 0.0)
-    assert external_force(const.model, const.table, 2.0, 0.0, 0.3, 0.0, 0.0, math.nan, math.nan) == (3.0, -4.0)
+    off = (math.nan, math.nan, math.nan)
+    assert external_force(const.model, const.table, 1.999, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0, *off)[:2] == (0.0, 0.0)
+    assert external_force(const.model, const.table, 2.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0, *off)[:2] == (3.0, -4.0)
     spring = build(SimConfig(force="off", spring_k=40.0, spring_d=2.0, f_max=20.0))
     # k_s (p − x) − d_s ẋ = 40 (0.1, 0.05) − 2 (0.5, −1) = (3, 4): 5 N, below F_max.
-    f = external_force(spring.model, spring.table, 0.0, 0.0, 0.3, 0.5, -1.0, 0.1, 0.35)
+    f = external_force(spring.model, spring.table, 0.0, 0.0, 0.3, 0.0, 0.5, -1.0, 0.0, 0.1, 0.35, math.nan)[:2]
     np.testing.assert_allclose(f, (3.0, 4.0), rtol=0, atol=_TOL_FORCE)
     # 40 (0.6, 0.8) = (24, 32): 40 N, saturated in norm to F_max = 20 N along the same direction.
-    f = external_force(spring.model, spring.table, 0.0, 0.0, 0.3, 0.0, 0.0, 0.6, 1.1)
+    f = external_force(spring.model, spring.table, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.6, 1.1, math.nan)[:2]
     np.testing.assert_allclose(f, (12.0, 16.0), rtol=0, atol=_TOL_FORCE)
 
 

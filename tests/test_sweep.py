@@ -97,7 +97,8 @@ def test_the_fold_equals_the_figures_computed_with_numpy(case: Any, controller: 
     hands = case.hands(config)
     result = run(build(config), hands=None if hands is None else hands[:8000], raise_on_failure=False)
     acc = new_accumulator()
-    fold_log(acc, result.log, config.x_d[0], config.x_d[1], config.limit, result.system.model.tau_max)
+    fold_log(acc, result.log, 2, 2, (config.x_d[0], config.x_d[1], 0.0), config.limit,
+             result.system.model.tau_max)
     got, want = figures(acc, config.limit, config.dt), _numpy_figures(result)
     assert got.keys() == set(FIGURES)
     for name in FIGURES:

@@ -15,7 +15,7 @@ import pytest
 from smrac import arm as dyn
 from smrac.config import SimConfig
 from smrac.errors import UrdfError
-from smrac.system import build
+from smrac.system import arm_chain, build
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, _load_arm_yourdfpy, load_arm
 
 _TOL_PIN = 1e-9  # both sides are exact formulas in float64
@@ -215,8 +215,8 @@ def test_a_urdf_that_is_not_the_planar_two_link_chain_is_rejected(
     with pytest.raises(UrdfError, match=f"^{re.escape(expected)}$") as info:
         load_arm(path)
     assert info.value.field == field
-    with pytest.raises(UrdfError, match=f"^{re.escape(expected)}$"):
-        build(SimConfig(urdf=str(path)))
+    # build runs any other serial arm as a chain (smrac.robot), not through the closed forms
+    assert arm_chain(SimConfig(urdf=str(path))) is not None
 
 
 # --- the two readers: xml.etree (load_arm, every command) and yourdfpy (the dashboard's scene) ---------
