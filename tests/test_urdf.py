@@ -215,8 +215,14 @@ def test_a_urdf_that_is_not_the_planar_two_link_chain_is_rejected(
     with pytest.raises(UrdfError, match=f"^{re.escape(expected)}$") as info:
         load_arm(path)
     assert info.value.field == field
-    # build runs any other serial arm as a chain (smrac.robot), not through the closed forms
-    assert arm_chain(SimConfig(urdf=str(path))) is not None
+    # build runs any other serial arm as a chain (smrac.robot), not through the closed forms; the chain
+    # reader refuses, in one line, what a chain cannot be (here: three_joints' link3 has no mass)
+    try:
+        chain = arm_chain(SimConfig(urdf=str(path)))
+    except UrdfError as exc:
+        assert case == "three_joints" and "link 'link3' (joint 'joint3') has no <inertial>" in str(exc)
+    else:
+        assert chain is not None and case != "three_joints"
 
 
 # --- the two readers: xml.etree (load_arm, every command) and yourdfpy (the dashboard's scene) ---------
