@@ -28,7 +28,7 @@ import numpy as np
 
 from smrac.errors import UrdfError
 
-__all__ = ["DEFAULT_URDF", "ArmGeometry", "load_arm"]
+__all__ = ["DEFAULT_URDF", "ArmGeometry", "load_arm", "parse_xml"]
 
 DEFAULT_URDF = pathlib.Path(__file__).resolve().parent.parent / "urdf" / "two_link.urdf"
 
@@ -72,12 +72,7 @@ def load_arm(path: str | pathlib.Path = DEFAULT_URDF) -> ArmGeometry:
             inertials at the link ends.
     """
     path = _checked_file(path)
-    try:
-        root = ElementTree.parse(path).getroot()
-    except ElementTree.ParseError as exc:
-        raise UrdfError("urdf", str(path), f"cannot be parsed (not well-formed XML: {exc})") from exc
-    except OSError as exc:
-        raise UrdfError("urdf", str(path), f"cannot be read ({exc.strerror or exc})") from exc
+    root = parse_xml(path)
     try:
         robot = _read_robot(root)
     except Exception as exc:  # what yourdfpy would raise on the same element: the same words
@@ -103,6 +98,18 @@ def _load_arm_yourdfpy(path: str | pathlib.Path = DEFAULT_URDF) -> ArmGeometry:
     if urdf is None or urdf.robot is None:
         raise UrdfError("urdf", str(path), "cannot be parsed")
     return _geometry_of(urdf.robot, str(path))
+
+
+def parse_xml(path: pathlib.Path) -> ElementTree.Element:
+    """The root element of the XML file ``path`` (checked to be a regular file), or a one-line UrdfError
+    (field ``urdf``) saying why it cannot be read; shared by this reader and :mod:`smrac.robot.chain`."""
+    path = _checked_file(path)
+    try:
+        return ElementTree.parse(path).getroot()
+    except ElementTree.ParseError as exc:
+        raise UrdfError("urdf", str(path), f"cannot be parsed (not well-formed XML: {exc})") from exc
+    except OSError as exc:
+        raise UrdfError("urdf", str(path), f"cannot be read ({exc.strerror or exc})") from exc
 
 
 def _checked_file(path: str | pathlib.Path) -> pathlib.Path:

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac.errors import UrdfError
+from smrac.urdf import parse_xml
 
 __all__ = ["PRISMATIC", "REVOLUTE", "Chain", "ChainArrays", "load_chain"]
 
@@ -206,16 +207,7 @@ def _read_inertial(name: str, e: ElementTree.Element | None) -> _Inertial | None
 
 
 def _parse(path: pathlib.Path) -> ElementTree.Element:
-    if path.is_dir():
-        raise UrdfError("urdf", str(path), "is a directory, not a URDF file")
-    if not path.is_file():
-        raise UrdfError("urdf", str(path), "no such file" if not path.exists() else "is not a regular file")
-    try:
-        root = ElementTree.parse(path).getroot()
-    except ElementTree.ParseError as exc:
-        raise UrdfError("urdf", str(path), f"cannot be parsed (not well-formed XML: {exc})") from exc
-    except OSError as exc:
-        raise UrdfError("urdf", str(path), f"cannot be read ({exc.strerror or exc})") from exc
+    root = parse_xml(path)
     if root.tag != "robot":
         raise UrdfError("urdf", str(path), f"is not a URDF (its root element is <{root.tag}>, not <robot>)")
     return root
