@@ -135,7 +135,8 @@ class SimConfig:
               "torque", "N·m", default_text="the URDF's effort", nargs="+")
     torque_rate_limit: float = _param(math.inf, "the actuators' torque rate limit", "N·m/s")
     sensor_noise: float = _param(0.0, "σ of the force sensor's white noise, per axis (seeded)", "N")
-    sensor_bias: tuple[float, float] = _param((0.0, 0.0), "the force sensor's bias", "N")
+    sensor_bias: tuple[float, ...] = _param((0.0, 0.0), "the force sensor's bias (x y, or x y z for a spatial arm)",
+                                            "N", nargs="+")
     sensor_cutoff: float = _param(0.0, "the force sensor's first-order low-pass cutoff, 0 for none", "Hz")
     sensor_deadband: float = _param(0.0, "the force sensor's deadband on |F|", "N")
     sensor_seed: float = _param(0.0, "seed of the sensor noise (a whole number)")
@@ -305,7 +306,7 @@ def _check_plant(cfg: SimConfig) -> None:
             raise ConfigError("torque_limit", cfg.torque_limit, "must be one number or one per joint") from exc
         if limits.size == 0 or not np.all(limits > 0.0) or not np.all(np.isfinite(limits)):
             raise ConfigError("torque_limit", cfg.torque_limit, "must be finite numbers > 0 N·m")
-    _vector(cfg.sensor_bias, "sensor_bias")
+    _numbers(cfg.sensor_bias, "sensor_bias", (2, 3))
 
 
 def _finite(cfg: SimConfig, *names: str) -> None:

@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Literal
 
 from smrac import brake
 from smrac.certificate import PartitionCertificate, derive_partition
+from smrac.chain_tracking import ChainProbe, certify_chain_tracking
 from smrac.errors import ConfigError
 from smrac.layout import AXIS_NAMES, N_AXES
 from smrac.reference import Cell, Partition
@@ -146,9 +147,10 @@ def partition_with_raised_phi(K2: float, D2: float, L: float, phi: float, f_max:
     return cert, None
 
 
-def plan(config: SimConfig, arm: ArmGeometry | None) -> ControllerPlan:
-    """The plan of ``config.controller`` on ``arm`` (None: a chain, smrac.robot; ConfigError when it cannot
-    be run as configured)."""
+def plan(config: SimConfig, arm: ArmGeometry | ChainProbe | None) -> ControllerPlan:
+    """The plan of ``config.controller`` on ``arm``: the two-link arm, a chain's probe (the certified
+    controller's certificate runs on it: smrac.chain_tracking), or None for a chain under any other
+    controller. ConfigError when it cannot be run as configured."""
     name = config.controller
     models = tuple(config.models)
     limit = float(config.limit)
@@ -170,7 +172,8 @@ def plan(config: SimConfig, arm: ArmGeometry | None) -> ControllerPlan:
         if name == "velocity":
             return ControllerPlan(name, models, partition, certificate=cert, notes=tuple(notes))
         if arm is None:
-            raise ConfigError("controller", name, "has an end-effector certificate for the two-link arm only")
+            raise ConfigError("controller", name, "needs the arm's probe for its end-effector certificate "
+                                                  "(smrac.system.chain_probe)")
         walls, tracking = certified_walls(config, arm)
         if not tracking.holds:
             raise ConfigError("controller", name, f"has no end-effector certificate here: {tracking.failures[0]} "
@@ -187,16 +190,17 @@ def plan(config: SimConfig, arm: ArmGeometry | None) -> ControllerPlan:
     if name == "clamp":
         return ControllerPlan(name, fixed, _EVERYWHERE, adaptive=False, clamp_bound=limit)
     if name == "cbf":
-        walls = filter_walls(config, arm)
+        walls = filter_walls(config, arm if isinstance(arm, ArmGeometry) else None)
         return ControllerPlan(name, fixed, _EVERYWHERE, adaptive=False, filter_walls=walls,
                               brake=float(config.brake_decel), notes=(_walls_note(walls, config),))
     raise ConfigError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
 
 
-def certified_walls(config: SimConfig, arm: ArmGeometry) -> tuple[tuple[tuple[float, float], ...],
-                                                                    TrackingCertificate]:
-    """The certified controller's filter walls and its end-effector certificate (smrac.tracking), once per
-    set of the fields they depend on (~1 s each: a sweep over Γ or the force certifies each once)."""
+def certified_walls(config: SimConfig, arm: ArmGeometry | ChainProbe) -> tuple[tuple[tuple[float, float], ...],
+                                                                                 TrackingCertificate]:
+    """The certified controller's filter walls and its end-effector certificate (smrac.tracking, or
+    smrac.chain_tracking on a chain's probe), once per set of the fields they depend on (~1 s each: a sweep
+    over Γ or the force certifies each once)."""
     from smrac.system import singular_band
 
     key = tuple(getattr(config, f) for f in _TRACKING_FIELDS)
@@ -204,13 +208,18 @@ def certified_walls(config: SimConfig, arm: ArmGeometry) -> tuple[tuple[tuple[fl
     if found is None:
         if len(_TRACKING) >= 256:
             _TRACKING.clear()
-        found = _TRACKING[key] = certify_tracking(config, arm, singular_band(arm)[1] + FILTER_SINGULAR_CLEARANCE)
+        if isinstance(arm, ChainProbe):
+            found = certify_chain_tracking(config, arm)
+        else:
+            found = certify_tracking(config, arm, singular_band(arm)[1] + FILTER_SINGULAR_CLEARANCE)
+        _TRACKING[key] = found
     return found
 
 
 #: The fields the end-effector certificate depends on (the plant's actual payload, mass scale and sensor
 #: are not among them: it covers the declared ones, and :func:`uncovered` says when a run's are beyond).
-_TRACKING_FIELDS = ("urdf", "plane", "x_d", "kp", "kd", "dt", "limit", "inner_margin", "brake_decel", "accel_limit",
+_TRACKING_FIELDS = ("arm", "urdf", "ee_frame", "posture", "posture_kp", "posture_kd", "orient_kp", "orient_kd",
+                    "plane", "x_d", "kp", "kd", "dt", "limit", "inner_margin", "brake_decel", "accel_limit",
                     "speed_limit", "f_max", "sensor_error", "payload_max", "mass_tolerance", "armature",
                     "joint_damping", "joint_friction", "torque_limit", "torque_rate_limit", "elbow")
 _TRACKING: dict[tuple[object, ...], tuple[tuple[tuple[float, float], ...], TrackingCertificate]] = {}

@@ -40,8 +40,9 @@ def fields(config: SimConfig, arm: ArmGeometry | None, limits: tuple[float, ...]
     which gives its torque ``limits``."""
     scale = float(config.plant_mass_scale)
     cutoff = float(config.sensor_cutoff)
-    bias = (float(config.sensor_bias[0]), float(config.sensor_bias[1]))
-    sensor_on = (config.sensor_noise > 0.0 or bias != (0.0, 0.0) or cutoff > 0.0 or config.sensor_deadband > 0.0)
+    bias = tuple(float(v) for v in config.sensor_bias) + (0.0,) * (3 - len(config.sensor_bias))
+    sensor_on = (config.sensor_noise > 0.0 or bias != (0.0, 0.0, 0.0) or cutoff > 0.0
+                 or config.sensor_deadband > 0.0)
     if limits is None:
         limits = torque_limits(config, arm.effort if arm is not None else ())
     return {
@@ -51,7 +52,7 @@ def fields(config: SimConfig, arm: ArmGeometry | None, limits: tuple[float, ...]
         "friction": float(config.joint_friction),
         "tau_max": limits, "tau_rate": float(config.torque_rate_limit),
         "sensor_on": bool(sensor_on), "sensor_noise": float(config.sensor_noise),
-        "sensor_bias_x": bias[0], "sensor_bias_y": bias[1],
+        "sensor_bias_x": bias[0], "sensor_bias_y": bias[1], "sensor_bias_z": bias[2],
         "sensor_alpha": -math.expm1(-2.0 * math.pi * cutoff * float(config.dt)) if cutoff > 0.0 else 1.0,
         "sensor_deadband": float(config.sensor_deadband), "sensor_seed": int(config.sensor_seed),
     }

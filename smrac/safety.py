@@ -17,9 +17,9 @@ from smrac import brake
 from smrac.config import SimConfig
 from smrac.controllers import certified_partition, certified_walls
 from smrac.errors import ConfigError
-from smrac.system import arm_chain, arm_geometry
+from smrac.system import arm_chain, arm_geometry, chain_probe
 
-__all__ = ["FILTER_ASSUMPTIONS", "SafetyReport", "safety_report"]
+__all__ = ["CHAIN_ASSUMPTIONS", "FILTER_ASSUMPTIONS", "SafetyReport", "safety_report"]
 
 #: What the end-effector guarantee rests on beyond the partition's own assumptions (docs/safety.md, 3 and 8).
 FILTER_ASSUMPTIONS = (
@@ -39,6 +39,18 @@ FILTER_ASSUMPTIONS = (
     "the torque bound (eq. T6) is exact at each point of a q2 grid; between grid points it adds the grid's "
     "largest step: a sampled Lipschitz margin",
 )
+#: What a chain's certificate samples where the two-link's has closed forms (docs/safety.md, section 9): it
+#: replaces the last of FILTER_ASSUMPTIONS.
+CHAIN_ASSUMPTIONS = (
+    "the arm stays on its initial configuration's IK branch, with the orientation (spatial arms with 6 or more "
+    "joints) at its target and the null space at rest (q̇ = J_t⁺ ẋ): the configurations of eqs. T5 and T9 are "
+    "those; the posture task pulls the null space back but nothing bounds its drift",
+    "the box is reached at sampled points only (its corners, edge midpoints, face centres and 64 seeded points, "
+    "each by continuation along the ray from x_d): sampled, not proven",
+    "the torque bound (eq. T9) is exact at each of those configurations over the envelope's commands, speeds "
+    "and forces; along each ray it adds the largest step between neighbours, between rays nothing: sampled, "
+    "not proven",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,6 +69,8 @@ class SafetyReport:
             NaN if none was found; the configured L when it holds.
         failures: every assumption that fails, one line each.
         assumptions: every assumption, the partition's and the end-effector's.
+        sampled: on a chain, what of the certificate is sampled where the two-link's is derived (one line
+            each; empty for the two-link arm).
     """
 
     feasible: bool
@@ -70,6 +84,7 @@ class SafetyReport:
     largest_box: float
     failures: tuple[str, ...]
     assumptions: tuple[str, ...]
+    sampled: tuple[str, ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -86,25 +101,22 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
     failures: list[str] = [] if cert.feasible else [f"the switching surface: {cert.reason}"]
     walls: tuple[tuple[float, float], ...] = ()
     tracking: dict[str, Any] = {}
-    chain = arm_chain(config)
     tracked = None
-    if chain is not None:  # the derivation (docs/safety.md, section 8) is the two-link arm's: nothing is claimed
-        failures.append(f"the end-effector certificate: derived for the planar two-link arm only (docs/safety.md, "
-                        f"section 8); for {chain.name} ({chain.n} joints) the tracking and torque bounds are not "
-                        "derived, so nothing beyond the switching surface is certified")
-    else:
-        try:
-            walls, tracked = certified_walls(config, arm_geometry(config.urdf))
-            tracking = dataclasses.asdict(tracked)
-            failures.extend(tracked.failures)
-            for lo, hi in walls:
-                brake.validate(lo, hi, float(config.brake_decel), float(config.dt))
-        except ConfigError as exc:
-            failures.append(f"the filter cannot be built: {exc}")
+    probe = None
+    on_chain = arm_chain(config) is not None
+    try:
+        probe = chain_probe(config)
+        walls, tracked = certified_walls(config, arm_geometry(config.urdf) if probe is None else probe)
+        tracking = dataclasses.asdict(tracked)
+        failures.extend(tracked.failures)
+        for lo, hi in walls:
+            brake.validate(lo, hi, float(config.brake_decel), float(config.dt))
+    except ConfigError as exc:
+        failures.append(f"the filter cannot be built: {exc}")
     feasible = not failures
     guarantee = "none"
     if feasible and tracked is not None:
-        box = ", ".join(f"{lo:+.4g} ≤ Δ_1{ax} ≤ {hi:+.4g} m" for ax, (lo, hi) in zip("xy", walls, strict=False))
+        box = ", ".join(f"{lo:+.4g} ≤ Δ_1{ax} ≤ {hi:+.4g} m" for ax, (lo, hi) in zip("xyz", walls, strict=False))
         limits = ", ".join(f"{t:g}" for t in tracked.torque_limit)
         guarantee = (f"for every human force with |F| ≤ {config.f_max:g} N and every plant within the declared "
                      f"uncertainty: x_r stays in {box} at every step (exact), the end-effector within "
@@ -113,13 +125,20 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
                      f"τ_max); the reference model switches on |Δ_m1 + {cert.velocity_gain:.4g} s·Δ_m2| = "
                      f"{cert.threshold:.5g} m{phi_note} and stays within {cert.position_bound:.6g} m while the "
                      "filter is idle")
-    searched = search_box and chain is None
+        if probe is not None:
+            guarantee += (f"; on {probe.chain.name} the torque and the residual are bounded over "
+                          f"{probe.configurations.shape[0] * probe.configurations.shape[1]} sampled configurations "
+                          "of the box (see 'sampled, not proven')")
+    searched = search_box and not on_chain
     largest = float(config.limit) if feasible else (_largest_box(config, progress) if searched else math.nan)
-    reason = ("holds" if feasible else failures[0]) if failures or feasible else cert.reason
+    held = "holds on sampled configurations (docs/safety.md, section 9)" if on_chain else "holds"
+    reason = (held if feasible else failures[0]) if failures or feasible else cert.reason
     return SafetyReport(feasible=feasible, reason=reason, guarantee=guarantee, partition=cert.as_dict(),
                         tracking=tracking, filter_walls=walls, inner_margin=float(config.inner_margin),
                         brake_decel=float(config.brake_decel), largest_box=largest, failures=tuple(failures),
-                        assumptions=(*cert.assumptions, *FILTER_ASSUMPTIONS))
+                        assumptions=(*cert.assumptions, *(FILTER_ASSUMPTIONS if probe is None else
+                                                          FILTER_ASSUMPTIONS[:-1])),
+                        sampled=() if probe is None else CHAIN_ASSUMPTIONS)
 
 
 def _holds(config: SimConfig) -> bool:

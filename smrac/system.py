@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from smrac import controllers, cqlf, plant
 from smrac.arm import GRAVITY
 from smrac.arm import inverse_kinematics as arm_inverse_kinematics
+from smrac.chain_tracking import ChainProbe
 from smrac.config import PAPER_P, SimConfig
 from smrac.errors import ConfigError, CqlfError, UrdfError
 from smrac.hand import HandWorkspace, chain_reach
@@ -42,7 +43,7 @@ from smrac.robot.chain import Chain, load_chain
 from smrac.robot.dynamics import forward_kinematics
 from smrac.step import MIN_DET_J
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
-from smrac.workspace import check_box, inverse_kinematics, task_axes
+from smrac.workspace import BoxCover, check_box, inverse_kinematics, task_axes
 
 __all__ = [
     "MAX_STEPS",
@@ -175,6 +176,8 @@ def build(config: SimConfig) -> System:
     arm = _arm(config.urdf)
     if len(config.x_d) != 2:
         raise ConfigError("x_d", tuple(config.x_d), "needs 2 numbers for the planar two-link arm")
+    if len(config.sensor_bias) != 2:
+        raise ConfigError("sensor_bias", tuple(config.sensor_bias), "needs 2 numbers for the planar two-link arm")
     _check_workspace(config, arm)
     warnings = _singular_box_warnings(config, arm)
     plan = controllers.plan(config, arm)
@@ -303,57 +306,125 @@ def plant_chain(config: SimConfig, chain: Chain) -> ChainArrays:
     return cast(ChainArrays, tuple(arrays))
 
 
-def _build_chain(config: SimConfig, chain: Chain) -> System:
-    """:func:`build` for a chain: its task axes, an initial configuration by IK, the box checked by sampling."""
+@dataclasses.dataclass(frozen=True)
+class _ChainSetup:
+    """A chain's arm as :func:`build` sets it up before the controller: the initial configuration, the box's
+    cover and the Model built for a plan (the certified controller's needs this Model first: its certificate
+    runs the controller's law, smrac.chain_tracking)."""
+
+    chain: Chain
+    n_axes: int
+    q0: NDArray[np.float64]
+    cover: BoxCover
+    orient: bool
+    R_home: NDArray[np.float64]
+    posture: NDArray[np.float64]
+    limits: tuple[float, ...]
+    gravity: NDArray[np.float64]
+
+    def model(self, config: SimConfig, fields: dict[str, Any]) -> Model:
+        x_d = config.x_d
+        return Model(
+            l1=math.nan, l2=math.nan, m1=math.nan, m2=math.nan, g=0.0,
+            xd_x=float(x_d[0]), xd_y=float(x_d[1]), xd_z=float(x_d[2]) if self.n_axes == 3 else 0.0,
+            **fields, **plant.fields(config, None, self.limits), plant_external=config.plant == "mujoco",
+            n_joints=self.chain.n, n_axes=self.n_axes, posture=tuple(float(v) for v in self.posture),
+            posture_kp=float(config.posture_kp), posture_kd=float(config.posture_kd),
+            orient_on=self.orient, orient_target=tuple(float(v) for v in self.R_home.reshape(-1)),
+            orient_kp=float(config.orient_kp), orient_kd=float(config.orient_kd),
+            dls_threshold=DLS_THRESHOLD, dls_max=DLS_MAX,
+        )
+
+    def probe(self, config: SimConfig) -> ChainProbe:
+        """What the certified controller's certificate needs (smrac.chain_tracking): the Model of the
+        ``velocity`` plan (the same law; the filter's fields do not enter the certificate's samples)."""
+        runs = dataclasses.replace(config, controller="velocity")
+        try:
+            fields = _admittance(runs, controllers.plan(runs, None))[0]
+        except ConfigError as exc:
+            if exc.field != "controller":
+                raise
+            raise ConfigError("controller", config.controller, exc.reason) from None
+        tolerance = max(float(config.mass_tolerance), 0.0)
+        vertices = tuple((plant_chain(dataclasses.replace(config, payload=p, plant_mass_scale=s), self.chain), s, p)
+                         for s in sorted({1.0 - tolerance, 1.0 + tolerance})
+                         for p in sorted({0.0, max(float(config.payload_max), 0.0)}))
+        return ChainProbe(chain=self.chain, model=self.model(config, fields), ctrl=self.chain.arrays,
+                          vertices=vertices, gravity=self.gravity, x_d=np.asarray(config.x_d, dtype=np.float64),
+                          configurations=self.cover.configurations, positions=self.cover.positions,
+                          limits=self.limits)
+
+
+def _chain_setup(config: SimConfig, chain: Chain) -> _ChainSetup:
+    """The task axes, an initial configuration by IK, the box checked by sampling (ConfigError otherwise)."""
     n_axes = task_axes(chain)
     if len(config.x_d) != n_axes:
         kind = "a spatial" if n_axes == 3 else "a planar"
         raise ConfigError("x_d", tuple(config.x_d), f"needs {n_axes} numbers for {kind} arm ({chain.name})")
-    if config.controller == "certified":
-        raise ConfigError("controller", "certified", "has an end-effector certificate for the planar two-link "
-                                                     "arm only (docs/safety.md, section 8); on "
-                                                     f"{chain.name} it is not derived, so it does not run")
-    x_d = np.asarray(config.x_d, dtype=np.float64)
+    if len(config.sensor_bias) not in (2, n_axes):
+        raise ConfigError("sensor_bias", tuple(config.sensor_bias), f"needs {n_axes} numbers for {chain.name}")
     seed = home_posture(config, chain)
-    _, R_home = forward_kinematics(chain, seed)
     orient = n_axes == 3 and chain.n >= 6  # the orientation is held where the arm has joints enough for it
-    R_target = R_home if orient else None
-    q0 = inverse_kinematics(chain, x_d, seed, R_target)
-    if q0 is None:
-        home = ", ".join(f"{v:.3g}" for v in forward_kinematics(chain, seed)[0][:n_axes])
-        hint = f"its end-effector is at ({home}) m there: try --x-d {home.replace(',', '')}"
-        raise ConfigError("x_d", tuple(config.x_d), f"is out of {chain.name}'s reach from its home posture ({hint})")
-    try:
-        cover = check_box(chain, q0, x_d, float(config.limit), R_target)
-    except ConfigError as exc:
-        raise ConfigError("limit", config.limit, f"{str(exc).split(': ', 1)[1]}; a smaller --limit may fit") from None
+    q0, R_home, cover = _reach(chain, tuple(float(v) for v in config.x_d), float(config.limit),
+                               tuple(float(v) for v in seed), orient)
+    q0, R_home = q0.copy(), R_home.copy()
     if cover.near_singular and config.singular_box == "refuse":
         raise ConfigError("limit", config.limit, cover.singular_text())
     posture = q0 if config.posture is None else np.asarray(config.posture, dtype=np.float64)
     if posture.shape != (chain.n,):
         raise ConfigError("posture", config.posture, f"needs one value per joint ({chain.n})")
-    plan = controllers.plan(config, None)
-    fields, report, source, force_table = _admittance(config, plan)
     limits = plant.torque_limits(config, tuple(float(v) for v in chain.effort))
-    model = Model(
-        l1=math.nan, l2=math.nan, m1=math.nan, m2=math.nan, g=0.0,
-        xd_x=float(x_d[0]), xd_y=float(x_d[1]), xd_z=float(x_d[2]) if n_axes == 3 else 0.0,
-        **fields, **plant.fields(config, None, limits), plant_external=config.plant == "mujoco",
-        n_joints=chain.n, n_axes=n_axes, posture=tuple(float(v) for v in posture),
-        posture_kp=float(config.posture_kp), posture_kd=float(config.posture_kd),
-        orient_on=orient, orient_target=tuple(float(v) for v in R_home.reshape(-1)),
-        orient_kp=float(config.orient_kp), orient_kd=float(config.orient_kd),
-        dls_threshold=DLS_THRESHOLD, dls_max=DLS_MAX,
-    )
     gravity = np.array([0.0, -GRAVITY, 0.0] if config.plane == "vertical" else [0.0, 0.0, -GRAVITY])
-    task = f"{n_axes} task axes" + (" and the orientation" if orient else "")
+    return _ChainSetup(chain, n_axes, q0, cover, orient, R_home, posture, limits, gravity)
+
+
+@functools.lru_cache(maxsize=32)
+def _reach(chain: Chain, x_d: tuple[float, ...], limit: float, seed: tuple[float, ...], orient: bool
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64], BoxCover]:
+    """(q0, the orientation held, the box's cover): x_d by IK from ``seed``, the box by continuation from q0.
+    Once per arm and box (a Panda's takes seconds; a batch of runs on one box reaches it once)."""
+    target = np.asarray(x_d, dtype=np.float64)
+    _, R_home = forward_kinematics(chain, np.asarray(seed))
+    R_target = R_home if orient else None
+    q0 = inverse_kinematics(chain, target, np.asarray(seed), R_target)
+    if q0 is None:
+        home = ", ".join(f"{v:.3g}" for v in forward_kinematics(chain, np.asarray(seed))[0][:len(x_d)])
+        hint = f"its end-effector is at ({home}) m there: try --x-d {home.replace(',', '')}"
+        raise ConfigError("x_d", x_d, f"is out of {chain.name}'s reach from its home posture ({hint})")
+    try:
+        cover = check_box(chain, q0, target, limit, R_target)
+    except ConfigError as exc:
+        raise ConfigError("limit", limit, f"{str(exc).split(': ', 1)[1]}; a smaller --limit may fit") from None
+    for a in (q0, R_home):
+        a.setflags(write=False)  # shared by every run on this box
+    return q0, R_home, cover
+
+
+def chain_probe(config: SimConfig) -> ChainProbe | None:
+    """The certified controller's probe of ``config``'s chain (smrac.chain_tracking); None for the two-link arm.
+
+    Raises:
+        ConfigError: the chain cannot be set up as configured (x_d out of reach, the box not covered, ...).
+    """
+    chain = arm_chain(config)
+    return None if chain is None else _chain_setup(config, chain).probe(config)
+
+
+def _build_chain(config: SimConfig, chain: Chain) -> System:
+    """:func:`build` for a chain: its task axes, an initial configuration by IK, the box checked by sampling."""
+    setup = _chain_setup(config, chain)
+    plan = controllers.plan(config, setup.probe(config) if config.controller == "certified" else None)
+    fields, report, source, force_table = _admittance(config, plan)
+    model = setup.model(config, fields)
+    n_axes, cover = setup.n_axes, setup.cover
+    task = f"{n_axes} task axes" + (" and the orientation" if setup.orient else "")
     notes = (f"{chain.name}: {chain.n} joints, {task}; the box is covered by sampling "
              f"({cover.samples} points reached, σ_min(J) = {cover.sigma_min:.3g} m), not proven",
              *([f"limit = {config.limit:g} {cover.singular_text()}: only the runtime stop guards it there "
                 "(--singular-box refuse rejects such a box)"] if cover.near_singular else []))
     return System(config=config, arm=None, model=model, cqlf=report, P_source=source, warnings=notes,
-                  plan=plan, table=force_table, chain=chain, robot=(chain.arrays, plant_chain(config, chain), gravity),
-                  q0=q0)
+                  plan=plan, table=force_table, chain=chain,
+                  robot=(chain.arrays, plant_chain(config, chain), setup.gravity), q0=setup.q0)
 
 
 def home_posture(config: SimConfig, chain: Chain) -> NDArray[np.float64]:

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -398,6 +398,78 @@ def _fits(bound: NDArray[np.float64], limits: tuple[float, ...]) -> bool:
     return bool(np.all(bound <= np.asarray(limits)))
 
 
+class ArmBounds(Protocol):
+    """What the fixed point (eq. T7) asks of an arm: the two-link's closed forms (:class:`_TwoLinkBounds`)
+    or a chain's sampled configurations (:mod:`smrac.chain_tracking`). ``region`` is the (nearest, farthest)
+    distance from the base that the box x_d + walls ± e spans."""
+
+    limits: tuple[float, ...]
+
+    def region(self, walls: list[list[float]], e: float) -> tuple[float, float]: ...
+
+    def torque(self, region: tuple[float, float], speed: float, accel: float,
+               f_meas: float) -> tuple[NDArray[np.float64], float]: ...
+
+    def refit(self, walls: list[list[float]], e: float, region: tuple[float, float], speed: float, accel: float,
+              f_meas: float) -> tuple[list[list[float]] | None, str]: ...
+
+    def residuals(self, region: tuple[float, float], speed: float, accel: float,
+                  sensor_error: float) -> tuple[float, float, tuple[float, ...]]: ...
+
+
+@dataclasses.dataclass
+class _TwoLinkBounds:
+    """The planar two-link arm's bounds: the torque by norms over a q2 grid (eq. T6), the wall that faces
+    the base moved in where it does not fit, the residual over the radii (eq. T5)."""
+
+    m: Model
+    vertices: list[Model]
+    x_d: tuple[float, float]
+    elbow: float
+    r_floor: float
+    limits: tuple[float, ...]
+
+    def region(self, walls: list[list[float]], e: float) -> tuple[float, float]:
+        near, far = _radii(self.x_d, walls, e)
+        return max(near, self.r_floor), far
+
+    def torque(self, region: tuple[float, float], speed: float, accel: float,
+               f_meas: float) -> tuple[NDArray[np.float64], float]:
+        return torque_bound(self.m, region, self.elbow, speed, accel, f_meas)
+
+    def refit(self, walls: list[list[float]], e: float, region: tuple[float, float], speed: float, accel: float,
+              f_meas: float) -> tuple[list[list[float]] | None, str]:
+        """Move the walls until the torque fits (T6 over an interval of radii): the wall that faces the base
+        out to r_lo, and the walls on the far sides in to r_hi; (None, why) if no room is left."""
+        x_d, limits = self.x_d, self.limits
+        found_r = feasible_radii(self.m, region, math.hypot(*x_d), self.elbow, speed, accel, f_meas, limits)
+        if found_r is None:
+            return None, (f"at x_d itself the arm may need more torque than its limits "
+                          f"({', '.join(f'{t:g}' for t in limits)} N·m) to follow commands of {accel:.3g} m/s² "
+                          f"at {speed:.3g} m/s")
+        r_lo, r_hi = found_r
+        base = [-c for c in x_d]  # the base in Δ coordinates
+        facing = max(range(len(x_d)), key=lambda k: abs(base[k]))
+        if r_lo > region[0]:
+            others = math.hypot(*(_interval_distance(x_d[k] + walls[k][0] - e, x_d[k] + walls[k][1] + e)
+                                  for k in range(len(x_d)) if k != facing))
+            need = math.sqrt(max(0.0, r_lo * r_lo - others * others))
+            if base[facing] < 0.0:
+                walls[facing][0] = max(walls[facing][0], base[facing] + need + e)
+            else:
+                walls[facing][1] = min(walls[facing][1], base[facing] - need - e)
+        if _radii(x_d, walls, e)[1] > r_hi:
+            walls = _shrink_far_sides(x_d, walls, e, r_hi)
+        if not all(lo < 0.0 < hi for lo, hi in walls):
+            return None, (f"the walls that keep the arm where its torque suffices ({r_lo:.3g} m ≤ |x| ≤ "
+                          f"{r_hi:.3g} m) leave no room around x_d")
+        return walls, ""
+
+    def residuals(self, region: tuple[float, float], speed: float, accel: float,
+                  sensor_error: float) -> tuple[float, float, tuple[float, ...]]:
+        return sample_residuals(self.vertices, region, self.elbow, speed, accel, sensor_error)
+
+
 def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tuple[
         tuple[tuple[float, float], ...], TrackingCertificate]:
     """The certified controller's filter walls and the end-effector certificate (docs/safety.md, section 8).
@@ -408,12 +480,21 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
     fixed point (eq. T7). ConfigError only for inputs no certificate can be asked about.
     """
     m = plant.arm_model(config, arm)
-    limits = tuple(float(v) for v in m.tau_max)
+    bounds = _TwoLinkBounds(m, plant_vertices(m, max(float(config.payload_max), 0.0), float(config.mass_tolerance)),
+                            (float(config.x_d[0]), float(config.x_d[1])), float(config.elbow), r_floor,
+                            tuple(float(v) for v in m.tau_max))
+    return fixed_point(config, bounds, SAMPLES)
+
+
+def fixed_point(config: SimConfig, bounds: ArmBounds, samples: int) -> tuple[
+        tuple[tuple[float, float], ...], TrackingCertificate]:
+    """Iterate the gap (eq. T4), the walls and the torque (T6) and the residual (T5) to the fixed point of
+    eq. T7 on ``bounds``' arm; the walls and the certificate (``samples``: how many bounded ρ̄)."""
+    limits = bounds.limits
     a_cap, a_b, v_cap = float(config.accel_limit), float(config.brake_decel), float(config.speed_limit)
     kp, kd, h = float(config.kp), float(config.kd), float(config.dt)
     L, inner = float(config.limit), float(config.inner_margin)
-    x_d = (float(config.x_d[0]), float(config.x_d[1]))
-    elbow = float(config.elbow)
+    n_axes = len(config.x_d)
     failures: list[str] = []
     gains = loop_gains(kp, kd, h)
     if gains is None:
@@ -424,7 +505,7 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
                                      (math.nan, math.nan), (math.inf, math.inf),
                                      ((math.inf, math.inf), (math.inf, math.inf)), 0)
         b = L - inner
-        return tuple((-b, b) for _ in x_d), failed
+        return tuple((-b, b) for _ in range(n_axes)), failed
     G = gains
     if v_cap < a_b * float(config.dt):
         failures.append(f"speed_limit = {v_cap:g} m/s is below one step of braking (brake_decel × dt = "
@@ -432,11 +513,8 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
     if a_b > a_cap:
         failures.append(f"brake_decel = {a_b:g} m/s² is beyond accel_limit = {a_cap:g} m/s², the acceleration the "
                         "certificate checks the arm can follow (braking must be within it)")
-    vertices = plant_vertices(m, max(float(config.payload_max), 0.0), float(config.mass_tolerance))
     eps_f = float(config.sensor_error)
     f_meas = min(float(config.f_max), float(config.f_max) + eps_f)  # the controller saturates F_meas at F_max
-    base = [-c for c in x_d]  # the base in Δ coordinates
-    facing = max(range(len(x_d)), key=lambda k: abs(base[k]))
     rho_x = rho_v = 0.0
     margin = 0.0
     walls: list[list[float]] = []
@@ -446,7 +524,7 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
         if not b > 0.0:
             failures.append(f"the tracking margin {margin * 1e3:.4g} mm leaves no room inside L = {L:g} m")
             break
-        walls = [[-b, b] for _ in x_d]
+        walls = [[-b, b] for _ in range(n_axes)]
         # the gap for the current residual (eq. T4), and the envelope it implies (eqs. T2, T3)
         consistent = False
         for _ in range(40):
@@ -454,39 +532,19 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
             speed_r = min(v_cap, max(math.sqrt(2.0 * a_b * (hi - lo)) for lo, hi in walls))
             speed = speed_r + ev
             accel = a_cap + correction  # a_k = u_k − (K_p ẽ_k + K_d ẽ'_k), bounded as one row
-            near, far = _radii(x_d, walls, e)
-            tau_b, rate = torque_bound(m, (max(near, r_floor), far), elbow, speed, accel, f_meas)
+            region = bounds.region(walls, e)
+            tau_b, rate = bounds.torque(region, speed, accel, f_meas)
             if not _fits(tau_b, limits):
-                # move the walls until the torque fits (T6 over an interval of radii): the wall that faces
-                # the base out to r_lo, and the walls on the far sides in to r_hi
-                found_r = feasible_radii(m, (max(near, r_floor), far), math.hypot(*x_d), elbow, speed, accel,
-                                         f_meas, limits)
-                if found_r is None:
-                    failures.append(f"at x_d itself the arm may need more torque than its limits "
-                                    f"({', '.join(f'{t:g}' for t in limits)} N·m) to follow ā = {a_cap:g} m/s² "
-                                    f"at {speed:.3g} m/s")
+                moved, why = bounds.refit(walls, e, region, speed, accel, f_meas)
+                if moved is None:
+                    failures.append(why)
                     result = {}
                     break
-                r_lo, r_hi = found_r
-                if r_lo > max(near, r_floor):
-                    others = math.hypot(*(_interval_distance(x_d[k] + walls[k][0] - e, x_d[k] + walls[k][1] + e)
-                                          for k in range(len(x_d)) if k != facing))
-                    need = math.sqrt(max(0.0, r_lo * r_lo - others * others))
-                    if base[facing] < 0.0:
-                        walls[facing][0] = max(walls[facing][0], base[facing] + need + e)
-                    else:
-                        walls[facing][1] = min(walls[facing][1], base[facing] - need - e)
-                if _radii(x_d, walls, e)[1] > r_hi:
-                    walls = _shrink_far_sides(x_d, walls, e, r_hi)
-                if not all(lo < 0.0 < hi for lo, hi in walls):
-                    failures.append(f"the walls that keep the arm where its torque suffices ({r_lo:.3g} m ≤ |x| ≤ "
-                                    f"{r_hi:.3g} m) leave no room around x_d")
-                    result = {}
-                    break
+                walls = moved
                 continue  # the envelope again, with the wall moved
-            rx, rv, found = sample_residuals(vertices, (max(near, r_floor), far), elbow, speed, accel, eps_f)
+            rx, rv, found = bounds.residuals(region, speed, accel, eps_f)
             new_x, new_v = SAMPLE_FACTOR * rx, SAMPLE_FACTOR * rv
-            result = {"e": e, "ev": ev, "speed_r": speed_r, "accel": accel, "radii": (max(near, r_floor), far),
+            result = {"e": e, "ev": ev, "speed_r": speed_r, "accel": accel, "radii": region,
                       "tau": tau_b, "rate": rate, "found": found}
             if new_x <= rho_x and new_v <= rho_v:
                 consistent = True  # the residual the gap assumed bounds the envelope that gap implies
@@ -504,15 +562,15 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
             break
         margin = float(result["e"]) * (1.0 + 1e-9)  # type: ignore[arg-type]
     if not result:
-        near, far = _radii(x_d, walls or [[-(L - inner), L - inner] for _ in x_d], 0.0)
+        near, far = bounds.region(walls or [[-(L - inner), L - inner] for _ in range(n_axes)], 0.0)
         failures = failures or [f"the arm cannot follow ā = {a_cap:g} m/s² within its torque limits "
                         f"({', '.join(f'{t:g}' for t in limits)} N·m) anywhere in the box (|x| up to {far:.3g} m)"]
         b = L - inner
         cert = TrackingCertificate(False, tuple(failures), math.inf, math.inf, a_cap, math.nan, math.nan,
                                    (rho_x, rho_v), (math.inf,) * len(limits), limits, (math.nan,) * len(limits),
                                    math.inf, (near, far), (float(G[0, 0]), float(G[1, 0])),
-                                   ((float(G[0, 1]), float(G[0, 2])), (float(G[1, 1]), float(G[1, 2]))), SAMPLES)
-        return tuple((-b, b) for _ in x_d), cert
+                                   ((float(G[0, 1]), float(G[0, 2])), (float(G[1, 1]), float(G[1, 2]))), samples)
+        return tuple((-b, b) for _ in range(n_axes)), cert
     tau_b = np.asarray(result["tau"])
     for j, (bound, limit) in enumerate(zip(tau_b, limits, strict=True)):
         if not bound <= limit:
@@ -534,5 +592,5 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
         torque_found=tuple(float(v) for v in result["found"]),  # type: ignore[attr-defined]
         rate_bound=float(result["rate"]), radii=result["radii"],  # type: ignore[arg-type]
         tv_gain=(float(G[0, 0]), float(G[1, 0])),
-        l1_gain=((float(G[0, 1]), float(G[0, 2])), (float(G[1, 1]), float(G[1, 2]))), samples=SAMPLES)
+        l1_gain=((float(G[0, 1]), float(G[0, 2])), (float(G[1, 1]), float(G[1, 2]))), samples=samples)
     return tuple((lo, hi) for lo, hi in walls), cert

@@ -38,6 +38,7 @@ IK_TOLERANCE = 1e-12
 BOX_SIGMA_MIN = 0.05
 MAX_IK_STEP = 0.2  # [rad or m] per Newton step
 BOX_SAMPLES = 64  # seeded interior points, beside the corners, edges and faces
+CONTINUATION = 4  # IK steps along each ray from x_d to a sample of the box
 
 
 def task_axes(chain: Chain) -> int:
@@ -111,11 +112,17 @@ def sigma_min(chain: Chain, q: Arr, n_axes: int) -> float:
 
 @dataclasses.dataclass(frozen=True)
 class BoxCover:
-    """What sampling found of the box: every sample reached, and the smallest σ(J) met [m]."""
+    """What sampling found of the box: every sample reached, and the smallest σ(J) met [m].
+
+    ``configurations`` (rays, CONTINUATION + 1, n) and ``positions`` (rays, CONTINUATION + 1, n_axes): each ray's
+    configurations from x_d (its first point, q0) out to the box's sample, in order (the certificate's
+    configurations: smrac.chain_tracking)."""
 
     samples: int
     sigma_min: float
     where: tuple[float, ...]  # the sample with that σ
+    configurations: Arr = dataclasses.field(default_factory=lambda: np.empty((0, 0, 0)), repr=False, compare=False)
+    positions: Arr = dataclasses.field(default_factory=lambda: np.empty((0, 0, 0)), repr=False, compare=False)
 
     @property
     def near_singular(self) -> bool:
@@ -140,17 +147,22 @@ def check_box(chain: Chain, q0: Arr, x_d: Arr, limit: float, R_target: Arr | Non
     rng = np.random.default_rng(seed)
     points = unit + list(rng.uniform(-1.0, 1.0, size=(BOX_SAMPLES, na)))
     worst, where = math.inf, tuple(float(v) for v in x_d)
-    for u in points:
+    steps = np.linspace(0.0, 1.0, CONTINUATION + 1)
+    configurations = np.empty((len(points), steps.size, q0.shape[0]))
+    positions = np.empty((len(points), steps.size, na))
+    for i, u in enumerate(points):
         q = q0
-        for s in (0.25, 0.5, 0.75, 1.0):  # continuation along the ray from x_d, on q0's branch
+        configurations[i, 0], positions[i, 0] = q0, x_d
+        for k, s in enumerate(steps[1:], start=1):  # continuation along the ray from x_d, on q0's branch
             target = x_d + s * limit * u
             found = inverse_kinematics(chain, target, q, R_target)
             if found is None:
                 shown = ", ".join(f"{v:.3g}" for v in target)
                 raise ConfigError("limit", limit, f"puts ({shown}) m of the safety box out of the arm's reach "
                                                   "from its initial configuration (sampled)")
-            q = found
+            q = configurations[i, k] = found
+            positions[i, k] = target
             sigma = sigma_min(chain, q, na)
             if sigma < worst:
                 worst, where = sigma, tuple(float(v) for v in target)
-    return BoxCover(len(points), worst, where)
+    return BoxCover(len(points), worst, where, configurations, positions)

@@ -182,9 +182,11 @@ def test_arm_errors_are_one_line() -> None:
     _need_panda()
     with pytest.raises(ConfigError, match=r"^x_d = \(0\.0, 0\.3\): needs 3 numbers for a spatial arm"):
         build(dataclasses.replace(SimConfig(arm="panda"), x_d=(0.0, 0.3)))
-    with pytest.raises(ConfigError, match=r"^controller = 'certified': has an end-effector certificate for the "
-                                          r"planar two-link arm only"):
+    with pytest.raises(ConfigError, match=r"^controller = 'certified': has no certified partition here: "
+                                          r"F_max/K2 = 1 m > L = 0\.4 m"):
         build(SimConfig(arm="three_link", x_d=(0.0, 0.9), limit=0.4, controller="certified"))
+    with pytest.raises(ConfigError, match=r"^sensor_bias = \(0\.1, 0\.0, 0\.0\): needs 2 numbers for "):
+        build(SimConfig(arm="three_link", x_d=(0.0, 0.9), limit=0.4, sensor_bias=(0.1, 0.0, 0.0)))
     with pytest.raises(ConfigError, match=r"^arm = 'scara': is not a known arm \(known: two_link, three_link, "):
         build(SimConfig(arm="scara"))
     with pytest.raises(ConfigError, match=r"^limit = 1\.5: puts .* of the safety box out of the arm's reach"):
@@ -254,11 +256,13 @@ def test_smrac_run_on_a_named_arm_writes_its_csv_and_figures(tmp_path: pathlib.P
     assert sorted(p.name for p in figures.iterdir()) == ["admittance.png", "gains.png", "path.png", "torques.png"]
 
 
-def test_smrac_certify_on_a_chain_claims_nothing_beyond_the_switching_surface(
+def test_smrac_certify_on_a_chain_where_the_partition_fails_guarantees_nothing(
         capsys: pytest.CaptureFixture[str]) -> None:
+    """At the catalogued box (L = 0.4 m) F_max = 20 N pushes the stiff model past L: nothing holds, and the
+    chain's certificate is not searched for a smaller box (tests/test_chain_tracking.py has where it holds)."""
     from smrac import cli
 
     cli.main(["certify", "--arm", "three_link"])
     out = capsys.readouterr().out
-    assert "does NOT hold" in out and "derived for the planar two-link arm only" in out
+    assert "does NOT hold" in out and "F_max/K2 = 1 m > L = 0.4 m" in out
     assert "guaranteed:" not in out

@@ -247,8 +247,8 @@ def _certify_figures(config: Any, progress: Any) -> tuple[Any, ...]:
 def _print_safety(report: Any) -> None:
     """The certified controller's section of ``smrac certify``."""
     p, t = report.partition, report.tracking
-    print(f"safety (controller certified, F_max = {p['f_max']:g} N, dt = {p['dt']:g} s): "
-          f"{'holds' if report.feasible else 'does NOT hold'}")
+    verdict = ("holds on sampled configurations" if report.sampled else "holds") if report.feasible else "does NOT hold"
+    print(f"safety (controller certified, F_max = {p['f_max']:g} N, dt = {p['dt']:g} s): {verdict}")
     print(f"  partition: velocity gain c = 1/|λ_f| = {p['velocity_gain']:.6g} s, x* = F_max/K_2 = "
           f"{p['x_star']:.6g} m, threshold {p['threshold']:.6g} m, one-step overshoot "
           f"{p['overshoot'] * 1e3:.4g} mm, reference bound {p['position_bound']:.7g} m")
@@ -263,7 +263,8 @@ def _print_safety(report: Any) -> None:
               f"{t['residual'][0] * 1e6:.3g} µm, {t['residual'][1] * 1e3:.3g} mm/s (sampled, {t['samples']} samples)")
         bounds = ", ".join(f"{b:.4g}/{lim:g}" for b, lim in zip(t["torque_bound"], t["torque_limit"], strict=True))
         found = ", ".join(f"{f:.4g}" for f in t["torque_found"])
-        print(f"  torque (eq. T6): bound/limit per joint {bounds} N·m (largest found in the samples: {found}); "
+        eq = "T9, sampled configurations" if report.sampled else "T6"
+        print(f"  torque (eq. {eq}): bound/limit per joint {bounds} N·m (largest found in the samples: {found}); "
               f"|x| from {t['radii'][0]:.3g} to {t['radii'][1]:.3g} m, |ẋ| ≤ {t['speed_bound']:.3g} m/s, PD command "
               f"≤ {t['command_accel']:.4g} m/s²; rate up to {t['rate_bound']:.3g} N·m/s")
     if report.feasible:
@@ -280,6 +281,10 @@ def _print_safety(report: Any) -> None:
     print("  assuming:")
     for assumption in report.assumptions:
         print(f"    - {assumption}")
+    if report.sampled:
+        print("  sampled, not proven (a chain: docs/safety.md, section 9):")
+        for line in report.sampled:
+            print(f"    - {line}")
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

@@ -1,0 +1,269 @@
+"""The end-effector certificate for any chain: the two-link's argument (docs/safety.md, section 8) with
+its closed forms replaced by the chain's configurations over the safety box (docs/safety.md, section 9).
+
+What carries over exactly: the reference is piecewise quadratic (eq. T1), and the sampled PD loop's
+error obeys eq. T3 on every task axis, because the operational-space law makes ``J_v q̈ = a`` on the
+controller's model (:func:`smrac.controller.chain_control_torque`), so the gap bound (eq. T4) is the
+same sum. What depends on the arm is sampled, and said to be:
+
+- **The configurations.** The box's rays from x_d (its corners, edge midpoints, face centres and seeded
+  interior points), each reached by continuation on the initial configuration's IK branch
+  (:func:`smrac.workspace.check_box`), with the orientation at its target and the null space at rest
+  (``q̇ = J_t⁺ (ẋ, 0)``). A run whose null space drifts is off these configurations.
+- **The torque (eq. T9).** At each configuration the command is affine in the task command a and the
+  measured force, and quadratic plus linear in ẋ, so its largest |τ_j| over the envelope's box of a and
+  ẋ and ball of F is bounded by norms, exactly there (the coefficients are read off the controller's
+  own law by polarisation). Between configurations along a ray the largest step of the bound is added
+  (a sampled Lipschitz margin, as the two-link's q2 grid); between rays nothing is.
+- **The residual (eq. T5)** of one plant step, over seeded samples of the envelope at those
+  configurations, on every corner of the declared plant set, times ``SAMPLE_FACTOR``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from smrac._jit import kernel
+from smrac.controller import chain_control_torque
+from smrac.model import Model
+from smrac.robot.chain import Chain, ChainArrays
+from smrac.robot.dynamics import chain_terms
+from smrac.step import _chain_rk4
+from smrac.tracking import SAMPLES, TrackingCertificate, _radii, fixed_point
+
+if TYPE_CHECKING:
+    from smrac.config import SimConfig
+
+__all__ = ["ChainProbe", "certify_chain_tracking", "torque_coefficients"]
+
+Arr = NDArray[np.float64]
+_SEED = 20261218
+
+
+@dataclasses.dataclass(frozen=True)
+class ChainProbe:
+    """What a chain's certificate needs of the arm :func:`smrac.system.build` sets up.
+
+    Attributes:
+        chain: the arm.
+        model: the controller's fields (gains, posture, orientation, damping of Λ, dt) and the plant's
+            rotor inertia, damping and friction at their configured values.
+        ctrl: the controller's arrays (the URDF's).
+        vertices: the plant set's corners: (arrays, mass scale, payload) per corner (smrac.system.plant_chain).
+        gravity: (3,) [m/s²].
+        x_d: (n_axes,) [m].
+        configurations, positions: (rays, points, n) and (rays, points, n_axes): the box's rays from x_d.
+        limits: τ_max per joint [N m].
+    """
+
+    chain: Chain
+    model: Model
+    ctrl: ChainArrays
+    vertices: tuple[tuple[ChainArrays, float, float], ...]
+    gravity: Arr
+    x_d: Arr
+    configurations: Arr
+    positions: Arr
+    limits: tuple[float, ...]
+
+
+def _task_pinv(J: Arr, na: int, orient: bool) -> Arr:
+    """(n, na): q̇ = P ẋ, the least-norm joint speed with the task's linear rows at ẋ and its angular rows
+    (with the orientation task) at rest."""
+    rows = [*range(na), *((3, 4, 5) if orient and na == 3 else ())]
+    P = np.linalg.pinv(J[rows])
+    return np.ascontiguousarray(P[:, :na])
+
+
+def _command(m: Model, probe: ChainProbe, q: Arr, qd: Arr, a: Arr, fm: Arr) -> Arr:
+    """The controller's τ at (q, q̇) for the task command ``a`` with x_r at the arm (the PD terms vanish)."""
+    n, na = q.shape[0], m.n_axes
+    p, R, J, jdqd, M, h = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n)
+    chain_terms(probe.ctrl, q, qd, probe.gravity, p, R, J, jdqd, M, h)
+    xr = np.zeros((3, 3))
+    xr[:, 0] = p
+    xr[:na, 1] = J[:na] @ qd
+    xr[:na, 2] = a
+    return np.asarray(chain_control_torque(m, q, qd, p, R, J, jdqd, M, h, xr, fm))
+
+
+def torque_coefficients(probe: ChainProbe) -> tuple[Arr, Arr]:
+    """Per configuration and joint (rays, points, n, 5): ‖row of ∂τ/∂a‖₁, the spectral radius of τ's
+    quadratic form in ẋ, ‖row of its linear part in ẋ‖₁, |τ| at rest with a = 0 and F = 0, and ‖col_j J_v‖₂;
+    and the task pseudo-inverses P (rays, points, n, na). Read off the controller's own law: τ is affine in a
+    and in F_meas, and quadratic plus linear in ẋ at a fixed q (polarisation over the axes)."""
+    m, chain = probe.model, probe.chain
+    n, na = chain.n, m.n_axes
+    rays, points = probe.configurations.shape[:2]
+    coef = np.empty((rays, points, n, 5))
+    P_all = np.empty((rays, points, n, na))
+    zero_a, zero_f, zero_v = np.zeros(na), np.zeros(3), np.zeros(n)
+    eye = np.eye(na)
+    for i in range(rays):
+        for k in range(points):
+            q = np.ascontiguousarray(probe.configurations[i, k])
+            p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6)
+            chain_terms(probe.ctrl, q, zero_v, probe.gravity, p, R, J, jdqd, np.empty((n, n)), np.empty(n))
+            P = P_all[i, k] = _task_pinv(J, na, bool(m.orient_on))
+            c = _command(m, probe, q, zero_v, zero_a, zero_f)
+            A = np.column_stack([_command(m, probe, q, zero_v, eye[a], zero_f) - c for a in range(na)])
+
+            def g(u: Arr, q: Arr = q, P: Arr = P, c: Arr = c) -> Arr:
+                return _command(m, probe, q, np.ascontiguousarray(P @ u), zero_a, zero_f) - c
+
+            plus = [g(eye[a]) for a in range(na)]
+            minus = [g(-eye[a]) for a in range(na)]
+            lin = np.column_stack([0.5 * (pl - mi) for pl, mi in zip(plus, minus, strict=True)])
+            diag = [0.5 * (pl + mi) for pl, mi in zip(plus, minus, strict=True)]
+            Q = np.empty((n, na, na))
+            for a in range(na):
+                Q[:, a, a] = diag[a]
+                for b in range(a + 1, na):
+                    both = 0.5 * (g(eye[a] + eye[b]) + g(-eye[a] - eye[b]))  # Q_aa + Q_bb + 2 Q_ab
+                    Q[:, a, b] = Q[:, b, a] = 0.5 * (both - diag[a] - diag[b])
+            coef[i, k, :, 0] = np.abs(A).sum(axis=1)
+            coef[i, k, :, 1] = np.abs(np.linalg.eigvalsh(Q)).max(axis=1)
+            coef[i, k, :, 2] = np.abs(lin).sum(axis=1)
+            coef[i, k, :, 3] = np.abs(c)
+            coef[i, k, :, 4] = np.linalg.norm(J[:na], axis=0)
+    return coef, P_all
+
+
+@dataclasses.dataclass
+class ChainBounds:
+    """A chain's bounds for the fixed point (smrac.tracking.ArmBounds), over the probe's configurations."""
+
+    probe: ChainProbe
+    samples: int = SAMPLES
+    limits: tuple[float, ...] = ()
+    _coef: Arr = dataclasses.field(init=False, repr=False)
+    _P: Arr = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.limits = self.probe.limits
+        self._coef, self._P = torque_coefficients(self.probe)
+
+    def region(self, walls: list[list[float]], e: float) -> tuple[float, float]:
+        return _radii(tuple(float(v) for v in self.probe.x_d), walls, e)  # type: ignore[arg-type]
+
+    def torque(self, region: tuple[float, float], speed: float, accel: float,
+               f_meas: float) -> tuple[Arr, float]:
+        """(per joint the bound on |τ| [N m] (eq. T9), on its rate [N m/s]) over every configuration."""
+        na = self.probe.model.n_axes
+        c = self._coef
+        bound = c[..., 0] * accel + c[..., 1] * na * speed * speed + c[..., 2] * speed + c[..., 3] + c[..., 4] * f_meas
+        step = np.abs(np.diff(bound, axis=1)).max(axis=(0, 1)) if bound.shape[1] > 1 else 0.0
+        rate = (2.0 * accel * c[..., 0] + 2.0 * f_meas * c[..., 4]).max() / self.probe.model.dt
+        out = bound.max(axis=(0, 1)) + step
+        out[~np.isfinite(out)] = math.inf
+        return out, float(rate)
+
+    def refit(self, walls: list[list[float]], e: float, region: tuple[float, float], speed: float, accel: float,
+              f_meas: float) -> tuple[list[list[float]] | None, str]:
+        """No wall is moved on a chain: the torque must fit over the whole box."""
+        bound, _ = self.torque(region, speed, accel, f_meas)
+        j = int(np.argmax(bound / np.asarray(self.limits)))
+        return None, (f"joint {j + 1} of {self.probe.chain.name} may need {bound[j]:.4g} N·m, beyond its limit "
+                      f"{self.limits[j]:g} N·m, to follow commands of {accel:.3g} m/s² at {speed:.3g} m/s over the "
+                      "box (sampled configurations; a smaller accel_limit, F_max or box may fit)")
+
+    def residuals(self, region: tuple[float, float], speed: float, accel: float,
+                  sensor_error: float) -> tuple[float, float, tuple[float, ...]]:
+        probe, m = self.probe, self.probe.model
+        na, n = m.n_axes, probe.chain.n
+        qs = np.ascontiguousarray(probe.configurations.reshape(-1, n))
+        P = np.ascontiguousarray(self._P.reshape(-1, n, na))
+        rng = np.random.default_rng(_SEED)
+        total = self.samples
+        idx = rng.integers(0, qs.shape[0], total).astype(np.float64)
+        cols = [idx[:, None], _edge_or_inside(rng, speed, (total, na)), _edge_or_inside(rng, accel, (total, na))]
+        f = _unit(rng, total, na) * np.where(rng.random(total) < 0.7, m.f_max,
+                                                 rng.uniform(0.0, m.f_max, total))[:, None]
+        fm = f + sensor_error * _unit(rng, total, na)
+        norm = np.linalg.norm(fm, axis=1)
+        fm *= np.minimum(1.0, m.f_max / np.maximum(norm, 1e-300))[:, None]  # the controller saturates it too
+        samples = np.ascontiguousarray(np.column_stack([*cols, f, fm]))
+        worst = np.zeros(2 * na + n)
+        per = max(1, total // len(probe.vertices))
+        for i, (arrays, scale, payload) in enumerate(probe.vertices):
+            del scale, payload  # in the arrays already
+            chunk = np.ascontiguousarray(samples[i * per:(i + 1) * per] if len(probe.vertices) > 1 else samples)
+            out = np.empty((chunk.shape[0], 2 * na + n))
+            for vertex in _rotor_vertices(m):
+                _chain_residuals(vertex, probe.ctrl, arrays, probe.gravity, qs, P, chunk, out)
+                worst = np.maximum(worst, out.max(axis=0))
+        return float(worst[:na].max()), float(worst[na:2 * na].max()), tuple(float(v) for v in worst[2 * na:])
+
+
+def _rotor_vertices(m: Model) -> list[Model]:
+    """The corners of the rotor inertia, damping and friction: each 0 or its configured value."""
+    return [m._replace(armature=a, damping=d, friction=f) for a in sorted({0.0, m.armature})
+            for d in sorted({0.0, m.damping}) for f in sorted({0.0, m.friction})]
+
+
+def _edge_or_inside(rng: np.random.Generator, bound: float, shape: tuple[int, int]) -> Arr:
+    """Half of the values at ±bound (where a smooth, mostly monotone residual peaks), half within it."""
+    v = rng.uniform(-bound, bound, shape)
+    return np.where(rng.random(shape) < 0.5, np.sign(v) * bound, v)
+
+
+def _unit(rng: np.random.Generator, size: int, na: int) -> Arr:
+    """``size`` unit vectors of ``na`` dimensions, uniform on the sphere, padded to 3 columns."""
+    v = rng.normal(size=(size, na))
+    v /= np.maximum(np.linalg.norm(v, axis=1), 1e-300)[:, None]
+    return np.column_stack([v, np.zeros((size, 3 - na))])
+
+
+@kernel
+def _chain_residuals(m: Model, ctrl: tuple, plant: tuple, gravity: Arr, qs: Arr, P: Arr, samples: Arr,
+                     out: Arr) -> None:
+    """For each sample row (configuration index, ẋ (na), a (na), F (3), F_meas (3)): the controller's τ for
+    the command a at x_r = x (the PD terms vanish), one plant step under it and the true force, and the
+    residual against ``x + hẋ + h²a/2``, ``ẋ + ha``. ``out`` rows: |ρ_x| per axis, |ρ_v| per axis, |τ_j|."""
+    n, na, h = qs.shape[1], m.n_axes, m.dt
+    p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6)
+    M, hv = np.empty((n, n)), np.empty(n)
+    qd, qn, qdn = np.empty(n), np.empty(n), np.empty(n)
+    xr, f, fm, v0 = np.zeros((3, 3)), np.zeros(3), np.zeros(3), np.zeros(3)
+    for k in range(samples.shape[0]):
+        c = int(samples[k, 0])
+        q = qs[c]
+        for j in range(n):
+            s = 0.0
+            for a in range(na):
+                s += P[c, j, a] * samples[k, 1 + a]
+            qd[j] = s
+        chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, hv)
+        for a in range(3):
+            f[a], fm[a] = samples[k, 1 + 2 * na + a], samples[k, 4 + 2 * na + a]
+        for a in range(na):
+            v = 0.0
+            for j in range(n):
+                v += J[a, j] * qd[j]
+            v0[a] = v
+            xr[a, 0], xr[a, 1], xr[a, 2] = p[a], v, samples[k, 1 + na + a]
+        p0 = p.copy()
+        tau = chain_control_torque(m, q, qd, p, R, J, jdqd, M, hv, xr, fm)
+        _chain_rk4(m, plant, gravity, tau, f, q, qd, qn, qdn)
+        chain_terms(ctrl, qn, qdn, gravity, p, R, J, jdqd, M, hv)
+        for a in range(na):
+            v = 0.0
+            for j in range(n):
+                v += J[a, j] * qdn[j]
+            acc = samples[k, 1 + na + a]
+            out[k, a] = abs(p[a] - (p0[a] + h * v0[a] + 0.5 * h * h * acc))
+            out[k, na + a] = abs(v - (v0[a] + h * acc))
+        for j in range(n):
+            out[k, 2 * na + j] = abs(tau[j])
+
+
+def certify_chain_tracking(config: SimConfig, probe: ChainProbe) -> tuple[
+        tuple[tuple[float, float], ...], TrackingCertificate]:
+    """The certified controller's filter walls and the end-effector certificate on a chain (docs/safety.md,
+    section 9): smrac.tracking's fixed point over the probe's configurations."""
+    return fixed_point(config, ChainBounds(probe), SAMPLES)
