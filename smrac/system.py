@@ -544,11 +544,20 @@ def _singular_box_warnings(config: SimConfig, arm: ArmGeometry) -> tuple[str, ..
     return (f"limit = {config.limit:g} m {reason} (--singular-box refuse rejects such a box)",)
 
 
+def solve_lmi(models: list[NDArray[np.float64]], Q: list[NDArray[np.float64]]) -> cqlf.CqlfReport:
+    """cvxpy's CQLF for ``models`` and ``Q`` (:func:`smrac.cqlf.solve`), once per (models, Q): in this process,
+    and on disk across commands (smrac._result_cache), so that a command whose models it has solved before
+    does not import cvxpy (about 1 s of ``smrac certify``)."""
+    return _solve_cached(tuple(np.array(models).ravel().tolist()), tuple(np.array(Q).ravel().tolist()), len(models))
+
+
 @functools.lru_cache(maxsize=32)
 def _solve_cached(models_key: tuple[float, ...], q_key: tuple[float, ...], n: int) -> cqlf.CqlfReport:
+    from smrac import _result_cache
+
     models = list(np.array(models_key).reshape(n, 2, 2))
     Q = list(np.array(q_key).reshape(n, 2, 2))
-    return cqlf.solve(models, Q)
+    return _result_cache.cached("cqlf", lambda: cqlf.solve(models, Q), (models_key, q_key, n))
 
 
 def lyapunov_matrix(config: SimConfig) -> tuple[cqlf.CqlfReport, str]:
@@ -581,9 +590,7 @@ def _lyapunov_matrix(config: SimConfig) -> tuple[cqlf.CqlfReport, str]:
         return cqlf.verify(models, Q, as_matrix(config.P, "P")), "given"
     if config.uses_paper_models():
         return cqlf.verify(models, Q, np.array(PAPER_P)), "paper"
-    key_m = tuple(np.array(models).ravel().tolist())
-    key_q = tuple(np.array(Q).ravel().tolist())
-    return _solve_cached(key_m, key_q, len(models)), "cvxpy"
+    return solve_lmi(models, Q), "cvxpy"
 
 
 def _checked_lyapunov_matrix(config: SimConfig) -> tuple[cqlf.CqlfReport, str]:

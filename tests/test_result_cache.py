@@ -125,3 +125,18 @@ def test_a_hit_prints_what_a_miss_prints(argv: list[str], tmp_path: pathlib.Path
     assert certify(**on) == off  # the miss
     assert len(list(tmp_path.glob("certify-*.pickle"))) == 1
     assert certify(**on) == off  # the hit
+
+
+def test_a_new_configuration_on_solved_models_does_not_import_cvxpy(cache_on: pathlib.Path) -> None:
+    """cvxpy's CQLF for the models is kept across commands: certify at another φ (a configuration the result
+    cache has not seen) reuses it and never imports cvxpy, and prints the same LMI line."""
+    script = ("import sys; from smrac.cli import main; main(['certify', '--phi', sys.argv[1]]); "
+              "print('cvxpy imported:', 'cvxpy' in sys.modules)")
+    env = {**os.environ, "PYTHONPATH": str(_REPO)}
+    outs = [subprocess.run([sys.executable, "-c", script, phi], capture_output=True, text=True, env=env,
+                           cwd=_REPO, timeout=900).stdout for phi in ("0.2", "0.25")]
+    assert outs[0].rstrip().endswith("cvxpy imported: True")
+    assert outs[1].rstrip().endswith("cvxpy imported: False")
+    lmi = [next(line for line in out.splitlines() if line.startswith("cvxpy:")) for out in outs]
+    assert lmi[0] == lmi[1] and "found a CQLF" in lmi[0]
+    assert any(p.name.startswith("cqlf-") for p in cache_on.iterdir())

@@ -223,10 +223,9 @@ def _certify_figures(config: Any, progress: Any) -> tuple[Any, ...]:
     the code."""
     import numpy as np
 
-    from smrac import cqlf
     from smrac.reference import as_matrix
     from smrac.safety import safety_report
-    from smrac.system import check_partition, lyapunov_matrix, workspace_warnings
+    from smrac.system import check_partition, lyapunov_matrix, solve_lmi, workspace_warnings
 
     warnings = tuple(workspace_warnings(config))
     safety = safety_report(config, progress=progress)
@@ -240,7 +239,7 @@ def _certify_figures(config: Any, progress: Any) -> tuple[Any, ...]:
     models = [as_matrix(A, f"models[{i}]") for i, A in enumerate(config.models)]
     hurwitz = [bool(np.all(np.linalg.eigvals(A).real < 0)) for A in models]
     used, source = lyapunov_matrix(config)  # exactly the P a run would use
-    solved = used if source == "cvxpy" else cqlf.solve(models, config.Q_matrices())
+    solved = used if source == "cvxpy" else solve_lmi(models, config.Q_matrices())
     return warnings, safety, partition_report, hurwitz, used, source, solved
 
 
