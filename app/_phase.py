@@ -23,7 +23,7 @@ import numpy.typing as npt
 import viser
 import viser.uplot as uplot
 
-from app._plots import History, PlotLimits
+from app._plot_inputs import History, PlotLimits
 from smrac.certificate import PartitionCertificate, invariant_set_polygon
 
 __all__ = ["PHASE_SERIES", "PhasePlane", "certified_polygon", "phase_data", "polygon_chains"]

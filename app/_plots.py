@@ -16,9 +16,10 @@ import numpy.typing as npt
 import viser
 import viser.uplot as uplot
 
+from app._phase import PhasePlane
+from app._plot_inputs import History, PlotLimits
 from smrac.layout import AXIS_NAMES as AXES_ALL  # "xyz": a planar arm's charts take the first two
 
-History = Mapping[str, npt.NDArray[np.float64]]
 WINDOW_S = 10.0  # [s] rolling window
 MAX_POINTS = 300  # per series and update, after decimation
 PANEL_WIDTH = 430  # [px] of the left-docked plot panel
@@ -42,22 +43,6 @@ class Line:
     dash: tuple[float, ...] | None = None
     width: float = 1.5
     autorange: bool = True
-
-
-@dataclasses.dataclass(frozen=True)
-class PlotLimits:
-    """The current safety limit L [m], threshold (1 − φ)L [m], switching gain c [s] and filter walls.
-
-    ``switching_gain`` is c of the partition's switching variable σ = Δ_m1 + c Δ_m2,
-    the quantity that is compared with the threshold; None for a custom partition.
-    ``walls`` is per axis (lo, hi) [m], the band the braking filter keeps Δ_1 in;
-    None when the controller has no filter.
-    """
-
-    limit: float
-    threshold: float
-    switching_gain: float | None = 0.0
-    walls: tuple[tuple[float, float], ...] | None = None
 
 
 def filter_wall(history: History, axis: str, side: int, limits: PlotLimits) -> npt.NDArray[np.float64]:
@@ -242,8 +227,6 @@ class PlotPanel:
                         aspect=1.8,
                     )
                     self._handles.append((chart, handle))
-        from app._phase import PhasePlane  # here: _phase builds on this module's types
-
         with panel.add_tab("Phase plane"):
             self.phase = PhasePlane(server, limit, AXES_ALL[:n_axes])
         panel.dock_left()

@@ -27,7 +27,8 @@ import viser
 from app._controls import ControlPanel
 from app._drag import HandOwnership, Workspace
 from app._gizmo import GizmoSet
-from app._plots import MAX_POINTS, WINDOW_S, PlotLimits, PlotPanel
+from app._plot_inputs import PlotLimits
+from app._plots import MAX_POINTS, WINDOW_S, PlotPanel
 from app._readout import format_error, format_readout
 from app._robot import ArmVisual
 from app._scene import SceneView

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from app._controls import export_csv
-from app._plots import CHARTS, JOINTS_PER_CHART, PlotLimits, chart_data, charts
+from app._plot_inputs import PlotLimits
+from app._plots import CHARTS, JOINTS_PER_CHART, chart_data, charts
 from app._readout import format_readout
 from app._robot import ArmVisual, load_arm_visual, resolve_mesh
 from app._scene import FACE_INSET, REGION_COLOURS, THRESHOLD_TINT, _tint, cube_colours, cube_segments

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from app._phase import PHASE_SERIES, phase_data
-from app._plots import PlotLimits, switching_variable
+from app._plot_inputs import PlotLimits
+from app._plots import switching_variable
 
 _TOL = 1e-12  # float rounding of the line's end points
 

@@ -7,7 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from app._plots import CHARTS, PlotLimits, chart_data
+from app._plot_inputs import PlotLimits
+from app._plots import CHARTS, chart_data
 from app._readout import certificate_text, filter_text, format_error, format_readout, violation_text
 from app._scene import REGION_COLOURS, box_colours, box_segments, trail_segments
 from smrac.config import SimConfig
