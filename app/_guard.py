@@ -41,7 +41,7 @@ from viser import _messages, infra
 from websockets.datastructures import Headers
 from websockets.http11 import Request, Response
 
-from smrac.cli._dashboard import normalize_origin
+from smrac.faces import normalize_origin
 
 try:  # the kernel's send queue, for DownloadGate (Linux)
     import fcntl

@@ -20,8 +20,9 @@ import threading
 import viser
 from viser import _messages
 
-from app._guard import MessageScreen, OriginPolicy, guard_handshakes, normalize_origin, one_line_handshake_errors
+from app._guard import MessageScreen, OriginPolicy, guard_handshakes, one_line_handshake_errors
 from app._handoff import route_wakeups_through_loop
+from smrac.faces import normalize_origin
 
 LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
 

@@ -14,8 +14,8 @@ import time
 from typing import Any, cast
 
 from smrac.cli import build_parser, format_summary, main
-from smrac.cli._dashboard import install_sigterm
 from smrac.config import SimConfig
+from smrac.faces import install_sigterm
 
 __all__ = ["build_parser", "main", "serve"]
 

@@ -38,9 +38,10 @@ from websockets.typing import Origin, Subprotocol
 from websockets.uri import parse_uri
 
 from app._controls import EXPORT_BUSY_TITLE
-from app._guard import LOG_LIMIT, OriginPolicy, normalize_origin
+from app._guard import LOG_LIMIT, OriginPolicy
 from app._server import make_server
 from app.dashboard import Dashboard
+from smrac.faces import normalize_origin
 from tests.support.dashboard import (
     CHROMIUM,
     StandInClient,

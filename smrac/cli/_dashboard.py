@@ -10,11 +10,8 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import socket
 import sys
-import threading
-import urllib.parse
 from importlib.metadata import entry_points
 from typing import Any, cast
 
@@ -22,8 +19,9 @@ from smrac.cli._output import ProgressBar, fail, format_summary
 from smrac.commands import SCENARIOS
 from smrac.config import SimConfig
 from smrac.errors import ConfigError, SmracError
+from smrac.faces import install_sigterm, normalize_origin
 
-__all__ = ["PROG", "add_dashboard_arguments", "cmd_dashboard", "install_sigterm", "normalize_origin"]
+__all__ = ["PROG", "add_dashboard_arguments", "cmd_dashboard"]
 
 PROG = "smrac dashboard"
 EXIT_FAILED = 1
@@ -48,14 +46,6 @@ def _duration(text: str) -> float:
     if not 0.0 < value < math.inf:
         raise argparse.ArgumentTypeError(f"duration must be positive and finite, got {text}")
     return value
-
-
-def normalize_origin(origin: str) -> str:
-    """``origin`` as browsers send it (``scheme://host[:port]``, lower case); ``ValueError`` if it is not one."""
-    parts = urllib.parse.urlsplit(origin.strip().rstrip("/").lower())
-    if parts.scheme not in ("http", "https") or not parts.netloc or parts.path or parts.query or parts.fragment:
-        raise ValueError(f"not an origin (scheme://host[:port]): {origin!r}")
-    return f"{parts.scheme}://{parts.netloc}"
 
 
 def _origin(text: str) -> str:
@@ -117,12 +107,6 @@ def _check_host(host: str) -> str | None:
     except OSError as err:
         return f"--host = {host!r}: cannot be bound on this machine ({err.strerror})"
     return None
-
-
-def install_sigterm() -> None:
-    """SIGTERM unwinds like Ctrl-C (KeyboardInterrupt), so every ``finally`` runs."""
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, signal.default_int_handler)
 
 
 def cmd_dashboard(args: argparse.Namespace) -> int:
