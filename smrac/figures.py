@@ -1,5 +1,5 @@
-"""The paper's four figures (Figs. `admout`, `param`, `traj`, `ctrli`) from a run's log, and the
-comparison's figures, as PNG."""
+"""The paper's four figures (Figs. `admout`, `param`, `traj`, `ctrli`) from a run's log, the
+comparison's figures and the worst force's, as PNG (matplotlib loads when one is drawn)."""
 
 from __future__ import annotations
 
@@ -14,18 +14,16 @@ from smrac.sim import RunResult
 
 if TYPE_CHECKING:
     from smrac.compare import Metrics
+    from smrac.worst import Excursion, WorstForce
 
-__all__ = ["FIGURES", "write_comparison", "write_figures"]
+__all__ = ["FIGURES", "write_comparison", "write_figures", "write_worst"]
 
 FIGURES = ("admittance.png", "gains.png", "path.png", "torques.png")
 
 
 def write_figures(result: RunResult, directory: str | pathlib.Path) -> list[pathlib.Path]:
     """Write the four figures into ``directory`` (created if needed); return their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     out = pathlib.Path(directory)
     out.mkdir(parents=True, exist_ok=True)
@@ -138,6 +136,16 @@ def _path_figure(plt: Any, result: RunResult, path: pathlib.Path) -> pathlib.Pat
     return _save(fig, path)
 
 
+def _pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend (files only, no window), imported now: a figure is being drawn."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def _cube_edges() -> list[tuple[Any, Any]]:
     """The 12 edges of the cube [−1, 1]³, as pairs of corners."""
     corners = [np.array(c, dtype=float) for c in itertools.product((-1.0, 1.0), repeat=3)]
@@ -156,10 +164,7 @@ def _save(fig: object, path: pathlib.Path) -> pathlib.Path:
 def write_comparison(rows: Sequence[Metrics], directory: str | pathlib.Path) -> list[pathlib.Path]:
     """The comparison's figures: the end-effector's violation per controller and input (a heat
     map on a log scale, 0 in white), and the effort on the hand paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
     from matplotlib.colors import LogNorm
 
     out = pathlib.Path(directory)
@@ -203,3 +208,43 @@ def write_comparison(rows: Sequence[Metrics], directory: str | pathlib.Path) -> 
         ax.grid(alpha=0.3, axis="y")
         paths.append(_save(fig, out / "compare-effort.png"))
     return paths
+
+
+def write_worst(result: WorstForce, replayed: RunResult, where: Excursion, path: pathlib.Path) -> None:
+    """The worst force replayed: f_x, f_y and |F| against time, then each axis's x − x_d against ±L."""
+    plt = _pyplot()
+
+    cfg = replayed.system.config
+    t = replayed.column("t")
+    fx, fy = replayed.column("f_x"), replayed.column("f_y")
+    L = cfg.limit
+    fig, axes = plt.subplots(3, 1, figsize=(9.5, 7.5), sharex=True)
+    ax = axes[0]
+    ax.plot(t, fx, lw=1.0, label="f_x")
+    ax.plot(t, fy, lw=1.0, label="f_y")
+    ax.plot(t, np.hypot(fx, fy), "k", lw=0.8, alpha=0.6, label="|F|")
+    ax.axhline(cfg.f_max, color="crimson", lw=0.8, ls=":", label="±F_max")
+    ax.axhline(-cfg.f_max, color="crimson", lw=0.8, ls=":")
+    ax.set_ylabel("force [N]")
+    for k, (ax, a) in enumerate(zip(axes[1:], "xy", strict=True)):
+        ax.plot(t, replayed.column(f"ee_{a}") - cfg.x_d[k], lw=1.2, label=f"end-effector − x_d ({a})")
+        ax.plot(t, replayed.column(f"xr_{a}") - cfg.x_d[k], "--", lw=0.8, label=f"x_r − x_d ({a})")
+        for sign in (1, -1):
+            ax.axhline(sign * L, color="crimson", lw=1.0, label="safety limit ±L" if sign > 0 else None)
+        if a == where.axis:
+            ax.plot(where.time, where.sign * (L + where.beyond_mm * 1e-3), "o", color="crimson", ms=5,
+                    mfc="none", label="furthest out")
+        ax.set_ylabel(f"{a} − x_d [m]")
+    for ax in axes:  # legends outside the axes: the data may be anywhere inside
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+    axes[-1].set_xlabel("time [s]")
+    controller = cfg.controller
+    if result.violation_mm > 0.0:
+        side = f"{'+' if where.sign > 0 else '−'}{where.axis}"
+        headline = f"{result.violation_mm:.1f} mm beyond the box ({side}, t = {where.time:.2f} s)"
+    else:
+        headline = f"no candidate left the box (shown: the closest, {-where.beyond_mm:.2f} mm inside)"
+    axes[0].set_title(f"Worst force found for {controller}: {headline}\n{result.evaluations} runs, "
+                      f"{result.space.describe()}", fontsize=9)
+    _save(fig, path)

@@ -3,7 +3,7 @@
 The search is :func:`smrac.worst.search`; this face checks the flags, shows a progress
 bar, replays the worst force once through :func:`smrac.sim.run` (which also checks that
 the batch and a single run agree), and writes the force as a ``--force-from`` CSV and
-its figure.
+its figure (:func:`smrac.figures.write_worst`).
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ from smrac.cli._output import ProgressBar, finite_json, json_default
 from smrac.errors import ConfigError
 
 if TYPE_CHECKING:
-    from smrac.sim import RunResult
     from smrac.worst import Excursion, WorstForce
 
 __all__ = ["REPLAY_TOLERANCE_MM", "add_worst_arguments", "cmd_worst", "figure_name"]
@@ -57,6 +56,7 @@ def figure_name(controller: str) -> str:
 
 def cmd_worst(args: argparse.Namespace) -> int:
     from smrac.batch import default_threads
+    from smrac.figures import write_worst
     from smrac.system import offline_steps
     from smrac.worst import Budget, PiecewiseConstant, base_system, excursion, replay, search, write_force_csv
 
@@ -96,7 +96,7 @@ def cmd_worst(args: argparse.Namespace) -> int:
             failures.append(f"out = {args.out!r}: writing failed ({exc.strerror or exc})")
     if png is not None:
         try:
-            _write_figure(result, replayed, where, png)
+            write_worst(result, replayed, where, png)
             wrote.append(str(png))
         except OSError as exc:
             failures.append(f"figures = {args.figures!r}: writing failed ({exc.strerror or exc})")
@@ -195,49 +195,3 @@ def _replay_command(args: argparse.Namespace, controller: str) -> str:
         values = value if isinstance(value, list) else [value]
         parts += [_flag(field), *(shlex.quote(repr(v) if isinstance(v, float) else str(v)) for v in values)]
     return " ".join(parts)
-
-
-def _write_figure(result: WorstForce, replayed: RunResult, where: Excursion, path: pathlib.Path) -> None:
-    """The worst force replayed: f_x, f_y and |F| against time, then each axis's x − x_d against ±L."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    cfg = replayed.system.config
-    t = replayed.column("t")
-    fx, fy = replayed.column("f_x"), replayed.column("f_y")
-    L = cfg.limit
-    fig, axes = plt.subplots(3, 1, figsize=(9.5, 7.5), sharex=True)
-    ax = axes[0]
-    ax.plot(t, fx, lw=1.0, label="f_x")
-    ax.plot(t, fy, lw=1.0, label="f_y")
-    ax.plot(t, np.hypot(fx, fy), "k", lw=0.8, alpha=0.6, label="|F|")
-    ax.axhline(cfg.f_max, color="crimson", lw=0.8, ls=":", label="±F_max")
-    ax.axhline(-cfg.f_max, color="crimson", lw=0.8, ls=":")
-    ax.set_ylabel("force [N]")
-    for k, (ax, a) in enumerate(zip(axes[1:], "xy", strict=True)):
-        ax.plot(t, replayed.column(f"ee_{a}") - cfg.x_d[k], lw=1.2, label=f"end-effector − x_d ({a})")
-        ax.plot(t, replayed.column(f"xr_{a}") - cfg.x_d[k], "--", lw=0.8, label=f"x_r − x_d ({a})")
-        for sign in (1, -1):
-            ax.axhline(sign * L, color="crimson", lw=1.0, label="safety limit ±L" if sign > 0 else None)
-        if a == where.axis:
-            ax.plot(where.time, where.sign * (L + where.beyond_mm * 1e-3), "o", color="crimson", ms=5,
-                    mfc="none", label="furthest out")
-        ax.set_ylabel(f"{a} − x_d [m]")
-    for ax in axes:  # legends outside the axes: the data may be anywhere inside
-        ax.grid(alpha=0.3)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
-    axes[-1].set_xlabel("time [s]")
-    controller = cfg.controller
-    if result.violation_mm > 0.0:
-        side = f"{'+' if where.sign > 0 else '−'}{where.axis}"
-        headline = f"{result.violation_mm:.1f} mm beyond the box ({side}, t = {where.time:.2f} s)"
-    else:
-        headline = f"no candidate left the box (shown: the closest, {-where.beyond_mm:.2f} mm inside)"
-    axes[0].set_title(f"Worst force found for {controller}: {headline}\n{result.evaluations} runs, "
-                      f"{result.space.describe()}", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
