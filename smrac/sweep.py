@@ -35,15 +35,16 @@ from numpy.typing import NDArray
 
 from smrac import forces
 from smrac.batch import BatchResult, run_batch
+from smrac.certified import certified_here
 from smrac.config import SimConfig
-from smrac.controllers import CONTROLLER_NAMES, certified_partition
-from smrac.errors import ConfigError, SmracError
+from smrac.controllers import CONTROLLER_NAMES
+from smrac.errors import ConfigError
 from smrac.forces import ForceTable
+from smrac.memory import available_memory
 from smrac.metrics import FIGURES
 from smrac.system import System, build, offline_steps, workspace_warnings
 
-__all__ = ["FORCE_SOURCES", "SWEEP_FIELDS", "Axis", "RandomAxis", "Sweep", "parse_grid", "parse_random",
-           "run_chunk"]
+__all__ = ["FORCE_SOURCES", "SWEEP_FIELDS", "Axis", "RandomAxis", "Sweep", "iter_chunks", "run_chunk"]
 
 Arr = NDArray[np.float64]
 
@@ -70,8 +71,6 @@ FORCE_SOURCES: dict[str, Callable[[float, float, float], ForceTable] | None] = {
 }
 FILE_SOURCE = "file:"  # a force source read from a CSV: "file:PATH"
 SAMPLERS = ("sobol", "lhs")
-#: Values of one grid axis at most (each is checked alone against the base, ~0.3 ms).
-MAX_AXIS_VALUES = 10_000
 #: Bytes a scenario costs the driver: its row in the assembled table (and a copy while written).
 ROW_BYTES = 2 * 8 * 48
 
@@ -91,69 +90,6 @@ class RandomAxis:
     field: str
     low: float
     high: float
-
-
-def _field(name: str, text: str, kind: str = "grid") -> str:
-    """The swept field ``name`` of the axis ``text``; ``kind`` ("grid" or "random") names the flag in errors."""
-    field = name.strip().replace("-", "_")
-    if field not in SWEEP_FIELDS:
-        raise ConfigError(kind, text, f"{field!r} is not a field a sweep can vary (one of {', '.join(SWEEP_FIELDS)})")
-    return field
-
-
-def _float(text: str, spec: str, what: str, kind: str = "grid") -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise ConfigError(kind, spec, f"{what} {text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise ConfigError(kind, spec, f"{what} {text!r} is not finite")
-    return value
-
-
-def parse_grid(text: str) -> Axis:
-    """``FIELD=START:STOP:COUNT`` (COUNT values from START to STOP inclusive) or ``FIELD=V1,V2,...``."""
-    name, sep, values = text.partition("=")
-    if not sep or not values.strip():
-        raise ConfigError("grid", text, "must be FIELD=START:STOP:COUNT or FIELD=V1,V2,...")
-    field = _field(name, text)
-    if ":" in values:
-        parts = values.split(":")
-        if len(parts) != 3:
-            raise ConfigError("grid", text, "a range is START:STOP:COUNT")
-        start, stop = _float(parts[0], text, "start"), _float(parts[1], text, "stop")
-        try:
-            count = int(parts[2])
-        except ValueError:
-            raise ConfigError("grid", text, f"count {parts[2]!r} is not a whole number") from None
-        if count < 1:
-            raise ConfigError("grid", text, f"count {count} must be at least 1")
-        if count > MAX_AXIS_VALUES:
-            raise ConfigError("grid", text, f"count {count} is more than {MAX_AXIS_VALUES} values on one axis "
-                                            "(each is checked alone; sample finer with --random)")
-        if count == 1 and start != stop:
-            raise ConfigError("grid", text, "one value needs START = STOP")
-        grid = tuple(float(v) for v in np.linspace(start, stop, count))
-    else:
-        if values.count(",") >= MAX_AXIS_VALUES:
-            raise ConfigError("grid", text[:60] + "...", f"lists more than {MAX_AXIS_VALUES} values on one axis")
-        grid = tuple(_float(v, text, "value") for v in values.split(","))
-    if len(set(grid)) != len(grid):
-        raise ConfigError("grid", text, "repeats a value")
-    return Axis(field, grid)
-
-
-def parse_random(text: str) -> RandomAxis:
-    """``FIELD=LOW:HIGH``: a field drawn from [LOW, HIGH] by the sampler."""
-    name, sep, values = text.partition("=")
-    parts = values.split(":")
-    if not sep or len(parts) != 2:
-        raise ConfigError("random", text, "must be FIELD=LOW:HIGH")
-    field = _field(name, text, "random")
-    low, high = _float(parts[0], text, "low", "random"), _float(parts[1], text, "high", "random")
-    if not low < high:
-        raise ConfigError("random", text, f"needs LOW < HIGH (got {low:g} and {high:g})")
-    return RandomAxis(field, low, high)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -347,7 +283,7 @@ class Sweep:
         """ConfigError when the sweep would not fit in half of the memory available now: the assembled
         table, and, where each scenario gets a force table of its own (a table source with dt or
         F_max swept), three chunks' worth of those (one running, one being built, one being copied)."""
-        free = _available_memory() if available is None else available
+        free = available_memory() if available is None else available
         need = self.size * ROW_BYTES
         tables = [f for f in self.forces if f.startswith(FILE_SOURCE) or FORCE_SOURCES.get(f) is not None]
         if tables and {"dt", "f_max"} & set(self.fields):
@@ -391,44 +327,6 @@ def _force_table(source: str, duration: float, dt: float, f_max: float) -> Force
         return read_force_csv(source[len(FILE_SOURCE):])
     make = FORCE_SOURCES[source]
     return None if make is None else make(duration, dt, f_max)
-
-
-def _available_memory() -> int:
-    try:
-        with open("/proc/meminfo", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return 0
-
-
-def _certified(config: SimConfig) -> bool:
-    """Whether the partition's certificate holds (as the certified controller would run it) at ``config``."""
-    try:
-        cert, _ = certified_partition(config)
-    except SmracError:
-        return False
-    return bool(cert.feasible)
-
-
-def certified_here(config: SimConfig) -> bool:
-    """Whether the certified controller's whole certificate holds at ``config``: the partition's (L, φ, F_max,
-    dt; ~2 ms per new φ, docs/sweeps.md) and the end-effector's (docs/safety.md, section 8: the tracking
-    margin and the torque, ~1 s once per distinct set of the fields it reads, then cached)."""
-    if not _certified(config):
-        return False
-    from smrac.controllers import certified_walls
-    from smrac.system import arm_chain, arm_geometry
-
-    if arm_chain(config) is not None:
-        return False  # the end-effector certificate is derived for the two-link arm only (smrac.safety)
-    try:
-        _, tracking = certified_walls(config, arm_geometry(config.urdf))
-    except SmracError:
-        return False
-    return tracking.holds
 
 
 # --- running a chunk ---------------------------------------------------------------------

@@ -21,8 +21,8 @@ import pytest
 
 from smrac import certificate, controllers
 from smrac.certificate import _TOL_VERTEX, derive_partition
+from smrac.certified import certified_here
 from smrac.config import SimConfig
-from smrac.sweep import certified_here
 
 RNG_SEED = 20261217
 SAMPLES = 40  # random rows; each uncached certificate costs ~0.1 s (the bisection), so a few dozen

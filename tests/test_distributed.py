@@ -30,11 +30,12 @@ import pyarrow.parquet as pq
 import pytest
 
 from smrac import cli
+from smrac.cli import parse_grid
 from smrac.config import SimConfig
 from smrac.distributed import RESOURCE, _rows, chunk_threads, dask_runner
 from smrac.errors import ClusterError, ConfigError
 from smrac.results import local_runner, run_sweep
-from smrac.sweep import Sweep, parse_grid
+from smrac.sweep import Sweep
 
 START_TIMEOUT_S = 60  # a worker imports smrac (numpy, numba, scipy) before it joins
 UNREACHABLE = "tcp://127.0.0.1:1"  # port 1 (tcpmux): nothing listens there

@@ -23,6 +23,7 @@ import pytest
 
 from smrac import cli
 from smrac.batch import run_batch
+from smrac.cli import parse_grid, parse_random
 from smrac.compare import BATTERY
 from smrac.config import SimConfig
 from smrac.forces import ForceTable
@@ -31,7 +32,7 @@ from smrac.maps import cells, write_map
 from smrac.metrics import EFFORT_REGION, FIGURES, NUMERICAL, figures, fold_log, new_accumulator
 from smrac.results import TableWriter, local_runner, read_table, run_sweep
 from smrac.sim import RunResult, run
-from smrac.sweep import Columns, Sweep, parse_grid, parse_random, run_chunk
+from smrac.sweep import Columns, Sweep, run_chunk
 from smrac.system import build
 
 #: The fold adds the filter's and the effort's squares in row order, numpy pairwise: the sums

@@ -166,7 +166,7 @@ def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_pla
 
 def test_the_sweeps_certified_column_is_the_whole_certificate() -> None:
     """A sweep's `certified` column said True wherever the partition held, whatever the gains or dt."""
-    from smrac.sweep import certified_here
+    from smrac.certified import certified_here
 
     assert certified_here(SimConfig())
     assert not certified_here(SimConfig(kp=0.01, kd=0.2))  # the partition holds, the end-effector's does not

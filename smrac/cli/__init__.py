@@ -16,6 +16,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import NoReturn
 
+from smrac.cli._axes import parse_grid, parse_random
 from smrac.cli._commands import EXIT_FAILED, cmd_bench, cmd_certify, cmd_run
 from smrac.cli._compare import add_compare_arguments, cmd_compare
 from smrac.cli._dashboard import PROG as DASHBOARD_PROG
@@ -39,6 +40,8 @@ __all__ = [
     "format_summary",
     "load_toml",
     "main",
+    "parse_grid",
+    "parse_random",
     "summary_json",
 ]
 

@@ -12,13 +12,14 @@ import threading
 import time
 from typing import Any
 
+from smrac.cli._axes import parse_grid, parse_random
 from smrac.cli._commands import _probe_directory, _probe_out
 from smrac.cli._flags import _number, config_from_args
 from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, finite_json
 from smrac.controllers import CONTROLLER_NAMES
 from smrac.errors import ConfigError
 from smrac.metrics import FIGURES, NUMERICAL
-from smrac.sweep import FILE_SOURCE, FORCE_SOURCES, SAMPLERS, SWEEP_FIELDS, Sweep, parse_grid, parse_random
+from smrac.sweep import FILE_SOURCE, FORCE_SOURCES, SAMPLERS, SWEEP_FIELDS, Sweep
 
 __all__ = ["add_sweep_arguments", "cmd_sweep", "make_runner", "sweep_from_args"]
 
