@@ -37,7 +37,8 @@ from smrac.errors import ConfigError
 from smrac.layout import log_offsets
 from smrac.metrics import N_ACC, figures, fold_row
 from smrac.model import Arm
-from smrac.step import OK, status_text, step
+from smrac.status import RunStatus, from_step
+from smrac.step import OK, step
 from smrac.system import System
 
 if TYPE_CHECKING:
@@ -102,10 +103,10 @@ def model_family(system: System) -> tuple[int, int, int]:
 
 @dataclasses.dataclass(frozen=True)
 class BatchResult:
-    """Per scenario: its figures (:data:`smrac.metrics.FIGURES`), status text, steps and final state."""
+    """Per scenario: its figures (:data:`smrac.metrics.FIGURES`), status, steps and final state."""
 
     figures: list[dict[str, float]]
-    status: list[str]
+    status: list[RunStatus]
     steps: NDArray[np.int64]
     states: Arr
 
@@ -199,5 +200,5 @@ def run_batch(systems: Sequence[System], threads: int | None = None,
         raise AssertionError(f"scenario {int(unfinished[0])} of the batch was not run")
     return BatchResult(
         figures=[figures(acc[b], s.config.limit, s.config.dt, s.model.n_axes) for b, s in enumerate(systems)],
-        status=[status_text(int(status[b]), int(done[b]), s.config.dt) for b, s in enumerate(systems)],
+        status=[from_step(int(status[b]), int(done[b]), s.config.dt) for b, s in enumerate(systems)],
         steps=done, states=states)

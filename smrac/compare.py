@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Collection, Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +25,7 @@ from smrac.errors import ConfigError
 from smrac.metrics import NUMERICAL, fold_log, new_accumulator
 from smrac.metrics import figures as run_figures
 from smrac.sim import RunResult, run
+from smrac.status import RunStatus
 from smrac.system import build
 
 __all__ = ["BATTERY", "Case", "Metrics", "compare", "metrics"]
@@ -114,10 +115,11 @@ class Metrics:
     filter_rms: float  # [m/s²] the filter's intervention u_f − U
     filter_max: float
     effort_rms: float  # [N] RMS |F_ext| while the hand is inside 0.8 L (paths only; NaN for forces)
-    status: str
+    status: RunStatus
 
     def as_dict(self) -> dict[str, object]:
-        return dataclasses.asdict(self)
+        """The row as plain data, its status as text."""
+        return {**dataclasses.asdict(self), "status": str(self.status)}
 
 
 def metrics(result: RunResult, controller: str, case: Case) -> Metrics:
@@ -134,7 +136,7 @@ def metrics(result: RunResult, controller: str, case: Case) -> Metrics:
         max_torque_ratio=figures["max_torque_ratio"], saturated_fraction=figures["saturated_fraction"],
         max_xr_acc=figures["max_xr_acc"],
         filter_rms=figures["filter_rms"], filter_max=figures["filter_max"], effort_rms=figures["effort_rms"],
-        status=result.summary.status,
+        status=result.status,
     )
 
 
@@ -166,14 +168,16 @@ def refused(controller: str, case: Case, reason: str) -> Metrics:
     nan = math.nan
     return Metrics(controller=controller, case=case.name, kind=case.kind, xr_beyond_mm=nan, ee_beyond_mm=nan,
                    time_outside_s=nan, max_tau=nan, max_torque_ratio=nan, saturated_fraction=nan, max_xr_acc=nan,
-                   filter_rms=nan, filter_max=nan, effort_rms=nan, status=f"refused: {reason}")
+                   filter_rms=nan, filter_max=nan, effort_rms=nan, status=RunStatus.refused(reason))
 
 
-def _why_unsafe(stopped: list[str]) -> str:
-    """Why a controller is not safe on every force: it could not run, some runs stopped, or the arm left the box."""
-    refused = [s for s in stopped if s.startswith("refused: ")]
+def _why_unsafe(ended: Collection[RunStatus]) -> str:
+    """Why a controller is not safe on every force, from how its runs that did not end ok ended: it could
+    not run, some runs stopped, or the arm left the box."""
+    refused = sorted(s.cause for s in ended if s.kind == "refused")
     if refused:
         return refused[0]
+    stopped = sorted({s.cause for s in ended})
     if stopped:
         return "some runs stopped: " + "; ".join(stopped) + " (0.00 mm is not safe when the run ends early)"
     return "the end-effector left the box"
@@ -193,13 +197,13 @@ def verdicts(rows: Sequence[Metrics]) -> dict[str, dict[str, float | bool | str]
     base = {r.case: r.effort_rms for r in circles if r.controller == "compliant"}
     for name in dict.fromkeys(r.controller for r in rows):
         mine = [r for r in rows if r.controller == name]
-        safe = all(r.ee_beyond_mm <= 1e3 * NUMERICAL and r.status == "ok" for r in mine if r.kind == "force")
+        safe = all(r.ee_beyond_mm <= 1e3 * NUMERICAL and r.status.ok for r in mine if r.kind == "force")
         ratios = [r.effort_rms / base[r.case] for r in circles if r.controller == name and base.get(r.case)]
-        stopped = sorted({r.status.split(" at t = ")[0] for r in mine if r.kind == "force" and r.status != "ok"})
+        ended = {r.status for r in mine if r.kind == "force" and not r.status.ok}
         out[name] = {"safe_on_every_force": safe,
                      "worst_ee_beyond_mm": _nanmax(r.ee_beyond_mm for r in mine if r.kind == "force"),
                      "max_torque_ratio": _nanmax(r.max_torque_ratio for r in mine),
                      "saturated_percent": 100.0 * _nanmax(r.saturated_fraction for r in mine),
                      "effort_vs_compliant": max(ratios) if ratios else math.nan,
-                     "why_unsafe": "" if safe else _why_unsafe(stopped)}
+                     "why_unsafe": "" if safe else _why_unsafe(ended)}
     return out

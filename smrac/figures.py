@@ -176,7 +176,7 @@ def write_comparison(rows: Sequence[Metrics], directory: str | pathlib.Path) -> 
     for r in rows:
         i, j = names.index(r.controller), cases.index(r.case)
         grid[i, j] = r.ee_beyond_mm
-        failed[i, j] = r.status != "ok"
+        failed[i, j] = not r.status.ok
     paths = []
     fig, ax = plt.subplots(figsize=(1.0 + 0.9 * len(cases), 1.2 + 0.5 * len(names)))
     shown = np.where(grid > 0.0, grid, np.nan)

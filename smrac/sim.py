@@ -16,7 +16,8 @@ from smrac.errors import ConfigError, SimulationError
 from smrac.forces import ForceTable
 from smrac.hand import HandWorkspace
 from smrac.layout import PLANAR_TWO_LINK, Layout
-from smrac.step import NOT_FINITE, OK, simulate, status_text
+from smrac.status import RunStatus, from_step
+from smrac.step import NOT_FINITE, OK, simulate
 from smrac.system import System, offline_steps
 
 __all__ = ["RunResult", "Summary", "SummaryAccumulator", "read_force_csv", "read_hand_csv", "run", "write_csv"]
@@ -43,7 +44,8 @@ class Summary:
     "Step order"). ``max_abs_tau`` = per joint max commanded |τ| [N m]; ``max_torque_ratio`` the
     largest commanded |τ_j| / τ_max,j (above 1 the actuator saturated), ``saturated_fraction`` the
     share of steps on which the applied torque was not the commanded one; ``max_sensor_error``
-    = max ‖F_meas − F‖ [N], what the controller measured against the true force.
+    = max ‖F_meas − F‖ [N], what the controller measured against the true force. ``status``: how the run
+    ended, as text (an offline run's :class:`~smrac.status.RunStatus` rendered; the live loop's own words).
     """
 
     steps: int
@@ -189,12 +191,14 @@ class SummaryAccumulator:
 
 @dataclasses.dataclass(frozen=True)
 class RunResult:
-    """An offline run: its log (n, len(LOG_COLUMNS)), final state and summary."""
+    """An offline run: its log (n, len(LOG_COLUMNS)), final state, summary and status (the summary's
+    ``status`` is its text)."""
 
     system: System
     log: Arr
     state: Arr
     summary: Summary
+    status: RunStatus
 
     def column(self, name: str) -> Arr:
         return self.log[:, self.system.layout.COL[name]]
@@ -242,11 +246,11 @@ def run(
     wall = time.perf_counter() - start
     log = log[:done]
     acc.add(log)
-    message = status_text(status, done, cfg.dt)
-    if status != OK and raise_on_failure:
-        raise SimulationError(f"simulation stopped: {message}")
-    summary = acc.summary(wall, message, sim_time=done * cfg.dt)
-    return RunResult(system=system, log=log, state=state, summary=summary)
+    ended = from_step(status, done, cfg.dt)
+    if not ended.ok and raise_on_failure:
+        raise SimulationError(f"simulation stopped: {ended}")
+    summary = acc.summary(wall, str(ended), sim_time=done * cfg.dt)
+    return RunResult(system=system, log=log, state=state, summary=summary, status=ended)
 
 
 def _run_mujoco(system: System, state: Arr, hands: Arr, log: Arr,

@@ -42,6 +42,7 @@ from smrac.errors import ConfigError
 from smrac.forces import ForceTable
 from smrac.memory import available_memory
 from smrac.metrics import FIGURES
+from smrac.status import RunStatus
 from smrac.system import System, build, offline_steps, workspace_warnings
 
 __all__ = ["FORCE_SOURCES", "SWEEP_FIELDS", "Axis", "RandomAxis", "Sweep", "iter_chunks", "run_chunk"]
@@ -337,7 +338,10 @@ Columns = dict[str, list[Any]]
 
 @dataclasses.dataclass
 class _Prepared:
-    """A chunk's rows so far (parameters; status for those that failed to build) and its systems."""
+    """A chunk's rows so far (parameters; status for those that failed to build) and its systems.
+
+    The rows are the table's: each status is its text (:class:`smrac.status.RunStatus` rendered), as the
+    table on disk holds it."""
 
     rows: list[dict[str, Any]]
     systems: list[System]
@@ -355,7 +359,7 @@ def _prepare(sweep: Sweep, first: int, end: int) -> _Prepared:
             systems.append(build(config))
             row["_batch"] = len(systems) - 1
         except ConfigError as exc:
-            row.update({"status": f"config error: {exc}", "certified": False, "steps": 0})
+            row.update({"status": str(RunStatus.not_run(exc)), "certified": False, "steps": 0})
         rows.append(row)
     return _Prepared(rows, systems)
 
@@ -366,7 +370,7 @@ def _finish(sweep: Sweep, prepared: _Prepared, result: BatchResult) -> Columns:
     for row in prepared.rows:
         b = row.pop("_batch", None)
         if b is not None:
-            row.update(result.figures[b], status=result.status[b], steps=int(result.steps[b]))
+            row.update(result.figures[b], status=str(result.status[b]), steps=int(result.steps[b]))
         else:
             row.update(dict.fromkeys(FIGURES, math.nan))
         for name, values in columns.items():

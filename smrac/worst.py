@@ -60,6 +60,7 @@ from smrac.errors import ConfigError
 from smrac.forces import ForceTable
 from smrac.model import FORCE_TABLE, table
 from smrac.sim import CSV_FORMAT, RunResult, run
+from smrac.status import RunStatus
 from smrac.system import System, build
 
 __all__ = ["COMPASS", "COMPASS_3D", "FIGURE", "MAX_POPSIZE", "MAX_SEGMENTS", "MIN_POPSIZE", "VIOLATION", "Budget",
@@ -267,7 +268,7 @@ class WorstForce:
             ``ee_max_mm`` among the runs that reached the horizon (ties: the first found).
         force: that candidate's force as a table (the ``--force-from`` CSV of :func:`write_force_csv`).
         z: its decision vector (space.dimension,).
-        figures: its run's :data:`smrac.metrics.FIGURES`; status: its run's status ("ok", or what stopped it).
+        figures: its run's :data:`smrac.metrics.FIGURES`; status: how its run ended (ok, or what stopped it).
         evaluations: runs made; generations: generations evaluated, the first one included.
         wall_time: [s] of the search, the kernel already compiled.
         best_per_generation: the best violation so far [mm] after each generation (the first: the initial one).
@@ -284,7 +285,7 @@ class WorstForce:
     force: ForceTable
     z: Arr
     figures: dict[str, float]
-    status: str
+    status: RunStatus
     evaluations: int
     generations: int
     wall_time: float
@@ -382,14 +383,14 @@ def search(system: System, space: ForceSpace, budget: Budget = Budget(), seed: i
         space=space, budget=budget, seed=seed)
 
 
-def score(figures: dict[str, float], status: str, figure: str = FIGURE) -> float:
+def score(figures: dict[str, float], status: RunStatus, figure: str = FIGURE) -> float:
     """What a run scores [mm]: its ``figure`` (:data:`FIGURE`) if it reached the horizon, else 0.
 
     A run that stopped early (the arm at its singular point, a state going non-finite)
     scores nothing: the last rows before a non-finite state measure the integration
     failing, not the arm. The search counts such runs by reason instead.
     """
-    value = figures[figure] if status == "ok" else 0.0
+    value = figures[figure] if status.ok else 0.0
     return value if math.isfinite(value) else 0.0
 
 
@@ -398,10 +399,10 @@ class _Record:
     """What the search has seen: the best run so far (ties: the first, a run that reached the horizon
     before one that stopped), the best after each generation, the stopped runs by reason."""
 
-    value: float = -math.inf
+    value: float = -math.inf  # the first run beats it, however it ended
     z: Arr | None = None
     figures: dict[str, float] = dataclasses.field(default_factory=dict)
-    status: str = ""
+    status: RunStatus = dataclasses.field(default_factory=RunStatus)
     history: list[float] = dataclasses.field(default_factory=list)
     stopped: dict[str, int] = dataclasses.field(default_factory=dict)
     runs: int = 0
@@ -416,10 +417,9 @@ class _Record:
         scores = np.array([score(f, s) for f, s in zip(batch.figures, batch.status, strict=True)])
         beyond = np.array([score(f, s, VIOLATION) for f, s in zip(batch.figures, batch.status, strict=True)])
         for k, status in enumerate(batch.status):
-            if status != "ok":
-                reason = status.split(" at t = ")[0]  # smrac.step.status_text: "<what> at t = <when> s"
-                self.stopped[reason] = self.stopped.get(reason, 0) + 1
-            if (scores[k], status == "ok") > (self.value, self.status == "ok"):
+            if not status.ok:
+                self.stopped[status.cause] = self.stopped.get(status.cause, 0) + 1
+            if (scores[k], status.ok) > (self.value, self.status.ok):
                 self.value, self.z = float(scores[k]), candidates[k].copy()
                 self.figures, self.status = dict(batch.figures[k]), status
         self.runs += len(candidates)

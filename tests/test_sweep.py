@@ -140,7 +140,7 @@ def test_a_batch_is_the_scenarios_run_alone_bit_for_bit(tmp_path: pathlib.Path) 
         batch = run_batch(systems, threads=2)
         for b, (i, system) in enumerate(zip(indices, systems, strict=True)):
             alone = run(system, raise_on_failure=False)
-            assert batch.status[b] == alone.summary.status, i
+            assert batch.status[b] == alone.status and str(batch.status[b]) == alone.summary.status, i
             assert batch.steps[b] == alone.log.shape[0], i
             np.testing.assert_array_equal(batch.states[b], alone.state, err_msg=f"scenario {i}")
             want = _numpy_figures(alone)

@@ -155,7 +155,7 @@ def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_pla
         result = run_batch(systems)
         for figures, status in zip(result.figures, result.status, strict=True):
             runs += 1
-            assert status == "ok"
+            assert status.ok
             worst_ee = max(worst_ee, figures["ee_beyond_mm"])
             worst_tau = max(worst_tau, figures["max_torque_ratio"])
     assert accepted >= 5, f"only {accepted} configurations were certified: the test tests too little"

@@ -161,7 +161,7 @@ def test_paper_search_finds_at_least_the_best_constant_push() -> None:
     result = search(system, PiecewiseConstant(4, duration, F_MAX), Budget(popsize=24, maxiter=12), seed=3,
                     compass=False)
     assert result.seeded == 0 and result.compass_mm == ()
-    assert result.status == "ok"
+    assert result.status.ok
     assert result.violation_mm >= best_constant
     assert list(result.best_per_generation) == sorted(result.best_per_generation)  # best so far never drops
     assert result.best_per_generation[-1] == result.violation_mm

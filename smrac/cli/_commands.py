@@ -98,7 +98,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if failure is not None:  # the run itself went through: its summary is above, the error on stderr
         print(f"smrac: error: {failure}", file=sys.stderr)
         return EXIT_FAILED
-    return 0 if result.summary.status == "ok" else EXIT_FAILED
+    return 0 if result.status.ok else EXIT_FAILED
 
 
 def _write_outputs(result: RunResult, out: CsvRecorder | None, figures: str | None) -> str | None:

@@ -19,6 +19,7 @@ from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, finite_json
 from smrac.controllers import CONTROLLER_NAMES
 from smrac.errors import ConfigError
 from smrac.metrics import FIGURES, NUMERICAL
+from smrac.status import RunStatus
 from smrac.sweep import FILE_SOURCE, FORCE_SOURCES, SAMPLERS, SWEEP_FIELDS, Sweep
 
 __all__ = ["add_sweep_arguments", "cmd_sweep", "make_runner", "sweep_from_args"]
@@ -145,11 +146,12 @@ def summarize(table: Any, metric: str = "ee_beyond_mm") -> dict[str, dict[str, A
         mine = [r for r in rows if r["controller"] == name]
         finite = [r for r in mine if not math.isnan(r[metric])]
         worst = max(finite, key=lambda r: r[metric]) if finite else None
-        not_run = sum(r["status"].startswith("config error") for r in mine)
+        ended = [RunStatus.parse(r["status"]) for r in mine]  # the table's text: it may come from disk
+        not_run = sum(s.kind == "config error" for s in ended)
         out[name] = {
             "scenarios": len(mine),
             "violating": sum(r[metric] > 1e3 * NUMERICAL for r in finite) if is_violation(metric) else None,
-            "stopped": sum(r["status"] != "ok" for r in mine) - not_run,
+            "stopped": sum(not s.ok for s in ended) - not_run,
             "not_run": not_run,
             f"worst_{metric}": None if worst is None else worst[metric],
             "worst_scenario": None if worst is None else {k: v for k, v in worst.items() if k not in FIGURES},

@@ -134,7 +134,7 @@ def _text(result: WorstForce, where: Excursion, threads: int, command: str) -> s
     lines = [
         f"SMRAC worst force, controller {result.controller}: {result.space.describe()}",
         f"  end-effector beyond the safety box: {_where(result, where)}"
-        + ("" if result.status == "ok" else f"; that run stopped: {result.status}"),
+        + ("" if result.status.ok else f"; that run stopped: {result.status}"),
     ]
     if result.compass_mm:
         from smrac.worst import COMPASS_3D
@@ -167,7 +167,7 @@ def _as_dict(result: WorstForce, where: Excursion, replay_mm: float, threads: in
         "violation_mm": result.violation_mm,
         "replay_violation_mm": replay_mm,
         "axis": where.axis, "side": where.sign, "time_s": where.time, "excursion_beyond_mm": where.beyond_mm,
-        "status": result.status,
+        "status": str(result.status),
         "figures": result.figures,
         "force": {"t": result.force.t.tolist(), "f_x": result.force.f[:, 0].tolist(),
                   "f_y": result.force.f[:, 1].tolist()},
