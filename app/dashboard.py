@@ -262,7 +262,7 @@ class Dashboard:
             self.gui_readout.content = format_readout(snap)
             self.torques.update(snap.tau, snap.tau_applied, snap.tau_max)
             error = format_compiling(self.loop) or format_error(snap)
-            self.gui_error.visible = error is not None
-            if error is not None:
+            if error is not None:  # the words first: a reader that sees the panel shown finds them in it
                 self.gui_error.content = error
+            self.gui_error.visible = error is not None
         self.plots.update(history, limits, snap.dm, snap.certificate)
