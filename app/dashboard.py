@@ -27,7 +27,8 @@ import viser
 from app._controls import ControlPanel
 from app._drag import HandOwnership, Workspace
 from app._gizmo import GizmoSet
-from app._plots import MAX_POINTS, WINDOW_S, PlotLimits, PlotPanel
+from app._plot_inputs import PlotLimits
+from app._plots import MAX_POINTS, WINDOW_S, PlotPanel
 from app._readout import format_error, format_readout
 from app._robot import ArmVisual
 from app._scene import SceneView
@@ -261,7 +262,7 @@ class Dashboard:
             self.gui_readout.content = format_readout(snap)
             self.torques.update(snap.tau, snap.tau_applied, snap.tau_max)
             error = format_compiling(self.loop) or format_error(snap)
-            self.gui_error.visible = error is not None
-            if error is not None:
+            if error is not None:  # the words first: a reader that sees the panel shown finds them in it
                 self.gui_error.content = error
+            self.gui_error.visible = error is not None
         self.plots.update(history, limits, snap.dm, snap.certificate)
