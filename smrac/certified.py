@@ -11,7 +11,7 @@ from __future__ import annotations
 from smrac.config import SimConfig
 from smrac.controllers import certified_partition, certified_walls
 from smrac.errors import SmracError
-from smrac.system import arm_chain, arm_geometry
+from smrac.system import arm_geometry, chain_probe
 
 __all__ = ["certified_here"]
 
@@ -27,14 +27,14 @@ def _partition_holds(config: SimConfig) -> bool:
 
 def certified_here(config: SimConfig) -> bool:
     """Whether the certified controller's whole certificate holds at ``config``: the partition's (L, φ, F_max,
-    dt; ~2 ms per new φ, docs/sweeps.md) and the end-effector's (docs/safety.md, section 8: the tracking
-    margin and the torque, ~1 s once per distinct set of the fields it reads, then cached)."""
+    dt; ~2 ms per new φ, docs/sweeps.md) and the end-effector's (docs/safety.md, sections 8 and 9: the tracking
+    margin and the torque, ~1 s once per distinct set of the fields it reads, then cached; on a chain, its
+    sampled certificate, a few seconds more per new box)."""
     if not _partition_holds(config):
         return False
-    if arm_chain(config) is not None:
-        return False  # the end-effector certificate is derived for the two-link arm only (smrac.safety)
     try:
-        _, tracking = certified_walls(config, arm_geometry(config.urdf))
+        probe = chain_probe(config)
+        _, tracking = certified_walls(config, arm_geometry(config.urdf) if probe is None else probe)
     except SmracError:
         return False
     return tracking.holds

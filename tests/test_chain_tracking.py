@@ -172,3 +172,11 @@ def test_a_spatial_arms_sensor_bias_has_three_axes() -> None:
     system = build(SimConfig(arm="panda", x_d=(0.45, 0.0, 0.45), limit=0.15, sensor_bias=(0.1, -0.2, 0.5)))
     m = system.model
     assert (m.sensor_on, m.sensor_bias_x, m.sensor_bias_y, m.sensor_bias_z) == (True, 0.1, -0.2, 0.5)
+
+
+def test_a_sweeps_certified_column_on_a_chain_is_its_certificate() -> None:
+    from smrac.certified import certified_here
+
+    assert certified_here(_config("three_link", f_max=5.0))
+    assert not certified_here(_config("three_link", f_max=5.0, torque_rate_limit=1000.0))
+    assert not certified_here(_config("three_link"))  # F_max = 20 N: the partition itself fails at L = 0.4 m
