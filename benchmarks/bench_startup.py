@@ -6,9 +6,11 @@ Usage::
 
 Runs, alternated in one process so that they share the machine's state,
 ``--runs`` times each: ``python -c pass``, ``smrac --help``, ``smrac run
---duration 0``, ``smrac certify`` and ``smrac certify`` with its result cache
-off (each as ``python -m smrac ...``, so the same interpreter), and prints the
-median wall time of each and its ratio to ``python -c pass``.
+--duration 0``, ``smrac certify``, ``smrac certify`` at a φ it has not
+certified before (a new configuration on the same models: cvxpy's CQLF comes
+from the cache, the verdict does not) and ``smrac certify`` with its result
+cache off (each as ``python -m smrac ...``, so the same interpreter), and
+prints the median wall time of each and its ratio to ``python -c pass``.
 One untimed round goes first so that the numba cache, certify's result cache
 (smrac/_result_cache.py, in a temporary directory of this run) and the OS's
 file cache are warm: the target (the issue tracker's) is ≤ 1.0 s median for
@@ -32,6 +34,7 @@ COMMANDS: dict[str, list[str]] = {
     "smrac --help": [sys.executable, "-m", "smrac", "--help"],
     "smrac run --duration 0": [sys.executable, "-m", "smrac", "run", "--duration", "0"],
     "smrac certify": [sys.executable, "-m", "smrac", "certify"],
+    "smrac certify, new config": [sys.executable, "-m", "smrac", "certify", "--phi", "{phi}"],
     "smrac certify, cache off": [sys.executable, "-m", "smrac", "certify"],
 }
 ENV: dict[str, dict[str, str]] = {"smrac certify, cache off": {"SMRAC_NO_RESULT_CACHE": "1"}}
@@ -39,7 +42,12 @@ TARGETED = ("smrac run --duration 0", "smrac certify")
 TARGET_S = 1.0
 
 
+_CALLS = [0]
+
+
 def _time(argv: list[str], env: dict[str, str]) -> float:
+    _CALLS[0] += 1  # "{phi}": a φ no call has asked about, so the verdict is new (cvxpy's CQLF is not: same models)
+    argv = [a.format(phi=0.2 + 1e-6 * _CALLS[0]) for a in argv]
     t0 = time.perf_counter()
     done = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, check=False, env=env)
     elapsed = time.perf_counter() - t0
