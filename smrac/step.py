@@ -50,7 +50,7 @@ from smrac.layout import (
 from smrac.model import FORCE_CONSTANT, FORCE_PAPER, FORCE_TABLE, Arm, Model, Table
 from smrac.mrac import admittance_rk4, admittance_rk4_held, lyapunov
 from smrac.reference import region_of
-from smrac.robot.dynamics import chain_terms, cholesky_factor, cholesky_solve
+from smrac.robot.dynamics import ABA_COLUMNS, chain_aba, chain_terms, cholesky_factor
 
 __all__ = ["COL", "CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "status_text", "step"]
 
@@ -198,45 +198,44 @@ def _arm_rk4(m: Model, tau1: float, tau2: float, fx: float, fy: float,
 @inline_kernel
 def chain_accel(m: Model, plant: tuple, gravity: NDArray[np.float64], q: NDArray[np.float64],
                 qd: NDArray[np.float64], tau: NDArray[np.float64], f: NDArray[np.float64], qdd: NDArray[np.float64],
-                p: NDArray[np.float64], R: NDArray[np.float64], J: NDArray[np.float64], jdqd: NDArray[np.float64],
-                M: NDArray[np.float64], h: NDArray[np.float64], b: NDArray[np.float64]) -> None:
+                tau_net: NDArray[np.float64], W: NDArray[np.float64]) -> None:
     """q̈ of a chain plant into ``qdd``: ``(M + I_a) q̈ = τ + J_vᵀ F_ext − h − b q̇ − f_c tanh(q̇ / FRICTION_SPEED)``
-    (the two-link's :func:`smrac.arm._plant_forward_dynamics`, for any chain). ``p`` .. ``b``: work arrays,
-    overwritten (passed one by one: a tuple of arrays costs numba a reference count per array per call)."""
+    (the two-link's :func:`smrac.arm._plant_forward_dynamics`, for any chain), by the articulated-body
+    algorithm (:func:`smrac.robot.dynamics.chain_aba`). ``tau_net`` (n,), ``W`` (n, ≥ ABA_COLUMNS): work
+    arrays, overwritten."""
     n = q.shape[0]
-    chain_terms(plant, q, qd, gravity, p, R, J, jdqd, M, h)
     for j in range(n):
-        M[j, j] += m.armature
-        b[j] = tau[j] + J[0, j] * f[0] + J[1, j] * f[1] + J[2, j] * f[2] - h[j]
+        tau_net[j] = tau[j]
         if m.damping != 0.0 or m.friction != 0.0:
-            b[j] -= m.damping * qd[j] + m.friction * math.tanh(qd[j] / FRICTION_SPEED)
-    cholesky_factor(M)
-    cholesky_solve(M, b, qdd)
+            tau_net[j] -= m.damping * qd[j] + m.friction * math.tanh(qd[j] / FRICTION_SPEED)
+    chain_aba(plant, q, qd, tau_net, gravity, f, m.armature, qdd, W)
 
 
 @kernel
 def _chain_rk4(m: Model, plant: tuple, gravity: NDArray[np.float64], tau: NDArray[np.float64],
                f: NDArray[np.float64], q: NDArray[np.float64], qd: NDArray[np.float64],
-               q_out: NDArray[np.float64], qd_out: NDArray[np.float64]) -> None:
+               q_out: NDArray[np.float64], qd_out: NDArray[np.float64], work: NDArray[np.float64] | None = None,
+               stages: NDArray[np.float64] | None = None) -> None:
     """Classic RK4 over dt of a chain plant with τ and F_ext held (:func:`_arm_rk4` for any chain). A kernel
-    of its own, compiled once for every caller."""
+    of its own, compiled once for every caller. ``work`` (n, ≥ ABA_COLUMNS) and ``stages`` (≥ 9, n): scratch,
+    overwritten (None: allocated here; the step passes its own, so that it allocates nothing)."""
     h = m.dt
     n = q.shape[0]
-    p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6)
-    M, hv, b = np.empty((n, n)), np.empty(n), np.empty(n)
-    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)  # q̈ at the four stages
-    r2, r3, r4 = np.empty(n), np.empty(n), np.empty(n)  # q̇ at stages 2-4 (stage 1's is qd)
-    qs = np.empty(n)  # a stage's q; its q̇ is r2, r3 or r4
-    chain_accel(m, plant, gravity, q, qd, tau, f, k1, p, R, J, jdqd, M, hv, b)
+    W = np.empty((n, ABA_COLUMNS)) if work is None else work
+    V = np.empty((9, n)) if stages is None else stages
+    k1, k2, k3, k4 = V[0], V[1], V[2], V[3]  # q̈ at the four stages
+    r2, r3, r4 = V[4], V[5], V[6]  # q̇ at stages 2-4 (stage 1's is qd)
+    qs, tn = V[7], V[8]  # a stage's q (its q̇ is r2, r3 or r4), and its net torque
+    chain_accel(m, plant, gravity, q, qd, tau, f, k1, tn, W)
     for j in range(n):
         qs[j], r2[j] = q[j] + 0.5 * h * qd[j], qd[j] + 0.5 * h * k1[j]
-    chain_accel(m, plant, gravity, qs, r2, tau, f, k2, p, R, J, jdqd, M, hv, b)
+    chain_accel(m, plant, gravity, qs, r2, tau, f, k2, tn, W)
     for j in range(n):
         qs[j], r3[j] = q[j] + 0.5 * h * r2[j], qd[j] + 0.5 * h * k2[j]
-    chain_accel(m, plant, gravity, qs, r3, tau, f, k3, p, R, J, jdqd, M, hv, b)
+    chain_accel(m, plant, gravity, qs, r3, tau, f, k3, tn, W)
     for j in range(n):
         qs[j], r4[j] = q[j] + h * r3[j], qd[j] + h * k3[j]
-    chain_accel(m, plant, gravity, qs, r4, tau, f, k4, p, R, J, jdqd, M, hv, b)
+    chain_accel(m, plant, gravity, qs, r4, tau, f, k4, tn, W)
     w = h / 6.0
     for j in range(n):
         q_out[j] = q[j] + w * (qd[j] + 2.0 * r2[j] + 2.0 * r3[j] + r4[j])

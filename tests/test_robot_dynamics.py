@@ -31,6 +31,7 @@ from smrac.robot import (
     mass_matrix,
     resolve_arm,
 )
+from smrac.robot.dynamics import ABA_COLUMNS, chain_aba
 from smrac.urdf import load_arm
 
 pin = pytest.importorskip("pinocchio")
@@ -221,6 +222,47 @@ def test_forward_dynamics_matches_pinocchio_aba(oracles: Oracles) -> None:
         _close(forward_dynamics(oracles.chain, q, qd, tau, g, f), expected)
 
 
+@pytest.mark.parametrize("armature", [0.0, 0.25])
+def test_articulated_body_algorithm_matches_pinocchio_aba(oracles: Oracles, armature: float) -> None:
+    """chain_aba against pinocchio's own ABA, with a rotor inertia on every joint (its model.armature)."""
+    model, data, chain = oracles.pin_model, oracles.pin_data, oracles.chain
+    model.armature = np.full(model.nv, armature)
+    try:
+        for q, qd, tau, f, g in _states(chain, seed=9):
+            model.gravity = pin.Motion(g, np.zeros(3))
+            qp = _pin_q(model, q)
+            J = pin.computeFrameJacobian(model, data, qp, oracles.frame, pin.LOCAL_WORLD_ALIGNED)
+            expected = pin.aba(model, data, qp, qd, tau + J[:3].T @ f)
+            qdd = np.empty(chain.n)
+            chain_aba(chain.arrays, q, qd, tau, g, f, armature, qdd)
+            _close(qdd, expected)
+    finally:
+        model.armature = np.zeros(model.nv)
+
+
+def test_articulated_body_algorithm_is_the_mass_matrix_solve_on_the_plants_arrays(oracles: Oracles) -> None:
+    """On a plant's arrays (masses scaled, a payload lumped into the last body: smrac.system.plant_chain), the
+    ABA's q̈ solves (M + I_a) q̈ = τ + J_vᵀ f − h with M, h, J of chain_terms on the same arrays; and a
+    caller's work array, larger than needed and dirty, changes nothing."""
+    from smrac.config import SimConfig
+    from smrac.system import plant_chain
+
+    chain = oracles.chain
+    arrays = plant_chain(SimConfig(plant_mass_scale=1.3, payload=0.7), chain)
+    assert not np.array_equal(arrays[4], chain.mass)  # the test means something: other masses
+    for q, qd, tau, f, g in _states(chain, seed=10):
+        n = chain.n
+        p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6)
+        M, h = np.empty((n, n)), np.empty(n)
+        chain_terms(arrays, q, qd, g, p, R, J, jdqd, M, h)
+        expected = np.linalg.solve(M + 0.1 * np.eye(n), tau + J[:3].T @ f - h)
+        qdd, again = np.empty(n), np.empty(n)
+        chain_aba(arrays, q, qd, tau, g, f, 0.1, qdd)
+        chain_aba(arrays, q, qd, tau, g, f, 0.1, again, np.full((n, ABA_COLUMNS + 5), np.nan))
+        _close(qdd, expected)
+        assert np.array_equal(qdd, again)
+
+
 def test_forward_dynamics_matches_mujoco(oracles: Oracles) -> None:
     model, data, body = oracles.mj_model, oracles.mj_data, oracles.ee_body
     for q, qd, tau, f, g in _states(oracles.chain, seed=4):
@@ -341,8 +383,9 @@ def test_an_edited_robot_kernel_reaches_a_cached_caller(tmp_path: pathlib.Path) 
     before = probe()
     dynamics = tmp_path / "smrac" / "robot" / "dynamics.py"
     source = dynamics.read_text(encoding="utf-8")
-    line = "        p[k] = o[i, k] + Rw[i, k, 0] * ee_p[0]"
+    line = "        p[k] = P[i, 9 + k] + P[i, 3 * k] * ee_p[0]"
     assert source.count(line) == 1
-    dynamics.write_text(source.replace(line, "        p[k] = o[i, k] + Rw[i, k, 0] * 2.0 * ee_p[0]"), encoding="utf-8")
+    edited = source.replace(line, "        p[k] = P[i, 9 + k] + P[i, 3 * k] * 2.0 * ee_p[0]")
+    dynamics.write_text(edited, encoding="utf-8")
     after = probe()
     np.testing.assert_allclose(after - before, [0.85 * np.cos(0.8), 0.85 * np.sin(0.8), 0.0], rtol=0, atol=1e-12)

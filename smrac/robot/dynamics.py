@@ -51,7 +51,10 @@ from smrac._jit import kernel
 from smrac.robot.chain import Chain, ChainArrays
 
 __all__ = [
+    "ABA_COLUMNS",
+    "TERMS_COLUMNS",
     "bias",
+    "chain_aba",
     "chain_fk",
     "chain_forward_dynamics",
     "chain_terms",
@@ -67,57 +70,63 @@ __all__ = [
 
 Arr = NDArray[np.float64]
 
+POSE_COLUMNS = 15  #: columns of the per-joint work array of the poses (:func:`_poses`)
+TERMS_COLUMNS = 33  #: of :func:`chain_terms`: the poses and each body's forces and world inertia
+ABA_COLUMNS = 77  #: of :func:`chain_aba`: the poses and each joint's spatial quantities
+
 
 @kernel
-def _poses(c: ChainArrays, q: Arr, Rw: Arr, o: Arr, z: Arr) -> None:
-    """Each moving joint's frame in the base frame: rotation Rw (n, 3, 3), origin o (n, 3), axis z (n, 3).
+def _poses(c: ChainArrays, q: Arr, P: Arr) -> None:
+    """Each moving joint's frame in the base frame, into row i of P (n, ≥ 15): its rotation Rw_i row-major
+    in columns 0–8 (``P[i, 3 k + m] = Rw_i[k, m]``), its origin o_i in 9–11 and its axis z_i in 12–14.
 
     ``T_i = T_{i−1} · T_origin,i · T_motion,i(q_i)``; the axis is fixed in the frame before the motion,
     and the motion is a rotation by Rodrigues' formula ``c 1 + s [a]× + (1 − c) a aᵀ`` or a translation.
-    (Elements are indexed in place throughout: a view such as ``Rw[i]`` costs a reference count each.)
+    (Elements are indexed in place throughout: a view such as ``P[i]`` costs a reference count each, and
+    one 2-D array for every per-joint quantity spares numba the reshapes, whose error paths it compiles.)
     """
     jtype, axis, origin_R, origin_p = c[0], c[1], c[2], c[3]
     n = jtype.shape[0]
     for i in range(n):
         if i == 0:  # T_{−1} is the base frame
             for k in range(3):
-                Rw[0, k, 0], Rw[0, k, 1], Rw[0, k, 2] = origin_R[0, k, 0], origin_R[0, k, 1], origin_R[0, k, 2]
-                o[0, k] = origin_p[0, k]
+                P[0, 3 * k], P[0, 3 * k + 1], P[0, 3 * k + 2] = origin_R[0, k, 0], origin_R[0, k, 1], origin_R[0, k, 2]
+                P[0, 9 + k] = origin_p[0, k]
         else:
             for k in range(3):
-                p0, p1, p2 = Rw[i - 1, k, 0], Rw[i - 1, k, 1], Rw[i - 1, k, 2]
-                Rw[i, k, 0] = p0 * origin_R[i, 0, 0] + p1 * origin_R[i, 1, 0] + p2 * origin_R[i, 2, 0]
-                Rw[i, k, 1] = p0 * origin_R[i, 0, 1] + p1 * origin_R[i, 1, 1] + p2 * origin_R[i, 2, 1]
-                Rw[i, k, 2] = p0 * origin_R[i, 0, 2] + p1 * origin_R[i, 1, 2] + p2 * origin_R[i, 2, 2]
-                o[i, k] = o[i - 1, k] + p0 * origin_p[i, 0] + p1 * origin_p[i, 1] + p2 * origin_p[i, 2]
+                p0, p1, p2 = P[i - 1, 3 * k], P[i - 1, 3 * k + 1], P[i - 1, 3 * k + 2]
+                P[i, 3 * k] = p0 * origin_R[i, 0, 0] + p1 * origin_R[i, 1, 0] + p2 * origin_R[i, 2, 0]
+                P[i, 3 * k + 1] = p0 * origin_R[i, 0, 1] + p1 * origin_R[i, 1, 1] + p2 * origin_R[i, 2, 1]
+                P[i, 3 * k + 2] = p0 * origin_R[i, 0, 2] + p1 * origin_R[i, 1, 2] + p2 * origin_R[i, 2, 2]
+                P[i, 9 + k] = P[i - 1, 9 + k] + p0 * origin_p[i, 0] + p1 * origin_p[i, 1] + p2 * origin_p[i, 2]
         x, y, w = axis[i, 0], axis[i, 1], axis[i, 2]
         for k in range(3):
-            z[i, k] = Rw[i, k, 0] * x + Rw[i, k, 1] * y + Rw[i, k, 2] * w
-        if jtype[i] == 0:  # revolute: Rw[i] ← Rw[i] · Rot(a, q_i)
+            P[i, 12 + k] = P[i, 3 * k] * x + P[i, 3 * k + 1] * y + P[i, 3 * k + 2] * w
+        if jtype[i] == 0:  # revolute: Rw_i ← Rw_i · Rot(a, q_i)
             cq, sq = math.cos(q[i]), math.sin(q[i])
             t = 1.0 - cq
             r00, r01, r02 = cq + t * x * x, t * x * y - sq * w, t * x * w + sq * y
             r10, r11, r12 = t * x * y + sq * w, cq + t * y * y, t * y * w - sq * x
             r20, r21, r22 = t * x * w - sq * y, t * y * w + sq * x, cq + t * w * w
             for k in range(3):
-                a0, a1, a2 = Rw[i, k, 0], Rw[i, k, 1], Rw[i, k, 2]
-                Rw[i, k, 0] = a0 * r00 + a1 * r10 + a2 * r20
-                Rw[i, k, 1] = a0 * r01 + a1 * r11 + a2 * r21
-                Rw[i, k, 2] = a0 * r02 + a1 * r12 + a2 * r22
+                a0, a1, a2 = P[i, 3 * k], P[i, 3 * k + 1], P[i, 3 * k + 2]
+                P[i, 3 * k] = a0 * r00 + a1 * r10 + a2 * r20
+                P[i, 3 * k + 1] = a0 * r01 + a1 * r11 + a2 * r21
+                P[i, 3 * k + 2] = a0 * r02 + a1 * r12 + a2 * r22
         else:  # prismatic: translate along the axis
             for k in range(3):
-                o[i, k] += z[i, k] * q[i]
+                P[i, 9 + k] += P[i, 12 + k] * q[i]
 
 
 @kernel
-def _ee_pose(c: ChainArrays, Rw: Arr, o: Arr, p: Arr, R: Arr) -> None:
-    """p, R of the ee frame from the last joint frame's pose: ``T_ee = T_{n−1} · (ee_R, ee_p)``."""
+def _ee_pose(c: ChainArrays, P: Arr, p: Arr, R: Arr) -> None:
+    """p, R of the ee frame from the last joint's pose in P (:func:`_poses`): ``T_ee = T_{n−1} · (ee_R, ee_p)``."""
     ee_R, ee_p = c[7], c[8]
-    i = Rw.shape[0] - 1
+    i = c[0].shape[0] - 1
     for k in range(3):
-        p[k] = o[i, k] + Rw[i, k, 0] * ee_p[0] + Rw[i, k, 1] * ee_p[1] + Rw[i, k, 2] * ee_p[2]
+        p[k] = P[i, 9 + k] + P[i, 3 * k] * ee_p[0] + P[i, 3 * k + 1] * ee_p[1] + P[i, 3 * k + 2] * ee_p[2]
         for m in range(3):
-            R[k, m] = Rw[i, k, 0] * ee_R[0, m] + Rw[i, k, 1] * ee_R[1, m] + Rw[i, k, 2] * ee_R[2, m]
+            R[k, m] = P[i, 3 * k] * ee_R[0, m] + P[i, 3 * k + 1] * ee_R[1, m] + P[i, 3 * k + 2] * ee_R[2, m]
 
 
 @kernel
@@ -127,19 +136,31 @@ def _cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> 
 
 
 @kernel
+def _world_inertia(inertia: Arr, P: Arr, i: int, col: int, stride: int) -> None:
+    """Body i's inertia about its centre of mass in base axes, ``Rw_i I_i Rw_iᵀ``, into
+    ``P[i, col + stride r + s]`` (rows r, columns s), Rw_i from P's pose columns (:func:`_poses`)."""
+    for r in range(3):
+        R0, R1, R2 = P[i, 3 * r], P[i, 3 * r + 1], P[i, 3 * r + 2]
+        t0 = R0 * inertia[i, 0, 0] + R1 * inertia[i, 1, 0] + R2 * inertia[i, 2, 0]
+        t1 = R0 * inertia[i, 0, 1] + R1 * inertia[i, 1, 1] + R2 * inertia[i, 2, 1]
+        t2 = R0 * inertia[i, 0, 2] + R1 * inertia[i, 1, 2] + R2 * inertia[i, 2, 2]
+        for s in range(3):
+            P[i, col + stride * r + s] = t0 * P[i, 3 * s] + t1 * P[i, 3 * s + 1] + t2 * P[i, 3 * s + 2]
+
+
+@kernel
 def chain_fk(c: ChainArrays, q: Arr, p: Arr, R: Arr) -> None:
     """Forward kinematics: fills the ee position p (3,) [m] and orientation R (3, 3) in the base frame."""
-    n = c[0].shape[0]
-    work = np.empty(15 * n)
-    Rw, o, z = work[: 9 * n].reshape((n, 3, 3)), work[9 * n : 12 * n].reshape((n, 3)), work[12 * n :].reshape((n, 3))
-    _poses(c, q, Rw, o, z)
-    _ee_pose(c, Rw, o, p, R)
+    P = np.empty((c[0].shape[0], POSE_COLUMNS))
+    _poses(c, q, P)
+    _ee_pose(c, P, p, R)
 
 
 @kernel
 def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J: Arr, jdqd: Arr, M: Arr,
-                h: Arr) -> None:
+                h: Arr, work: Arr | None = None) -> None:
     """One pass filling p (3,), R (3, 3), J (6, n), jdqd = J̇q̇ (6,), M (n, n) and h = C q̇ + G (n,).
+    ``work``: (n, ≥ TERMS_COLUMNS) scratch, overwritten (None: allocated here).
 
     The forward sweep (q̈ = 0, no gravity), for joint i with axis z_i through o_i, r = o_i − o_{i−1}:
         ω_i = ω_{i−1} + z_i q̇_i                                   (revolute)
@@ -156,21 +177,19 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
     """
     jtype, mass, com, inertia = c[0], c[4], c[5], c[6]
     n = jtype.shape[0]
-    work = np.empty(33 * n)  # one allocation for the work arrays
-    Rw, o, z = work[: 9 * n].reshape((n, 3, 3)), work[9 * n : 12 * n].reshape((n, 3)), work[12 * n : 15 * n].reshape(
-        (n, 3))
-    _poses(c, q, Rw, o, z)
-    _ee_pose(c, Rw, o, p, R)
-    # per body: its f (0:3), n about its com (3:6), d = c_i − o_i (6:9), world inertia (9:18)
-    B = work[15 * n :].reshape((n, 18))
+    P = np.empty((n, TERMS_COLUMNS)) if work is None else work
+    _poses(c, q, P)
+    _ee_pose(c, P, p, R)
+    # per body, after its pose: its f (15:18), n about its com (18:21), d = c_i − o_i (21:24), world inertia
+    # (24:33, row-major)
     w0 = w1 = w2 = 0.0  # ω_{i−1}
     al0 = al1 = al2 = 0.0  # α_{i−1}
     a0 = a1 = a2 = 0.0  # a_{i−1}
     op0 = op1 = op2 = 0.0  # o_{i−1}
     g0, g1, g2 = gravity[0], gravity[1], gravity[2]
     for i in range(n):
-        z0, z1, z2 = z[i, 0], z[i, 1], z[i, 2]
-        r0, r1, r2 = o[i, 0] - op0, o[i, 1] - op1, o[i, 2] - op2
+        z0, z1, z2 = P[i, 12], P[i, 13], P[i, 14]
+        r0, r1, r2 = P[i, 9] - op0, P[i, 10] - op1, P[i, 11] - op2
         # a_i = a_{i−1} + α × r + ω × (ω × r)
         x0, x1, x2 = _cross(al0, al1, al2, r0, r1, r2)
         y0, y1, y2 = _cross(w0, w1, w2, r0, r1, r2)
@@ -184,32 +203,27 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
         else:
             x0, x1, x2 = _cross(w0, w1, w2, u0, u1, u2)
             a0, a1, a2 = a0 + 2.0 * x0, a1 + 2.0 * x1, a2 + 2.0 * x2
-        op0, op1, op2 = o[i, 0], o[i, 1], o[i, 2]
+        op0, op1, op2 = P[i, 9], P[i, 10], P[i, 11]
         # the body: d = Rw c, I = Rw I Rwᵀ, f and n
-        d0 = Rw[i, 0, 0] * com[i, 0] + Rw[i, 0, 1] * com[i, 1] + Rw[i, 0, 2] * com[i, 2]
-        d1 = Rw[i, 1, 0] * com[i, 0] + Rw[i, 1, 1] * com[i, 1] + Rw[i, 1, 2] * com[i, 2]
-        d2 = Rw[i, 2, 0] * com[i, 0] + Rw[i, 2, 1] * com[i, 1] + Rw[i, 2, 2] * com[i, 2]
-        for r in range(3):
-            t0 = Rw[i, r, 0] * inertia[i, 0, 0] + Rw[i, r, 1] * inertia[i, 1, 0] + Rw[i, r, 2] * inertia[i, 2, 0]
-            t1 = Rw[i, r, 0] * inertia[i, 0, 1] + Rw[i, r, 1] * inertia[i, 1, 1] + Rw[i, r, 2] * inertia[i, 2, 1]
-            t2 = Rw[i, r, 0] * inertia[i, 0, 2] + Rw[i, r, 1] * inertia[i, 1, 2] + Rw[i, r, 2] * inertia[i, 2, 2]
-            for s in range(3):
-                B[i, 9 + 3 * r + s] = t0 * Rw[i, s, 0] + t1 * Rw[i, s, 1] + t2 * Rw[i, s, 2]
+        d0 = P[i, 0] * com[i, 0] + P[i, 1] * com[i, 1] + P[i, 2] * com[i, 2]
+        d1 = P[i, 3] * com[i, 0] + P[i, 4] * com[i, 1] + P[i, 5] * com[i, 2]
+        d2 = P[i, 6] * com[i, 0] + P[i, 7] * com[i, 1] + P[i, 8] * com[i, 2]
+        _world_inertia(inertia, P, i, 24, 3)
         x0, x1, x2 = _cross(al0, al1, al2, d0, d1, d2)
         y0, y1, y2 = _cross(w0, w1, w2, d0, d1, d2)
         y0, y1, y2 = _cross(w0, w1, w2, y0, y1, y2)
         m = mass[i]
-        B[i, 0] = m * (a0 + x0 + y0 - g0)
-        B[i, 1] = m * (a1 + x1 + y1 - g1)
-        B[i, 2] = m * (a2 + x2 + y2 - g2)
-        Iw0 = B[i, 9] * w0 + B[i, 10] * w1 + B[i, 11] * w2
-        Iw1 = B[i, 12] * w0 + B[i, 13] * w1 + B[i, 14] * w2
-        Iw2 = B[i, 15] * w0 + B[i, 16] * w1 + B[i, 17] * w2
+        P[i, 15] = m * (a0 + x0 + y0 - g0)
+        P[i, 16] = m * (a1 + x1 + y1 - g1)
+        P[i, 17] = m * (a2 + x2 + y2 - g2)
+        Iw0 = P[i, 24] * w0 + P[i, 25] * w1 + P[i, 26] * w2
+        Iw1 = P[i, 27] * w0 + P[i, 28] * w1 + P[i, 29] * w2
+        Iw2 = P[i, 30] * w0 + P[i, 31] * w1 + P[i, 32] * w2
         y0, y1, y2 = _cross(w0, w1, w2, Iw0, Iw1, Iw2)
-        B[i, 3] = B[i, 9] * al0 + B[i, 10] * al1 + B[i, 11] * al2 + y0
-        B[i, 4] = B[i, 12] * al0 + B[i, 13] * al1 + B[i, 14] * al2 + y1
-        B[i, 5] = B[i, 15] * al0 + B[i, 16] * al1 + B[i, 17] * al2 + y2
-        B[i, 6], B[i, 7], B[i, 8] = d0, d1, d2
+        P[i, 18] = P[i, 24] * al0 + P[i, 25] * al1 + P[i, 26] * al2 + y0
+        P[i, 19] = P[i, 27] * al0 + P[i, 28] * al1 + P[i, 29] * al2 + y1
+        P[i, 20] = P[i, 30] * al0 + P[i, 31] * al1 + P[i, 32] * al2 + y2
+        P[i, 21], P[i, 22], P[i, 23] = d0, d1, d2
 
     # The ee point: J's columns and J̇q̇ = (a_ee, α_{n−1}), r = p − o_{n−1}.
     r0, r1, r2 = p[0] - op0, p[1] - op1, p[2] - op2
@@ -219,9 +233,9 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
     jdqd[0], jdqd[1], jdqd[2] = a0 + x0 + y0, a1 + x1 + y1, a2 + x2 + y2
     jdqd[3], jdqd[4], jdqd[5] = al0, al1, al2
     for j in range(n):
-        z0, z1, z2 = z[j, 0], z[j, 1], z[j, 2]
+        z0, z1, z2 = P[j, 12], P[j, 13], P[j, 14]
         if jtype[j] == 0:
-            x0, x1, x2 = _cross(z0, z1, z2, p[0] - o[j, 0], p[1] - o[j, 1], p[2] - o[j, 2])
+            x0, x1, x2 = _cross(z0, z1, z2, p[0] - P[j, 9], p[1] - P[j, 10], p[2] - P[j, 11])
             J[0, j], J[1, j], J[2, j] = x0, x1, x2
             J[3, j], J[4, j], J[5, j] = z0, z1, z2
         else:
@@ -235,34 +249,34 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
     e0 = e1 = e2 = 0.0
     I00 = I01 = I02 = I11 = I12 = I22 = 0.0
     for i in range(n - 1, -1, -1):
-        f0, f1, f2 = B[i, 0], B[i, 1], B[i, 2]
-        d0, d1, d2 = B[i, 6], B[i, 7], B[i, 8]
+        f0, f1, f2 = P[i, 15], P[i, 16], P[i, 17]
+        d0, d1, d2 = P[i, 21], P[i, 22], P[i, 23]
         # N_i = n_i + d × f_i + N_{i+1} + (o_{i+1} − o_i) × F_{i+1}
         x0, x1, x2 = _cross(d0, d1, d2, f0, f1, f2)
-        N0, N1, N2 = B[i, 3] + x0 + N0, B[i, 4] + x1 + N1, B[i, 5] + x2 + N2
+        N0, N1, N2 = P[i, 18] + x0 + N0, P[i, 19] + x1 + N1, P[i, 20] + x2 + N2
         if i + 1 < n:
-            y0, y1, y2 = _cross(o[i + 1, 0] - o[i, 0], o[i + 1, 1] - o[i, 1], o[i + 1, 2] - o[i, 2], F0, F1, F2)
+            y0, y1, y2 = _cross(P[i + 1, 9] - P[i, 9], P[i + 1, 10] - P[i, 10], P[i + 1, 11] - P[i, 11], F0, F1, F2)
             N0, N1, N2 = N0 + y0, N1 + y1, N2 + y2
         F0, F1, F2 = F0 + f0, F1 + f1, F2 + f2
-        z0, z1, z2 = z[i, 0], z[i, 1], z[i, 2]
+        z0, z1, z2 = P[i, 12], P[i, 13], P[i, 14]
         h[i] = z0 * N0 + z1 * N1 + z2 * N2 if jtype[i] == 0 else z0 * F0 + z1 * F1 + z2 * F2
 
         # add body i to the composite: I_O += I_c + m (|c|² 1 − c cᵀ), c = o_i + d
         m = mass[i]
-        c0, c1, c2 = o[i, 0] + d0, o[i, 1] + d1, o[i, 2] + d2
+        c0, c1, c2 = P[i, 9] + d0, P[i, 10] + d1, P[i, 11] + d2
         mcc = m * (c0 * c0 + c1 * c1 + c2 * c2)
-        I00 += B[i, 9] + mcc - m * c0 * c0
-        I11 += B[i, 13] + mcc - m * c1 * c1
-        I22 += B[i, 17] + mcc - m * c2 * c2
-        I01 += B[i, 10] - m * c0 * c1
-        I02 += B[i, 11] - m * c0 * c2
-        I12 += B[i, 14] - m * c1 * c2
+        I00 += P[i, 24] + mcc - m * c0 * c0
+        I11 += P[i, 28] + mcc - m * c1 * c1
+        I22 += P[i, 32] + mcc - m * c2 * c2
+        I01 += P[i, 25] - m * c0 * c1
+        I02 += P[i, 26] - m * c0 * c2
+        I12 += P[i, 29] - m * c1 * c2
         mc += m
         e0, e1, e2 = e0 + m * c0, e1 + m * c1, e2 + m * c2
         # the composite's force under a unit q̈_i
         if jtype[i] == 0:
             s0, s1, s2 = z0, z1, z2
-            v0, v1, v2 = _cross(o[i, 0], o[i, 1], o[i, 2], z0, z1, z2)
+            v0, v1, v2 = _cross(P[i, 9], P[i, 10], P[i, 11], z0, z1, z2)
         else:
             s0 = s1 = s2 = 0.0
             v0, v1, v2 = z0, z1, z2
@@ -273,14 +287,140 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
         x0, x1, x2 = _cross(e0, e1, e2, s0, s1, s2)
         Fx0, Fx1, Fx2 = mc * v0 - x0, mc * v1 - x1, mc * v2 - x2
         for k in range(i + 1):
-            zk0, zk1, zk2 = z[k, 0], z[k, 1], z[k, 2]
+            zk0, zk1, zk2 = P[k, 12], P[k, 13], P[k, 14]
             if jtype[k] == 0:
-                y0, y1, y2 = _cross(o[k, 0], o[k, 1], o[k, 2], zk0, zk1, zk2)
+                y0, y1, y2 = _cross(P[k, 9], P[k, 10], P[k, 11], zk0, zk1, zk2)
                 Mki = zk0 * n0 + zk1 * n1 + zk2 * n2 + y0 * Fx0 + y1 * Fx1 + y2 * Fx2
             else:
                 Mki = zk0 * Fx0 + zk1 * Fx1 + zk2 * Fx2
             M[k, i] = Mki
             M[i, k] = Mki
+
+
+@kernel
+def chain_aba(c: ChainArrays, q: Arr, qd: Arr, tau: Arr, gravity: Arr, f_ee: Arr, armature: float, qdd: Arr,
+              work: Arr | None = None) -> None:
+    """Forward dynamics by the articulated-body algorithm: fills q̈ (n,) of ``(M + I_a) q̈ = τ + J_linᵀ f_ee − h``
+    in O(n), without forming M (Featherstone 2008, table 7.1), for torques τ (n,), a force f_ee (3,) [N] at
+    the ee point and a rotor inertia ``armature`` [kg m²] on every joint. ``work``: (n, ≥ ABA_COLUMNS)
+    scratch, overwritten (None: allocated here).
+
+    Spatial vectors in the base frame about its origin, motion (ω, v_O) and force (n_O, F), so that no
+    transform is needed between bodies; joint i's motion S_i = (z_i, o_i × z_i) (revolute) or (0, z_i)
+    (prismatic), body i's inertia ``I_i (ω, v) = (Ī_O ω + η × v, m v − η × ω)`` with η = m c_i and
+    Ī_O = I_c + m (|c_i|² 1 − c_i c_iᵀ) (the composites of :func:`chain_terms`). Gravity enters as the base's
+    acceleration a_0 = (0, −g).
+        v_i = v_{i−1} + S_i q̇_i,   c_i = v_{i−1} × S_i q̇_i,   p_i = v_i ×* I_i v_i − f_ext,i
+        backward: U_i = I_iᴬ S_i, D_i = S_iᵀ U_i + I_a, u_i = τ_i − S_iᵀ p_iᴬ,
+                  I_{i−1}ᴬ += I_iᴬ − U_i U_iᵀ / D_i,   p_{i−1}ᴬ += p_iᴬ + I_iᴬ c_i + U_i (u_i − U_iᵀ c_i) / D_i
+        forward:  a' = a_{i−1} + c_i,   q̈_i = (u_i − U_iᵀ a') / D_i,   a_i = a' + S_i q̈_i
+    with f_ext = (p × f_ee, f_ee) on the last body. Per joint i, ``work[i]`` holds its pose (0:15,
+    :func:`_poses`), S_i (15:21), c_i (21:27), I_iᴬ (27:63, row-major), p_iᴬ (63:69), U_i (69:75), D_i and u_i.
+    """
+    jtype, mass, com, inertia, ee_p = c[0], c[4], c[5], c[6], c[8]
+    n = jtype.shape[0]
+    W = np.empty((n, ABA_COLUMNS)) if work is None else work
+    _poses(c, q, W)
+    w0 = w1 = w2 = v0 = v1 = v2 = 0.0  # v_{i−1} = (ω, v_O)
+    for i in range(n):
+        z0, z1, z2, o0, o1, o2 = W[i, 12], W[i, 13], W[i, 14], W[i, 9], W[i, 10], W[i, 11]
+        if jtype[i] == 0:
+            s0, s1, s2 = z0, z1, z2
+            s3, s4, s5 = _cross(o0, o1, o2, z0, z1, z2)
+        else:
+            s0 = s1 = s2 = 0.0
+            s3, s4, s5 = z0, z1, z2
+        W[i, 15], W[i, 16], W[i, 17], W[i, 18], W[i, 19], W[i, 20] = s0, s1, s2, s3, s4, s5
+        u = qd[i]
+        s0, s1, s2, s3, s4, s5 = s0 * u, s1 * u, s2 * u, s3 * u, s4 * u, s5 * u
+        # c_i = v_{i−1} × S q̇ = (ω × s_ω, ω × s_v + v_O × s_ω)
+        x0, x1, x2 = _cross(w0, w1, w2, s0, s1, s2)
+        y0, y1, y2 = _cross(w0, w1, w2, s3, s4, s5)
+        t0, t1, t2 = _cross(v0, v1, v2, s0, s1, s2)
+        W[i, 21], W[i, 22], W[i, 23], W[i, 24], W[i, 25], W[i, 26] = x0, x1, x2, y0 + t0, y1 + t1, y2 + t2
+        w0, w1, w2, v0, v1, v2 = w0 + s0, w1 + s1, w2 + s2, v0 + s3, v1 + s4, v2 + s5
+        # body i about the base origin: c = o + Rw com, I_c = Rw I Rwᵀ, Ī_O and η
+        m = mass[i]
+        d0 = W[i, 0] * com[i, 0] + W[i, 1] * com[i, 1] + W[i, 2] * com[i, 2]
+        d1 = W[i, 3] * com[i, 0] + W[i, 4] * com[i, 1] + W[i, 5] * com[i, 2]
+        d2 = W[i, 6] * com[i, 0] + W[i, 7] * com[i, 1] + W[i, 8] * com[i, 2]
+        c0, c1, c2 = o0 + d0, o1 + d1, o2 + d2
+        mcc = m * (c0 * c0 + c1 * c1 + c2 * c2)
+        _world_inertia(inertia, W, i, 27, 6)
+        cc = (c0, c1, c2)
+        for r in range(3):
+            W[i, 27 + 7 * r] += mcc
+            for s in range(3):
+                W[i, 27 + 6 * r + s] -= m * cc[r] * cc[s]
+        e0, e1, e2 = m * c0, m * c1, m * c2
+        # the blocks [η]× (top right), −[η]× (bottom left), m 1 (bottom right)
+        W[i, 30], W[i, 31], W[i, 32] = 0.0, -e2, e1
+        W[i, 36], W[i, 37], W[i, 38] = e2, 0.0, -e0
+        W[i, 42], W[i, 43], W[i, 44] = -e1, e0, 0.0
+        W[i, 45], W[i, 46], W[i, 47] = 0.0, e2, -e1
+        W[i, 51], W[i, 52], W[i, 53] = -e2, 0.0, e0
+        W[i, 57], W[i, 58], W[i, 59] = e1, -e0, 0.0
+        W[i, 48], W[i, 49], W[i, 50] = m, 0.0, 0.0
+        W[i, 54], W[i, 55], W[i, 56] = 0.0, m, 0.0
+        W[i, 60], W[i, 61], W[i, 62] = 0.0, 0.0, m
+        # p = v ×* I v, I v = (Ī_O ω + η × v_O, m v_O − η × ω)
+        x0, x1, x2 = _cross(e0, e1, e2, v0, v1, v2)
+        n0 = W[i, 27] * w0 + W[i, 28] * w1 + W[i, 29] * w2 + x0
+        n1 = W[i, 33] * w0 + W[i, 34] * w1 + W[i, 35] * w2 + x1
+        n2 = W[i, 39] * w0 + W[i, 40] * w1 + W[i, 41] * w2 + x2
+        x0, x1, x2 = _cross(e0, e1, e2, w0, w1, w2)
+        F0, F1, F2 = m * v0 - x0, m * v1 - x1, m * v2 - x2
+        x0, x1, x2 = _cross(w0, w1, w2, n0, n1, n2)
+        y0, y1, y2 = _cross(v0, v1, v2, F0, F1, F2)
+        t0, t1, t2 = _cross(w0, w1, w2, F0, F1, F2)
+        W[i, 63], W[i, 64], W[i, 65], W[i, 66], W[i, 67], W[i, 68] = x0 + y0, x1 + y1, x2 + y2, t0, t1, t2
+    # the ee force, on the last body: f_ext = (p × f, f) at the base origin
+    k = n - 1
+    p0 = W[k, 9] + W[k, 0] * ee_p[0] + W[k, 1] * ee_p[1] + W[k, 2] * ee_p[2]
+    p1 = W[k, 10] + W[k, 3] * ee_p[0] + W[k, 4] * ee_p[1] + W[k, 5] * ee_p[2]
+    p2 = W[k, 11] + W[k, 6] * ee_p[0] + W[k, 7] * ee_p[1] + W[k, 8] * ee_p[2]
+    x0, x1, x2 = _cross(p0, p1, p2, f_ee[0], f_ee[1], f_ee[2])
+    W[k, 63] -= x0
+    W[k, 64] -= x1
+    W[k, 65] -= x2
+    W[k, 66] -= f_ee[0]
+    W[k, 67] -= f_ee[1]
+    W[k, 68] -= f_ee[2]
+    # backward: the articulated inertias and bias forces, folded into the parent
+    for i in range(n - 1, -1, -1):
+        D, u = armature, tau[i]
+        for r in range(6):
+            t = 0.0
+            for s in range(6):
+                t += W[i, 27 + 6 * r + s] * W[i, 15 + s]
+            W[i, 69 + r] = t
+            D += W[i, 15 + r] * t
+            u -= W[i, 15 + r] * W[i, 63 + r]
+        W[i, 75], W[i, 76] = D, u
+        if i > 0:
+            Uc = 0.0
+            for r in range(6):
+                Uc += W[i, 69 + r] * W[i, 21 + r]
+            k1 = (u - Uc) / D
+            for r in range(6):
+                t = W[i, 63 + r] + W[i, 69 + r] * k1
+                Ur = W[i, 69 + r] / D
+                for s in range(6):
+                    t += W[i, 27 + 6 * r + s] * W[i, 21 + s]
+                    W[i - 1, 27 + 6 * r + s] += W[i, 27 + 6 * r + s] - Ur * W[i, 69 + s]
+                W[i - 1, 63 + r] += t
+    # forward: the accelerations, from the base's a_0 = (0, −g)
+    a0 = a1 = a2 = 0.0
+    a3, a4, a5 = -gravity[0], -gravity[1], -gravity[2]
+    for i in range(n):
+        a0, a1, a2, a3, a4, a5 = (a0 + W[i, 21], a1 + W[i, 22], a2 + W[i, 23], a3 + W[i, 24], a4 + W[i, 25],
+                                  a5 + W[i, 26])
+        t = W[i, 76] - (W[i, 69] * a0 + W[i, 70] * a1 + W[i, 71] * a2 + W[i, 72] * a3 + W[i, 73] * a4
+                        + W[i, 74] * a5)
+        x = t / W[i, 75]
+        qdd[i] = x
+        a0, a1, a2 = a0 + W[i, 15] * x, a1 + W[i, 16] * x, a2 + W[i, 17] * x
+        a3, a4, a5 = a3 + W[i, 18] * x, a4 + W[i, 19] * x, a5 + W[i, 20] * x
 
 
 @kernel
