@@ -22,7 +22,7 @@ from smrac.arm import _coriolis, _fk, _gravity, _jacobian, _jacobian_dot, _mass
 from smrac.model import Model
 from smrac.robot.dynamics import cholesky_factor, cholesky_solve, smallest_eigenvalue
 
-__all__ = ["chain_control_torque", "control_torque", "dls_damping", "orientation_error"]
+__all__ = ["chain_control_torque", "chain_control_work", "control_torque", "dls_damping", "orientation_error"]
 
 
 @inline_kernel
@@ -60,24 +60,31 @@ def orientation_error(R: NDArray[np.float64], target: tuple[float, ...]) -> tupl
     """The orientation error e [rad] of R against R_d (``target``, row-major) in the base frame: twice the
     vector part of the unit quaternion of R_d Rᵀ, taken with a non-negative scalar part (the shorter way
     round). For small errors e is the rotation vector that takes R to R_d."""
-    E = np.empty((3, 3))
-    for i in range(3):
-        for k in range(3):
-            E[i, k] = target[3 * i] * R[k, 0] + target[3 * i + 1] * R[k, 1] + target[3 * i + 2] * R[k, 2]
-    tr = E[0, 0] + E[1, 1] + E[2, 2]
+    # E = R_d Rᵀ, element by element (scalars: no array to allocate)
+    t = target
+    E00 = t[0] * R[0, 0] + t[1] * R[0, 1] + t[2] * R[0, 2]
+    E01 = t[0] * R[1, 0] + t[1] * R[1, 1] + t[2] * R[1, 2]
+    E02 = t[0] * R[2, 0] + t[1] * R[2, 1] + t[2] * R[2, 2]
+    E10 = t[3] * R[0, 0] + t[4] * R[0, 1] + t[5] * R[0, 2]
+    E11 = t[3] * R[1, 0] + t[4] * R[1, 1] + t[5] * R[1, 2]
+    E12 = t[3] * R[2, 0] + t[4] * R[2, 1] + t[5] * R[2, 2]
+    E20 = t[6] * R[0, 0] + t[7] * R[0, 1] + t[8] * R[0, 2]
+    E21 = t[6] * R[1, 0] + t[7] * R[1, 1] + t[8] * R[1, 2]
+    E22 = t[6] * R[2, 0] + t[7] * R[2, 1] + t[8] * R[2, 2]
+    tr = E00 + E11 + E22
     # Shepperd's method: take the largest of w, x, y, z first, for accuracy
-    if tr >= max(E[0, 0], E[1, 1], E[2, 2]):
+    if tr >= max(E00, E11, E22):
         w = 0.5 * math.sqrt(max(1.0 + tr, 0.0))
-        x, y, z = (E[2, 1] - E[1, 2]) / (4.0 * w), (E[0, 2] - E[2, 0]) / (4.0 * w), (E[1, 0] - E[0, 1]) / (4.0 * w)
-    elif E[0, 0] >= E[1, 1] and E[0, 0] >= E[2, 2]:
-        x = 0.5 * math.sqrt(max(1.0 + E[0, 0] - E[1, 1] - E[2, 2], 0.0))
-        w, y, z = (E[2, 1] - E[1, 2]) / (4.0 * x), (E[0, 1] + E[1, 0]) / (4.0 * x), (E[0, 2] + E[2, 0]) / (4.0 * x)
-    elif E[1, 1] >= E[2, 2]:
-        y = 0.5 * math.sqrt(max(1.0 - E[0, 0] + E[1, 1] - E[2, 2], 0.0))
-        w, x, z = (E[0, 2] - E[2, 0]) / (4.0 * y), (E[0, 1] + E[1, 0]) / (4.0 * y), (E[1, 2] + E[2, 1]) / (4.0 * y)
+        x, y, z = (E21 - E12) / (4.0 * w), (E02 - E20) / (4.0 * w), (E10 - E01) / (4.0 * w)
+    elif E00 >= E11 and E00 >= E22:
+        x = 0.5 * math.sqrt(max(1.0 + E00 - E11 - E22, 0.0))
+        w, y, z = (E21 - E12) / (4.0 * x), (E01 + E10) / (4.0 * x), (E02 + E20) / (4.0 * x)
+    elif E11 >= E22:
+        y = 0.5 * math.sqrt(max(1.0 - E00 + E11 - E22, 0.0))
+        w, x, z = (E02 - E20) / (4.0 * y), (E01 + E10) / (4.0 * y), (E12 + E21) / (4.0 * y)
     else:
-        z = 0.5 * math.sqrt(max(1.0 - E[0, 0] - E[1, 1] + E[2, 2], 0.0))
-        w, x, y = (E[1, 0] - E[0, 1]) / (4.0 * z), (E[0, 2] + E[2, 0]) / (4.0 * z), (E[1, 2] + E[2, 1]) / (4.0 * z)
+        z = 0.5 * math.sqrt(max(1.0 - E00 - E11 + E22, 0.0))
+        w, x, y = (E10 - E01) / (4.0 * z), (E02 + E20) / (4.0 * z), (E12 + E21) / (4.0 * z)
     sign = 2.0 if w >= 0.0 else -2.0
     return sign * x, sign * y, sign * z
 
@@ -92,11 +99,21 @@ def dls_damping(m: Model, smallest: float) -> float:
     return m.dls_max * (1.0 - ratio * ratio)
 
 
+@inline_kernel
+def chain_control_work(m: Model, n: int) -> tuple[NDArray[np.float64], ...]:
+    """The scratch of :func:`chain_control_torque` for n joints, k task rows: L (n, n), Y (k + 1, n),
+    Λ⁻¹ and its test copy (k, k) each, and the task vectors (2, k). Allocated once by a caller that steps
+    many times; every call overwrites it."""
+    k = m.n_axes + 3 if m.orient_on else m.n_axes
+    return np.empty((n, n)), np.empty((k + 1, n)), np.empty((k, k)), np.empty((k, k)), np.empty((2, k))
+
+
 @kernel
 def chain_control_torque(
     m: Model, q: NDArray[np.float64], qd: NDArray[np.float64], p: NDArray[np.float64], R: NDArray[np.float64],
     J: NDArray[np.float64], jdqd: NDArray[np.float64], M: NDArray[np.float64], h: NDArray[np.float64],
-    xr: NDArray[np.float64], fm: NDArray[np.float64],
+    xr: NDArray[np.float64], fm: NDArray[np.float64], work: tuple[NDArray[np.float64], ...] | None = None,
+    out: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """τ (n,) [N m] of the operational-space form of eq. `controleff` for any chain (docs/decisions.md,
     "Redundant and spatial arms"): the task is the first n_a linear rows of the geometric Jacobian J (6, n),
@@ -110,63 +127,59 @@ def chain_control_torque(
     which is ``J_tᵀ F + Nᵀ τ₀`` with F = Λ(a − J̇q̇) + J̄ᵀh − F̂, τ₀ = M q̈₀ + h and the dynamically
     consistent N = I − J̄ J_t. For a square, non-singular J_t it is :func:`control_torque`'s law.
     ``p``, ``R``: the end-effector's position and orientation; ``xr``: (3, 3) x_r's position, velocity and
-    acceleration per axis; ``fm``: (3,) the measured force. Small and dense: plain loops and Cholesky
-    factorisations, no LAPACK. A kernel of its own, not inlined: compiled and cached once for every caller
-    (the step's single runs and its batches), which halves a chain's first compile.
+    acceleration per axis; ``fm``: (3,) the measured force. ``work``: :func:`chain_control_work`'s arrays,
+    overwritten; ``out``: τ's array (n,), returned. Each None: allocated here. Small and dense: plain loops
+    and Cholesky factorisations, no LAPACK; with M = L Lᵀ and Y = L⁻¹ J_tᵀ (forward substitutions only),
+    J_t M⁻¹ J_tᵀ = Yᵀ Y. A kernel of its own, not inlined: compiled and cached once for every caller (the
+    step's single runs and its batches), which halves a chain's first compile.
     """
     n = q.shape[0]
     na = m.n_axes
     k = na + 3 if m.orient_on else na
     rows = (0, 1, 2, 3, 4, 5) if na == 3 else (0, 1, 3, 4, 5, 5)  # J's rows of the task, in order
-    work = np.empty(k * n + 2 * k * k + 2 * k + 2 * n + n * n)
-    at = 0
-    Jt = work[at:at + k * n].reshape((k, n))
-    at += k * n
-    for r in range(k):
-        for j in range(n):
-            Jt[r, j] = J[rows[r], j]
-    b = work[at:at + k]  # a − J̇_t q̇ − J_t q̈₀
-    at += k
+    L, Y, lam_inv, test, V = chain_control_work(m, n) if work is None else work
+    tau = np.empty(n) if out is None else out
+    b, F, qdd0 = V[0], V[1], Y[k]  # b = a − J̇_t q̇ − J_t q̈₀
     for a in range(na):
         v = 0.0
         for j in range(n):
             v += J[a, j] * qd[j]
         b[a] = xr[a, 2] + m.kd * (xr[a, 1] - v) + m.kp * (xr[a, 0] - p[a]) - jdqd[a]
     if m.orient_on:
-        e = orientation_error(R, m.orient_target)
+        e0, e1, e2 = orientation_error(R, m.orient_target)
         for r in range(3):
             w = 0.0
             for j in range(n):
                 w += J[3 + r, j] * qd[j]
-            b[na + r] = m.orient_kp * e[r] - m.orient_kd * w - jdqd[3 + r]
-    qdd0 = work[at:at + n]
-    at += n
-    qdd0[:] = 0.0
+            b[na + r] = m.orient_kp * (e0 if r == 0 else (e1 if r == 1 else e2)) - m.orient_kd * w - jdqd[3 + r]
+    for j in range(n):
+        qdd0[j] = 0.0
     if len(m.posture) == n:
         for j in range(n):
             qdd0[j] = m.posture_kp * (m.posture[j] - q[j]) - m.posture_kd * qd[j]
     for r in range(k):
+        t = b[r]
         for j in range(n):
-            b[r] -= Jt[r, j] * qdd0[j]
-    L = work[at:at + n * n].reshape((n, n))  # M = L Lᵀ
-    at += n * n
-    L[:, :] = M
-    cholesky_factor(L)
-    lam_inv = work[at:at + k * k].reshape((k, k))  # J_t M⁻¹ J_tᵀ
-    at += k * k
-    col = work[at:at + n]
-    at += n
-    for r in range(k):
-        cholesky_solve(L, Jt[r], col)  # M⁻¹ J_tᵀ e_r
-        for c in range(k):
-            s = 0.0
+            t -= J[rows[r], j] * qdd0[j]
+        b[r] = t
+    for i in range(n):
+        for j in range(n):
+            L[i, j] = M[i, j]
+    cholesky_factor(L)  # M = L Lᵀ
+    for r in range(k):  # Y_r = L⁻¹ J_t,rᵀ
+        jr = rows[r]
+        for i in range(n):
+            t = J[jr, i]
+            for c in range(i):
+                t -= L[i, c] * Y[r, c]
+            Y[r, i] = t / L[i, i]
+    for r in range(k):  # J_t M⁻¹ J_tᵀ = Yᵀ Y
+        for c in range(r + 1):
+            t = 0.0
             for j in range(n):
-                s += Jt[c, j] * col[j]
-            lam_inv[c, r] = s
-    test = work[at:at + k * k].reshape((k, k))
-    at += k * k
-    test[:, :] = lam_inv
-    for r in range(k):
+                t += Y[r, j] * Y[c, j]
+            lam_inv[r, c] = lam_inv[c, r] = t
+            test[r, c] = test[c, r] = t
         test[r, r] -= m.dls_threshold
     damping = 0.0
     if m.dls_threshold > 0.0 and not cholesky_factor(test):  # its smallest eigenvalue is under the threshold
@@ -174,16 +187,14 @@ def chain_control_torque(
     for r in range(k):
         lam_inv[r, r] += damping
     cholesky_factor(lam_inv)
-    F = work[at:at + k]
     cholesky_solve(lam_inv, b, F)  # Λ (a − J̇_t q̇ − J_t q̈₀)
     for a in range(na):
         F[a] -= fm[a]
-    tau = np.empty(n)
     for j in range(n):
-        s = h[j]
+        t = h[j]
         for r in range(k):
-            s += Jt[r, j] * F[r]
+            t += J[rows[r], j] * F[r]
         for c in range(n):
-            s += M[j, c] * qdd0[c]
-        tau[j] = s
+            t += M[j, c] * qdd0[c]
+        tau[j] = t
     return tau

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from smrac._jit import inline_kernel, kernel
 from smrac.arm import FRICTION_SPEED, _fk, _jacobian, _plant_forward_dynamics
 from smrac.brake import filter_acceleration, stopping_point
-from smrac.controller import chain_control_torque, control_torque
+from smrac.controller import chain_control_torque, chain_control_work, control_torque
 from smrac.layout import (
     COL,
     CSV_COLUMNS,
@@ -50,7 +50,7 @@ from smrac.layout import (
 from smrac.model import FORCE_CONSTANT, FORCE_PAPER, FORCE_TABLE, Arm, Model, Table
 from smrac.mrac import admittance_rk4, admittance_rk4_held, lyapunov
 from smrac.reference import region_of
-from smrac.robot.dynamics import ABA_COLUMNS, chain_aba, chain_terms, cholesky_factor
+from smrac.robot.dynamics import ABA_COLUMNS, TERMS_COLUMNS, chain_aba, chain_terms, cholesky_factor
 
 __all__ = ["COL", "CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "status_text", "step"]
 
@@ -243,10 +243,23 @@ def _chain_rk4(m: Model, plant: tuple, gravity: NDArray[np.float64], tau: NDArra
 
 
 @inline_kernel
-def _singular(J: NDArray[np.float64], na: int) -> bool:
-    """σ_min of J's position rows below MIN_SIGMA_J: J_v J_vᵀ − MIN_SIGMA_J² I is not positive definite."""
+def chain_workspace(m: Model) -> tuple:
+    """Every work array of a chain's step, for :func:`step`'s ``ws``: allocated once per run, so that a step
+    allocates nothing. In order: p (3,), R (3, 3), J (6, n), J̇q̇ (6,), M (n, n), h (n,) of the controller's
+    terms; the per-joint scratch of chain_terms and chain_aba (n, ABA_COLUMNS); the plant's RK4 stages
+    (9, n); the controller's scratch (:func:`smrac.controller.chain_control_work`); τ and the applied τ
+    (2, n); the measured and the true force (2, 3); and the Gram matrix of :func:`_singular` (n_a, n_a)."""
+    n = m.n_joints
+    return (np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n),
+            np.empty((n, max(ABA_COLUMNS, TERMS_COLUMNS))), np.empty((9, n)), chain_control_work(m, n),
+            np.empty((2, n)), np.empty((2, 3)), np.empty((m.n_axes, m.n_axes)))
+
+
+@inline_kernel
+def _singular(J: NDArray[np.float64], na: int, G: NDArray[np.float64]) -> bool:
+    """σ_min of J's position rows below MIN_SIGMA_J: J_v J_vᵀ − MIN_SIGMA_J² I is not positive definite.
+    ``G`` (na, na): work, overwritten."""
     n = J.shape[1]
-    G = np.empty((na, na))
     for r in range(na):
         for c in range(na):
             s = 0.0
@@ -259,12 +272,13 @@ def _singular(J: NDArray[np.float64], na: int) -> bool:
 
 @inline_kernel
 def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float, hand_y: float,
-         hand_z: float, out: NDArray[np.float64], row: NDArray[np.float64]) -> int:
+         hand_z: float, out: NDArray[np.float64], row: NDArray[np.float64], ws: tuple | None = None) -> int:
     """Advance state ``s`` by one dt into ``out`` and fill the log ``row``; return a status.
 
     ``arm``: None for the two-link closed form (numba compiles that case as its own step), else the
     chain's arrays (:data:`smrac.model.Arm`). ``hand_x, hand_y, hand_z`` [m]: the hand point coupled by
     the spring, NaN for none (``hand_z`` is read with 3 axes only). ``s`` and ``out`` may not alias.
+    ``ws``: a chain's work arrays (:func:`chain_workspace`), overwritten; None: allocated in the step.
     Status: OK, NO_REGION, NOT_FINITE or SINGULAR.
     """
     n = len(m.A_m)
@@ -284,10 +298,10 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     else:  # a chain: every term from one pass of its recursive dynamics (the controller's model)
         ctrl, plant, gravity = arm
         q, qd = s[Q0:Q0 + nj], s[qd0:qd0 + nj]
-        p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, nj)), np.empty(6)
-        M, h = np.empty((nj, nj)), np.empty(nj)
-        chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, h)
-        if _singular(J, na):
+        w = chain_workspace(m) if ws is None else ws
+        p, R, J, jdqd, M, h, W, V, cw, taus, forces, G = w
+        chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, h, W)
+        if _singular(J, na, G):
             return SINGULAR
         x, y, z = p[0], p[1], p[2]
         vx, vy, vz = 0.0, 0.0, 0.0
@@ -367,9 +381,10 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
         row[c_tau], row[c_tau + 1] = tau1, tau2
         row[c_tau_applied], row[c_tau_applied + 1] = ta1, ta2
     else:
-        fm = np.array((fmx, fmy, fmz))
-        tau = chain_control_torque(m, q, qd, p, R, J, jdqd, M, h, xr_next, fm)
-        applied = np.empty(nj)
+        fm, f = forces[0], forces[1]
+        fm[0], fm[1], fm[2] = fmx, fmy, fmz
+        tau = chain_control_torque(m, q, qd, p, R, J, jdqd, M, h, xr_next, fm, cw, taus[0])
+        applied = taus[1]
         for j in range(nj):
             if not math.isfinite(tau[j]):
                 return NOT_FINITE
@@ -379,8 +394,8 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
         if m.plant_external:
             out[Q0:Q0 + nj], out[qd0:qd0 + nj] = q, qd
         else:
-            _chain_rk4(m, plant, gravity, applied, np.array((fx, fy, fz)), q, qd,
-                       out[Q0:Q0 + nj], out[qd0:qd0 + nj])
+            f[0], f[1], f[2] = fx, fy, fz
+            _chain_rk4(m, plant, gravity, applied, f, q, qd, out[Q0:Q0 + nj], out[qd0:qd0 + nj], W, V)
     out[T] = (round(t / m.dt) + 1.0) * m.dt  # k dt exactly, no drift from summing dt
     row[T], row[c_f], row[c_f + 1] = t, fx, fy
     row[c_ee], row[c_ee + 1] = x, y
@@ -399,6 +414,24 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     return OK
 
 
+@inline_kernel
+def _run(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[np.float64],
+         log: NDArray[np.float64], arm: Arm, ws: tuple | None) -> tuple[int, int]:
+    """:func:`simulate`'s loop, with a chain's work arrays ``ws`` (None for the two-link arm)."""
+    n = log.shape[0]
+    buf = np.empty_like(state)
+    held = hands.shape[0] == 1
+    spatial = hands.shape[1] > 2
+    for k in range(n):
+        h = 0 if held else k
+        status = step(m, table, arm, state, hands[h, 0], hands[h, 1], hands[h, 2] if spatial else math.nan,
+                      buf, log[k], ws)
+        if status != OK:
+            return k, status
+        state[:] = buf
+    return n, OK
+
+
 @kernel
 def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[np.float64],
              log: NDArray[np.float64], arm: Arm = None) -> tuple[int, int]:
@@ -407,17 +440,8 @@ def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[
     ``hands``: (n, n_axes) hand points [m] (NaN: no hand) or (1, n_axes) for one point held
     throughout (2 columns are enough for 2 axes); ``log``: (n, len(LOG_COLUMNS)); ``arm``: a chain's
     arrays, None for the two-link arm. Returns (steps done, status); on a failure ``state`` is left at
-    the last good state.
+    the last good state. A chain's work arrays are allocated once here, not per step.
     """
-    n = log.shape[0]
-    buf = np.empty_like(state)
-    held = hands.shape[0] == 1
-    spatial = hands.shape[1] > 2
-    for k in range(n):
-        h = 0 if held else k
-        status = step(m, table, arm, state, hands[h, 0], hands[h, 1], hands[h, 2] if spatial else math.nan,
-                      buf, log[k])
-        if status != OK:
-            return k, status
-        state[:] = buf
-    return n, OK
+    if arm is None:
+        return _run(m, table, state, hands, log, arm, None)
+    return _run(m, table, state, hands, log, arm, chain_workspace(m))

@@ -36,7 +36,12 @@ symmetric positive definite and n is small, where it is 4–10 times faster than
 in numba (measured for n = 2, 3, 7: 0.09, 0.13, 0.43 µs against 0.95, 0.76, 1.6 µs, on a loaded
 machine; LAPACK's call, its checks and its allocations dominate at this size).
 
-Each kernel allocates its few work arrays with ``np.empty`` per call; the wrappers at the end allocate
+The plant needs q̈ alone: :func:`chain_aba` computes it by the articulated-body algorithm (ABA, ch. 7)
+in O(n), without M or a solve, on the same ChainArrays (a plant's payload and mass scale included).
+
+The kernels that a step calls take their per-joint scratch as one optional (n, k) array (``work``, k
+columns: POSE_COLUMNS, TERMS_COLUMNS, ABA_COLUMNS), which a caller that steps many times allocates once
+(:func:`smrac.step.chain_workspace`); without it each allocates its own. The wrappers at the end allocate
 numpy results for everyone else.
 """
 
@@ -511,7 +516,7 @@ def chain_forward_dynamics(c: ChainArrays, q: Arr, qd: Arr, tau: Arr, gravity: A
     n = c[0].shape[0]
     p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6)
     M, h, b = np.empty((n, n)), np.empty(n), np.empty(n)
-    chain_terms(c, q, qd, gravity, p, R, J, jdqd, M, h)
+    chain_terms(c, q, qd, gravity, p, R, J, jdqd, M, h, np.empty((n, TERMS_COLUMNS)))
     for i in range(n):
         b[i] = tau[i] + J[0, i] * f_ee[0] + J[1, i] * f_ee[1] + J[2, i] * f_ee[2] - h[i]
     _cholesky_solve(M, b, qdd)
@@ -527,7 +532,8 @@ def _vector(x: object, n: int) -> Arr:
 def _terms(chain: Chain, q: object, qd: object, gravity: object) -> tuple[Arr, Arr, Arr, Arr, Arr, Arr]:
     n = chain.n
     p, R, J, jdqd, M, h = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n)
-    chain_terms(chain.arrays, _vector(q, n), _vector(qd, n), _vector(gravity, 3), p, R, J, jdqd, M, h)
+    chain_terms(chain.arrays, _vector(q, n), _vector(qd, n), _vector(gravity, 3), p, R, J, jdqd, M, h,
+                np.empty((n, TERMS_COLUMNS)))  # with a work array, as the step calls it: one compile for both
     return p, R, J, jdqd, M, h
 
 
