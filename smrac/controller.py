@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from smrac._jit import inline_kernel, kernel
 from smrac.arm import _coriolis, _fk, _gravity, _jacobian, _jacobian_dot, _mass
 from smrac.model import Model
-from smrac.robot.dynamics import cholesky_factor, cholesky_solve, smallest_eigenvalue
+from smrac.robot.dynamics import cholesky_factor, cholesky_solve, smallest_eigenvalue_pd
 
 __all__ = ["chain_control_torque", "chain_control_work", "control_torque", "dls_damping", "orientation_error"]
 
@@ -102,10 +102,10 @@ def dls_damping(m: Model, smallest: float) -> float:
 @inline_kernel
 def chain_control_work(m: Model, n: int) -> tuple[NDArray[np.float64], ...]:
     """The scratch of :func:`chain_control_torque` for n joints, k task rows: L (n, n), Y (k + 1, n),
-    Λ⁻¹ and its test copy (k, k) each, and the task vectors (2, k). Allocated once by a caller that steps
+    Λ⁻¹ and its test copy (k, k) each, and the task vectors (4, k). Allocated once by a caller that steps
     many times; every call overwrites it."""
     k = m.n_axes + 3 if m.orient_on else m.n_axes
-    return np.empty((n, n)), np.empty((k + 1, n)), np.empty((k, k)), np.empty((k, k)), np.empty((2, k))
+    return np.empty((n, n)), np.empty((k + 1, n)), np.empty((k, k)), np.empty((k, k)), np.empty((4, k))
 
 
 @kernel
@@ -183,7 +183,7 @@ def chain_control_torque(
         test[r, r] -= m.dls_threshold
     damping = 0.0
     if m.dls_threshold > 0.0 and not cholesky_factor(test):  # its smallest eigenvalue is under the threshold
-        damping = dls_damping(m, smallest_eigenvalue(lam_inv))
+        damping = dls_damping(m, smallest_eigenvalue_pd(lam_inv, test, V[2], V[3]))
     for r in range(k):
         lam_inv[r, r] += damping
     cholesky_factor(lam_inv)

@@ -389,3 +389,25 @@ def test_an_edited_robot_kernel_reaches_a_cached_caller(tmp_path: pathlib.Path) 
     dynamics.write_text(edited, encoding="utf-8")
     after = probe()
     np.testing.assert_allclose(after - before, [0.85 * np.cos(0.8), 0.85 * np.sin(0.8), 0.0], rtol=0, atol=1e-12)
+
+
+def test_the_fast_smallest_eigenvalue_is_numpys() -> None:
+    """smallest_eigenvalue_pd (inverse iteration, certified, else Jacobi) against numpy's eigvalsh, on
+    positive definite matrices over nine decades of eigenvalues, with the two smallest nearly equal (where
+    the iteration converges slowly) and singular ones (where it must fall back)."""
+    from smrac.robot.dynamics import smallest_eigenvalue_pd
+
+    rng = np.random.default_rng(14)
+    for k in (1, 2, 3, 6):
+        L, x, y = np.empty((k, k)), np.empty(k), np.empty(k)
+        for trial in range(60):
+            Q, _ = np.linalg.qr(rng.normal(size=(k, k)))
+            eigenvalues = np.sort(10.0 ** rng.uniform(-6.0, 3.0, k))
+            if trial % 3 == 1 and k > 1:
+                eigenvalues[1] = eigenvalues[0] * (1.0 + 10.0 ** rng.uniform(-12.0, -1.0))
+            elif trial % 3 == 2:
+                eigenvalues[0] = 0.0
+            A = (Q * eigenvalues) @ Q.T
+            A = (A + A.T) / 2.0
+            expected = float(np.linalg.eigvalsh(A)[0])
+            assert abs(smallest_eigenvalue_pd(A, L, x, y) - expected) <= 1e-12 * float(np.abs(A).max())

@@ -71,6 +71,7 @@ __all__ = [
     "jacobian_dot_qd",
     "mass_matrix",
     "smallest_eigenvalue",
+    "smallest_eigenvalue_pd",
 ]
 
 Arr = NDArray[np.float64]
@@ -501,6 +502,60 @@ def smallest_eigenvalue(A: Arr) -> float:
     for i in range(1, k):
         least = min(least, B[i, i])
     return least
+
+
+#: the inverse iteration's stop: successive Rayleigh quotients within this, relative (a few ulps of rounding
+#: apart: the quotient's own error is then ~1e-14 relative for eigenvalue ratios λ_1/λ_2 up to 0.9)
+_INVERSE_ITERATION_RTOL = 1e-14
+_INVERSE_ITERATIONS = 200  #: then Jacobi (λ_1/λ_2 above ~0.99 converges slower than Jacobi's sweeps)
+
+
+@kernel
+def smallest_eigenvalue_pd(A: Arr, L: Arr, x: Arr, y: Arr) -> float:
+    """:func:`smallest_eigenvalue` of a symmetric positive (semi)definite A (k, k), fast: inverse iteration
+    on A = L Lᵀ from the ones vector, the Rayleigh quotient ``yᵀx / yᵀy`` of y = A⁻¹ x, until it settles.
+    ``L`` (k, k), ``x``, ``y`` (k,): work, overwritten.
+
+    The quotient is never below λ_min; it is certified to be λ_min, not a higher eigenvalue that a start
+    nearly orthogonal to the smallest's eigenvector settled on, by A − (ρ − δ) 1 being positive definite
+    (δ = 64 k ε ‖A‖_F, above the factorisation's rounding): every eigenvalue then exceeds ρ − δ. When A
+    is singular to working precision, the iteration does not settle or the certificate fails, it falls
+    back to the Jacobi sweeps. Five to ten times cheaper than those where λ_min is well below the rest
+    (a damped operational-space inertia), and as accurate: ~ε ‖A‖."""
+    k = A.shape[0]
+    norm = 0.0
+    for i in range(k):
+        x[i] = 1.0
+        for j in range(k):
+            L[i, j] = A[i, j]
+            norm += A[i, j] * A[i, j]
+    if not cholesky_factor(L):
+        return smallest_eigenvalue(A)
+    rho = math.inf
+    settled = False
+    for _ in range(_INVERSE_ITERATIONS):
+        cholesky_solve(L, x, y)
+        yx = yy = 0.0
+        for i in range(k):
+            yx += y[i] * x[i]
+            yy += y[i] * y[i]
+        quotient = yx / yy
+        scale = 1.0 / math.sqrt(yy)
+        for i in range(k):
+            x[i] = y[i] * scale
+        settled = abs(quotient - rho) <= _INVERSE_ITERATION_RTOL * quotient
+        rho = quotient
+        if settled:
+            break
+    shift = rho - 64.0 * k * 2.220446049250313e-16 * math.sqrt(norm)
+    if settled and shift > 0.0:
+        for i in range(k):
+            for j in range(k):
+                L[i, j] = A[i, j]
+            L[i, i] -= shift
+        if cholesky_factor(L):
+            return rho
+    return smallest_eigenvalue(A)
 
 
 @kernel
