@@ -11,7 +11,9 @@ share the machine's state, it times:
 - ``chain_terms`` called from compiled code (a numba loop over the states: what the closed-loop step pays);
 - pinocchio from Python: ``crba + nonLinearEffects + computeFrameJacobian`` (the target's yardstick), and
   the same plus ``forwardKinematics(q, v, 0) + updateFramePlacement + getFrameClassicalAcceleration``, which
-  adds J̇q̇ so that both compute the same six terms.
+  adds J̇q̇ so that both compute the same six terms;
+- the plant's forward dynamics: ``chain_aba`` from compiled code (what each of the plant's four RK4 stages
+  pays) against pinocchio's ``aba`` from Python.
 
 It prints the median µs per call over the rounds, the ratios to pinocchio's and the load average. One
 untimed round first warms the caches (and compiles on a cold numba cache). The target for the Panda:
@@ -32,6 +34,7 @@ from numpy.typing import NDArray
 
 from smrac._jit import load_numba
 from smrac.robot import Chain, ChainArrays, chain_terms, load_chain, resolve_arm
+from smrac.robot.dynamics import ABA_COLUMNS, TERMS_COLUMNS, chain_aba
 
 ARMS = ("two_link", "three_link", "panda")
 TARGET_US = 10.0
@@ -39,15 +42,21 @@ TARGET_US = 10.0
 Arr = NDArray[np.float64]
 
 
-def _loop(c: ChainArrays, Q: Arr, QD: Arr, gravity: Arr, p: Arr, R: Arr, J: Arr, jdqd: Arr, M: Arr, h: Arr) -> None:
+def _loop(c: ChainArrays, Q: Arr, QD: Arr, gravity: Arr, p: Arr, R: Arr, J: Arr, jdqd: Arr, M: Arr, h: Arr,
+          work: Arr) -> None:
     for k in range(Q.shape[0]):
-        chain_terms(c, Q[k], QD[k], gravity, p, R, J, jdqd, M, h)
+        chain_terms(c, Q[k], QD[k], gravity, p, R, J, jdqd, M, h, work)
 
 
-def _compiled_loop() -> Any:
-    """:func:`_loop` compiled without numba's disk cache: numba would keep, in a cached copy, the
-    chain_terms of when it was cached (it keys a file's cache on that file alone, smrac._jit)."""
-    return load_numba().njit(nogil=True)(_loop)
+def _aba_loop(c: ChainArrays, Q: Arr, QD: Arr, TAU: Arr, gravity: Arr, f: Arr, qdd: Arr, work: Arr) -> None:
+    for k in range(Q.shape[0]):
+        chain_aba(c, Q[k], QD[k], TAU[k], gravity, f, 0.0, qdd, work)
+
+
+def _compiled(loop: Callable[..., None]) -> Any:
+    """``loop`` compiled without numba's disk cache: numba would keep, in a cached copy, the kernels of
+    when it was cached (it keys a file's cache on that file alone, smrac._jit)."""
+    return load_numba().njit(nogil=True)(loop)
 
 
 def _pinocchio(chain: Chain) -> tuple[Any, Any, int]:
@@ -78,21 +87,30 @@ def bench(name: str, states: int, rounds: int) -> dict[str, float]:
     rng = np.random.default_rng(0)
     Q = np.ascontiguousarray(rng.uniform(-np.pi, np.pi, (states, n)))
     QD = np.ascontiguousarray(rng.normal(0.0, 1.0, (states, n)))
+    TAU = np.ascontiguousarray(rng.normal(0.0, 10.0, (states, n)))
     g = np.array([0.0, 0.0, -9.81])
     p, R, J, jdqd, M, h = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n)
-    qs, qds = list(Q), list(QD)
+    qs, qds, taus = list(Q), list(QD), list(TAU)
+    work, aba_work, qdd, f = np.empty((n, TERMS_COLUMNS)), np.empty((n, ABA_COLUMNS)), np.empty(n), np.zeros(3)
     model, data, frame = _pinocchio(chain)
     world = pin.LOCAL_WORLD_ALIGNED
     zero = np.zeros(n)
 
     def ours_python() -> None:
         for q, qd in zip(qs, qds, strict=True):
-            chain_terms(c, q, qd, g, p, R, J, jdqd, M, h)
+            chain_terms(c, q, qd, g, p, R, J, jdqd, M, h, work)
 
-    loop = _compiled_loop()
+    loop, aba_loop = _compiled(_loop), _compiled(_aba_loop)
 
     def ours_compiled() -> None:
-        loop(c, Q, QD, g, p, R, J, jdqd, M, h)
+        loop(c, Q, QD, g, p, R, J, jdqd, M, h, work)
+
+    def ours_aba() -> None:
+        aba_loop(c, Q, QD, TAU, g, f, qdd, aba_work)
+
+    def pin_aba() -> None:
+        for q, qd, tau in zip(qs, qds, taus, strict=True):
+            pin.aba(model, data, q, qd, tau)
 
     def pin_three() -> None:
         for q, qd in zip(qs, qds, strict=True):
@@ -109,7 +127,8 @@ def bench(name: str, states: int, rounds: int) -> dict[str, float]:
             pin.nonLinearEffects(model, data, q, qd)
             pin.computeFrameJacobian(model, data, q, frame, world)
 
-    runs = {"ours_python": ours_python, "ours_compiled": ours_compiled, "pin_three": pin_three, "pin_six": pin_six}
+    runs = {"ours_python": ours_python, "ours_compiled": ours_compiled, "pin_three": pin_three, "pin_six": pin_six,
+            "ours_aba": ours_aba, "pin_aba": pin_aba}
     for run in runs.values():  # warm-up (and a compile on a cold cache)
         run()
     times: dict[str, list[float]] = {key: [] for key in runs}
@@ -126,13 +145,14 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     print(f"{'arm':<11} {'n':>2}  {'chain_terms':>11}  {'compiled':>9}  {'pin 3 calls':>11}  {'ratio':>5}  "
-          f"{'pin 6 calls':>11}  {'ratio':>5}   (median µs per call)")
+          f"{'pin 6 calls':>11}  {'ratio':>5}  {'aba':>5}  {'pin aba':>7}   (median µs per call)")
     results = {}
     for name in ARMS:
         r = results[name] = bench(name, args.states, args.rounds)
         print(f"{name:<11} {int(r['n']):>2}  {r['ours_python']:>11.2f}  {r['ours_compiled']:>9.2f}  "
               f"{r['pin_three']:>11.2f}  {r['ours_python'] / r['pin_three']:>5.2f}  "
-              f"{r['pin_six']:>11.2f}  {r['ours_python'] / r['pin_six']:>5.2f}")
+              f"{r['pin_six']:>11.2f}  {r['ours_python'] / r['pin_six']:>5.2f}  {r['ours_aba']:>5.2f}  "
+              f"{r['pin_aba']:>7.2f}")
     print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     panda = results["panda"]
     met = panda["ours_python"] <= TARGET_US and panda["ours_python"] <= panda["pin_three"]

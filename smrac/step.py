@@ -226,7 +226,9 @@ def _chain_rk4(m: Model, plant: tuple, gravity: NDArray[np.float64], tau: NDArra
     k1, k2, k3, k4 = V[0], V[1], V[2], V[3]  # q̈ at the four stages
     r2, r3, r4 = V[4], V[5], V[6]  # q̇ at stages 2-4 (stage 1's is qd)
     qs, tn = V[7], V[8]  # a stage's q (its q̇ is r2, r3 or r4), and its net torque
-    chain_accel(m, plant, gravity, q, qd, tau, f, k1, tn, W)
+    for j in range(n):  # stage 1 on copies in V too: chain_aba sees one array type, and compiles once
+        qs[j], r4[j] = q[j], qd[j]
+    chain_accel(m, plant, gravity, qs, r4, tau, f, k1, tn, W)
     for j in range(n):
         qs[j], r2[j] = q[j] + 0.5 * h * qd[j], qd[j] + 0.5 * h * k1[j]
     chain_accel(m, plant, gravity, qs, r2, tau, f, k2, tn, W)
@@ -414,12 +416,21 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     return OK
 
 
-@inline_kernel
-def _run(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[np.float64],
-         log: NDArray[np.float64], arm: Arm, ws: tuple | None) -> tuple[int, int]:
-    """:func:`simulate`'s loop, with a chain's work arrays ``ws`` (None for the two-link arm)."""
+@kernel
+def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[np.float64],
+             log: NDArray[np.float64], arm: Arm = None) -> tuple[int, int]:
+    """Run ``len(log)`` steps from ``state`` (updated in place), the hand of step k in ``hands[k]``.
+
+    ``hands``: (n, n_axes) hand points [m] (NaN: no hand) or (1, n_axes) for one point held
+    throughout (2 columns are enough for 2 axes); ``log``: (n, len(LOG_COLUMNS)); ``arm``: a chain's
+    arrays, None for the two-link arm. Returns (steps done, status); on a failure ``state`` is left at
+    the last good state. A chain's work arrays are allocated once here, not per step (for the two-link
+    arm too, unused: one step inlined, where a branch on ``arm`` here had numba compile two, doubling the
+    chain's first compile).
+    """
     n = log.shape[0]
     buf = np.empty_like(state)
+    ws = chain_workspace(m)
     held = hands.shape[0] == 1
     spatial = hands.shape[1] > 2
     for k in range(n):
@@ -430,18 +441,3 @@ def _run(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[np.f
             return k, status
         state[:] = buf
     return n, OK
-
-
-@kernel
-def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[np.float64],
-             log: NDArray[np.float64], arm: Arm = None) -> tuple[int, int]:
-    """Run ``len(log)`` steps from ``state`` (updated in place), the hand of step k in ``hands[k]``.
-
-    ``hands``: (n, n_axes) hand points [m] (NaN: no hand) or (1, n_axes) for one point held
-    throughout (2 columns are enough for 2 axes); ``log``: (n, len(LOG_COLUMNS)); ``arm``: a chain's
-    arrays, None for the two-link arm. Returns (steps done, status); on a failure ``state`` is left at
-    the last good state. A chain's work arrays are allocated once here, not per step.
-    """
-    if arm is None:
-        return _run(m, table, state, hands, log, arm, None)
-    return _run(m, table, state, hands, log, arm, chain_workspace(m))
