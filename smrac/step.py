@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from smrac._jit import inline_kernel, kernel
 from smrac.arm import FRICTION_SPEED, _fk, _jacobian, _plant_forward_dynamics
 from smrac.brake import filter_acceleration, stopping_point
-from smrac.controller import chain_control_torque, control_torque
+from smrac.controller import chain_control_torque, chain_control_work, control_torque
 from smrac.layout import (
     COL,
     CSV_COLUMNS,
@@ -50,7 +50,7 @@ from smrac.layout import (
 from smrac.model import FORCE_CONSTANT, FORCE_PAPER, FORCE_TABLE, Arm, Model, Table
 from smrac.mrac import admittance_rk4, admittance_rk4_held, lyapunov
 from smrac.reference import region_of
-from smrac.robot.dynamics import chain_terms, cholesky_factor, cholesky_solve
+from smrac.robot.dynamics import ABA_COLUMNS, TERMS_COLUMNS, chain_aba, chain_terms, cholesky_factor
 
 __all__ = ["COL", "CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "status_text", "step"]
 
@@ -198,45 +198,46 @@ def _arm_rk4(m: Model, tau1: float, tau2: float, fx: float, fy: float,
 @inline_kernel
 def chain_accel(m: Model, plant: tuple, gravity: NDArray[np.float64], q: NDArray[np.float64],
                 qd: NDArray[np.float64], tau: NDArray[np.float64], f: NDArray[np.float64], qdd: NDArray[np.float64],
-                p: NDArray[np.float64], R: NDArray[np.float64], J: NDArray[np.float64], jdqd: NDArray[np.float64],
-                M: NDArray[np.float64], h: NDArray[np.float64], b: NDArray[np.float64]) -> None:
+                tau_net: NDArray[np.float64], W: NDArray[np.float64]) -> None:
     """q̈ of a chain plant into ``qdd``: ``(M + I_a) q̈ = τ + J_vᵀ F_ext − h − b q̇ − f_c tanh(q̇ / FRICTION_SPEED)``
-    (the two-link's :func:`smrac.arm._plant_forward_dynamics`, for any chain). ``p`` .. ``b``: work arrays,
-    overwritten (passed one by one: a tuple of arrays costs numba a reference count per array per call)."""
+    (the two-link's :func:`smrac.arm._plant_forward_dynamics`, for any chain), by the articulated-body
+    algorithm (:func:`smrac.robot.dynamics.chain_aba`). ``tau_net`` (n,), ``W`` (n, ≥ ABA_COLUMNS): work
+    arrays, overwritten."""
     n = q.shape[0]
-    chain_terms(plant, q, qd, gravity, p, R, J, jdqd, M, h)
     for j in range(n):
-        M[j, j] += m.armature
-        b[j] = tau[j] + J[0, j] * f[0] + J[1, j] * f[1] + J[2, j] * f[2] - h[j]
+        tau_net[j] = tau[j]
         if m.damping != 0.0 or m.friction != 0.0:
-            b[j] -= m.damping * qd[j] + m.friction * math.tanh(qd[j] / FRICTION_SPEED)
-    cholesky_factor(M)
-    cholesky_solve(M, b, qdd)
+            tau_net[j] -= m.damping * qd[j] + m.friction * math.tanh(qd[j] / FRICTION_SPEED)
+    chain_aba(plant, q, qd, tau_net, gravity, f, m.armature, qdd, W)
 
 
 @kernel
 def _chain_rk4(m: Model, plant: tuple, gravity: NDArray[np.float64], tau: NDArray[np.float64],
                f: NDArray[np.float64], q: NDArray[np.float64], qd: NDArray[np.float64],
-               q_out: NDArray[np.float64], qd_out: NDArray[np.float64]) -> None:
+               q_out: NDArray[np.float64], qd_out: NDArray[np.float64], work: NDArray[np.float64] | None = None,
+               stages: NDArray[np.float64] | None = None) -> None:
     """Classic RK4 over dt of a chain plant with τ and F_ext held (:func:`_arm_rk4` for any chain). A kernel
-    of its own, compiled once for every caller."""
+    of its own, compiled once for every caller. ``work`` (n, ≥ ABA_COLUMNS) and ``stages`` (≥ 9, n): scratch,
+    overwritten (None: allocated here; the step passes its own, so that it allocates nothing)."""
     h = m.dt
     n = q.shape[0]
-    p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6)
-    M, hv, b = np.empty((n, n)), np.empty(n), np.empty(n)
-    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)  # q̈ at the four stages
-    r2, r3, r4 = np.empty(n), np.empty(n), np.empty(n)  # q̇ at stages 2-4 (stage 1's is qd)
-    qs = np.empty(n)  # a stage's q; its q̇ is r2, r3 or r4
-    chain_accel(m, plant, gravity, q, qd, tau, f, k1, p, R, J, jdqd, M, hv, b)
+    W = np.empty((n, ABA_COLUMNS)) if work is None else work
+    V = np.empty((9, n)) if stages is None else stages
+    k1, k2, k3, k4 = V[0], V[1], V[2], V[3]  # q̈ at the four stages
+    r2, r3, r4 = V[4], V[5], V[6]  # q̇ at stages 2-4 (stage 1's is qd)
+    qs, tn = V[7], V[8]  # a stage's q (its q̇ is r2, r3 or r4), and its net torque
+    for j in range(n):  # stage 1 on copies in V too: chain_aba sees one array type, and compiles once
+        qs[j], r4[j] = q[j], qd[j]
+    chain_accel(m, plant, gravity, qs, r4, tau, f, k1, tn, W)
     for j in range(n):
         qs[j], r2[j] = q[j] + 0.5 * h * qd[j], qd[j] + 0.5 * h * k1[j]
-    chain_accel(m, plant, gravity, qs, r2, tau, f, k2, p, R, J, jdqd, M, hv, b)
+    chain_accel(m, plant, gravity, qs, r2, tau, f, k2, tn, W)
     for j in range(n):
         qs[j], r3[j] = q[j] + 0.5 * h * r2[j], qd[j] + 0.5 * h * k2[j]
-    chain_accel(m, plant, gravity, qs, r3, tau, f, k3, p, R, J, jdqd, M, hv, b)
+    chain_accel(m, plant, gravity, qs, r3, tau, f, k3, tn, W)
     for j in range(n):
         qs[j], r4[j] = q[j] + h * r3[j], qd[j] + h * k3[j]
-    chain_accel(m, plant, gravity, qs, r4, tau, f, k4, p, R, J, jdqd, M, hv, b)
+    chain_accel(m, plant, gravity, qs, r4, tau, f, k4, tn, W)
     w = h / 6.0
     for j in range(n):
         q_out[j] = q[j] + w * (qd[j] + 2.0 * r2[j] + 2.0 * r3[j] + r4[j])
@@ -244,10 +245,23 @@ def _chain_rk4(m: Model, plant: tuple, gravity: NDArray[np.float64], tau: NDArra
 
 
 @inline_kernel
-def _singular(J: NDArray[np.float64], na: int) -> bool:
-    """σ_min of J's position rows below MIN_SIGMA_J: J_v J_vᵀ − MIN_SIGMA_J² I is not positive definite."""
+def chain_workspace(m: Model) -> tuple:
+    """Every work array of a chain's step, for :func:`step`'s ``ws``: allocated once per run, so that a step
+    allocates nothing. In order: p (3,), R (3, 3), J (6, n), J̇q̇ (6,), M (n, n), h (n,) of the controller's
+    terms; the per-joint scratch of chain_terms and chain_aba (n, ABA_COLUMNS); the plant's RK4 stages
+    (9, n); the controller's scratch (:func:`smrac.controller.chain_control_work`); τ and the applied τ
+    (2, n); the measured and the true force (2, 3); and the Gram matrix of :func:`_singular` (n_a, n_a)."""
+    n = m.n_joints
+    return (np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n),
+            np.empty((n, max(ABA_COLUMNS, TERMS_COLUMNS))), np.empty((9, n)), chain_control_work(m, n),
+            np.empty((2, n)), np.empty((2, 3)), np.empty((m.n_axes, m.n_axes)))
+
+
+@inline_kernel
+def _singular(J: NDArray[np.float64], na: int, G: NDArray[np.float64]) -> bool:
+    """σ_min of J's position rows below MIN_SIGMA_J: J_v J_vᵀ − MIN_SIGMA_J² I is not positive definite.
+    ``G`` (na, na): work, overwritten."""
     n = J.shape[1]
-    G = np.empty((na, na))
     for r in range(na):
         for c in range(na):
             s = 0.0
@@ -260,12 +274,13 @@ def _singular(J: NDArray[np.float64], na: int) -> bool:
 
 @inline_kernel
 def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float, hand_y: float,
-         hand_z: float, out: NDArray[np.float64], row: NDArray[np.float64]) -> int:
+         hand_z: float, out: NDArray[np.float64], row: NDArray[np.float64], ws: tuple | None = None) -> int:
     """Advance state ``s`` by one dt into ``out`` and fill the log ``row``; return a status.
 
     ``arm``: None for the two-link closed form (numba compiles that case as its own step), else the
     chain's arrays (:data:`smrac.model.Arm`). ``hand_x, hand_y, hand_z`` [m]: the hand point coupled by
     the spring, NaN for none (``hand_z`` is read with 3 axes only). ``s`` and ``out`` may not alias.
+    ``ws``: a chain's work arrays (:func:`chain_workspace`), overwritten; None: allocated in the step.
     Status: OK, NO_REGION, NOT_FINITE or SINGULAR.
     """
     n = len(m.A_m)
@@ -285,10 +300,10 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     else:  # a chain: every term from one pass of its recursive dynamics (the controller's model)
         ctrl, plant, gravity = arm
         q, qd = s[Q0:Q0 + nj], s[qd0:qd0 + nj]
-        p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, nj)), np.empty(6)
-        M, h = np.empty((nj, nj)), np.empty(nj)
-        chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, h)
-        if _singular(J, na):
+        w = chain_workspace(m) if ws is None else ws
+        p, R, J, jdqd, M, h, W, V, cw, taus, forces, G = w
+        chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, h, W)
+        if _singular(J, na, G):
             return SINGULAR
         x, y, z = p[0], p[1], p[2]
         vx, vy, vz = 0.0, 0.0, 0.0
@@ -368,9 +383,10 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
         row[c_tau], row[c_tau + 1] = tau1, tau2
         row[c_tau_applied], row[c_tau_applied + 1] = ta1, ta2
     else:
-        fm = np.array((fmx, fmy, fmz))
-        tau = chain_control_torque(m, q, qd, p, R, J, jdqd, M, h, xr_next, fm)
-        applied = np.empty(nj)
+        fm, f = forces[0], forces[1]
+        fm[0], fm[1], fm[2] = fmx, fmy, fmz
+        tau = chain_control_torque(m, q, qd, p, R, J, jdqd, M, h, xr_next, fm, cw, taus[0])
+        applied = taus[1]
         for j in range(nj):
             if not math.isfinite(tau[j]):
                 return NOT_FINITE
@@ -380,8 +396,8 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
         if m.plant_external:
             out[Q0:Q0 + nj], out[qd0:qd0 + nj] = q, qd
         else:
-            _chain_rk4(m, plant, gravity, applied, np.array((fx, fy, fz)), q, qd,
-                       out[Q0:Q0 + nj], out[qd0:qd0 + nj])
+            f[0], f[1], f[2] = fx, fy, fz
+            _chain_rk4(m, plant, gravity, applied, f, q, qd, out[Q0:Q0 + nj], out[qd0:qd0 + nj], W, V)
     out[T] = (round(t / m.dt) + 1.0) * m.dt  # k dt exactly, no drift from summing dt
     row[T], row[c_f], row[c_f + 1] = t, fx, fy
     row[c_ee], row[c_ee + 1] = x, y
@@ -408,16 +424,19 @@ def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[
     ``hands``: (n, n_axes) hand points [m] (NaN: no hand) or (1, n_axes) for one point held
     throughout (2 columns are enough for 2 axes); ``log``: (n, len(LOG_COLUMNS)); ``arm``: a chain's
     arrays, None for the two-link arm. Returns (steps done, status); on a failure ``state`` is left at
-    the last good state.
+    the last good state. A chain's work arrays are allocated once here, not per step (for the two-link
+    arm too, unused: one step inlined, where a branch on ``arm`` here had numba compile two, doubling the
+    chain's first compile).
     """
     n = log.shape[0]
     buf = np.empty_like(state)
+    ws = chain_workspace(m)
     held = hands.shape[0] == 1
     spatial = hands.shape[1] > 2
     for k in range(n):
         h = 0 if held else k
         status = step(m, table, arm, state, hands[h, 0], hands[h, 1], hands[h, 2] if spatial else math.nan,
-                      buf, log[k])
+                      buf, log[k], ws)
         if status != OK:
             return k, status
         state[:] = buf
