@@ -8,8 +8,9 @@ same sum. What depends on the arm is sampled, and said to be:
 
 - **The configurations.** The box's rays from x_d (its corners, edge midpoints, face centres and seeded
   interior points), each reached by continuation on the initial configuration's IK branch
-  (:func:`smrac.workspace.check_box`), with the orientation at its target and the null space at rest
-  (``q̇ = J_t⁺ (ẋ, 0)``). A run whose null space drifts is off these configurations.
+  (:func:`smrac.workspace.check_box`), with the orientation at its target and the joint speed the law
+  produces from rest (``q̇ = J̄ (ẋ, 0)``, the dynamically consistent inverse). A run whose null space
+  drifts is off these configurations.
 - **The torque (eq. T9).** At each configuration the command is affine in the task command a and the
   measured force, and quadratic plus linear in ẋ, so its largest |τ_j| over the envelope's box of a and
   ẋ and ball of F is bounded by norms, exactly there (the coefficients are read off the controller's
@@ -72,11 +73,14 @@ class ChainProbe:
     limits: tuple[float, ...]
 
 
-def _task_pinv(J: Arr, na: int, orient: bool) -> Arr:
-    """(n, na): q̇ = P ẋ, the least-norm joint speed with the task's linear rows at ẋ and its angular rows
-    (with the orientation task) at rest."""
+def _task_inverse(J: Arr, M: Arr, na: int, orient: bool) -> Arr:
+    """(n, na): q̇ = P ẋ with the task's linear rows at ẋ and its angular rows (with the orientation task) at
+    rest, by the dynamically consistent inverse J̄ = M⁻¹ J_tᵀ (J_t M⁻¹ J_tᵀ)⁻¹: the joint speed the law
+    itself produces from rest on its model (its null-space part is then zero in M's metric)."""
     rows = [*range(na), *((3, 4, 5) if orient and na == 3 else ())]
-    P = np.linalg.pinv(J[rows])
+    Jt = J[rows]
+    MJ = np.linalg.solve(M, Jt.T)
+    P = MJ @ np.linalg.pinv(Jt @ MJ)
     return np.ascontiguousarray(P[:, :na])
 
 
@@ -107,9 +111,9 @@ def torque_coefficients(probe: ChainProbe) -> tuple[Arr, Arr]:
     for i in range(rays):
         for k in range(points):
             q = np.ascontiguousarray(probe.configurations[i, k])
-            p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6)
-            chain_terms(probe.ctrl, q, zero_v, probe.gravity, p, R, J, jdqd, np.empty((n, n)), np.empty(n))
-            P = P_all[i, k] = _task_pinv(J, na, bool(m.orient_on))
+            p, R, J, jdqd, M = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6), np.empty((n, n))
+            chain_terms(probe.ctrl, q, zero_v, probe.gravity, p, R, J, jdqd, M, np.empty(n))
+            P = P_all[i, k] = _task_inverse(J, M, na, bool(m.orient_on))
             c = _command(m, probe, q, zero_v, zero_a, zero_f)
             A = np.column_stack([_command(m, probe, q, zero_v, eye[a], zero_f) - c for a in range(na)])
 
@@ -150,6 +154,10 @@ class ChainBounds:
 
     def region(self, walls: list[list[float]], e: float) -> tuple[float, float]:
         return _radii(tuple(float(v) for v in self.probe.x_d), walls, e)  # type: ignore[arg-type]
+
+    def hold_torque(self) -> Arr:
+        """|τ_j| at rest at x_d with no force: the first step's command (the actuators start at zero)."""
+        return np.asarray(self._coef[0, 0, :, 3])
 
     def torque(self, region: tuple[float, float], speed: float, accel: float,
                f_meas: float) -> tuple[Arr, float]:

@@ -183,7 +183,8 @@ def plan(config: SimConfig, arm: ArmGeometry | ChainProbe | None) -> ControllerP
         return ControllerPlan(name, models, partition, filter_walls=walls, brake=float(config.brake_decel),
                               hedge=True, accel_cap=float(config.accel_limit), speed_cap=float(config.speed_limit),
                               certificate=cert, tracking=tracking,
-                              notes=(*notes, _tracking_note(walls, tracking, config), *uncovered(config)))
+                              notes=(*notes, _tracking_note(walls, tracking, config, isinstance(arm, ChainProbe)),
+                                     *uncovered(config)))
     fixed = models[1:2] if name == "stiff" else models[:1]
     if name in ("compliant", "stiff"):
         return ControllerPlan(name, fixed, _EVERYWHERE, adaptive=False)
@@ -236,7 +237,7 @@ def uncovered(config: SimConfig) -> tuple[str, ...]:
                    f"1 ± {config.mass_tolerance:g}: the certificate does not cover this run")
     bias = math.hypot(*config.sensor_bias)
     if config.sensor_noise > 0.0 or bias > 0.0 or config.sensor_cutoff > 0.0 or config.sensor_deadband > 0.0:
-        reach = bias + config.sensor_deadband + 4.0 * math.sqrt(2.0) * config.sensor_noise
+        reach = bias + config.sensor_deadband + 4.0 * math.sqrt(len(config.x_d)) * config.sensor_noise
         if reach > config.sensor_error:
             out.append(f"the sensor's bias, deadband and 4σ noise reach {reach:.3g} N, beyond sensor_error = "
                        f"{config.sensor_error:g} N: the certificate does not cover this run")
@@ -246,12 +247,16 @@ def uncovered(config: SimConfig) -> tuple[str, ...]:
     return tuple(out)
 
 
-def _tracking_note(walls: tuple[tuple[float, float], ...], tracking: TrackingCertificate, config: SimConfig) -> str:
+def _tracking_note(walls: tuple[tuple[float, float], ...], tracking: TrackingCertificate, config: SimConfig,
+                   chain: bool) -> str:
     inner = ", ".join(f"{lo:+.4g} ≤ Δ_1{AXIS_NAMES[a]} ≤ {hi:+.4g} m" for a, (lo, hi) in enumerate(walls))
     return (f"controller {config.controller}: the braking filter (a_b = {config.brake_decel:g} m/s², "
             f"|ẍ_r| ≤ {config.accel_limit:g} m/s², |ẋ_r| ≤ {config.speed_limit:g} m/s) keeps {inner}: L less the "
-            f"derived tracking margin {tracking.margin * 1e3:.3g} mm, the wall that faces the base where the "
-            f"torque the arm needs stays within its limits (bound {tracking.torque_ratio:.3f} of τ_max)")
+            f"derived tracking margin {tracking.margin * 1e3:.3g} mm"
+            + (", the wall that faces the base where the torque the arm needs stays within its limits"
+               if not chain else " (no wall moved: a chain's torque must fit "
+               "over the whole box)")
+            + f" (bound {tracking.torque_ratio:.3f} of τ_max)")
 
 
 def _walls_note(walls: tuple[tuple[float, float], ...], config: SimConfig) -> str:

@@ -29,9 +29,9 @@ FILTER_ASSUMPTIONS = (
     "per axis; both caps always meet the braking filter's interval (eq. T1)",
     "the human force is |F| ≤ F_max and held over each step; the controller measures F_meas with "
     "|F_meas − F| ≤ sensor_error and saturates it at F_max",
-    "the plant is the arm's URDF with link masses within 1 ± mass_tolerance, a point payload at the "
-    "end-effector in [0, payload_max], and rotor inertia, viscous damping and Coulomb friction each between 0 "
-    "and the configured value",
+    "the plant is the arm's URDF with every link's mass (on a chain, and inertia) scaled by one common factor "
+    "within 1 ± mass_tolerance, a point payload at the end-effector in [0, payload_max], and rotor inertia, "
+    "viscous damping and Coulomb friction each between 0 and the configured value",
     "every step starts from the state the loop left (the run starts at rest at x_d): a live change of a "
     "setting restarts the argument",
     "the plant's one-step residual ρ̄ is bounded by seeded sampling of the envelope (eq. T5), times "
@@ -43,8 +43,9 @@ FILTER_ASSUMPTIONS = (
 #: replaces the last of FILTER_ASSUMPTIONS.
 CHAIN_ASSUMPTIONS = (
     "the arm stays on its initial configuration's IK branch, with the orientation (spatial arms with 6 or more "
-    "joints) at its target and the null space at rest (q̇ = J_t⁺ ẋ): the configurations of eqs. T5 and T9 are "
-    "those; the posture task pulls the null space back but nothing bounds its drift",
+    "joints) at its target and the joint speed the law produces from rest (q̇ = J̄ ẋ, the dynamically "
+    "consistent inverse): the configurations of eqs. T5 and T9 are those; the posture task pulls the null "
+    "space back but nothing bounds its drift",
     "the box is reached at sampled points only (its corners, edge midpoints, face centres and 64 seeded points, "
     "each by continuation along the ray from x_d): sampled, not proven",
     "the torque bound (eq. T9) is exact at each of those configurations over the envelope's commands, speeds "
@@ -136,9 +137,16 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
     return SafetyReport(feasible=feasible, reason=reason, guarantee=guarantee, partition=cert.as_dict(),
                         tracking=tracking, filter_walls=walls, inner_margin=float(config.inner_margin),
                         brake_decel=float(config.brake_decel), largest_box=largest, failures=tuple(failures),
-                        assumptions=(*cert.assumptions, *(FILTER_ASSUMPTIONS if probe is None else
-                                                          FILTER_ASSUMPTIONS[:-1])),
-                        sampled=() if probe is None else CHAIN_ASSUMPTIONS)
+                        assumptions=(*cert.assumptions, *(FILTER_ASSUMPTIONS[:-1] if on_chain else
+                                                          FILTER_ASSUMPTIONS), *_plant_assumption(config)),
+                        sampled=CHAIN_ASSUMPTIONS if on_chain else ())
+
+
+def _plant_assumption(config: SimConfig) -> tuple[str, ...]:
+    if config.plant != "mujoco":
+        return ()
+    return ("the residual is sampled on smrac's own plant and RK4; this run's plant is MuJoCo's, which agrees "
+            "with it to about 1e-13 m over 1 s (tests/test_mujoco_plant.py), not to the certificate's bound",)
 
 
 def _holds(config: SimConfig) -> bool:

@@ -407,6 +407,8 @@ class ArmBounds(Protocol):
 
     def region(self, walls: list[list[float]], e: float) -> tuple[float, float]: ...
 
+    def hold_torque(self) -> NDArray[np.float64]: ...
+
     def torque(self, region: tuple[float, float], speed: float, accel: float,
                f_meas: float) -> tuple[NDArray[np.float64], float]: ...
 
@@ -432,6 +434,11 @@ class _TwoLinkBounds:
     def region(self, walls: list[list[float]], e: float) -> tuple[float, float]:
         near, far = _radii(self.x_d, walls, e)
         return max(near, self.r_floor), far
+
+    def hold_torque(self) -> NDArray[np.float64]:
+        """A bound on |τ_j| at rest: the gravity terms of eq. T6 (0 in the horizontal plane)."""
+        m, g = self.m, self.m.g if self.m.g else 0.0
+        return np.array([m.m2 * m.l2 * g + (m.m1 + m.m2) * m.l1 * g, m.m2 * m.l2 * g])
 
     def torque(self, region: tuple[float, float], speed: float, accel: float,
                f_meas: float) -> tuple[NDArray[np.float64], float]:
@@ -534,6 +541,7 @@ def fixed_point(config: SimConfig, bounds: ArmBounds, samples: int) -> tuple[
             accel = a_cap + correction  # a_k = u_k − (K_p ẽ_k + K_d ẽ'_k), bounded as one row
             region = bounds.region(walls, e)
             tau_b, rate = bounds.torque(region, speed, accel, f_meas)
+            rate = max(rate, float(np.max(bounds.hold_torque())) / h)  # the first step: from the actuators' 0
             if not _fits(tau_b, limits):
                 moved, why = bounds.refit(walls, e, region, speed, accel, f_meas)
                 if moved is None:
@@ -578,7 +586,8 @@ def fixed_point(config: SimConfig, bounds: ArmBounds, samples: int) -> tuple[
                             f"(by {bound - limit:.4g} N·m), near |x| = {result['radii'][0]:.3g} m")  # type: ignore[index]
     if float(result["rate"]) > float(config.torque_rate_limit):  # type: ignore[arg-type]
         failures.append(f"the command may change by {float(result['rate']):.4g} N·m/s "  # type: ignore[arg-type]
-                        f"(a force or reference step in one dt), beyond torque_rate_limit = "
+                        f"(a force or reference step in one dt, or the first step's hold torque from the actuators' "
+                        f"zero), beyond torque_rate_limit = "
                         f"{config.torque_rate_limit:g} N·m/s: the rate limit is not certified")
     if margin > 0.0 and float(result["e"]) > margin:  # type: ignore[arg-type]
         failures.append("the tracking margin did not settle to a fixed point (eq. T7)")

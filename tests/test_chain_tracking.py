@@ -87,7 +87,9 @@ def _random(arm: str, rng: np.random.Generator) -> SimConfig | None:
                          sensor_error=float(rng.choice([0.0, rng.uniform(0.0, 0.5)])),
                          models=(((0.0, 1.0), (-5.0, -9.0)), ((0.0, 1.0), (-K2, -2.2 * math.sqrt(K2) - 1.0))),
                          gamma1=float(rng.uniform(10.0, 2000.0)), gamma2=float(rng.uniform(50.0, 5000.0)),
-                         duration=3.0)
+                         armature=float(rng.choice([0.0, rng.uniform(0.0, 0.05)])),
+                         joint_damping=float(rng.choice([0.0, rng.uniform(0.0, 0.5)])),
+                         joint_friction=float(rng.choice([0.0, rng.uniform(0.0, 0.3)])), duration=3.0)
     except ConfigError:
         return None
 
@@ -131,7 +133,7 @@ def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_pla
         result = run_batch(systems)
         for figures, status in zip(result.figures, result.status, strict=True):
             runs += 1
-            assert status == "ok"
+            assert status.ok, str(status)
             worst_ee = max(worst_ee, figures["ee_beyond_mm"])
             worst_tau = max(worst_tau, figures["max_torque_ratio"])
     assert accepted >= 3, f"only {accepted} configurations were certified: the test tests too little"
@@ -157,7 +159,7 @@ def test_certify_on_a_chain_says_what_is_sampled(capsys: pytest.CaptureFixture[s
     assert main(["certify", "--arm", "three_link", "--f-max", "5"]) == 0
     out = capsys.readouterr().out
     assert "holds on sampled configurations" in out
-    assert "sampled, not proven" in out and "null space at rest" in out
+    assert "sampled, not proven" in out and "the dynamically consistent inverse" in out
     assert "torque (eq. T9, sampled configurations)" in out
 
 
