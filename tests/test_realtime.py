@@ -250,7 +250,9 @@ def test_a_controller_switch_continues_the_recording(tmp_path: pathlib.Path) -> 
         lp.stop()
     assert lp.recordings == [path, tmp_path / "rec-2.csv"]
     t = np.loadtxt(path, delimiter=",", skiprows=1, usecols=COL["t"])
-    assert t[0] == 0.0 and t[-1] > 0.3
+    # the five segments waited for (0.1 s, then 0.05 s after each switch) are all in it, each perhaps ending a
+    # step before its wait saw the target (an idle machine has no time to spare between them)
+    assert t[0] == 0.0 and t[-1] >= 0.3 - 5e-3
     np.testing.assert_allclose(np.diff(t), 1e-3, rtol=0, atol=1e-9)  # one clock over the four restarts
     assert read_hand_csv(path, 1e-3).shape[0] == t.shape[0]  # so it still replays
     t2 = np.loadtxt(tmp_path / "rec-2.csv", delimiter=",", skiprows=1, usecols=COL["t"])
