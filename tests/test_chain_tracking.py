@@ -20,13 +20,13 @@ import numpy as np
 import pytest
 
 from smrac import forces
-from smrac.batch import run_batch
 from smrac.chain_tracking import ChainBounds
 from smrac.cli import main
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.robot.catalog import resolve_arm
 from smrac.system import build, chain_probe
+from tests.support.brute_force import certified_bases, plant_corner, worst_of
 
 
 def _config(arm: str, **fields: object) -> SimConfig:
@@ -103,24 +103,13 @@ def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_pla
     commanded torque never passes its limit."""
     rng = np.random.default_rng(seed)
     accepted, runs, worst_ee, worst_tau = 0, 0, 0.0, 0.0
-    for _ in range(draws):
-        base = _random(arm, rng)
-        if base is None:
-            continue
-        try:
-            build(base)
-        except ConfigError:
-            continue
+    for base in certified_bases(lambda r: _random(arm, r), rng, draws):
         accepted += 1
         na = len(base.x_d)
         systems = []
         for k in range(6):
             u = rng.normal(size=na)
-            sensor = base.sensor_error * u / np.linalg.norm(u)
-            cfg = dataclasses.replace(base, payload=float(rng.choice([0.0, base.payload_max])),
-                                      plant_mass_scale=float(rng.choice([1 - base.mass_tolerance,
-                                                                         1 + base.mass_tolerance])),
-                                      sensor_bias=tuple(float(v) for v in sensor))
+            cfg = plant_corner(base, rng, tuple(float(v) for v in base.sensor_error * u / np.linalg.norm(u)))
             if na == 3:
                 table = _table3(rng, 3.0, cfg.f_max, k % 2)
             else:
@@ -130,12 +119,8 @@ def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_pla
                                                mean_hold=float(rng.uniform(0.05, 0.6))) if k % 3 == 1 else
                          forces.square_wave(3.0, cfg.dt, cfg.f_max, float(rng.uniform(0.2, 3.0))))
             systems.append(build(dataclasses.replace(cfg, force="table", force_table=table)))
-        result = run_batch(systems)
-        for figures, status in zip(result.figures, result.status, strict=True):
-            runs += 1
-            assert status.ok, str(status)
-            worst_ee = max(worst_ee, figures["ee_beyond_mm"])
-            worst_tau = max(worst_tau, figures["max_torque_ratio"])
+        n, ee, tau = worst_of(systems)
+        runs, worst_ee, worst_tau = runs + n, max(worst_ee, ee), max(worst_tau, tau)
     assert accepted >= 3, f"only {accepted} configurations were certified: the test tests too little"
     assert worst_ee == 0.0
     assert worst_tau <= 1.0

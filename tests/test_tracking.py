@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 from smrac import forces, plant, tracking
-from smrac.batch import run_batch
 from smrac.cli import main
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.system import arm_geometry, build
+from tests.support.brute_force import certified_bases, plant_corner, worst_of
 
 ARM = arm_geometry(None)
 
@@ -130,34 +130,20 @@ def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_pla
     commanded torque never passes its limit."""
     rng = np.random.default_rng(11)
     accepted, runs, worst_ee, worst_tau = 0, 0, 0.0, 0.0
-    for _ in range(40):
-        base = _random_config(rng)
-        if base is None:
-            continue
-        try:
-            build(base)
-        except ConfigError:
-            continue
+    for base in certified_bases(_random_config, rng, 40):
         accepted += 1
         systems = []
         for k in range(10):
             sensor = base.sensor_error * np.array([math.cos(k), math.sin(k)])
-            cfg = dataclasses.replace(base, payload=float(rng.choice([0.0, base.payload_max])),
-                                      plant_mass_scale=float(rng.choice([1 - base.mass_tolerance,
-                                                                         1 + base.mass_tolerance])),
-                                      sensor_bias=(float(sensor[0]), float(sensor[1])))
+            cfg = plant_corner(base, rng, (float(sensor[0]), float(sensor[1])))
             angle = 2.0 * math.pi * k / 8
             table = (forces.step_force(4.0, cfg.dt, cfg.f_max, (math.cos(angle), math.sin(angle))) if k % 3 == 0 else
                      forces.bang_bang(4.0, cfg.dt, cfg.f_max, int(rng.integers(1 << 30)),
                                       mean_hold=float(rng.uniform(0.05, 0.6))) if k % 3 == 1 else
                      forces.square_wave(4.0, cfg.dt, cfg.f_max, float(rng.uniform(0.2, 3.0))))
             systems.append(build(dataclasses.replace(cfg, force="table", force_table=table)))
-        result = run_batch(systems)
-        for figures, status in zip(result.figures, result.status, strict=True):
-            runs += 1
-            assert status.ok
-            worst_ee = max(worst_ee, figures["ee_beyond_mm"])
-            worst_tau = max(worst_tau, figures["max_torque_ratio"])
+        n, ee, tau = worst_of(systems)
+        runs, worst_ee, worst_tau = runs + n, max(worst_ee, ee), max(worst_tau, tau)
     assert accepted >= 5, f"only {accepted} configurations were certified: the test tests too little"
     assert worst_ee == 0.0
     assert worst_tau <= 1.0
