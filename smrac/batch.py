@@ -38,7 +38,7 @@ from smrac.layout import log_offsets
 from smrac.metrics import N_ACC, figures, fold_row
 from smrac.model import Arm
 from smrac.status import RunStatus, from_step
-from smrac.step import OK, step
+from smrac.step import OK, chain_workspace, step
 from smrac.system import System
 
 if TYPE_CHECKING:
@@ -64,6 +64,9 @@ def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_
     ``acc[b]`` (zeroed, then the folded figures), ``status[b]``, ``done[b]`` (steps taken).
     No hand is coupled. ``arm``: the chain every scenario runs (smrac.model.Arm), None for the two-link arm.
     """
+    if hi <= lo:
+        return
+    ws = chain_workspace(models[lo])  # every scenario runs the same arm: one set of work arrays
     for b in range(lo, hi):
         m = models[b]
         u = table_of[b]
@@ -74,7 +77,7 @@ def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_
         mine = np.zeros(acc.shape[1])
         code, k = OK, 0
         while k < n_steps[b]:
-            code = step(m, table, arm, s, math.nan, math.nan, math.nan, buf, row)
+            code = step(m, table, arm, s, math.nan, math.nan, math.nan, buf, row, ws)
             if code != OK:
                 break
             s, buf = buf, s

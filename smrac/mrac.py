@@ -25,40 +25,53 @@ from smrac.model import Model
 __all__ = ["admittance_rhs", "admittance_rk4", "lyapunov"]
 
 
+#: What the admittance's derivative reads of a Model for model i: (A, B, P, A_mi, Γ_i, adaptive, hedge),
+#: all floats and flags. The RK4 below takes these, not the Model, so that it is one compiled kernel for
+#: every model family (its types do not depend on how many models there are) and a call copies ~20
+#: numbers rather than the whole Model: numba's inliner took ~8 s of each step's first compile on it.
+Coefficients = tuple
+
+
 @inline_kernel
+def coefficients(m: Model, i: int) -> Coefficients:
+    """The fields of model ``m`` that :func:`_rhs` reads, with model i active."""
+    return m.A, m.B, m.P, m.A_m[i], m.Gamma[i], m.adaptive, m.hedge
+
+
+@kernel
 def _rhs(
-    m: Model, i: int, r_ref: float, U: float,
+    c: Coefficients, r_ref: float, U: float,
     dm1: float, dm2: float, d1: float, d2: float, k1: float, k2: float,
 ) -> tuple[float, float, float, float, float, float]:
     """Time derivative of (Δ_m, Δ, K_x,i): reference model driven by ``r_ref``, plant by ``U``."""
-    A, B, P, A_m, G = m.A, m.B, m.P, m.A_m, m.Gamma
+    A, B, P, A_m, G, adaptive, _ = c
     # Δ̇_m = A_mi Δ_m + B r
-    ddm1 = A_m[i][0][0] * dm1 + A_m[i][0][1] * dm2 + B[0] * r_ref
-    ddm2 = A_m[i][1][0] * dm1 + A_m[i][1][1] * dm2 + B[1] * r_ref
+    ddm1 = A_m[0][0] * dm1 + A_m[0][1] * dm2 + B[0] * r_ref
+    ddm2 = A_m[1][0] * dm1 + A_m[1][1] * dm2 + B[1] * r_ref
     # Δ̇ = A Δ + B U
     dd1 = A[0][0] * d1 + A[0][1] * d2 + B[0] * U
     dd2 = A[1][0] * d1 + A[1][1] * d2 + B[1] * U
-    if not m.adaptive:  # a fixed admittance: K_x,i stays at K*_i
+    if not adaptive:  # a fixed admittance: K_x,i stays at K*_i
         return ddm1, ddm2, dd1, dd2, 0.0, 0.0
     # K̇_x,i = −(Bᵀ P e) Δᵀ Γ_i
     e1, e2 = d1 - dm1, d2 - dm2
     bpe = B[0] * (P[0][0] * e1 + P[0][1] * e2) + B[1] * (P[1][0] * e1 + P[1][1] * e2)
-    dk1 = -bpe * (d1 * G[i][0][0] + d2 * G[i][1][0])
-    dk2 = -bpe * (d1 * G[i][0][1] + d2 * G[i][1][1])
+    dk1 = -bpe * (d1 * G[0][0] + d2 * G[1][0])
+    dk2 = -bpe * (d1 * G[0][1] + d2 * G[1][1])
     return ddm1, ddm2, dd1, dd2, dk1, dk2
 
 
-@inline_kernel
+@kernel
 def _stage(
-    m: Model, i: int, r: float, r_ref: float, u_held: float, held: bool,
+    c: Coefficients, r: float, r_ref: float, u_held: float, held: bool,
     dm1: float, dm2: float, d1: float, d2: float, k1: float, k2: float,
 ) -> tuple[float, float, float, float, float, float]:
     # U = K_x,i Δ + r (eq. `ctrl`), or the filtered acceleration held over the step
     if not held:
-        return _rhs(m, i, r_ref, k1 * d1 + k2 * d2 + r, dm1, dm2, d1, d2, k1, k2)
-    if m.hedge:  # r + (u_f − U) with U at this stage (docs/safety.md eq. H2): H3 holds at every stage
+        return _rhs(c, r_ref, k1 * d1 + k2 * d2 + r, dm1, dm2, d1, d2, k1, k2)
+    if c[6]:  # hedge: r + (u_f − U) with U at this stage (docs/safety.md eq. H2): H3 holds at every stage
         r_ref = u_held - (k1 * d1 + k2 * d2)
-    return _rhs(m, i, r_ref, u_held, dm1, dm2, d1, d2, k1, k2)
+    return _rhs(c, r_ref, u_held, dm1, dm2, d1, d2, k1, k2)
 
 
 @kernel
@@ -67,7 +80,7 @@ def admittance_rhs(
     dm1: float, dm2: float, d1: float, d2: float, k1: float, k2: float,
 ) -> tuple[float, float, float, float, float, float]:
     """Time derivative of (Δ_m, Δ, K_x,i) with model i active and force r [N]."""
-    return _stage(m, i, r, r, 0.0, False, dm1, dm2, d1, d2, k1, k2)
+    return _stage(coefficients(m, i), r, r, 0.0, False, dm1, dm2, d1, d2, k1, k2)
 
 
 @inline_kernel
@@ -76,7 +89,7 @@ def admittance_rk4(
     dm1: float, dm2: float, d1: float, d2: float, k1: float, k2: float,
 ) -> tuple[float, float, float, float, float, float]:
     """One classic RK4 step of length m.dt with model i and force r held over it."""
-    return admittance_rk4_held(m, i, r, r, 0.0, False, dm1, dm2, d1, d2, k1, k2)
+    return rk4(coefficients(m, i), m.dt, r, r, 0.0, False, dm1, dm2, d1, d2, k1, k2)
 
 
 @inline_kernel
@@ -92,16 +105,24 @@ def admittance_rk4_held(
     acceleration) instead of U = K_x,i Δ + r. RK4 integrates the double
     integrator under a held input exactly.
     """
-    h = m.dt
-    a1, a2, a3, a4, a5, a6 = _stage(m, i, r, r_ref, u_held, held, dm1, dm2, d1, d2, k1, k2)
+    return rk4(coefficients(m, i), m.dt, r, r_ref, u_held, held, dm1, dm2, d1, d2, k1, k2)
+
+
+@kernel
+def rk4(
+    c: Coefficients, h: float, r: float, r_ref: float, u_held: float, held: bool,
+    dm1: float, dm2: float, d1: float, d2: float, k1: float, k2: float,
+) -> tuple[float, float, float, float, float, float]:
+    """:func:`admittance_rk4_held` on the coefficients of model i (:func:`coefficients`), step ``h``."""
+    a1, a2, a3, a4, a5, a6 = _stage(c, r, r_ref, u_held, held, dm1, dm2, d1, d2, k1, k2)
     b1, b2, b3, b4, b5, b6 = _stage(
-        m, i, r, r_ref, u_held, held, dm1 + 0.5 * h * a1, dm2 + 0.5 * h * a2, d1 + 0.5 * h * a3,
+        c, r, r_ref, u_held, held, dm1 + 0.5 * h * a1, dm2 + 0.5 * h * a2, d1 + 0.5 * h * a3,
         d2 + 0.5 * h * a4, k1 + 0.5 * h * a5, k2 + 0.5 * h * a6)
     c1, c2, c3, c4, c5, c6 = _stage(
-        m, i, r, r_ref, u_held, held, dm1 + 0.5 * h * b1, dm2 + 0.5 * h * b2, d1 + 0.5 * h * b3,
+        c, r, r_ref, u_held, held, dm1 + 0.5 * h * b1, dm2 + 0.5 * h * b2, d1 + 0.5 * h * b3,
         d2 + 0.5 * h * b4, k1 + 0.5 * h * b5, k2 + 0.5 * h * b6)
     e1, e2, e3, e4, e5, e6 = _stage(
-        m, i, r, r_ref, u_held, held, dm1 + h * c1, dm2 + h * c2, d1 + h * c3, d2 + h * c4,
+        c, r, r_ref, u_held, held, dm1 + h * c1, dm2 + h * c2, d1 + h * c3, d2 + h * c4,
         k1 + h * c5, k2 + h * c6)
     w = h / 6.0
     return (

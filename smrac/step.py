@@ -272,7 +272,7 @@ def _singular(J: NDArray[np.float64], na: int, G: NDArray[np.float64]) -> bool:
     return not cholesky_factor(G)
 
 
-@inline_kernel
+@kernel
 def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float, hand_y: float,
          hand_z: float, out: NDArray[np.float64], row: NDArray[np.float64], ws: tuple | None = None) -> int:
     """Advance state ``s`` by one dt into ``out`` and fill the log ``row``; return a status.
@@ -394,7 +394,8 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
             out[act0 + j] = applied[j]
             row[c_q + j], row[c_tau + j], row[c_tau_applied + j] = q[j], tau[j], applied[j]
         if m.plant_external:
-            out[Q0:Q0 + nj], out[qd0:qd0 + nj] = q, qd
+            for j in range(nj):  # a loop, not a slice assignment: its shape check's message compiles for seconds
+                out[Q0 + j], out[qd0 + j] = q[j], qd[j]
         else:
             f[0], f[1], f[2] = fx, fy, fz
             _chain_rk4(m, plant, gravity, applied, f, q, qd, out[Q0:Q0 + nj], out[qd0:qd0 + nj], W, V)
@@ -425,8 +426,7 @@ def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[
     throughout (2 columns are enough for 2 axes); ``log``: (n, len(LOG_COLUMNS)); ``arm``: a chain's
     arrays, None for the two-link arm. Returns (steps done, status); on a failure ``state`` is left at
     the last good state. A chain's work arrays are allocated once here, not per step (for the two-link
-    arm too, unused: one step inlined, where a branch on ``arm`` here had numba compile two, doubling the
-    chain's first compile).
+    arm too, unused: one call of :func:`step`, where a branch on ``arm`` here had numba compile two).
     """
     n = log.shape[0]
     buf = np.empty_like(state)
@@ -439,5 +439,6 @@ def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[
                       buf, log[k], ws)
         if status != OK:
             return k, status
-        state[:] = buf
+        for i in range(buf.shape[0]):  # not state[:] = buf: its shape check's message compiled for seconds
+            state[i] = buf[i]
     return n, OK
