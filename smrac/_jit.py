@@ -31,6 +31,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib
+import os
 import pathlib
 import sys
 import threading
@@ -77,12 +78,49 @@ def load_numba() -> Any:
             _drop_stale_cache()
             import numba
 
+            _lock_cache_saves()
+
             for lazy in _pending:
                 lazy._dispatcher = numba.njit(**lazy._options)(lazy.py_func)
             _pending.clear()
             _swap_in_modules()
             _numba = numba  # last: a thread that sees it set finds every dispatcher in place
     return _numba
+
+
+def _lock_cache_saves() -> None:
+    """Make each save to numba's disk cache hold an exclusive lock on a file beside the cache's index.
+
+    numba saves an entry by reading its index, numbering the new entry after those it found, and writing
+    both back, with no lock (``numba.core.caching.IndexDataCacheFile.save``). Two processes that compile
+    the same kernel at once (the dashboard and its helper, :mod:`smrac.warmup`) can both number theirs 1:
+    one entry is then lost, or worse, the index keeps one process's signature and the data file the other's
+    code, which a later run would load and run on the wrong types. Under the lock the second save sees
+    the first. Without ``fcntl`` (Windows) nothing changes.
+    """
+    try:
+        import fcntl
+    except ImportError:
+        return
+    from numba.core import caching
+
+    original = caching.IndexDataCacheFile.save
+    if getattr(original, "_smrac_locked", False):
+        return
+
+    def save(self: Any, key: Any, data: Any) -> None:
+        try:
+            fd = os.open(self._index_path + ".lock", os.O_CREAT | os.O_RDWR, 0o644)
+        except OSError:  # an unwritable cache: numba's own save fails the same way and says so
+            return original(self, key, data)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            return original(self, key, data)
+        finally:
+            os.close(fd)  # and with it the lock
+
+    save._smrac_locked = True  # type: ignore[attr-defined]
+    caching.IndexDataCacheFile.save = save  # type: ignore[method-assign]
 
 
 def _swap_in_modules() -> None:
@@ -158,5 +196,37 @@ def inline_kernel(fn: F) -> F:
     For the small functions of the step's inner loop that take the Model: called
     without inlining, each call copies the whole Model struct (its arrays included),
     which cost ~1 µs per step once the Model had grown to the controllers' fields.
+    Only for small ones: numba's inliner copies the callee's IR at every call site, and
+    inlining the admittance's RK4 (16 stages' worth) and the whole step into the loop took
+    most of a first compile (37 s of a family's 40 s). Those are kernels of their own: the
+    step (one call per step, its Model copied once) and the RK4 on a few numbers
+    (:func:`smrac.mrac.rk4`), which LLVM inlines as it sees fit.
     """
     return cast(F, _decorate(fn, {**_OPTIONS, "inline": "always"}))
+
+
+def load_cached(fn: Any, *args: Any) -> bool:
+    """Whether kernel ``fn`` is compiled for the types of ``args`` in this process, or in numba's disk cache
+    (then loaded, as a call would load it); never compiles.
+
+    What numba's dispatcher does before it compiles (``Dispatcher.compile``), without the compile. It reads
+    numba internals; if they have changed, the answer is False, which costs a caller a compile it did not
+    need, never a wrong result.
+    """
+    load_numba()
+    dispatcher = fn.dispatcher if isinstance(fn, LazyKernel) else fn
+    try:
+        from numba.core.compiler_lock import global_compiler_lock
+
+        sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+        with global_compiler_lock:
+            if dispatcher.overloads.get(sig) is not None:
+                return True
+            cres = dispatcher._cache.load_overload(sig, dispatcher.targetctx)
+            if cres is None:
+                return False
+            dispatcher.targetctx.insert_user_function(cres.entry_point, cres.fndesc, [cres.library])
+            dispatcher.add_overload(cres)
+            return True
+    except Exception:  # numba's internals moved: say "not compiled"
+        return False
