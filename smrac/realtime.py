@@ -43,6 +43,7 @@ from smrac.sim import Summary, SummaryAccumulator
 from smrac.snapshot import LoopStatus, Snapshot, take_snapshot
 from smrac.step import OK, STATUS, simulate
 from smrac.system import System, build
+from smrac.warmup import Helper, compile_loop, is_compiled, start_helper
 
 __all__ = ["MAX_LIVE_DURATION", "MIN_LIVE_DT", "RealtimeLoop", "Scenario", "Snapshot", "check_live_run",
            "run_headless"]
@@ -128,6 +129,7 @@ class RealtimeLoop:
         self.compile_started: float | None = None
         self.compile_seconds: float | None = None
         """How long that took [s], once done."""
+        self._helpers: dict[tuple[int, int, int], Helper] = {}  # model family -> its compiling helper
         if warm:
             self._warm_up()
 
@@ -147,6 +149,8 @@ class RealtimeLoop:
     def stop(self, timeout: float = 5.0) -> None:
         """Stop the thread and close the recording."""
         self._running.clear()
+        for helper in list(self._helpers.values()):
+            helper.stop()
         if self._thread is not None:
             self._thread.join(timeout)
             if self._thread.is_alive():  # still inside a step: it owns the file until it returns
@@ -289,20 +293,56 @@ class RealtimeLoop:
 
         For both model families (:func:`smrac.batch.model_family`: the switched controllers'
         two models, the fixed ones' one), since the Model's tuples make each family a type of
-        its own: a first switch of controller would otherwise compile for seconds (15–30 s on
+        its own: a first switch of controller would otherwise compile for seconds (10–40 s on
         a fresh machine) while someone drags the arm.
+
+        In the loop's thread (``warm=False``) on a machine where they are not compiled yet, the other
+        family compiles in a helper process (:mod:`smrac.warmup`) on the other core, while this thread
+        compiles its own: the loop starts when its own is ready, and a first switch to the other
+        family waits for the helper (:meth:`_await_family`), then loads its kernels from the cache.
         """
-        scratch = np.empty((1, self._width))
-        hands = np.full((1, self._system.model.n_axes), np.nan)
-        simulate(self._system.model, self._system.table, self._state.copy(), hands, scratch, self._system.robot)
+        others: list[System] = []
         for name in FAMILY_REPRESENTATIVES:
             try:
                 other = build(dataclasses.replace(self._system.config, controller=name, force="off",
                                                   force_table=None))
             except SmracError:  # e.g. a custom partition: that family cannot be switched to anyway
                 continue
-            if model_family(other) != model_family(self._system):
-                simulate(other.model, other.table, other.initial_state(), hands, scratch, other.robot)
+            family = model_family(other)
+            if family != model_family(self._system) and family not in (model_family(o) for o in others):
+                others.append(other)
+        in_thread = not self.compiling.is_set()
+        for other in others:
+            if in_thread or is_compiled(other):
+                continue
+            self._helpers[model_family(other)] = start_helper(other.config)
+        compile_loop(self._system)
+        for other in others:
+            if model_family(other) not in self._helpers:
+                compile_loop(other)
+
+    def _await_family(self) -> None:
+        """Before the first step of a family that a helper compiles: wait for it (saying so), then
+        load its kernels (or, if it failed, compile them here)."""
+        helper = self._helpers.pop(model_family(self._system), None)
+        if helper is None:
+            return
+        if not helper.done():
+            self.compile_started = time.perf_counter()
+            self.compiling.set()
+            self._publish()
+            try:
+                while self._running.is_set() and not helper.wait(0.1):
+                    pass
+                failure = helper.failure()
+                if failure is not None:  # then this thread compiles it, as it would have without a helper
+                    self.events.append((float(self._state[T]), f"the compile helper failed: {failure}"))
+                if self._running.is_set():
+                    compile_loop(self._system)
+            finally:
+                self.compile_seconds = time.perf_counter() - self.compile_started
+                self.compiling.clear()
+        helper.stop()
 
     def _reset_state(self) -> None:
         with self._lock:
@@ -434,6 +474,7 @@ class RealtimeLoop:
         return self._stop_at is not None and float(self._state[T]) >= self._stop_at - 1e-9
 
     def _advance(self, rows: Arr) -> None:
+        self._await_family()
         hand = self._hand if self._scenario == "drag" else None
         hands = np.array([hand if hand is not None else (math.nan,) * self._system.model.n_axes])
         state = self._state.copy()
