@@ -22,15 +22,20 @@ __all__ = ["build_parser", "main", "serve"]
 
 def _say_when_compiled(loop: Any) -> None:
     """In the terminal: that the controller compiles (when it takes more than a moment), and when it is done."""
-    from app.dashboard import COMPILE_ESTIMATE
+    from app.dashboard import compile_estimate
 
     def watch() -> None:
         if not loop.compiling.wait(0.0) or _cleared(loop.compiling, 1.5):
             return  # warm: loaded within a moment, nothing to say
-        print(f"smrac dashboard: compiling the controller (first run on this machine, {COMPILE_ESTIMATE}); "
+        print(f"smrac dashboard: compiling the controller (first run on this machine, {compile_estimate(loop)}); "
               "the page already answers", file=sys.stderr, flush=True)
+        said = time.monotonic()
         while loop.compiling.is_set():
             time.sleep(0.2)
+            if time.monotonic() - said >= 10.0 and loop.compile_started is not None:
+                said = time.monotonic()
+                print(f"smrac dashboard: compiling, {time.perf_counter() - loop.compile_started:.0f} s so far",
+                      file=sys.stderr, flush=True)
         print(f"smrac dashboard: compiled in {loop.compile_seconds:.0f} s; the loop runs", file=sys.stderr, flush=True)
 
     threading.Thread(target=watch, name="smrac-compile-watch", daemon=True).start()

@@ -89,9 +89,16 @@ def arm_reach(system: Any) -> float:
     return chain_reach(chain.origin_p, chain.ee_p, travel)
 
 
-#: What a first run on a machine costs to compile, said on the page and in the terminal (measured on this
-#: 2-core machine: 20-70 s idle, 73-219 s at load 2.5-6).
-COMPILE_ESTIMATE = "about a minute here, several on a busy machine"
+def compile_estimate(loop: Any) -> str:
+    """What a first run on a machine costs to compile, said on the page and in the terminal.
+
+    Measured on this 2-core machine from launch to a running loop on an empty cache: the two-link 14 s
+    idle and 25 s beside two CPU-burning processes; a chain's family compiles in about 37 s idle (the
+    Panda's, the other family beside it in a helper process, smrac.warmup).
+    """
+    if getattr(getattr(loop, "system", None), "robot", None) is None:
+        return "about 15 s here, 30 s on a busy machine"
+    return "about 40 s here, 90 s on a busy machine"
 
 
 def format_compiling(loop: Any) -> str | None:
@@ -101,7 +108,7 @@ def format_compiling(loop: Any) -> str | None:
         return None
     started = getattr(loop, "compile_started", None)
     so_far = "" if started is None else f" {time.perf_counter() - started:.0f} s so far."
-    return (f"**⏳ Compiling the controller** (first run on this machine, {COMPILE_ESTIMATE}).{so_far}  \n"
+    return (f"**⏳ Compiling the controller** (first run on this machine, {compile_estimate(loop)}).{so_far}  \n"
             "The arm starts moving when it is done; the page works meanwhile, and later starts take a second.")
 
 

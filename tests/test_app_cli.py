@@ -170,3 +170,43 @@ def test_python_m_app_serves_for_a_duration_then_prints_summary() -> None:
     assert result.returncode == 0, result.stderr
     assert f"SMRAC dashboard: http://127.0.0.1:{port}" in result.stdout
     assert "SMRAC drag run:" in result.stdout
+
+
+def test_the_terminal_says_it_compiles_with_the_time_so_far_and_when_the_loop_runs(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """``_say_when_compiled`` on a loop whose compile outlasts the 1.5 s grace: the estimate for its arm, a
+    line every 10 s with the seconds so far (the clock here runs 10× fast), and the loop's start."""
+    import time as real_time
+
+    from app import cli
+
+    class Clock:  # time.monotonic/perf_counter run 10× fast, sleep as asked
+        start = real_time.monotonic()
+
+        @staticmethod
+        def monotonic() -> float:
+            return Clock.start + 10.0 * (real_time.monotonic() - Clock.start)
+
+        perf_counter = monotonic
+        sleep = staticmethod(real_time.sleep)
+
+    monkeypatch.setattr(cli, "time", Clock)
+
+    class Loop:
+        system = None  # the two-link arm: no chain
+        compiling = threading.Event()
+        compile_started = Clock.perf_counter()
+        compile_seconds: float | None = None
+
+    Loop.compiling.set()
+    cli._say_when_compiled(Loop)
+    real_time.sleep(3.0)  # 30 s on the fast clock
+    Loop.compile_seconds = 31.0
+    Loop.compiling.clear()
+    real_time.sleep(0.5)
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == ("smrac dashboard: compiling the controller (first run on this machine, about 15 s here, "
+                      "30 s on a busy machine); the page already answers")
+    so_far = [line for line in err if "s so far" in line]
+    assert len(so_far) >= 2 and all(line.startswith("smrac dashboard: compiling, ") for line in so_far)
+    assert err[-1] == "smrac dashboard: compiled in 31 s; the loop runs"
