@@ -296,10 +296,11 @@ class RealtimeLoop:
         its own: a first switch of controller would otherwise compile for seconds (10–40 s on
         a fresh machine) while someone drags the arm.
 
-        In the loop's thread (``warm=False``) on a machine where they are not compiled yet, the other
-        family compiles in a helper process (:mod:`smrac.warmup`) on the other core, while this thread
-        compiles its own: the loop starts when its own is ready, and a first switch to the other
-        family waits for the helper (:meth:`_await_family`), then loads its kernels from the cache.
+        On a machine where they are not compiled yet, the other family compiles in a helper process
+        (:mod:`smrac.warmup`) on the other core while this thread compiles its own. In the loop's
+        thread (``warm=False``) the loop then starts when its own is ready, and a first switch to the
+        other family waits for the helper (:meth:`_await_family`) and loads its kernels from the cache;
+        from the constructor (``warm=True``) both are waited for here.
         """
         others: list[System] = []
         for name in FAMILY_REPRESENTATIVES:
@@ -311,38 +312,43 @@ class RealtimeLoop:
             family = model_family(other)
             if family != model_family(self._system) and family not in (model_family(o) for o in others):
                 others.append(other)
-        in_thread = not self.compiling.is_set()
         for other in others:
-            if in_thread or is_compiled(other):
-                continue
-            self._helpers[model_family(other)] = start_helper(other.config)
+            if not is_compiled(other):
+                self._helpers[model_family(other)] = start_helper(other.config)
         compile_loop(self._system)
         for other in others:
             if model_family(other) not in self._helpers:
                 compile_loop(other)
+            elif not self.compiling.is_set():  # warm=True: the caller wants every family ready on return
+                self._await_family(other)
 
-    def _await_family(self) -> None:
-        """Before the first step of a family that a helper compiles: wait for it (saying so), then
-        load its kernels (or, if it failed, compile them here)."""
-        helper = self._helpers.pop(model_family(self._system), None)
+    def _await_family(self, system: System | None = None) -> None:
+        """Before the first step of a family that a helper compiles (``system``'s, by default the loop's):
+        wait for it, then load its kernels from the cache (or, if it failed, name the failure in the
+        events and compile them here), saying so on ``compiling`` (in the loop's thread) unless it is
+        only a load."""
+        system = self._system if system is None else system
+        helper = self._helpers.pop(model_family(system), None)
         if helper is None:
             return
-        if not helper.done():
+        slow = self._thread is not None and (not helper.done() or helper.failure() is not None)
+        if slow:
             self.compile_started = time.perf_counter()
             self.compiling.set()
             self._publish()
-            try:
-                while self._running.is_set() and not helper.wait(0.1):
-                    pass
-                failure = helper.failure()
-                if failure is not None:  # then this thread compiles it, as it would have without a helper
-                    self.events.append((float(self._state[T]), f"the compile helper failed: {failure}"))
-                if self._running.is_set():
-                    compile_loop(self._system)
-            finally:
-                self.compile_seconds = time.perf_counter() - self.compile_started
+        try:
+            while (self._running.is_set() or self._thread is None) and not helper.wait(0.1):
+                pass
+            failure = helper.failure()
+            if failure is not None:
+                self.events.append((float(self._state[T]), f"the compile helper failed: {failure}"))
+            if self._running.is_set() or self._thread is None:
+                compile_loop(system)
+        finally:
+            helper.stop()
+            if slow:
+                self.compile_seconds = time.perf_counter() - (self.compile_started or 0.0)
                 self.compiling.clear()
-        helper.stop()
 
     def _reset_state(self) -> None:
         with self._lock:

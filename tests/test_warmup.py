@@ -14,22 +14,25 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
+from tests.support.dashboard import poll
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 SCRIPT = textwrap.dedent("""
     import json, time
     from smrac.config import SimConfig
     from smrac.realtime import RealtimeLoop
-    from smrac import warmup
-    from smrac.system import build
-    import dataclasses
 
-    loop = RealtimeLoop(SimConfig(), scenario="drag", realtime=True, warm=False)
-    other = build(dataclasses.replace(loop.system.config, controller="compliant"))
+    import sys
+    warm = sys.argv[1] == "warm"
+    loop = RealtimeLoop(SimConfig(), scenario="drag", realtime=True, warm=warm)
+    helpers = len(loop._helpers)  # warm: the constructor has waited for its helper already
     loop.start()
     while loop.compiling.is_set():
         time.sleep(0.05)
-    helpers = len(loop._helpers)
+    helpers = max(helpers, len(loop._helpers))
     from smrac.step import simulate
     misses_before = sum(simulate.stats.cache_misses.values())
     loop.set_controller("compliant")
@@ -49,16 +52,49 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
-def test_a_cold_start_compiles_the_other_family_beside_the_loop(tmp_path: pathlib.Path) -> None:
+@pytest.mark.parametrize("warm", ["loop's thread", "warm"])
+def test_a_cold_start_compiles_the_other_family_beside_the_loop(tmp_path: pathlib.Path, warm: str) -> None:
+    """In the loop's thread (the dashboard's ``warm=False``) and in the constructor (``warm=True``)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": str(ROOT)}
-    run = subprocess.run([sys.executable, "-c", SCRIPT], env=env, cwd=tmp_path, capture_output=True, text=True,
-                         timeout=900)
+    run = subprocess.run([sys.executable, "-c", SCRIPT, warm], env=env, cwd=tmp_path, capture_output=True,
+                         text=True, timeout=900)
     assert run.returncode == 0, run.stderr[-3000:]
     out = json.loads(run.stdout.strip().splitlines()[-1])
-    assert out["helpers"] == 1  # cold: the other family went to a helper
+    assert out["helpers"] == (0 if warm == "warm" else 1)  # cold: the other family went to a helper ...
     assert out["misses_before"] == 1  # this process compiled its own family's loop, once
     assert out["controller"] == "compliant" and out["t"] > 0.05 and out["error"] is None
     assert out["misses_after"] == 1  # ... and not the other's: that came from the helper, through the cache
     assert out["hits"] >= 1
     assert out["helpers_left"] == 0
     assert not any("helper failed" in e for e in out["events"]), out["events"]
+
+
+def test_a_helper_that_fails_is_named_and_its_family_compiled_in_the_loop(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A helper that dies (here: one that exits 1 at once) costs a compile in the loop's thread, never the
+    switch: the loop runs the other family and its events say why the helper did not help."""
+    import tempfile
+
+    from smrac import realtime, warmup
+    from smrac.config import SimConfig
+
+    def failing_helper(config: object) -> warmup.Helper:
+        err = tempfile.TemporaryFile()  # noqa: SIM115 (the Helper closes it)
+        proc = subprocess.Popen([sys.executable, "-c", "import sys; sys.exit('no compiler here')"], stderr=err)
+        return warmup.Helper(proc, err)
+
+    monkeypatch.setattr(realtime, "is_compiled", lambda system: False)
+    monkeypatch.setattr(realtime, "start_helper", failing_helper)
+    loop = realtime.RealtimeLoop(SimConfig(), scenario="drag", realtime=False, warm=False)
+    loop.start()
+    try:
+        poll(lambda: not loop.compiling.is_set() and loop.snapshot().t > 0.0, 600.0)
+        assert len(loop._helpers) == 1
+        loop.set_controller("compliant")
+        poll(lambda: loop.snapshot().controller == "compliant" and loop.snapshot().t > 0.05
+             and not loop.compiling.is_set(), 600.0)
+        assert loop.snapshot().error is None
+        failed = [e for _, e in loop.events if "helper failed" in e]
+        assert failed == ["the compile helper failed: no compiler here (exit status 1)"]
+        assert loop._helpers == {}
+    finally:
+        loop.stop()
