@@ -34,7 +34,7 @@ from smrac.controller import chain_control_torque
 from smrac.model import Model
 from smrac.robot.chain import Chain, ChainArrays
 from smrac.robot.dynamics import chain_terms
-from smrac.step import _chain_rk4
+from smrac.step import _chain_rk4, plant_joints
 from smrac.tracking import SAMPLES, TrackingCertificate, _radii, fixed_point
 
 if TYPE_CHECKING:
@@ -257,7 +257,7 @@ def _chain_residuals(m: Model, ctrl: tuple, plant: tuple, gravity: Arr, qs: Arr,
             xr[a, 0], xr[a, 1], xr[a, 2] = p[a], v, samples[k, 1 + na + a]
         p0 = p.copy()
         tau = chain_control_torque(m, q, qd, p, R, J, jdqd, M, hv, xr, fm)
-        _chain_rk4(m, plant, gravity, tau, f, q, qd, qn, qdn)
+        _chain_rk4(m.dt, plant_joints(m), plant, gravity, tau, f, q, qd, qn, qdn)
         chain_terms(ctrl, qn, qdn, gravity, p, R, J, jdqd, M, hv)
         for a in range(na):
             v = 0.0

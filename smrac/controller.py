@@ -13,6 +13,7 @@ form). With it the closed loop is ``ẍ = a`` at the start of each step.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,7 +23,8 @@ from smrac.arm import _coriolis, _fk, _gravity, _jacobian, _jacobian_dot, _mass
 from smrac.model import Model
 from smrac.robot.dynamics import cholesky_factor, cholesky_solve, smallest_eigenvalue_pd
 
-__all__ = ["chain_control_torque", "chain_control_work", "control_torque", "dls_damping", "orientation_error"]
+__all__ = ["ChainGains", "chain_control_torque", "chain_control_work", "chain_gains", "chain_torque",
+           "control_torque", "dls_damping", "orientation_error"]
 
 
 @inline_kernel
@@ -90,7 +92,7 @@ def orientation_error(R: NDArray[np.float64], target: tuple[float, ...]) -> tupl
 
 
 @inline_kernel
-def dls_damping(m: Model, smallest: float) -> float:
+def dls_damping(m: Model | ChainGains, smallest: float) -> float:
     """The damping λ² [m²/kg] added to J M⁻¹ Jᵀ before it is inverted, from its smallest eigenvalue: 0 above
     ``m.dls_threshold``, rising smoothly to ``m.dls_max`` at the singular point (Nakamura's schedule)."""
     if smallest >= m.dls_threshold or m.dls_threshold <= 0.0:
@@ -100,7 +102,7 @@ def dls_damping(m: Model, smallest: float) -> float:
 
 
 @inline_kernel
-def chain_control_work(m: Model, n: int) -> tuple[NDArray[np.float64], ...]:
+def chain_control_work(m: Model | ChainGains, n: int) -> tuple[NDArray[np.float64], ...]:
     """The scratch of :func:`chain_control_torque` for n joints, k task rows: L (n, n), Y (k + 1, n),
     Λ⁻¹ and its test copy (k, k) each, and the task vectors (4, k). Allocated once by a caller that steps
     many times; every call overwrites it."""
@@ -108,9 +110,46 @@ def chain_control_work(m: Model, n: int) -> tuple[NDArray[np.float64], ...]:
     return np.empty((n, n)), np.empty((k + 1, n)), np.empty((k, k)), np.empty((k, k)), np.empty((4, k))
 
 
-@kernel
+class ChainGains(NamedTuple):
+    """What :func:`chain_torque` reads of a Model (:func:`chain_gains`): its type depends on the arm (the
+    posture's length) but not on the model family, so the controller compiles once per arm, not per arm
+    and family."""
+
+    n_axes: int
+    orient_on: bool
+    kp: float
+    kd: float
+    orient_target: tuple[float, ...]
+    orient_kp: float
+    orient_kd: float
+    posture: tuple[float, ...]
+    posture_kp: float
+    posture_kd: float
+    dls_threshold: float
+    dls_max: float
+
+
+@inline_kernel
+def chain_gains(m: Model) -> ChainGains:
+    """The chain controller's fields of ``m``."""
+    return ChainGains(m.n_axes, m.orient_on, m.kp, m.kd, m.orient_target, m.orient_kp, m.orient_kd, m.posture,
+                      m.posture_kp, m.posture_kd, m.dls_threshold, m.dls_max)
+
+
+@inline_kernel
 def chain_control_torque(
     m: Model, q: NDArray[np.float64], qd: NDArray[np.float64], p: NDArray[np.float64], R: NDArray[np.float64],
+    J: NDArray[np.float64], jdqd: NDArray[np.float64], M: NDArray[np.float64], h: NDArray[np.float64],
+    xr: NDArray[np.float64], fm: NDArray[np.float64], work: tuple[NDArray[np.float64], ...] | None = None,
+    out: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """:func:`chain_torque` with the gains of Model ``m``."""
+    return chain_torque(chain_gains(m), q, qd, p, R, J, jdqd, M, h, xr, fm, work, out)
+
+
+@kernel
+def chain_torque(
+    m: ChainGains, q: NDArray[np.float64], qd: NDArray[np.float64], p: NDArray[np.float64], R: NDArray[np.float64],
     J: NDArray[np.float64], jdqd: NDArray[np.float64], M: NDArray[np.float64], h: NDArray[np.float64],
     xr: NDArray[np.float64], fm: NDArray[np.float64], work: tuple[NDArray[np.float64], ...] | None = None,
     out: NDArray[np.float64] | None = None,
@@ -131,7 +170,7 @@ def chain_control_torque(
     overwritten; ``out``: τ's array (n,), returned. Each None: allocated here. Small and dense: plain loops
     and Cholesky factorisations, no LAPACK; with M = L Lᵀ and Y = L⁻¹ J_tᵀ (forward substitutions only),
     J_t M⁻¹ J_tᵀ = Yᵀ Y. A kernel of its own, not inlined: compiled and cached once for every caller (the
-    step's single runs and its batches), which halves a chain's first compile.
+    step's single runs and its batches) and both model families (``m``: :class:`ChainGains`).
     """
     n = q.shape[0]
     na = m.n_axes

@@ -196,30 +196,39 @@ def _arm_rk4(m: Model, tau1: float, tau2: float, fx: float, fy: float,
 
 
 @inline_kernel
-def chain_accel(m: Model, plant: tuple, gravity: NDArray[np.float64], q: NDArray[np.float64],
-                qd: NDArray[np.float64], tau: NDArray[np.float64], f: NDArray[np.float64], qdd: NDArray[np.float64],
-                tau_net: NDArray[np.float64], W: NDArray[np.float64]) -> None:
+def chain_accel(joints: tuple[float, float, float], plant: tuple, gravity: NDArray[np.float64],
+                q: NDArray[np.float64], qd: NDArray[np.float64], tau: NDArray[np.float64], f: NDArray[np.float64],
+                qdd: NDArray[np.float64], tau_net: NDArray[np.float64], W: NDArray[np.float64]) -> None:
     """q̈ of a chain plant into ``qdd``: ``(M + I_a) q̈ = τ + J_vᵀ F_ext − h − b q̇ − f_c tanh(q̇ / FRICTION_SPEED)``
     (the two-link's :func:`smrac.arm._plant_forward_dynamics`, for any chain), by the articulated-body
     algorithm (:func:`smrac.robot.dynamics.chain_aba`). ``tau_net`` (n,), ``W`` (n, ≥ ABA_COLUMNS): work
-    arrays, overwritten."""
+    arrays, overwritten. ``joints``: the plant's (damping b, friction f_c, armature I_a), :func:`plant_joints`."""
+    damping, friction, armature = joints
     n = q.shape[0]
     for j in range(n):
         tau_net[j] = tau[j]
-        if m.damping != 0.0 or m.friction != 0.0:
-            tau_net[j] -= m.damping * qd[j] + m.friction * math.tanh(qd[j] / FRICTION_SPEED)
-    chain_aba(plant, q, qd, tau_net, gravity, f, m.armature, qdd, W)
+        if damping != 0.0 or friction != 0.0:
+            tau_net[j] -= damping * qd[j] + friction * math.tanh(qd[j] / FRICTION_SPEED)
+    chain_aba(plant, q, qd, tau_net, gravity, f, armature, qdd, W)
+
+
+@inline_kernel
+def plant_joints(m: Model) -> tuple[float, float, float]:
+    """What a chain plant's joints add to its rigid bodies: (damping b, friction f_c, armature I_a)."""
+    return m.damping, m.friction, m.armature
 
 
 @kernel
-def _chain_rk4(m: Model, plant: tuple, gravity: NDArray[np.float64], tau: NDArray[np.float64],
-               f: NDArray[np.float64], q: NDArray[np.float64], qd: NDArray[np.float64],
+def _chain_rk4(dt: float, joints: tuple[float, float, float], plant: tuple, gravity: NDArray[np.float64],
+               tau: NDArray[np.float64], f: NDArray[np.float64], q: NDArray[np.float64], qd: NDArray[np.float64],
                q_out: NDArray[np.float64], qd_out: NDArray[np.float64], work: NDArray[np.float64] | None = None,
                stages: NDArray[np.float64] | None = None) -> None:
     """Classic RK4 over dt of a chain plant with τ and F_ext held (:func:`_arm_rk4` for any chain). A kernel
-    of its own, compiled once for every caller. ``work`` (n, ≥ ABA_COLUMNS) and ``stages`` (≥ 9, n): scratch,
-    overwritten (None: allocated here; the step passes its own, so that it allocates nothing)."""
-    h = m.dt
+    of its own, compiled once for every caller, every model family and every chain: it takes the step ``dt``
+    and the joints' numbers (:func:`plant_joints`), not the Model, whose type differs between them. ``work``
+    (n, ≥ ABA_COLUMNS) and ``stages`` (≥ 9, n): scratch, overwritten (None: allocated here; the step passes
+    its own, so that it allocates nothing)."""
+    h = dt
     n = q.shape[0]
     W = np.empty((n, ABA_COLUMNS)) if work is None else work
     V = np.empty((9, n)) if stages is None else stages
@@ -228,16 +237,16 @@ def _chain_rk4(m: Model, plant: tuple, gravity: NDArray[np.float64], tau: NDArra
     qs, tn = V[7], V[8]  # a stage's q (its q̇ is r2, r3 or r4), and its net torque
     for j in range(n):  # stage 1 on copies in V too: chain_aba sees one array type, and compiles once
         qs[j], r4[j] = q[j], qd[j]
-    chain_accel(m, plant, gravity, qs, r4, tau, f, k1, tn, W)
+    chain_accel(joints, plant, gravity, qs, r4, tau, f, k1, tn, W)
     for j in range(n):
         qs[j], r2[j] = q[j] + 0.5 * h * qd[j], qd[j] + 0.5 * h * k1[j]
-    chain_accel(m, plant, gravity, qs, r2, tau, f, k2, tn, W)
+    chain_accel(joints, plant, gravity, qs, r2, tau, f, k2, tn, W)
     for j in range(n):
         qs[j], r3[j] = q[j] + 0.5 * h * r2[j], qd[j] + 0.5 * h * k2[j]
-    chain_accel(m, plant, gravity, qs, r3, tau, f, k3, tn, W)
+    chain_accel(joints, plant, gravity, qs, r3, tau, f, k3, tn, W)
     for j in range(n):
         qs[j], r4[j] = q[j] + h * r3[j], qd[j] + h * k3[j]
-    chain_accel(m, plant, gravity, qs, r4, tau, f, k4, tn, W)
+    chain_accel(joints, plant, gravity, qs, r4, tau, f, k4, tn, W)
     w = h / 6.0
     for j in range(n):
         q_out[j] = q[j] + w * (qd[j] + 2.0 * r2[j] + 2.0 * r3[j] + r4[j])
@@ -398,7 +407,8 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
                 out[Q0 + j], out[qd0 + j] = q[j], qd[j]
         else:
             f[0], f[1], f[2] = fx, fy, fz
-            _chain_rk4(m, plant, gravity, applied, f, q, qd, out[Q0:Q0 + nj], out[qd0:qd0 + nj], W, V)
+            _chain_rk4(m.dt, plant_joints(m), plant, gravity, applied, f, q, qd, out[Q0:Q0 + nj],
+                       out[qd0:qd0 + nj], W, V)
     out[T] = (round(t / m.dt) + 1.0) * m.dt  # k dt exactly, no drift from summing dt
     row[T], row[c_f], row[c_f + 1] = t, fx, fy
     row[c_ee], row[c_ee + 1] = x, y
