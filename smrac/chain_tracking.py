@@ -3,7 +3,7 @@ its closed forms replaced by the chain's configurations over the safety box (doc
 
 What carries over exactly: the reference is piecewise quadratic (eq. T1), and the sampled PD loop's
 error obeys eq. T3 on every task axis, because the operational-space law makes ``J_v q̈ = a`` on the
-controller's model (:func:`smrac.controller.chain_control_torque`), so the gap bound (eq. T4) is the
+controller's model (:func:`smrac.controller.chain_torque`), so the gap bound (eq. T4) is the
 same sum. What depends on the arm is sampled, and said to be:
 
 - **The configurations.** The box's rays from x_d (its corners, edge midpoints, face centres and seeded
@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import kernel
-from smrac.controller import chain_control_torque
+from smrac.controller import chain_gains, chain_torque
 from smrac.model import Model
 from smrac.robot.chain import Chain, ChainArrays
 from smrac.robot.dynamics import chain_terms
@@ -93,7 +93,7 @@ def _command(m: Model, probe: ChainProbe, q: Arr, qd: Arr, a: Arr, fm: Arr) -> A
     xr[:, 0] = p
     xr[:na, 1] = J[:na] @ qd
     xr[:na, 2] = a
-    return np.asarray(chain_control_torque(m, q, qd, p, R, J, jdqd, M, h, xr, fm))
+    return np.asarray(chain_torque(chain_gains(m), q, qd, p, R, J, jdqd, M, h, xr, fm))
 
 
 def torque_coefficients(probe: ChainProbe) -> tuple[Arr, Arr]:
@@ -256,7 +256,7 @@ def _chain_residuals(m: Model, ctrl: tuple, plant: tuple, gravity: Arr, qs: Arr,
             v0[a] = v
             xr[a, 0], xr[a, 1], xr[a, 2] = p[a], v, samples[k, 1 + na + a]
         p0 = p.copy()
-        tau = chain_control_torque(m, q, qd, p, R, J, jdqd, M, hv, xr, fm)
+        tau = chain_torque(chain_gains(m), q, qd, p, R, J, jdqd, M, hv, xr, fm)
         _chain_rk4(m.dt, plant_joints(m), plant, gravity, tau, f, q, qd, qn, qdn)
         chain_terms(ctrl, qn, qdn, gravity, p, R, J, jdqd, M, hv)
         for a in range(na):

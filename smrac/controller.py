@@ -23,8 +23,8 @@ from smrac.arm import _coriolis, _fk, _gravity, _jacobian, _jacobian_dot, _mass
 from smrac.model import Model
 from smrac.robot.dynamics import cholesky_factor, cholesky_solve, smallest_eigenvalue_pd
 
-__all__ = ["ChainGains", "chain_control_torque", "chain_control_work", "chain_gains", "chain_torque",
-           "control_torque", "dls_damping", "orientation_error"]
+__all__ = ["ChainGains", "chain_control_work", "chain_gains", "chain_torque", "control_torque", "dls_damping",
+           "orientation_error"]
 
 
 @inline_kernel
@@ -103,7 +103,7 @@ def dls_damping(m: Model | ChainGains, smallest: float) -> float:
 
 @inline_kernel
 def chain_control_work(m: Model | ChainGains, n: int) -> tuple[NDArray[np.float64], ...]:
-    """The scratch of :func:`chain_control_torque` for n joints, k task rows: L (n, n), Y (k + 1, n),
+    """The scratch of :func:`chain_torque` for n joints, k task rows: L (n, n), Y (k + 1, n),
     Λ⁻¹ and its test copy (k, k) each, and the task vectors (4, k). Allocated once by a caller that steps
     many times; every call overwrites it."""
     k = m.n_axes + 3 if m.orient_on else m.n_axes
@@ -134,17 +134,6 @@ def chain_gains(m: Model) -> ChainGains:
     """The chain controller's fields of ``m``."""
     return ChainGains(m.n_axes, m.orient_on, m.kp, m.kd, m.orient_target, m.orient_kp, m.orient_kd, m.posture,
                       m.posture_kp, m.posture_kd, m.dls_threshold, m.dls_max)
-
-
-@inline_kernel
-def chain_control_torque(
-    m: Model, q: NDArray[np.float64], qd: NDArray[np.float64], p: NDArray[np.float64], R: NDArray[np.float64],
-    J: NDArray[np.float64], jdqd: NDArray[np.float64], M: NDArray[np.float64], h: NDArray[np.float64],
-    xr: NDArray[np.float64], fm: NDArray[np.float64], work: tuple[NDArray[np.float64], ...] | None = None,
-    out: NDArray[np.float64] | None = None,
-) -> NDArray[np.float64]:
-    """:func:`chain_torque` with the gains of Model ``m``."""
-    return chain_torque(chain_gains(m), q, qd, p, R, J, jdqd, M, h, xr, fm, work, out)
 
 
 @kernel

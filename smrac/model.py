@@ -138,7 +138,7 @@ class Model(NamedTuple):
     n_axes: int = 2  # 2: the task is the base's x, y; 3: x, y, z, with the orientation held (below)
     xd_z: float = 0.0  # [m] x_d's z, 3 axes only
     sensor_bias_z: float = 0.0  # [N]
-    # A chain's controller (smrac.controller.chain_control_torque): the posture task in the null space of a
+    # A chain's controller (smrac.controller.chain_torque): the posture task in the null space of a
     # redundant arm, the orientation task of a spatial one, and the damped least squares near a singularity.
     posture: tuple[float, ...] = ()  # (n_joints,) q_0 [rad]
     posture_kp: float = 0.0  # [1/s²]

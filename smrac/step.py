@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from smrac._jit import inline_kernel, kernel
 from smrac.arm import FRICTION_SPEED, _fk, _jacobian, _plant_forward_dynamics
 from smrac.brake import filter_acceleration, stopping_point
-from smrac.controller import chain_control_torque, chain_control_work, control_torque
+from smrac.controller import chain_control_work, chain_gains, chain_torque, control_torque
 from smrac.layout import (
     COL,
     CSV_COLUMNS,
@@ -394,7 +394,7 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     else:
         fm, f = forces[0], forces[1]
         fm[0], fm[1], fm[2] = fmx, fmy, fmz
-        tau = chain_control_torque(m, q, qd, p, R, J, jdqd, M, h, xr_next, fm, cw, taus[0])
+        tau = chain_torque(chain_gains(m), q, qd, p, R, J, jdqd, M, h, xr_next, fm, cw, taus[0])
         applied = taus[1]
         for j in range(nj):
             if not math.isfinite(tau[j]):

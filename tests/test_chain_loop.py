@@ -1,7 +1,7 @@
 """The closed loop on any serial arm, against independent oracles.
 
 - pinocchio gives M, h, J and J̇q̇ and the forward dynamics (ABA) of the same URDF: at seeded random
-  states the operational-space torque (smrac.controller.chain_control_torque) must make the task
+  states the operational-space torque (smrac.controller.chain_torque) must make the task
   accelerate as commanded, J q̈ + J̇ q̇ = a, and move the null space as the posture task asks,
   N q̈ = N q̈₀ (docs/decisions.md, "Redundant and spatial arms").
 - For a square J the law is the two-link's (smrac.controller.control_torque), and the two-link arm run
@@ -20,7 +20,7 @@ import pytest
 from numpy.typing import NDArray
 
 from smrac.config import SimConfig
-from smrac.controller import chain_control_torque, control_torque
+from smrac.controller import chain_gains, chain_torque, control_torque
 from smrac.errors import ConfigError
 from smrac.robot import load_chain, resolve_arm
 from smrac.robot.dynamics import chain_terms
@@ -92,7 +92,7 @@ def test_the_torque_realises_the_task_and_the_posture_in_pinocchio(orient: bool)
         p, R, J = np.empty(3), np.empty((3, 3)), np.empty((6, chain.n))
         jdqd, M, h = np.empty(6), np.empty((chain.n, chain.n)), np.empty(chain.n)
         chain_terms(chain.arrays, q, qd, gravity, p, R, J, jdqd, M, h)
-        tau = chain_control_torque(m, q, qd, p, R, J, jdqd, M, h, xr, fm)
+        tau = chain_torque(chain_gains(m), q, qd, p, R, J, jdqd, M, h, xr, fm)
         # pinocchio's own terms and forward dynamics, under the true force (= the measured one here)
         pp, Mp, _, Jp, jdqdp = _pin_terms(model, data, frame, q, qd)
         rows = [*range(na), *([3, 4, 5] if orient else [])]
@@ -127,7 +127,7 @@ def test_for_a_square_jacobian_the_law_is_the_two_links() -> None:
         p, R, J = np.empty(3), np.empty((3, 3)), np.empty((6, 2))
         jdqd, M, h = np.empty(6), np.empty((2, 2)), np.empty(2)
         chain_terms(chain.arrays, q, qd, as_chain.robot[2], p, R, J, jdqd, M, h)  # type: ignore[index]
-        ours = chain_control_torque(m, q, qd, p, R, J, jdqd, M, h, xr, np.r_[f, 0.0])
+        ours = chain_torque(chain_gains(m), q, qd, p, R, J, jdqd, M, h, xr, np.r_[f, 0.0])
         expected = control_torque(closed.model, q[0], q[1], qd[0], qd[1], xr[0, 0], xr[1, 0], xr[0, 1],
                                   xr[1, 1], xr[0, 2], xr[1, 2], f[0], f[1])
         np.testing.assert_allclose(ours, expected, rtol=1e-10, atol=1e-9)
