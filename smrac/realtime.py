@@ -21,6 +21,7 @@ import collections
 import dataclasses
 import math
 import pathlib
+import pickle
 import queue
 import threading
 import time
@@ -58,6 +59,8 @@ TICK = 0.002  # [s] wall time between ticks; each tick runs the steps that are d
 #: cost of a step (~1 µs): a whole second of catch-up is ~1 ms of CPU, so any stall short of
 #: a suspended process (GIL hand-offs, a busy core, a garbage collection) is made up, not lost.
 MAX_CATCHUP = 1.0
+#: [s] the longest wait for a compile helper (smrac.warmup) before this process compiles the family itself
+HELPER_TIMEOUT = 600.0
 _RTF_WINDOW = 1.0  # [s] window of the reported real-time factor
 _BEHIND_SHOWN = 1.0  # [s] how long a dropped backlog keeps ``behind`` raised
 _FAST_CHUNK = 5000  # steps per compiled call when running as fast as possible
@@ -149,8 +152,7 @@ class RealtimeLoop:
     def stop(self, timeout: float = 5.0) -> None:
         """Stop the thread and close the recording."""
         self._running.clear()
-        for helper in list(self._helpers.values()):
-            helper.stop()
+        self._stop_helpers()
         if self._thread is not None:
             self._thread.join(timeout)
             if self._thread.is_alive():  # still inside a step: it owns the file until it returns
@@ -312,43 +314,67 @@ class RealtimeLoop:
             family = model_family(other)
             if family != model_family(self._system) and family not in (model_family(o) for o in others):
                 others.append(other)
-        for other in others:
-            if not is_compiled(other):
-                self._helpers[model_family(other)] = start_helper(other.config)
-        compile_loop(self._system)
-        for other in others:
-            if model_family(other) not in self._helpers:
-                compile_loop(other)
-            elif not self.compiling.is_set():  # warm=True: the caller wants every family ready on return
-                self._await_family(other)
+        try:
+            for other in others:
+                if is_compiled(other):
+                    continue
+                try:
+                    self._helpers[model_family(other)] = start_helper(other.config)
+                except (OSError, pickle.PicklingError):  # no helper here: this thread compiles it below
+                    continue
+                if self._thread is not None and not self._running.is_set():
+                    return  # stopped meanwhile (the finally stops the helper)
+            compile_loop(self._system)
+            for other in others:
+                if model_family(other) not in self._helpers:
+                    compile_loop(other)
+                elif self._thread is None:  # warm=True: the caller wants every family ready on return
+                    self._await_family(other)
+        finally:
+            if self._thread is None or not self._running.is_set():
+                self._stop_helpers()
 
-    def _await_family(self, system: System | None = None) -> None:
+    def _stop_helpers(self) -> None:
+        while self._helpers:
+            try:
+                _, helper = self._helpers.popitem()
+            except KeyError:  # the other thread took the last one
+                return
+            helper.stop()
+
+    def _await_family(self, system: System | None = None) -> bool:
         """Before the first step of a family that a helper compiles (``system``'s, by default the loop's):
         wait for it, then load its kernels from the cache (or, if it failed, name the failure in the
         events and compile them here), saying so on ``compiling`` (in the loop's thread) unless it is
-        only a load."""
+        only a load. Whether it waited: the caller then restarts its pacing."""
         system = self._system if system is None else system
         helper = self._helpers.pop(model_family(system), None)
         if helper is None:
-            return
+            return False
         slow = self._thread is not None and (not helper.done() or helper.failure() is not None)
         if slow:
             self.compile_started = time.perf_counter()
             self.compiling.set()
             self._publish()
+        deadline = time.monotonic() + HELPER_TIMEOUT
         try:
             while (self._running.is_set() or self._thread is None) and not helper.wait(0.1):
-                pass
+                if time.monotonic() > deadline:
+                    self.events.append((float(self._state[T]), f"the compile helper took over {HELPER_TIMEOUT:.0f} s;"
+                                        " compiling here"))
+                    break
+            if not (self._running.is_set() or self._thread is None):
+                return slow  # stopped: nothing to load, no failure to report
             failure = helper.failure()
             if failure is not None:
                 self.events.append((float(self._state[T]), f"the compile helper failed: {failure}"))
-            if self._running.is_set() or self._thread is None:
-                compile_loop(system)
+            compile_loop(system)
         finally:
             helper.stop()
             if slow:
                 self.compile_seconds = time.perf_counter() - (self.compile_started or 0.0)
                 self.compiling.clear()
+        return slow
 
     def _reset_state(self) -> None:
         with self._lock:
@@ -452,6 +478,9 @@ class RealtimeLoop:
         """One tick: commands, then the steps that are due (wall-clock anchored)."""
         if self._apply_commands():
             self._pacer.restart(tick, float(self._state[T]))
+        if self._await_family():  # a first step of a family its helper compiles: the wait is not a backlog
+            tick = time.perf_counter()
+            self._pacer.restart(tick, float(self._state[T]))
         if self._paused or self._stopped_at_end():
             if self._recorder is not None:
                 self._recorder.write(None)  # keep the flush promise while paused
@@ -480,7 +509,6 @@ class RealtimeLoop:
         return self._stop_at is not None and float(self._state[T]) >= self._stop_at - 1e-9
 
     def _advance(self, rows: Arr) -> None:
-        self._await_family()
         hand = self._hand if self._scenario == "drag" else None
         hands = np.array([hand if hand is not None else (math.nan,) * self._system.model.n_axes])
         state = self._state.copy()

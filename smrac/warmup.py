@@ -54,6 +54,7 @@ class Helper:
     def __init__(self, process: subprocess.Popen[bytes], err: IO[bytes]) -> None:
         self._process = process
         self._err = err
+        self._stopped = False
 
     def done(self) -> bool:
         return self._process.poll() is not None
@@ -67,15 +68,17 @@ class Helper:
         return True
 
     def failure(self) -> str | None:
-        """Once ended: None if it compiled, else why not (the last line it wrote, and its exit status)."""
-        if self._process.poll() in (None, 0):
+        """Once ended: None if it compiled (or was stopped), else why not (the last line it wrote, and its
+        exit status)."""
+        if self._stopped or self._process.poll() in (None, 0):
             return None
         self._err.seek(0)
         lines = [line for line in self._err.read().decode(errors="replace").splitlines() if line.strip()]
         return f"{lines[-1] if lines else 'no message'} (exit status {self._process.returncode})"
 
     def stop(self) -> None:
-        """Kill it if it still runs; close its files."""
+        """Kill it if it still runs; close its files. Idempotent."""
+        self._stopped = True
         if self._process.poll() is None:
             self._process.kill()
             self._process.wait()
@@ -87,12 +90,18 @@ def start_helper(config: SimConfig) -> Helper:
     env = dict(os.environ)
     here = str(pathlib.Path(__file__).resolve().parents[1])  # the same smrac as this process
     env["PYTHONPATH"] = os.pathsep.join([here, *filter(None, [env.get("PYTHONPATH")])])
+    payload = pickle.dumps(config)  # first: a config that does not pickle leaves no child behind
     err = tempfile.TemporaryFile()  # noqa: SIM115 (the Helper closes it) a file, not a pipe: a chatty helper never blocks
-    process = subprocess.Popen([sys.executable, "-c", "import smrac.warmup as w; w.main()"], stdin=subprocess.PIPE,
-                               stdout=subprocess.DEVNULL, stderr=err, env=env)
+    try:
+        process = subprocess.Popen([sys.executable, "-c", "import smrac.warmup as w; w.main()"],
+                                   stdin=subprocess.PIPE,
+                                   stdout=subprocess.DEVNULL, stderr=err, env=env)
+    except OSError:
+        err.close()
+        raise
     assert process.stdin is not None
     try:
-        process.stdin.write(pickle.dumps(config))
+        process.stdin.write(payload)
         process.stdin.close()
     except OSError:  # it died at once; its exit status says so
         pass

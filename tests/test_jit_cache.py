@@ -46,6 +46,9 @@ CHILD = textwrap.dedent("""
         write(self, overloads)
     caching.IndexDataCacheFile._save_index = save_index_when_told
     import kmod
+    (here / ("imported-" + sys.argv[4])).touch()
+    while not (here / "start").exists():  # every child has imported numba: only the saves are left to race
+        time.sleep(0.01)
     print(kmod.twice_plus(eval(sys.argv[2]), eval(sys.argv[3])))
 """)
 
@@ -65,6 +68,12 @@ def _run(code: str, *args: str, cwd: pathlib.Path) -> subprocess.Popen[str]:
 def test_saves_at_the_same_moment_keep_every_specialisation_and_its_own_code(tmp_path: pathlib.Path) -> None:
     (tmp_path / "kmod.py").write_text(KERNEL)
     children = {name: _run(CHILD, x, y, name, cwd=tmp_path) for name, (x, y, _) in CASES.items()}
+    started = time.monotonic()
+    while len(list(tmp_path.glob("imported-*"))) < len(CASES):
+        assert all(child.poll() is None for child in children.values()), "a child ended before compiling"
+        assert time.monotonic() - started < 300, "the children did not import numba within 300 s"
+        time.sleep(0.01)
+    (tmp_path / "start").touch()
     deadline = None
     while True:
         ready = len(list(tmp_path.glob("ready-*")))

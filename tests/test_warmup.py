@@ -67,6 +67,7 @@ def test_a_cold_start_compiles_the_other_family_beside_the_loop(tmp_path: pathli
     assert out["hits"] >= 1
     assert out["helpers_left"] == 0
     assert not any("helper failed" in e for e in out["events"]), out["events"]
+    assert not any(e.startswith("behind") for e in out["events"]), out["events"]  # the wait is not a backlog
 
 
 def test_a_helper_that_fails_is_named_and_its_family_compiled_in_the_loop(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -96,5 +97,34 @@ def test_a_helper_that_fails_is_named_and_its_family_compiled_in_the_loop(monkey
         failed = [e for _, e in loop.events if "helper failed" in e]
         assert failed == ["the compile helper failed: no compiler here (exit status 1)"]
         assert loop._helpers == {}
+    finally:
+        loop.stop()
+
+
+def test_the_wait_for_a_helper_is_not_a_backlog(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A switch that waits 2.5 s for its family's helper resumes in real time: the paced loop does not
+    count the wait as sim time it fell behind on (no "behind" event, no burst of catch-up steps)."""
+    import tempfile
+
+    from smrac import realtime, warmup
+    from smrac.config import SimConfig
+
+    def slow_helper(config: object) -> warmup.Helper:
+        err = tempfile.TemporaryFile()  # noqa: SIM115 (the Helper closes it)
+        return warmup.Helper(subprocess.Popen([sys.executable, "-c", "import time; time.sleep(2.5)"], stderr=err),
+                             err)
+
+    monkeypatch.setattr(realtime, "is_compiled", lambda system: False)
+    monkeypatch.setattr(realtime, "start_helper", slow_helper)
+    loop = realtime.RealtimeLoop(SimConfig(), scenario="drag", realtime=True, warm=False)
+    loop.start()
+    try:
+        poll(lambda: not loop.compiling.is_set() and loop.snapshot().t > 0.2, 600.0)
+        loop.set_controller("compliant")  # its helper still sleeps: the loop waits for it
+        poll(lambda: loop.compiling.is_set(), 60.0)
+        poll(lambda: loop.snapshot().controller == "compliant" and not loop.compiling.is_set(), 600.0)
+        assert loop.compile_seconds is not None and loop.compile_seconds > 1.0
+        poll(lambda: loop.snapshot().t > 0.5, 60.0)
+        assert not any(e.startswith("behind") for _, e in loop.events), list(loop.events)
     finally:
         loop.stop()
