@@ -12,6 +12,7 @@ import os
 import pathlib
 import subprocess
 import sys
+import tempfile
 import textwrap
 
 import pytest
@@ -70,21 +71,25 @@ def test_a_cold_start_compiles_the_other_family_beside_the_loop(tmp_path: pathli
     assert not any(e.startswith("behind") for e in out["events"]), out["events"]  # the wait is not a backlog
 
 
+def _fake_helpers(monkeypatch: pytest.MonkeyPatch, code: str) -> None:
+    """Every family counts as uncompiled, and its helper is ``python -c code`` instead of a compile."""
+    from smrac import realtime, warmup
+
+    def fake(config: object) -> warmup.Helper:
+        err = tempfile.TemporaryFile()  # noqa: SIM115 (the Helper closes it)
+        return warmup.Helper(subprocess.Popen([sys.executable, "-c", code], stderr=err), err)
+
+    monkeypatch.setattr(realtime, "is_compiled", lambda system: False)
+    monkeypatch.setattr(realtime, "start_helper", fake)
+
+
 def test_a_helper_that_fails_is_named_and_its_family_compiled_in_the_loop(monkeypatch: pytest.MonkeyPatch) -> None:
     """A helper that dies (here: one that exits 1 at once) costs a compile in the loop's thread, never the
     switch: the loop runs the other family and its events say why the helper did not help."""
-    import tempfile
-
-    from smrac import realtime, warmup
+    from smrac import realtime
     from smrac.config import SimConfig
 
-    def failing_helper(config: object) -> warmup.Helper:
-        err = tempfile.TemporaryFile()  # noqa: SIM115 (the Helper closes it)
-        proc = subprocess.Popen([sys.executable, "-c", "import sys; sys.exit('no compiler here')"], stderr=err)
-        return warmup.Helper(proc, err)
-
-    monkeypatch.setattr(realtime, "is_compiled", lambda system: False)
-    monkeypatch.setattr(realtime, "start_helper", failing_helper)
+    _fake_helpers(monkeypatch, "import sys; sys.exit('no compiler here')")
     loop = realtime.RealtimeLoop(SimConfig(), scenario="drag", realtime=False, warm=False)
     loop.start()
     try:
@@ -104,18 +109,10 @@ def test_a_helper_that_fails_is_named_and_its_family_compiled_in_the_loop(monkey
 def test_the_wait_for_a_helper_is_not_a_backlog(monkeypatch: pytest.MonkeyPatch) -> None:
     """A switch that waits 2.5 s for its family's helper resumes in real time: the paced loop does not
     count the wait as sim time it fell behind on (no "behind" event, no burst of catch-up steps)."""
-    import tempfile
-
-    from smrac import realtime, warmup
+    from smrac import realtime
     from smrac.config import SimConfig
 
-    def slow_helper(config: object) -> warmup.Helper:
-        err = tempfile.TemporaryFile()  # noqa: SIM115 (the Helper closes it)
-        return warmup.Helper(subprocess.Popen([sys.executable, "-c", "import time; time.sleep(2.5)"], stderr=err),
-                             err)
-
-    monkeypatch.setattr(realtime, "is_compiled", lambda system: False)
-    monkeypatch.setattr(realtime, "start_helper", slow_helper)
+    _fake_helpers(monkeypatch, "import time; time.sleep(2.5)")
     loop = realtime.RealtimeLoop(SimConfig(), scenario="drag", realtime=True, warm=False)
     loop.start()
     try:
