@@ -114,7 +114,7 @@ class NumpyLoop:
         G_x = J_inv.T @ G
         acc = ar + m.kd * (vr - xdot) + m.kp * (xr - x)
         tau = J.T @ (M_x @ acc + C_x @ xdot + G_x - f)
-        tau = np.clip(tau, -np.array(m.tau_max), np.array(m.tau_max))  # what the actuators apply
+        tau = np.clip(tau, -np.array(m.joint_limits), np.array(m.joint_limits))  # what the actuators apply
         z = np.concatenate([q, qd])
 
         def rhs(z: Arr) -> Arr:

@@ -111,9 +111,8 @@ def chain_control_work(m: Model | ChainGains, n: int) -> tuple[NDArray[np.float6
 
 
 class ChainGains(NamedTuple):
-    """What :func:`chain_torque` reads of a Model (:func:`chain_gains`): its type depends on the arm (the
-    posture's length) but not on the model family, so the controller compiles once per arm, not per arm
-    and family."""
+    """What :func:`chain_torque` reads of a Model (:func:`chain_gains`): its type depends neither on the
+    model family nor on the arm (the posture is padded to seven joints), so the controller compiles once."""
 
     n_axes: int
     orient_on: bool
@@ -159,7 +158,7 @@ def chain_torque(
     overwritten; ``out``: τ's array (n,), returned. Each None: allocated here. Small and dense: plain loops
     and Cholesky factorisations, no LAPACK; with M = L Lᵀ and Y = L⁻¹ J_tᵀ (forward substitutions only),
     J_t M⁻¹ J_tᵀ = Yᵀ Y. A kernel of its own, not inlined: compiled and cached once for every caller (the
-    step's single runs and its batches) and both model families (``m``: :class:`ChainGains`).
+    step's single runs and its batches), every arm and both model families (``m``: :class:`ChainGains`).
     """
     n = q.shape[0]
     na = m.n_axes
@@ -182,7 +181,7 @@ def chain_torque(
             b[na + r] = m.orient_kp * (e0 if r == 0 else (e1 if r == 1 else e2)) - m.orient_kd * w - jdqd[3 + r]
     for j in range(n):
         qdd0[j] = 0.0
-    if len(m.posture) == n:
+    if len(m.posture) >= n:  # () for none; padded past n (smrac.model.padded)
         for j in range(n):
             qdd0[j] = m.posture_kp * (m.posture[j] - q[j]) - m.posture_kd * qd[j]
     for r in range(k):

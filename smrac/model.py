@@ -10,6 +10,13 @@ Model a dozen times. With arrays inside, those atomic counts were two thirds of
 the step's cost, and they are shared memory that parallel threads contend for.
 A recorded force, the one input whose size is not small and fixed, travels next
 to the Model as a :data:`Table`.
+
+numba compiles the step once for each distinct type of the Model, and a tuple's
+length is part of its type. So the per-joint and per-axis tuples are padded to
+:data:`PAD_JOINTS` and :data:`PAD_AXES` entries (:func:`padded`), with values that
+never act: every arm of up to seven joints, planar or spatial, then runs one
+compiled step per model family, not one per arm (docs/decisions.md, "Compile
+time"). Python reads the limits through :attr:`Model.joint_limits`.
 """
 
 from __future__ import annotations
@@ -27,12 +34,15 @@ __all__ = [
     "FORCE_PAPER",
     "FORCE_TABLE",
     "NO_TABLE",
+    "PAD_AXES",
+    "PAD_JOINTS",
     "Arm",
     "ChainArrays",
     "Mat2",
     "Model",
     "Table",
     "matrix",
+    "padded",
     "table",
 ]
 
@@ -54,6 +64,17 @@ ChainArrays = tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64],
 #: None for the two-link closed form, which numba compiles as its own, unchanged step.
 Arm = tuple[ChainArrays, ChainArrays, NDArray[np.float64]] | None
 ARM_NONE: Arm = None
+
+
+#: The lengths the Model's per-joint and per-axis tuples are padded to (a longer arm keeps its own length).
+PAD_JOINTS = 7
+PAD_AXES = 3
+
+
+def padded(values: tuple[float, ...] | list[float], length: int, fill: float) -> tuple[float, ...]:
+    """``values`` as Python floats, then ``fill`` up to ``length`` entries (none cut)."""
+    out = tuple(float(v) for v in values)
+    return out + (float(fill),) * (length - len(out))
 
 
 def matrix(value: NDArray[np.float64] | Mat2) -> Mat2:
@@ -106,8 +127,8 @@ class Model(NamedTuple):
     # The controller variant (smrac.controllers); the defaults are the paper's SMRAC.
     adaptive: bool = True  # K_x,i adapt (eq. `upd`); False: held at their initial K*_i
     filter_on: bool = False  # the braking-curve filter on the plant's acceleration (smrac.brake)
-    filter_lo: tuple[float, ...] = (-math.inf, -math.inf)  # (N_AXES,) [m]: the filter keeps lo ≤ Δ_1 ≤ hi
-    filter_hi: tuple[float, ...] = (math.inf, math.inf)
+    filter_lo: tuple[float, ...] = (-math.inf,) * PAD_AXES  # (PAD_AXES,) [m]: the filter keeps lo ≤ Δ_1 ≤ hi
+    filter_hi: tuple[float, ...] = (math.inf,) * PAD_AXES
     brake: float = 1.0  # a_b [m/s²]: the filter's braking deceleration
     hedge: bool = False  # the reference model sees r + (u_f − U) (pseudo-control hedging)
     clamp_on: bool = False  # x_r clipped to x_d ± clamp_bound (the industrial clamp)
@@ -121,7 +142,7 @@ class Model(NamedTuple):
     armature: float = 0.0  # [kg m²] rotor inertia per joint
     damping: float = 0.0  # [N m s/rad] viscous
     friction: float = 0.0  # [N m] Coulomb (regularised: smrac.arm.FRICTION_SPEED)
-    tau_max: tuple[float, ...] = (math.inf, math.inf)  # (N_JOINTS,) [N m] the actuators' limits
+    tau_max: tuple[float, ...] = (math.inf,) * PAD_JOINTS  # (≥ n_joints,) [N m] the actuators' limits, then inf
     tau_rate: float = math.inf  # [N m/s]
     # The force sensor between the human and the controller (the plant feels the true force).
     sensor_on: bool = False  # False: the controller measures the true force, bit for bit
@@ -140,7 +161,7 @@ class Model(NamedTuple):
     sensor_bias_z: float = 0.0  # [N]
     # A chain's controller (smrac.controller.chain_torque): the posture task in the null space of a
     # redundant arm, the orientation task of a spatial one, and the damped least squares near a singularity.
-    posture: tuple[float, ...] = ()  # (n_joints,) q_0 [rad]
+    posture: tuple[float, ...] = ()  # (≥ n_joints,) q_0 [rad], then 0; () for none (the two-link closed form)
     posture_kp: float = 0.0  # [1/s²]
     posture_kd: float = 0.0  # [1/s]
     orient_on: bool = False  # 3 axes: the orientation is held at orient_target by a stiff PD of its own
@@ -153,3 +174,8 @@ class Model(NamedTuple):
     @property
     def n_models(self) -> int:
         return len(self.A_m)
+
+    @property
+    def joint_limits(self) -> tuple[float, ...]:
+        """τ_max per joint [N m], without the padding."""
+        return self.tau_max[:self.n_joints]

@@ -159,7 +159,7 @@ def _joints_and_motors(mujoco: Any, spec: Any, names: list[str], system: System)
     whose ctrlrange is the torque limit (none where it is inf)."""
     m = system.model
     joints = {j.name: j for j in spec.joints}
-    for name, limit in zip(names, m.tau_max, strict=True):
+    for name, limit in zip(names, m.joint_limits, strict=True):
         joint = joints[name]
         joint.armature = float(m.armature)
         joint.damping = np.array([float(m.damping), 0.0, 0.0])  # linear damping only

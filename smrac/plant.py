@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from smrac.errors import ConfigError
-from smrac.model import Model
+from smrac.model import PAD_JOINTS, Model, padded
 from smrac.urdf import ArmGeometry
 
 if TYPE_CHECKING:
@@ -50,7 +50,7 @@ def fields(config: SimConfig, arm: ArmGeometry | None, limits: tuple[float, ...]
         "pm2": arm.m2 * scale + float(config.payload) if arm is not None else math.nan,
         "armature": float(config.armature), "damping": float(config.joint_damping),
         "friction": float(config.joint_friction),
-        "tau_max": limits, "tau_rate": float(config.torque_rate_limit),
+        "tau_max": padded(limits, max(PAD_JOINTS, len(limits)), math.inf), "tau_rate": float(config.torque_rate_limit),
         "sensor_on": bool(sensor_on), "sensor_noise": float(config.sensor_noise),
         "sensor_bias_x": bias[0], "sensor_bias_y": bias[1], "sensor_bias_z": bias[2],
         "sensor_alpha": -math.expm1(-2.0 * math.pi * cutoff * float(config.dt)) if cutoff > 0.0 else 1.0,

@@ -158,7 +158,7 @@ class SummaryAccumulator:
     @classmethod
     def for_system(cls, system: System) -> SummaryAccumulator:
         return cls(system.config.limit, system.threshold, system.config.x_d, system.switching_gain,
-                   system.model.tau_max, system.layout)
+                   system.model.joint_limits, system.layout)
 
     def set_limits(self, system: System) -> None:
         """A live change of L, φ or c: the running maxima are measured against the new ones from now on."""

@@ -137,6 +137,6 @@ def take_snapshot(system: System, state: Arr, last_row: Arr, status: LoopStatus,
         filter_walls=None if plan is None else plan.filter_walls,
         certificate=None if plan is None or plan.certificate is None else plan.certificate.as_dict(),
         tau=np.nan_to_num(last_row[C_TAU:C_TAU + nj]),
-        tau_applied=np.nan_to_num(last_row[C_TAU_APPLIED:C_TAU_APPLIED + nj]), tau_max=tuple(m.tau_max),
+        tau_applied=np.nan_to_num(last_row[C_TAU_APPLIED:C_TAU_APPLIED + nj]), tau_max=m.joint_limits,
         tracking_margin=None if plan is None or plan.tracking is None else plan.tracking.margin,
     )

@@ -30,11 +30,14 @@ from smrac.model import (
     FORCE_PAPER,
     FORCE_TABLE,
     NO_TABLE,
+    PAD_AXES,
+    PAD_JOINTS,
     Arm,
     ChainArrays,
     Model,
     Table,
     matrix,
+    padded,
     table,
 )
 from smrac.reference import Partition, as_matrix
@@ -222,7 +225,6 @@ def _admittance(config: SimConfig, plan: controllers.ControllerPlan
     else:
         kind, fa, fb = FORCE_OFF, 0.0, 0.0
     walls = plan.filter_walls
-    n_axes = len(config.x_d)
     fields: dict[str, Any] = dict(
         kp=float(config.kp), kd=float(config.kd), dt=float(config.dt),
         A=matrix(A), B=(0.0, 1.0), P=matrix(report.P),
@@ -235,8 +237,8 @@ def _admittance(config: SimConfig, plan: controllers.ControllerPlan
         force_kind=kind, force_a=float(fa), force_b=float(fb), force_t0=float(config.step_time),
         spring_k=float(config.spring_k), spring_d=float(config.spring_d), f_max=float(config.f_max),
         adaptive=plan.adaptive, filter_on=walls is not None,
-        filter_lo=tuple(float(w[0]) for w in walls) if walls else (-math.inf,) * n_axes,
-        filter_hi=tuple(float(w[1]) for w in walls) if walls else (math.inf,) * n_axes,
+        filter_lo=padded([w[0] for w in walls] if walls else [], PAD_AXES, -math.inf),
+        filter_hi=padded([w[1] for w in walls] if walls else [], PAD_AXES, math.inf),
         brake=plan.brake,
         hedge=plan.hedge, clamp_on=plan.clamp_bound is not None,
         clamp_bound=math.inf if plan.clamp_bound is None else plan.clamp_bound,
@@ -328,7 +330,8 @@ class _ChainSetup:
             l1=math.nan, l2=math.nan, m1=math.nan, m2=math.nan, g=0.0,
             xd_x=float(x_d[0]), xd_y=float(x_d[1]), xd_z=float(x_d[2]) if self.n_axes == 3 else 0.0,
             **fields, **plant.fields(config, None, self.limits), plant_external=config.plant == "mujoco",
-            n_joints=self.chain.n, n_axes=self.n_axes, posture=tuple(float(v) for v in self.posture),
+            n_joints=self.chain.n, n_axes=self.n_axes,
+            posture=padded(list(self.posture), max(PAD_JOINTS, self.chain.n), 0.0),
             posture_kp=float(config.posture_kp), posture_kd=float(config.posture_kd),
             orient_on=self.orient, orient_target=tuple(float(v) for v in self.R_home.reshape(-1)),
             orient_kp=float(config.orient_kp), orient_kd=float(config.orient_kd),

@@ -489,7 +489,7 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
     m = plant.arm_model(config, arm)
     bounds = _TwoLinkBounds(m, plant_vertices(m, max(float(config.payload_max), 0.0), float(config.mass_tolerance)),
                             (float(config.x_d[0]), float(config.x_d[1])), float(config.elbow), r_floor,
-                            tuple(float(v) for v in m.tau_max))
+                            m.joint_limits)
     return fixed_point(config, bounds, SAMPLES)
 
 

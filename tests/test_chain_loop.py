@@ -108,7 +108,7 @@ def test_the_torque_realises_the_task_and_the_posture_in_pinocchio(orient: bool)
             w = Jp[3:] @ qd
             np.testing.assert_allclose(task[na:], m.orient_kp * e - m.orient_kd * w, rtol=1e-9, atol=1e-8)
         # the null space moves as the posture task asks: N q̈ = N q̈₀, N = I − J̄ J, J̄ = M⁻¹Jᵀ(J M⁻¹ Jᵀ)⁻¹
-        qdd0 = m.posture_kp * (np.array(m.posture) - q) - m.posture_kd * qd
+        qdd0 = m.posture_kp * (np.array(m.posture[:m.n_joints]) - q) - m.posture_kd * qd
         Minv_Jt = np.linalg.solve(Mp, Jt.T)
         N = np.eye(chain.n) - Minv_Jt @ np.linalg.solve(Jt @ Minv_Jt, Jt)
         np.testing.assert_allclose(N @ qdd, N @ qdd0, rtol=1e-8, atol=1e-8 * np.abs(qdd).max())

@@ -17,7 +17,7 @@ def test_tracking_errors_at_the_same_instant_and_against_the_command(paper_run: 
     cfg = paper_run.system.config
     rng = np.random.default_rng(3)
     cuts = np.sort(rng.choice(np.arange(1, log.shape[0]), size=40, replace=False))
-    acc = SummaryAccumulator(cfg.limit, cfg.threshold, cfg.x_d, tau_max=paper_run.system.model.tau_max)
+    acc = SummaryAccumulator(cfg.limit, cfg.threshold, cfg.x_d, tau_max=paper_run.system.model.joint_limits)
     for chunk in np.split(log, cuts):
         acc.add(chunk)
     summary = acc.summary(1.0, sim_time=paper_run.summary.sim_time)

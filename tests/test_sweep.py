@@ -70,7 +70,7 @@ def _numpy_figures(result: RunResult) -> dict[str, float]:
         "time_outside_s": float(outside.sum() * cfg.dt),
         "max_tau": float(np.abs(log[:, [COL["tau1"], COL["tau2"]]]).max()),
         "max_torque_ratio": float((np.abs(log[:, [COL["tau1"], COL["tau2"]]])
-                                   / np.asarray(result.system.model.tau_max)).max()),
+                                   / np.asarray(result.system.model.joint_limits)).max()),
         "saturated_fraction": float(np.any(log[:, [COL["tau1"], COL["tau2"]]]
                                            != log[:, [COL["tau_applied1"], COL["tau_applied2"]]], axis=1).mean()),
         "max_xr_acc": float(np.abs(acc).max()),
