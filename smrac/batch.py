@@ -10,13 +10,15 @@ folds its log rows into the figures of :mod:`smrac.metrics` as it goes, so no
 log is kept.
 
 A batch needs models of one numba type: the same number of reference models and
-of partition rows, i.e. one family of controllers (:func:`model_family`).
+of partition rows, i.e. one model family (:func:`model_family`). The seven
+controllers share one (:data:`smrac.model.FAMILY`), on every arm of up to seven
+joints, so a sweep over controllers is one batch.
 
 In parallel: the kernel releases the GIL, and threads run it on slices of the
 batch, taken from a shared queue as each thread frees up (scenarios that fail
 early are cheap). numba's ``prange`` did as well (0.33 µs per scenario-step per
 core on either) but compiled in 83 s instead of 15 s, which a fresh clone pays
-once per controller family.
+once per model family.
 """
 
 from __future__ import annotations

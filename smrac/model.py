@@ -22,13 +22,14 @@ time"). Python reads the limits through :attr:`Model.joint_limits`.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
     "ARM_NONE",
+    "FAMILY",
     "FORCE_CONSTANT",
     "FORCE_OFF",
     "FORCE_PAPER",
@@ -42,6 +43,7 @@ __all__ = [
     "Model",
     "Table",
     "matrix",
+    "pad_family",
     "padded",
     "table",
 ]
@@ -75,6 +77,37 @@ def padded(values: tuple[float, ...] | list[float], length: int, fill: float) ->
     """``values`` as Python floats, then ``fill`` up to ``length`` entries (none cut)."""
     out = tuple(float(v) for v in values)
     return out + (float(fill),) * (length - len(out))
+
+
+#: The switched controllers' model family (smrac.batch.model_family): two reference models, and a partition
+#: of four rows in three cells (smrac.reference.Partition.velocity_aware). The fixed controllers' one model
+#: in one cell is padded to it (:func:`pad_family`): all seven controllers run one compiled step.
+FAMILY = (2, 4, 3)
+
+
+def pad_family(fields: dict[str, Any]) -> dict[str, Any]:
+    """The Model's fields with its models and partition padded to :data:`FAMILY` where they fit.
+
+    Added: copies of model 0 (A_m, Γ, Γ⁻¹, K*) that no cell selects; rows that hold every point
+    (0·Δ_m − 1 ≤ 0) at the end of the last cell; and cells that hold none (one row 0·Δ_m + 1 ≤ 0 each).
+    So the model that holds each point (smrac.reference.region_of), and with it every step, is
+    unchanged, and the padded model's gains are never read nor adapted. More models or cells than
+    FAMILY, or too few spare rows to give each added cell one, leave the fields as they are.
+    """
+    s, rows, cells = len(fields["A_m"]), len(fields["H"]), len(fields["cell_model"])
+    s_to, rows_to, cells_to = FAMILY
+    if (s, rows, cells) == FAMILY or s > s_to or cells > cells_to or rows_to - rows < cells_to - cells:
+        return fields
+    every = rows_to - rows - (cells_to - cells)  # rows that hold every point, on the last cell
+    end = rows + every
+    out = dict(fields)
+    for name in ("A_m", "Gamma", "Gamma_inv", "K_star"):
+        out[name] = tuple(fields[name]) + (fields[name][0],) * (s_to - s)
+    out["H"] = tuple(fields["H"]) + ((0.0, 0.0, -1.0),) * every + ((0.0, 0.0, 1.0),) * (cells_to - cells)
+    out["strict"] = tuple(fields["strict"]) + (False,) * (rows_to - rows)
+    out["cell_start"] = (*fields["cell_start"][:-1], end, *range(end + 1, rows_to + 1))
+    out["cell_model"] = tuple(fields["cell_model"]) + (0,) * (cells_to - cells)
+    return out
 
 
 def matrix(value: NDArray[np.float64] | Mat2) -> Mat2:

@@ -49,7 +49,8 @@ from smrac.warmup import Helper, compile_loop, is_compiled, start_helper
 __all__ = ["MAX_LIVE_DURATION", "MIN_LIVE_DT", "RealtimeLoop", "Scenario", "Snapshot", "check_live_run",
            "run_headless"]
 
-#: One controller of each model family, whose kernels the loop loads before it starts.
+#: A switched and a fixed controller: one family for the built-in models and partition (smrac.model.FAMILY),
+#: two for a custom partition or set of models. The loop loads the kernels of each before it starts.
 FAMILY_REPRESENTATIVES: tuple[ControllerName, ...] = ("paper", "compliant")
 
 Arr = NDArray[np.float64]
@@ -293,10 +294,11 @@ class RealtimeLoop:
     def _warm_up(self) -> None:
         """Load (or compile) the step kernel now, so that the paced loop starts on time.
 
-        For both model families (:func:`smrac.batch.model_family`: the switched controllers'
-        two models, the fixed ones' one), since the Model's tuples make each family a type of
-        its own: a first switch of controller would otherwise compile for seconds (10–40 s on
-        a fresh machine) while someone drags the arm.
+        For every model family a switch of controller can reach (:func:`smrac.batch.model_family`),
+        since the Model's tuples make each family a type of its own: a first switch would otherwise
+        compile for seconds (10–40 s on a fresh machine) while someone drags the arm. The seven
+        controllers share one family (:data:`smrac.model.FAMILY`), so there is only the loop's own;
+        a custom partition or set of models gives the switched ones another.
 
         On a machine where they are not compiled yet, the other family compiles in a helper process
         (:mod:`smrac.warmup`) on the other core while this thread compiles its own. In the loop's

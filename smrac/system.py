@@ -37,6 +37,7 @@ from smrac.model import (
     Model,
     Table,
     matrix,
+    pad_family,
     padded,
     table,
 )
@@ -245,7 +246,7 @@ def _admittance(config: SimConfig, plan: controllers.ControllerPlan
         accel_cap=math.inf if plan.accel_cap is None else plan.accel_cap,
         speed_cap=math.inf if plan.speed_cap is None else plan.speed_cap,
     )
-    return fields, report, source, force_table
+    return pad_family(fields), report, source, force_table
 
 
 #: [m²/kg] the controller damps Λ below this eigenvalue of J M⁻¹ Jᵀ (smrac.controller.dls_damping), up to

@@ -1,8 +1,9 @@
-"""A first live run on a machine: the other model family compiles in a helper process (smrac.warmup).
+"""A first live run on a machine: another model family compiles in a helper process (smrac.warmup).
 
-Run in a process of its own with an empty numba cache, so that nothing is compiled yet: the loop must
-start on its own family's compile, and a switch to the other family must load the helper's kernels
-from the cache, compiling nothing in the loop's process.
+The seven built-in controllers share one family; a custom partition of four cells gives the switched
+ones another. Run in a process of its own with an empty numba cache, so that nothing is compiled yet:
+the loop must start on its own family's compile, and a switch to the other family must load the
+helper's kernels from the cache, compiling nothing in the loop's process.
 """
 
 from __future__ import annotations
@@ -17,18 +18,28 @@ import textwrap
 
 import pytest
 
+from smrac.reference import Cell, Partition
 from tests.support.dashboard import poll
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+#: The seven controllers share one model family (smrac.model.FAMILY). A partition of four cells gives the
+#: switched ones (paper here) a family of their own, which the fixed ones (one cell, padded) cannot share.
+_T = 0.036
+FOUR_CELLS = Partition(cells=(
+    Cell(rows=((1.0, 0.0, -_T), (-1.0, 0.0, -_T)), strict=(False, False), model=0),
+    Cell(rows=((-1.0, 0.0, _T), (0.0, 1.0, 0.0)), strict=(True, False), model=1),
+    Cell(rows=((-1.0, 0.0, _T), (0.0, -1.0, 0.0)), strict=(True, True), model=1),
+    Cell(rows=((1.0, 0.0, _T),), strict=(True,), model=1)))
 
 SCRIPT = textwrap.dedent("""
     import json, time
     from smrac.config import SimConfig
     from smrac.realtime import RealtimeLoop
+    from tests.test_warmup import FOUR_CELLS
 
     import sys
     warm = sys.argv[1] == "warm"
-    loop = RealtimeLoop(SimConfig(), scenario="drag", realtime=True, warm=warm)
+    loop = RealtimeLoop(SimConfig(partition=FOUR_CELLS), scenario="drag", realtime=True, warm=warm)
     helpers = len(loop._helpers)  # warm: the constructor has waited for its helper already
     loop.start()
     while loop.compiling.is_set():
@@ -90,13 +101,14 @@ def test_a_helper_that_fails_is_named_and_its_family_compiled_in_the_loop(monkey
     from smrac.config import SimConfig
 
     _fake_helpers(monkeypatch, "import sys; sys.exit('no compiler here')")
-    loop = realtime.RealtimeLoop(SimConfig(), scenario="drag", realtime=False, warm=False)
+    loop = realtime.RealtimeLoop(SimConfig(partition=FOUR_CELLS, controller="compliant"), scenario="drag",
+                                 realtime=False, warm=False)
     loop.start()
     try:
         poll(lambda: not loop.compiling.is_set() and loop.snapshot().t > 0.0, 600.0)
         assert len(loop._helpers) == 1
-        loop.set_controller("compliant")
-        poll(lambda: loop.snapshot().controller == "compliant" and loop.snapshot().t > 0.05
+        loop.set_controller("paper")
+        poll(lambda: loop.snapshot().controller == "paper" and loop.snapshot().t > 0.05
              and not loop.compiling.is_set(), 600.0)
         assert loop.snapshot().error is None
         failed = [e for _, e in loop.events if "helper failed" in e]
@@ -113,15 +125,40 @@ def test_the_wait_for_a_helper_is_not_a_backlog(monkeypatch: pytest.MonkeyPatch)
     from smrac.config import SimConfig
 
     _fake_helpers(monkeypatch, "import time; time.sleep(2.5)")
-    loop = realtime.RealtimeLoop(SimConfig(), scenario="drag", realtime=True, warm=False)
+    loop = realtime.RealtimeLoop(SimConfig(partition=FOUR_CELLS, controller="compliant"), scenario="drag",
+                                 realtime=True, warm=False)
     loop.start()
     try:
         poll(lambda: not loop.compiling.is_set() and loop.snapshot().t > 0.2, 600.0)
-        loop.set_controller("compliant")  # its helper still sleeps: the loop waits for it
+        loop.set_controller("paper")  # its helper still sleeps: the loop waits for it
         poll(lambda: loop.compiling.is_set(), 60.0)
-        poll(lambda: loop.snapshot().controller == "compliant" and not loop.compiling.is_set(), 600.0)
+        poll(lambda: loop.snapshot().controller == "paper" and not loop.compiling.is_set(), 600.0)
         assert loop.compile_seconds is not None and loop.compile_seconds > 1.0
         poll(lambda: loop.snapshot().t > 0.5, 60.0)
         assert not any(e.startswith("behind") for _, e in loop.events), list(loop.events)
+    finally:
+        loop.stop()
+
+
+def test_the_seven_controllers_need_no_helper(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With the built-in models and partition every controller is one family (smrac.model.FAMILY): even on
+    a machine where nothing counts as compiled, the loop starts no helper, and a switch to a fixed
+    controller compiles nothing (numba's cache misses of the loop's kernel stay where they were)."""
+    from smrac import realtime
+    from smrac.config import SimConfig
+    from smrac.step import simulate
+
+    started: list[object] = []
+    monkeypatch.setattr(realtime, "is_compiled", lambda system: False)
+    monkeypatch.setattr(realtime, "start_helper", lambda config: started.append(config))
+    loop = realtime.RealtimeLoop(SimConfig(), scenario="drag", realtime=False, warm=False)
+    loop.start()
+    try:
+        poll(lambda: not loop.compiling.is_set() and loop.snapshot().t > 0.0, 600.0)
+        misses = sum(simulate.stats.cache_misses.values())
+        loop.set_controller("cbf")
+        poll(lambda: loop.snapshot().controller == "cbf" and loop.snapshot().t > 0.05, 60.0)
+        assert sum(simulate.stats.cache_misses.values()) == misses
+        assert started == [] and loop._helpers == {}
     finally:
         loop.stop()
