@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac import plant
-from smrac._jit import kernel
+from smrac._jit import inline_kernel, kernel
 from smrac.controller import control_torque
 from smrac.model import Model
 from smrac.step import _arm_rk4
@@ -337,28 +337,55 @@ def feasible_radii(m: Model, radii: tuple[float, float], center: float, elbow: f
     The bound over an interval is the largest of its grid values plus the largest grid step within it, so
     the interval grows outward from the centre while both running maxima, added, stay within the limits."""
     r, bound, _ = torque_profile(m, radii, elbow, speed, accel, f_meas)
-    lim = np.asarray(limits)[None, :]
     with np.errstate(invalid="ignore"):
         steps = np.abs(np.diff(bound, axis=0))
     steps[np.isnan(steps)] = math.inf
     c = int(np.clip(np.searchsorted(r, center), 0, r.size - 1))
+    lo, hi = _widest(bound, steps, np.asarray(limits, dtype=np.float64), c)
+    return None if lo < 0 else (float(r[lo]), float(r[hi]))
+
+
+@kernel
+def _widest(bound: NDArray[np.float64], steps: NDArray[np.float64], lim: NDArray[np.float64],
+            c: int) -> tuple[int, int]:
+    """:func:`feasible_radii`'s walk: from row c, add the row below and then the row above, round after
+    round, while the running maxima of the rows (``bound``) and of the steps between them (``steps``),
+    added, stay within ``lim`` per joint. (lo, hi), or (−1, −1) if row c alone does not fit. NaN fits
+    nothing (as numpy's maximum and <= treat it). Compiled: the walk takes thousands of steps of two
+    joints, where numpy's per-call cost was 8 of `smrac certify --payload-max`'s 14 s."""
+    n, joints = bound.shape
+    top = bound[c].copy()
+    step = np.zeros(joints)
+    for j in range(joints):
+        if not top[j] <= lim[j]:
+            return -1, -1
     lo = hi = c
-    top, step = bound[c].copy(), np.zeros(bound.shape[1])
-    if not np.all(top <= lim[0]):
-        return None
     grew = True
     while grew:
         grew = False
-        for k in (lo - 1, hi + 1):
-            if not 0 <= k < r.size:
+        for side in range(2):
+            k = lo - 1 if side == 0 else hi + 1
+            if k < 0 or k >= n:
                 continue
-            new_top = np.maximum(top, bound[k])
-            new_step = np.maximum(step, steps[min(k, lo - 1 if k < lo else hi)])
-            if np.all(new_top + new_step <= lim[0]):
-                top, step = new_top, new_step
+            e = k if k < lo else hi  # the step between row k and its neighbour inside
+            fits = True
+            for j in range(joints):
+                t, u = _nan_max(top[j], bound[k, j]), _nan_max(step[j], steps[e, j])
+                if not t + u <= lim[j]:
+                    fits = False
+                    break
+            if fits:
+                for j in range(joints):
+                    top[j], step[j] = _nan_max(top[j], bound[k, j]), _nan_max(step[j], steps[e, j])
                 lo, hi = min(lo, k), max(hi, k)
                 grew = True
-    return float(r[lo]), float(r[hi])
+    return lo, hi
+
+
+@inline_kernel
+def _nan_max(a: float, b: float) -> float:
+    """numpy.maximum of two floats: NaN if either is."""
+    return a if a != a or (not b > a and b == b) else b
 
 
 # --- the fixed point: walls, gap, envelope (eqs. T2–T7) -----------------------------------------

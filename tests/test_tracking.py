@@ -157,3 +157,44 @@ def test_the_sweeps_certified_column_is_the_whole_certificate() -> None:
     assert certified_here(SimConfig())
     assert not certified_here(SimConfig(kp=0.01, kd=0.2))  # the partition holds, the end-effector's does not
     assert not certified_here(SimConfig(torque_limit=(60.0,)))
+
+
+def _walk_in_numpy(bound: np.ndarray, steps: np.ndarray, lim: np.ndarray, c: int) -> tuple[int, int]:
+    """The walk as numpy states it (the code the compiled ``tracking._widest`` replaced): the oracle."""
+    top, step = bound[c].copy(), np.zeros(bound.shape[1])
+    if not np.all(top <= lim):
+        return -1, -1
+    lo = hi = c
+    grew = True
+    while grew:
+        grew = False
+        for k in (lo - 1, hi + 1):
+            if not 0 <= k < bound.shape[0]:
+                continue
+            new_top = np.maximum(top, bound[k])
+            new_step = np.maximum(step, steps[min(k, lo - 1 if k < lo else hi)])
+            if np.all(new_top + new_step <= lim):
+                top, step = new_top, new_step
+                lo, hi = min(lo, k), max(hi, k)
+                grew = True
+    return lo, hi
+
+
+def test_the_compiled_walk_of_the_torque_profile_is_numpys() -> None:
+    """Random profiles of 1–7 joints with NaN rows, infinite steps and limits at and around their values:
+    the compiled walk stops where numpy's does, and what it returns fits and cannot grow on either side."""
+    rng = np.random.default_rng(23)
+    for trial in range(400):
+        n, joints = int(rng.integers(1, 60)), int(rng.integers(1, 8))
+        bound = np.cumsum(rng.normal(size=(n, joints)), axis=0) + rng.uniform(0.0, 5.0)
+        if trial % 5 == 0:
+            bound[rng.integers(n)] = np.nan
+        with np.errstate(invalid="ignore"):
+            steps = np.abs(np.diff(bound, axis=0))
+        steps[np.isnan(steps)] = math.inf
+        lim = np.nanmax(bound, axis=0) * rng.uniform(0.5, 1.2, joints) if trial % 3 else bound[rng.integers(n)]
+        c = int(rng.integers(n))
+        lo, hi = tracking._widest(bound, steps, lim, c)
+        assert (lo, hi) == _walk_in_numpy(bound, steps, lim, c)
+        if lo >= 0:
+            assert np.all(bound[lo:hi + 1].max(axis=0) + (steps[lo:hi].max(axis=0) if hi > lo else 0.0) <= lim)

@@ -83,8 +83,13 @@ def test_a_cold_start_compiles_the_other_family_beside_the_loop(tmp_path: pathli
 
 
 def _fake_helpers(monkeypatch: pytest.MonkeyPatch, code: str) -> None:
-    """Every family counts as uncompiled, and its helper is ``python -c code`` instead of a compile."""
-    from smrac import realtime, warmup
+    """The fixed controllers count as a family of their own, every family as uncompiled, and a family's
+    helper is ``python -c code`` instead of a compile. (The families are one type, compiled by the loop's
+    first compile: the loop's own compile of the "other" is a load from the cache, not a second compile.)"""
+    from smrac import batch, realtime, warmup
+
+    monkeypatch.setattr(realtime, "model_family",
+                        lambda system: (*batch.model_family(system), system.model.adaptive))
 
     def fake(config: object) -> warmup.Helper:
         err = tempfile.TemporaryFile()  # noqa: SIM115 (the Helper closes it)
@@ -101,14 +106,13 @@ def test_a_helper_that_fails_is_named_and_its_family_compiled_in_the_loop(monkey
     from smrac.config import SimConfig
 
     _fake_helpers(monkeypatch, "import sys; sys.exit('no compiler here')")
-    loop = realtime.RealtimeLoop(SimConfig(partition=FOUR_CELLS, controller="compliant"), scenario="drag",
-                                 realtime=False, warm=False)
+    loop = realtime.RealtimeLoop(SimConfig(), scenario="drag", realtime=False, warm=False)
     loop.start()
     try:
         poll(lambda: not loop.compiling.is_set() and loop.snapshot().t > 0.0, 600.0)
         assert len(loop._helpers) == 1
-        loop.set_controller("paper")
-        poll(lambda: loop.snapshot().controller == "paper" and loop.snapshot().t > 0.05
+        loop.set_controller("compliant")
+        poll(lambda: loop.snapshot().controller == "compliant" and loop.snapshot().t > 0.05
              and not loop.compiling.is_set(), 600.0)
         assert loop.snapshot().error is None
         failed = [e for _, e in loop.events if "helper failed" in e]
@@ -125,14 +129,13 @@ def test_the_wait_for_a_helper_is_not_a_backlog(monkeypatch: pytest.MonkeyPatch)
     from smrac.config import SimConfig
 
     _fake_helpers(monkeypatch, "import time; time.sleep(2.5)")
-    loop = realtime.RealtimeLoop(SimConfig(partition=FOUR_CELLS, controller="compliant"), scenario="drag",
-                                 realtime=True, warm=False)
+    loop = realtime.RealtimeLoop(SimConfig(), scenario="drag", realtime=True, warm=False)
     loop.start()
     try:
         poll(lambda: not loop.compiling.is_set() and loop.snapshot().t > 0.2, 600.0)
-        loop.set_controller("paper")  # its helper still sleeps: the loop waits for it
+        loop.set_controller("compliant")  # its helper still sleeps: the loop waits for it
         poll(lambda: loop.compiling.is_set(), 60.0)
-        poll(lambda: loop.snapshot().controller == "paper" and not loop.compiling.is_set(), 600.0)
+        poll(lambda: loop.snapshot().controller == "compliant" and not loop.compiling.is_set(), 600.0)
         assert loop.compile_seconds is not None and loop.compile_seconds > 1.0
         poll(lambda: loop.snapshot().t > 0.5, 60.0)
         assert not any(e.startswith("behind") for _, e in loop.events), list(loop.events)
