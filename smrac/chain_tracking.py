@@ -30,10 +30,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import kernel
-from smrac.controller import chain_gains, chain_torque
+from smrac.controller import chain_control_work, chain_gains, chain_torque
 from smrac.model import Model
 from smrac.robot.chain import Chain, ChainArrays
-from smrac.robot.dynamics import chain_terms
+from smrac.robot.dynamics import ABA_COLUMNS, TERMS_COLUMNS, chain_terms
 from smrac.step import _chain_rk4, plant_joints
 from smrac.tracking import SAMPLES, TrackingCertificate, _radii, fixed_point
 
@@ -237,7 +237,11 @@ def _chain_residuals(m: Model, ctrl: tuple, plant: tuple, gravity: Arr, qs: Arr,
     p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6)
     M, hv = np.empty((n, n)), np.empty(n)
     qd, qn, qdn = np.empty(n), np.empty(n), np.empty(n)
-    xr, f, fm, v0 = np.zeros((3, 3)), np.zeros(3), np.zeros(3), np.zeros(3)
+    xr, f, fm, v0, p0 = np.zeros((3, 3)), np.zeros(3), np.zeros(3), np.zeros(3), np.empty(3)
+    # every scratch array once, not per sample (as the step's chain_workspace): the same arithmetic
+    gains, joints = chain_gains(m), plant_joints(m)
+    terms_work, rk4_work, stages = np.empty((n, TERMS_COLUMNS)), np.empty((n, ABA_COLUMNS)), np.empty((9, n))
+    control_work, tau = chain_control_work(gains, n), np.empty(n)
     for k in range(samples.shape[0]):
         c = int(samples[k, 0])
         q = qs[c]
@@ -246,7 +250,7 @@ def _chain_residuals(m: Model, ctrl: tuple, plant: tuple, gravity: Arr, qs: Arr,
             for a in range(na):
                 s += P[c, j, a] * samples[k, 1 + a]
             qd[j] = s
-        chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, hv)
+        chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, hv, terms_work)
         for a in range(3):
             f[a], fm[a] = samples[k, 1 + 2 * na + a], samples[k, 4 + 2 * na + a]
         for a in range(na):
@@ -255,10 +259,11 @@ def _chain_residuals(m: Model, ctrl: tuple, plant: tuple, gravity: Arr, qs: Arr,
                 v += J[a, j] * qd[j]
             v0[a] = v
             xr[a, 0], xr[a, 1], xr[a, 2] = p[a], v, samples[k, 1 + na + a]
-        p0 = p.copy()
-        tau = chain_torque(chain_gains(m), q, qd, p, R, J, jdqd, M, hv, xr, fm)
-        _chain_rk4(m.dt, plant_joints(m), plant, gravity, tau, f, q, qd, qn, qdn)
-        chain_terms(ctrl, qn, qdn, gravity, p, R, J, jdqd, M, hv)
+        for a in range(3):
+            p0[a] = p[a]
+        chain_torque(gains, q, qd, p, R, J, jdqd, M, hv, xr, fm, control_work, tau)
+        _chain_rk4(m.dt, joints, plant, gravity, tau, f, q, qd, qn, qdn, rk4_work, stages)
+        chain_terms(ctrl, qn, qdn, gravity, p, R, J, jdqd, M, hv, terms_work)
         for a in range(na):
             v = 0.0
             for j in range(n):
