@@ -26,3 +26,17 @@ def arm() -> ArmGeometry:
 def paper_run() -> RunResult:
     """The paper scenario with every default (60 s at dt = 1 ms), run once per session."""
     return run(build(SimConfig()))
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # pytest-xdist's --dist loadfile hands out whole modules, by default the ones with the most tests first;
+    # the order below (the slow modules first) packs the two workers' loads better: a long module taken
+    # last leaves the other worker idle (a 50 s tail measured on the suite).
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Modules with a test marked slow first, each module's tests kept together and in order."""
+    slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.path not in slow)  # a stable sort: the order is otherwise kept

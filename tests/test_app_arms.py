@@ -248,6 +248,7 @@ def three_link_loop() -> RealtimeLoop:
                         stop_at=0.5)
 
 
+@pytest.mark.slow
 def test_a_planar_chains_snapshot_has_its_shapes(three_link_loop: RealtimeLoop) -> None:
     snap = three_link_loop.snapshot()
     assert snap.q.shape == (3,) and snap.tau is not None and snap.tau.shape == (3,)

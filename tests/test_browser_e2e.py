@@ -88,6 +88,7 @@ def _count_colour(image: np.ndarray, rgb: tuple[int, int, int], tolerance: int) 
     return int((diff <= tolerance).sum())
 
 
+@pytest.mark.slow
 def test_screenshot_shows_the_arm(page: Any, tmp_path: Path) -> None:
     from PIL import Image
 

@@ -52,6 +52,7 @@ def panda_page(panda_dash: Dashboard) -> Iterator[Any]:
     yield from open_page(panda_dash, PANDA_LOAD_TIMEOUT)
 
 
+@pytest.mark.slow
 def test_panda_mouse_drag_along_z_lifts_the_end_effector(panda_page: Any, panda_dash: Dashboard,
                                                          tmp_path: Path) -> None:
     from PIL import Image

@@ -94,6 +94,7 @@ def _random(arm: str, rng: np.random.Generator) -> SimConfig | None:
         return None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("arm", "draws", "seed"), [("three_link", 10, 5), ("panda", 8, 7)])
 def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_plant_set(
         arm: str, draws: int, seed: int) -> None:

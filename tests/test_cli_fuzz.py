@@ -185,6 +185,7 @@ def _judge(argv: list[str], code: int, out: str, err: str) -> None:
         assert lines <= 1, (argv, err)
 
 
+@pytest.mark.slow
 def test_generated_inputs_in_process(places: Places, capsys: pytest.CaptureFixture[str]) -> None:
     import smrac.figures  # noqa: F401  (imported once here, so that no import-time warning is blamed on an input)
 

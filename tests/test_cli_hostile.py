@@ -218,6 +218,7 @@ def _whole_rows(path: pathlib.Path) -> np.ndarray:
     return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
 
 
+@pytest.mark.slow
 def test_a_disk_that_fills_while_writing_out_keeps_whole_rows(tmp_path: pathlib.Path) -> None:
     out = tmp_path / "run.csv"
     proc = subprocess.run([sys.executable, "-m", "smrac", "run", "--duration", "5", "--out", str(out)],

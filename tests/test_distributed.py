@@ -149,6 +149,7 @@ def test_sweep_on_a_scheduler_equals_in_process(cluster: Cluster, in_process: pa
     assert not (tmp_path / "dask.parquet.parts").exists()
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_sweep_loses_only_its_chunk(cluster: Cluster, tmp_path: pathlib.Path) -> None:
     """SIGKILL the worker running a chunk as the first result arrives: the scheduler gives that chunk to
     the other worker (the nanny starts a new one), and the table still has each scenario once."""

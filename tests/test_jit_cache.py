@@ -64,6 +64,7 @@ def _run(code: str, *args: str, cwd: pathlib.Path) -> subprocess.Popen[str]:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(sys.platform == "win32", reason="the lock is fcntl's")
 def test_saves_at_the_same_moment_keep_every_specialisation_and_its_own_code(tmp_path: pathlib.Path) -> None:
     (tmp_path / "kmod.py").write_text(KERNEL)

@@ -24,6 +24,7 @@ def test_ruff_is_clean() -> None:
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
+@pytest.mark.slow
 def test_mypy_is_clean() -> None:
     proc = _run(sys.executable, "-m", "mypy")  # files and options from pyproject.toml
     assert proc.returncode == 0, proc.stdout + proc.stderr

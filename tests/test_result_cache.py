@@ -110,6 +110,7 @@ def test_off_means_off(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch) 
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("argv", [["certify"], ["certify", "--json", "--phi", "0.25"],
                                   ["certify", "--payload-max", "0.5", "--mass-tolerance", "0.1",
                                    "--sensor-error", "0.5"]])

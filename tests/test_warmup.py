@@ -64,6 +64,7 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("warm", ["loop's thread", "warm"])
 def test_a_cold_start_compiles_the_other_family_beside_the_loop(tmp_path: pathlib.Path, warm: str) -> None:
     """In the loop's thread (the dashboard's ``warm=False``) and in the constructor (``warm=True``)."""

@@ -190,6 +190,7 @@ def test_the_search_is_reproducible_and_the_threads_only_share_the_work() -> Non
     assert not np.array_equal(one.z, other.z)
 
 
+@pytest.mark.slow
 def test_certified_hard_search_finds_nothing_beyond_the_box() -> None:
     """A budget twice the default (100 × 61 runs of 10 s, 16 segments: 48 free parameters)."""
     duration = 10.0
