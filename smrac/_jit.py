@@ -35,6 +35,7 @@ import os
 import pathlib
 import sys
 import threading
+import time
 import types
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
@@ -79,6 +80,7 @@ def load_numba() -> Any:
             import numba
 
             _lock_cache_saves()
+            _lock_compiles()
 
             for lazy in _pending:
                 lazy._dispatcher = numba.njit(**lazy._options)(lazy.py_func)
@@ -121,6 +123,74 @@ def _lock_cache_saves() -> None:
 
     save._smrac_locked = True  # type: ignore[attr-defined]
     caching.IndexDataCacheFile.save = save  # type: ignore[method-assign]
+
+
+#: [s] how long a compile waits for another process compiling the same specialisation before it compiles
+#: its own copy (a Panda family takes ~90 s on a busy 2-core machine; a process that dies frees its lock).
+COMPILE_LOCK_WAIT = 300.0
+_held: set[str] = set()  # the compile locks this process holds (its compiles run one at a time, as numba's)
+
+
+def _lock_compiles() -> None:
+    """Make a compile of a cached kernel wait while another process compiles the same specialisation, and
+    then load that one's result from the disk cache instead of compiling it again.
+
+    Two processes that need the same kernel on a cold cache (the dashboard and a ``smrac run``, the
+    workers of a sweep, two test workers) each compiled it, for up to a minute each. The lock is an
+    ``fcntl`` lock on a file beside the kernel's cache index, one per signature, taken under numba's own
+    compiler lock (so one thread of a process waits at a time, as it would for numba) and held over
+    numba's compile, whose first step is the look-up in the disk cache. A callee's compile takes its own
+    lock inside the caller's: the locks follow the call graph, which has no cycle, and a wait longer than
+    :data:`COMPILE_LOCK_WAIT` compiles anyway. Without ``fcntl`` (Windows) nothing changes.
+    """
+    try:
+        import fcntl
+    except ImportError:
+        return
+    from numba.core import sigutils
+    from numba.core.compiler_lock import global_compiler_lock
+    from numba.core.dispatcher import Dispatcher
+
+    original = Dispatcher.compile
+    if getattr(original, "_smrac_locked", False):
+        return
+
+    def compile(self: Any, sig: Any) -> Any:
+        index = getattr(getattr(self._cache, "_cache_file", None), "_index_path", None)
+        if index is None:
+            return original(self, sig)
+        args, _ = sigutils.normalize_signature(sig)
+        if tuple(args) in self.overloads:
+            return original(self, sig)
+        key = hashlib.sha1(repr(tuple(args)).encode()).hexdigest()[:16]
+        path = f"{index}.{key}.lock"
+        with global_compiler_lock:
+            if path in _held:  # this very compile, re-entered
+                return original(self, sig)
+            try:
+                fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+            except OSError:  # an unwritable cache: compile as numba would
+                return original(self, sig)
+            try:
+                deadline = time.monotonic() + COMPILE_LOCK_WAIT
+                while True:
+                    try:
+                        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                        break
+                    except BlockingIOError:
+                        if time.monotonic() > deadline:
+                            break  # compile our own copy; the save lock keeps the index whole
+                        time.sleep(0.02)
+                _held.add(path)
+                try:
+                    return original(self, sig)
+                finally:
+                    _held.discard(path)
+            finally:
+                os.close(fd)  # and with it the lock
+
+    compile._smrac_locked = True  # type: ignore[attr-defined]
+    Dispatcher.compile = compile  # type: ignore[method-assign]
 
 
 def _swap_in_modules() -> None:

@@ -108,3 +108,44 @@ def test_saves_at_the_same_moment_keep_every_specialisation_and_its_own_code(tmp
     lines = out.split()
     assert lines[:4] == [expected for _, _, expected in CASES.values()]
     assert lines[4:] == [str(len(CASES)), "0"]  # all four from the cache, none compiled again
+
+
+SAME = textwrap.dedent("""
+    import pathlib, sys, time
+    sys.path.insert(0, sys.argv[1])
+    from smrac import _jit
+    _jit.load_numba()
+    from numba.core import dispatcher
+    compile_types = dispatcher._FunctionCompiler.compile
+    def slow(self, args, return_type):  # a compile that takes a second, so that the two overlap unlocked
+        time.sleep(1.0)
+        return compile_types(self, args, return_type)
+    dispatcher._FunctionCompiler.compile = slow
+    import kmod
+    here = pathlib.Path.cwd()
+    (here / ("imported-" + sys.argv[2])).touch()
+    while not (here / "start").exists():
+        time.sleep(0.005)
+    print(kmod.twice_plus(3, 1), sum(kmod.twice_plus.stats.cache_misses.values()))
+""")
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="the lock is fcntl's")
+def test_two_processes_compiling_the_same_kernel_compile_it_once(tmp_path: pathlib.Path) -> None:
+    """Two processes call one kernel with the same types at the same moment on an empty cache: one compiles
+    it, the other waits for that compile and loads it from the cache (smrac._jit._lock_compiles)."""
+    (tmp_path / "kmod.py").write_text(KERNEL)
+    children = [_run(SAME, name, cwd=tmp_path) for name in ("a", "b")]
+    started = time.monotonic()
+    while len(list(tmp_path.glob("imported-*"))) < len(children):
+        assert all(child.poll() is None for child in children), "a child ended before compiling"
+        assert time.monotonic() - started < 300, "the children did not import numba within 300 s"
+        time.sleep(0.01)
+    (tmp_path / "start").touch()
+    outs = []
+    for child in children:
+        out, err = child.communicate(timeout=300)
+        assert child.returncode == 0, err
+        outs.append(out.split())
+    assert [value for value, _ in outs] == ["7", "7"]
+    assert sorted(misses for _, misses in outs) == ["0", "1"]  # one compile; the other a load

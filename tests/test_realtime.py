@@ -135,7 +135,7 @@ def test_error_pauses_and_reset_recovers(loop) -> None:  # type: ignore[no-untyp
         lp.set_params(kp=1e9)
     system = lp.system
     # (without torque limits: at the URDF's the saturated arm drifts into the base instead of diverging)
-    unlimited = system.model._replace(kp=1e9, tau_max=(math.inf, math.inf))
+    unlimited = system.model._replace(kp=1e9, tau_max=(math.inf,) * len(system.model.tau_max))  # its padded length
     lp._commands.put(SwapSystem(dataclasses.replace(system, model=unlimited)))
     assert _poll(lambda: lp.snapshot().error is not None)
     snap = lp.snapshot()

@@ -68,6 +68,6 @@ def test_the_check_predicts_the_real_arm() -> None:
     system = build(SimConfig(duration=3.0, kd=kd))
     for factor, steps in ((1.5, 3000), (2.0, 3000)):
         log = np.empty((steps, len(LOG_COLUMNS)))
-        model = system.model._replace(kp=factor * kp_edge, tau_max=(math.inf, math.inf))
+        model = system.model._replace(kp=factor * kp_edge, tau_max=(math.inf,) * len(system.model.tau_max))
         done, status = simulate(model, system.table, system.initial_state(), np.full((1, 2), np.nan), log)
         assert status != OK and done < steps, (factor, done)
