@@ -37,6 +37,9 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Modules with a test marked slow first, each module's tests kept together and in order."""
+    """Modules with a test marked slow first, then the browser's, then the rest; each module's tests kept
+    together and in order. The browser's software rendering run beside the first compiles slowed both
+    (the Panda's drag took 126 s instead of 71 s)."""
     slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
-    items.sort(key=lambda item: item.path not in slow)  # a stable sort: the order is otherwise kept
+    browser = {item.path for item in items if item.get_closest_marker("browser") is not None}
+    items.sort(key=lambda item: 1 if item.path in browser else 0 if item.path in slow else 2)  # stable

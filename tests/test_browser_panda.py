@@ -22,9 +22,9 @@ from app.dashboard import Dashboard
 from tests.support.dashboard import CHROMIUM, TWO_FRAMES_JS, mouse_drag_axis, poll, running_dashboard
 from tests.test_browser_e2e import ARM_PIXELS, EFFECT_TIMEOUT, TIMING, _count_colour, open_page
 
-pytestmark = pytest.mark.skipif(
+pytestmark = [pytest.mark.browser, pytest.mark.skipif(
     not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is absent (apt-get install chromium)"
-)
+)]
 
 ROOT = Path(__file__).resolve().parents[1]
 PANDA_SCREENSHOT = ROOT / "docs" / "dashboard-panda.png"
