@@ -34,7 +34,7 @@ from smrac.controller import chain_control_work, chain_gains, chain_torque
 from smrac.model import Model
 from smrac.robot.chain import Chain, ChainArrays
 from smrac.robot.dynamics import ABA_COLUMNS, TERMS_COLUMNS, chain_terms
-from smrac.step import _chain_rk4, plant_joints
+from smrac.step import _chain_rk4
 from smrac.tracking import SAMPLES, TrackingCertificate, _radii, fixed_point
 
 if TYPE_CHECKING:
@@ -147,6 +147,10 @@ class ChainBounds:
     limits: tuple[float, ...] = ()
     _coef: Arr = dataclasses.field(init=False, repr=False)
     _P: Arr = dataclasses.field(init=False, repr=False)
+    #: residuals by (speed, accel, sensor error): the fixed point's last round asks again what its previous
+    #: one asked (the region is not an input here: the samples cover the whole box)
+    _seen: dict[tuple[float, float, float], tuple[float, float, tuple[float, ...]]] = dataclasses.field(
+        init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         self.limits = self.probe.limits
@@ -182,6 +186,12 @@ class ChainBounds:
 
     def residuals(self, region: tuple[float, float], speed: float, accel: float,
                   sensor_error: float) -> tuple[float, float, tuple[float, ...]]:
+        key = (float(speed), float(accel), float(sensor_error))
+        if key not in self._seen:
+            self._seen[key] = self._residuals(speed, accel, sensor_error)
+        return self._seen[key]
+
+    def _residuals(self, speed: float, accel: float, sensor_error: float) -> tuple[float, float, tuple[float, ...]]:
         probe, m = self.probe, self.probe.model
         na, n = m.n_axes, probe.chain.n
         qs = np.ascontiguousarray(probe.configurations.reshape(-1, n))
@@ -201,17 +211,18 @@ class ChainBounds:
         for i, (arrays, scale, payload) in enumerate(probe.vertices):
             del scale, payload  # in the arrays already
             chunk = np.ascontiguousarray(samples[i * per:(i + 1) * per] if len(probe.vertices) > 1 else samples)
-            out = np.empty((chunk.shape[0], 2 * na + n))
-            for vertex in _rotor_vertices(m):
-                _chain_residuals(vertex, probe.ctrl, arrays, probe.gravity, qs, P, chunk, out)
-                worst = np.maximum(worst, out.max(axis=0))
+            rotors = _rotor_vertices(m)
+            out = np.empty((rotors.shape[0], chunk.shape[0], 2 * na + n))
+            _chain_residuals(m, rotors, probe.ctrl, arrays, probe.gravity, qs, P, chunk, out)
+            worst = np.maximum(worst, out.max(axis=(0, 1)))
         return float(worst[:na].max()), float(worst[na:2 * na].max()), tuple(float(v) for v in worst[2 * na:])
 
 
-def _rotor_vertices(m: Model) -> list[Model]:
-    """The corners of the rotor inertia, damping and friction: each 0 or its configured value."""
-    return [m._replace(armature=a, damping=d, friction=f) for a in sorted({0.0, m.armature})
-            for d in sorted({0.0, m.damping}) for f in sorted({0.0, m.friction})]
+def _rotor_vertices(m: Model) -> Arr:
+    """The corners of the rotor inertia, damping and friction, each 0 or its configured value, as rows of
+    (damping, friction, armature) (:func:`smrac.step.plant_joints`' order)."""
+    return np.array([(d, f, a) for a in sorted({0.0, m.armature}) for d in sorted({0.0, m.damping})
+                     for f in sorted({0.0, m.friction})], dtype=np.float64)
 
 
 def _edge_or_inside(rng: np.random.Generator, bound: float, shape: tuple[int, int]) -> Arr:
@@ -228,18 +239,20 @@ def _unit(rng: np.random.Generator, size: int, na: int) -> Arr:
 
 
 @kernel
-def _chain_residuals(m: Model, ctrl: tuple, plant: tuple, gravity: Arr, qs: Arr, P: Arr, samples: Arr,
-                     out: Arr) -> None:
+def _chain_residuals(m: Model, rotors: Arr, ctrl: tuple, plant: tuple, gravity: Arr, qs: Arr, P: Arr,
+                     samples: Arr, out: Arr) -> None:
     """For each sample row (configuration index, ẋ (na), a (na), F (3), F_meas (3)): the controller's τ for
-    the command a at x_r = x (the PD terms vanish), one plant step under it and the true force, and the
-    residual against ``x + hẋ + h²a/2``, ``ẋ + ha``. ``out`` rows: |ρ_x| per axis, |ρ_v| per axis, |τ_j|."""
+    the command a at x_r = x (the PD terms vanish), then for each rotor corner r (``rotors`` rows of
+    damping, friction, armature, which the controller does not see: the same τ for all) one plant step
+    under it and the true force, and the residual against ``x + hẋ + h²a/2``, ``ẋ + ha``. ``out[r]`` rows:
+    |ρ_x| per axis, |ρ_v| per axis, |τ_j|."""
     n, na, h = qs.shape[1], m.n_axes, m.dt
     p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6)
     M, hv = np.empty((n, n)), np.empty(n)
     qd, qn, qdn = np.empty(n), np.empty(n), np.empty(n)
     xr, f, fm, v0, p0 = np.zeros((3, 3)), np.zeros(3), np.zeros(3), np.zeros(3), np.empty(3)
     # every scratch array once, not per sample (as the step's chain_workspace): the same arithmetic
-    gains, joints = chain_gains(m), plant_joints(m)
+    gains = chain_gains(m)
     terms_work, rk4_work, stages = np.empty((n, TERMS_COLUMNS)), np.empty((n, ABA_COLUMNS)), np.empty((9, n))
     control_work, tau = chain_control_work(gains, n), np.empty(n)
     for k in range(samples.shape[0]):
@@ -262,17 +275,19 @@ def _chain_residuals(m: Model, ctrl: tuple, plant: tuple, gravity: Arr, qs: Arr,
         for a in range(3):
             p0[a] = p[a]
         chain_torque(gains, q, qd, p, R, J, jdqd, M, hv, xr, fm, control_work, tau)
-        _chain_rk4(m.dt, joints, plant, gravity, tau, f, q, qd, qn, qdn, rk4_work, stages)
-        chain_terms(ctrl, qn, qdn, gravity, p, R, J, jdqd, M, hv, terms_work)
-        for a in range(na):
-            v = 0.0
+        for r in range(rotors.shape[0]):
+            joints = (rotors[r, 0], rotors[r, 1], rotors[r, 2])
+            _chain_rk4(h, joints, plant, gravity, tau, f, q, qd, qn, qdn, rk4_work, stages)
+            chain_terms(ctrl, qn, qdn, gravity, p, R, J, jdqd, M, hv, terms_work)
+            for a in range(na):
+                v = 0.0
+                for j in range(n):
+                    v += J[a, j] * qdn[j]
+                acc = samples[k, 1 + na + a]
+                out[r, k, a] = abs(p[a] - (p0[a] + h * v0[a] + 0.5 * h * h * acc))
+                out[r, k, na + a] = abs(v - (v0[a] + h * acc))
             for j in range(n):
-                v += J[a, j] * qdn[j]
-            acc = samples[k, 1 + na + a]
-            out[k, a] = abs(p[a] - (p0[a] + h * v0[a] + 0.5 * h * h * acc))
-            out[k, na + a] = abs(v - (v0[a] + h * acc))
-        for j in range(n):
-            out[k, 2 * na + j] = abs(tau[j])
+                out[r, k, 2 * na + j] = abs(tau[j])
 
 
 def certify_chain_tracking(config: SimConfig, probe: ChainProbe) -> tuple[
