@@ -28,6 +28,8 @@ first load from the cache).
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import functools
 import hashlib
 import importlib
@@ -116,7 +118,8 @@ def _lock_cache_saves() -> None:
         except OSError:  # an unwritable cache: numba's own save fails the same way and says so
             return original(self, key, data)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            with contextlib.suppress(OSError):  # a file system without flock (some network mounts): unlocked
+                fcntl.flock(fd, fcntl.LOCK_EX)
             return original(self, key, data)
         finally:
             os.close(fd)  # and with it the lock
@@ -160,8 +163,8 @@ def _lock_compiles() -> None:
         if index is None:
             return original(self, sig)
         args, _ = sigutils.normalize_signature(sig)
-        if tuple(args) in self.overloads:
-            return original(self, sig)
+        if tuple(args) in self.overloads or _in_disk_cache(self, sig):
+            return original(self, sig)  # nothing to compile: a load, which needs no lock
         key = hashlib.sha1(repr(tuple(args)).encode()).hexdigest()[:16]
         path = f"{index}.{key}.lock"
         with global_compiler_lock:
@@ -177,7 +180,9 @@ def _lock_compiles() -> None:
                     try:
                         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                         break
-                    except BlockingIOError:
+                    except OSError as exc:
+                        if exc.errno not in (errno.EAGAIN, errno.EWOULDBLOCK, errno.EACCES):
+                            break  # a file system without flock (some network mounts): compile unlocked
                         if time.monotonic() > deadline:
                             break  # compile our own copy; the save lock keeps the index whole
                         time.sleep(0.02)
@@ -191,6 +196,16 @@ def _lock_compiles() -> None:
 
     compile._smrac_locked = True  # type: ignore[attr-defined]
     Dispatcher.compile = compile  # type: ignore[method-assign]
+
+
+def _in_disk_cache(dispatcher: Any, sig: Any) -> bool:
+    """Whether numba's disk cache holds ``sig`` of ``dispatcher`` now (its own index look-up, without the
+    load): processes that only load, a sweep's workers on a warm cache, do not wait for each other."""
+    try:
+        cache = dispatcher._cache
+        return cache._index_key(sig, dispatcher.targetctx.codegen()) in cache._cache_file._load_index()
+    except Exception:  # numba's internals moved, or an unreadable index: take the lock and let numba look
+        return False
 
 
 def _swap_in_modules() -> None:

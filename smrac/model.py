@@ -88,11 +88,12 @@ FAMILY = (2, 4, 3)
 def pad_family(fields: dict[str, Any]) -> dict[str, Any]:
     """The Model's fields with its models and partition padded to :data:`FAMILY` where they fit.
 
-    Added: copies of model 0 (A_m, Γ, Γ⁻¹, K*) that no cell selects; rows that hold every point
-    (0·Δ_m − 1 ≤ 0) at the end of the last cell; and cells that hold none (one row 0·Δ_m + 1 ≤ 0 each).
-    So the model that holds each point (smrac.reference.region_of), and with it every step, is
-    unchanged, and the padded model's gains are never read nor adapted. More models or cells than
-    FAMILY, or too few spare rows to give each added cell one, leave the fields as they are.
+    Added: copies of model 0 (A_m, Γ, K*) that no cell selects, with Γ⁻¹ = 0 so that their gains,
+    never adapted, add nothing to V (smrac.mrac.lyapunov sums over every model); rows that hold every
+    point (0·Δ_m − 1 ≤ 0) at the end of the last cell; and cells that hold none (one row 0·Δ_m + 1 ≤ 0
+    each). So the model that holds each finite point (smrac.reference.region_of), and with it every
+    step and every logged value, is unchanged. More models or cells than FAMILY, or too few spare rows
+    to give each added cell one, leave the fields as they are.
     """
     s, rows, cells = len(fields["A_m"]), len(fields["H"]), len(fields["cell_model"])
     s_to, rows_to, cells_to = FAMILY
@@ -101,8 +102,9 @@ def pad_family(fields: dict[str, Any]) -> dict[str, Any]:
     every = rows_to - rows - (cells_to - cells)  # rows that hold every point, on the last cell
     end = rows + every
     out = dict(fields)
-    for name in ("A_m", "Gamma", "Gamma_inv", "K_star"):
+    for name in ("A_m", "Gamma", "K_star"):
         out[name] = tuple(fields[name]) + (fields[name][0],) * (s_to - s)
+    out["Gamma_inv"] = tuple(fields["Gamma_inv"]) + (((0.0, 0.0), (0.0, 0.0)),) * (s_to - s)
     out["H"] = tuple(fields["H"]) + ((0.0, 0.0, -1.0),) * every + ((0.0, 0.0, 1.0),) * (cells_to - cells)
     out["strict"] = tuple(fields["strict"]) + (False,) * (rows_to - rows)
     out["cell_start"] = (*fields["cell_start"][:-1], end, *range(end + 1, rows_to + 1))

@@ -103,3 +103,25 @@ def test_a_partition_beyond_the_family_is_left_as_it_is() -> None:
     system = build(SimConfig(partition=FOUR_CELLS))
     assert (len(system.model.H), len(system.model.cell_model)) == (7, 4)
     assert build(dataclasses.replace(system.config, controller="compliant")).model.n_models == FAMILY[0]
+
+
+def test_a_padded_copy_adds_nothing_to_v() -> None:
+    """An adaptive controller of one model (the paper's law, one custom cell) is padded with a copy whose
+    gains start at 0 and never adapt: V (smrac.mrac.lyapunov, summed over every model) must be the one
+    model's V, from numpy, at random states."""
+    from smrac.layout import gain_vector
+    from smrac.mrac import lyapunov
+
+    one_cell = Partition(cells=(Cell(rows=((0.0, 0.0, -1.0),), strict=(False,), model=0),))
+    system = build(SimConfig(models=(SimConfig().models[0],), partition=one_cell))
+    m = system.model
+    assert m.adaptive and m.n_models == FAMILY[0]
+    rng = np.random.default_rng(29)
+    P, Gi = np.asarray(m.P), np.linalg.inv(np.asarray(m.Gamma[0]))
+    for _ in range(50):
+        state = system.initial_state() + rng.normal(size=system.initial_state().shape)
+        dm1, dm2, d1, d2 = rng.normal(size=4)
+        e = np.array([d1 - dm1, d2 - dm2])
+        k = state[gain_vector(0, 0, m.n_models)] - np.asarray(m.K_star[0])
+        expected = 0.5 * e @ P @ e + 0.5 * k @ Gi @ k
+        np.testing.assert_allclose(lyapunov(m, state, 0, dm1, dm2, d1, d2), expected, rtol=1e-12, atol=1e-15)

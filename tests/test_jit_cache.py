@@ -149,3 +149,28 @@ def test_two_processes_compiling_the_same_kernel_compile_it_once(tmp_path: pathl
         outs.append(out.split())
     assert [value for value, _ in outs] == ["7", "7"]
     assert sorted(misses for _, misses in outs) == ["0", "1"]  # one compile; the other a load
+
+
+def test_a_kernel_in_the_disk_cache_is_loaded_without_the_compile_lock(tmp_path: pathlib.Path) -> None:
+    """smrac._jit._in_disk_cache, the look-up that lets processes which only load skip the lock: False
+    before the first compile, True after it, in another process too."""
+    (tmp_path / "kmod.py").write_text(KERNEL)
+    probe = textwrap.dedent("""
+        import sys
+        sys.path.insert(0, sys.argv[1])
+        from smrac import _jit
+        _jit.load_numba()
+        from numba import int64
+        import kmod
+        d = kmod.twice_plus if hasattr(kmod.twice_plus, "stats") else kmod.twice_plus.dispatcher
+        before = _jit._in_disk_cache(d, (int64, int64))
+        d(3, 1)
+        print(before, _jit._in_disk_cache(d, (int64, int64)))
+    """)
+    outs = []
+    for _ in range(2):
+        child = _run(probe, cwd=tmp_path)
+        out, err = child.communicate(timeout=300)
+        assert child.returncode == 0, err
+        outs.append(out.split())
+    assert outs == [["False", "True"], ["True", "True"]]

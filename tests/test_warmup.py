@@ -147,7 +147,7 @@ def test_the_wait_for_a_helper_is_not_a_backlog(monkeypatch: pytest.MonkeyPatch)
 def test_the_seven_controllers_need_no_helper(monkeypatch: pytest.MonkeyPatch) -> None:
     """With the built-in models and partition every controller is one family (smrac.model.FAMILY): even on
     a machine where nothing counts as compiled, the loop starts no helper, and a switch to a fixed
-    controller compiles nothing (numba's cache misses of the loop's kernel stay where they were)."""
+    controller needs no other specialisation of the loop's kernel (none compiled, none loaded)."""
     from smrac import realtime
     from smrac.config import SimConfig
     from smrac.step import simulate
@@ -159,10 +159,10 @@ def test_the_seven_controllers_need_no_helper(monkeypatch: pytest.MonkeyPatch) -
     loop.start()
     try:
         poll(lambda: not loop.compiling.is_set() and loop.snapshot().t > 0.0, 600.0)
-        misses = sum(simulate.stats.cache_misses.values())
+        kinds = len(simulate.overloads)  # specialisations in this process, compiled or loaded
         loop.set_controller("cbf")
         poll(lambda: loop.snapshot().controller == "cbf" and loop.snapshot().t > 0.05, 60.0)
-        assert sum(simulate.stats.cache_misses.values()) == misses
+        assert len(simulate.overloads) == kinds
         assert started == [] and loop._helpers == {}
     finally:
         loop.stop()
