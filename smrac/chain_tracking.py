@@ -208,10 +208,10 @@ class ChainBounds:
         samples = np.ascontiguousarray(np.column_stack([*cols, f, fm]))
         worst = np.zeros(2 * na + n)
         per = max(1, total // len(probe.vertices))
+        rotors = _rotor_vertices(m)
         for i, (arrays, scale, payload) in enumerate(probe.vertices):
             del scale, payload  # in the arrays already
             chunk = np.ascontiguousarray(samples[i * per:(i + 1) * per] if len(probe.vertices) > 1 else samples)
-            rotors = _rotor_vertices(m)
             out = np.empty((rotors.shape[0], chunk.shape[0], 2 * na + n))
             _chain_residuals(m, rotors, probe.ctrl, arrays, probe.gravity, qs, P, chunk, out)
             worst = np.maximum(worst, out.max(axis=(0, 1)))
