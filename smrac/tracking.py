@@ -52,6 +52,11 @@ __all__ = ["SAMPLES", "SAMPLE_FACTOR", "TrackingCertificate", "certify_tracking"
 SAMPLES = 24_000
 #: The sampled residual is inflated by this before it enters the bound: sampling finds a lower bound.
 SAMPLE_FACTOR = 1.25
+#: The secant guess of the residual's fixed point (eq. T7) is raised by this, so that a guess a little
+#: short of it still ends the iteration.
+SECANT_SLACK = 0.02
+#: No secant guess where the residual's map grows faster than this with ρ̄ (a jump of 10 rounds or more).
+SECANT_MAX_SLOPE = 0.9
 #: Points of the q2 grid for the torque bound (eq. T6).
 GRID = 4001
 _SEED = 20261217
@@ -520,10 +525,28 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
     return fixed_point(config, bounds, SAMPLES)
 
 
-def fixed_point(config: SimConfig, bounds: ArmBounds, samples: int) -> tuple[
+def _secant(last: tuple[float, float, float, float],
+            now: tuple[float, float, float, float]) -> tuple[float, float] | None:
+    """Where the residual's map crosses ρ̄, per component, on the line through two rounds' (assumed ρ̄,
+    found), raised by SECANT_SLACK; None where no component moved or the map is not contracting there.
+    A guess only: the fixed point accepts it only if the residual found there is within it (eq. T7)."""
+    out = []
+    for k in range(2):
+        d_rho, d_found = now[k] - last[k], now[2 + k] - last[2 + k]
+        slope = d_found / d_rho if d_rho > 0.0 else math.nan
+        if not 0.0 <= slope <= SECANT_MAX_SLOPE:
+            out.append(0.0)
+            continue
+        out.append((1.0 + SECANT_SLACK) * (now[2 + k] - slope * now[k]) / (1.0 - slope))
+    return (out[0], out[1]) if any(out) else None
+
+
+def fixed_point(config: SimConfig, bounds: ArmBounds, samples: int, accelerate: bool = True) -> tuple[
         tuple[tuple[float, float], ...], TrackingCertificate]:
     """Iterate the gap (eq. T4), the walls and the torque (T6) and the residual (T5) to the fixed point of
-    eq. T7 on ``bounds``' arm; the walls and the certificate (``samples``: how many bounded ρ̄)."""
+    eq. T7 on ``bounds``' arm; the walls and the certificate (``samples``: how many bounded ρ̄).
+    ``accelerate``: from the third round on, guess the fixed point on the secant of the last two rounds
+    (:func:`_secant`); the guess is checked as any round is."""
     limits = bounds.limits
     a_cap, a_b, v_cap = float(config.accel_limit), float(config.brake_decel), float(config.speed_limit)
     kp, kd, h = float(config.kp), float(config.kd), float(config.dt)
@@ -561,6 +584,9 @@ def fixed_point(config: SimConfig, bounds: ArmBounds, samples: int) -> tuple[
         walls = [[-b, b] for _ in range(n_axes)]
         # the gap for the current residual (eq. T4), and the envelope it implies (eqs. T2, T3)
         consistent = False
+        last: tuple[float, float, float, float] | None = None  # this envelope's previous round: ρ̄ and found
+        before_jump: tuple[float, float] | None = None  # the plain round a secant jump went past
+        may_jump = accelerate
         for _ in range(40):
             e, ev, correction = (float(a_cap * G[r, 0] + G[r, 1] * rho_x + G[r, 2] * rho_v) for r in range(3))
             speed_r = min(v_cap, max(math.sqrt(2.0 * a_b * (hi - lo)) for lo, hi in walls))
@@ -570,6 +596,10 @@ def fixed_point(config: SimConfig, bounds: ArmBounds, samples: int) -> tuple[
             tau_b, rate = bounds.torque(region, speed, accel, f_meas)
             rate = max(rate, float(np.max(bounds.hold_torque())) / h)  # the first step: from the actuators' 0
             if not _fits(tau_b, limits):
+                if before_jump is not None:  # the jump may have gone past torque that the plain rounds fit
+                    (rho_x, rho_v), before_jump, may_jump, last = before_jump, None, False, None
+                    continue
+                last = None  # the walls move: another map
                 moved, why = bounds.refit(walls, e, region, speed, accel, f_meas)
                 if moved is None:
                     failures.append(why)
@@ -585,7 +615,11 @@ def fixed_point(config: SimConfig, bounds: ArmBounds, samples: int) -> tuple[
                 consistent = True  # the residual the gap assumed bounds the envelope that gap implies
                 break
             # a little beyond what was found, so that the fixed point is reached from above in few rounds
-            rho_x, rho_v = max(rho_x, 1.05 * new_x), max(rho_v, 1.05 * new_v)
+            plain = (max(rho_x, 1.05 * new_x), max(rho_v, 1.05 * new_v))
+            jump = _secant(last, (rho_x, rho_v, new_x, new_v)) if may_jump and last is not None else None
+            last = (rho_x, rho_v, new_x, new_v)
+            before_jump = plain if jump is not None and jump != plain else None
+            rho_x, rho_v = (max(plain[0], jump[0]), max(plain[1], jump[1])) if jump is not None else plain
         if not consistent:
             if result:
                 failures.append(f"the tracking bound has no fixed point here (eq. T7): the residual the gap "

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -18,6 +19,7 @@ from tests.support.dashboard import free_port, poll
 
 ROOT = Path(__file__).resolve().parents[1]
 START_TIMEOUT = 60.0  # [s] numba cache load + viser start on a slow machine
+STOP_TIMEOUT = 30.0  # [s] 1.3-1.8 s measured, idle and beside four CPU burners
 
 
 def run_app(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
@@ -111,14 +113,17 @@ def test_headless_record_writes_every_step(tmp_path: Path, capsys: pytest.Captur
     assert float(rows[-1][COL["t"]]) == pytest.approx(0.249, abs=1e-9)
 
 
-def _start_server(*extra: str) -> tuple[subprocess.Popen[str], int]:
+def _start_server(*extra: str) -> tuple[subprocess.Popen[str], Callable[[], str]]:
+    """The dashboard in a process of its own (with faulthandler, so that SIGABRT prints every thread's
+    stack), once it says where it serves; and its stderr once it has ended, read as it comes (a full pipe
+    would block the server)."""
     port = free_port()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "app", "--port", str(port), *extra],
+        [sys.executable, "-X", "faulthandler", "-m", "app", "--port", str(port), *extra],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
-    assert proc.stdout is not None
     lines: list[str] = []
+    errors: list[str] = []
     ready = threading.Event()
 
     def read() -> None:
@@ -128,18 +133,39 @@ def _start_server(*extra: str) -> tuple[subprocess.Popen[str], int]:
             if line.startswith("SMRAC dashboard: http://"):
                 ready.set()
 
+    def read_errors() -> None:
+        assert proc.stderr is not None
+        errors.extend(proc.stderr)
+
     threading.Thread(target=read, daemon=True).start()
+    reader = threading.Thread(target=read_errors, daemon=True)
+    reader.start()
     if not ready.wait(START_TIMEOUT):
         proc.kill()
         raise AssertionError(f"the dashboard did not start: {lines}")
     assert any(f"http://127.0.0.1:{port}" in line for line in lines)
-    return proc, port
+
+    def stderr() -> str:
+        reader.join(timeout=10.0)
+        return "".join(errors)
+
+    return proc, stderr
+
+
+def _stacks_of(proc: subprocess.Popen[str], stderr: Callable[[], str]) -> str:
+    """Every thread's stack of a server that does not stop (faulthandler on SIGABRT), and its stderr."""
+    proc.send_signal(signal.SIGABRT)
+    try:
+        proc.wait(timeout=10.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+    return stderr()[-6000:]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
 def test_stop_signal_stops_thread_and_server_cleanly(sig: signal.Signals, tmp_path: Path) -> None:
     record = tmp_path / "live.csv"
-    proc, _ = _start_server("--record", str(record))
+    proc, stderr_of = _start_server("--record", str(record))
     # The recording reaches the disk while running (flushed at least every second) ...
     try:
         poll(lambda: record.exists() and len(record.read_text().splitlines()) > 1, 10.0)
@@ -149,12 +175,11 @@ def test_stop_signal_stops_thread_and_server_cleanly(sig: signal.Signals, tmp_pa
     rows_before = len(record.read_text().splitlines())
     proc.send_signal(sig)
     try:
-        code = proc.wait(timeout=20.0)
+        code = proc.wait(timeout=STOP_TIMEOUT)
     except subprocess.TimeoutExpired:
-        proc.kill()
-        raise
-    assert proc.stderr is not None
-    stderr = proc.stderr.read()
+        raise AssertionError(f"the server did not stop within {STOP_TIMEOUT:g} s of {sig.name}; its threads:\n"
+                             f"{_stacks_of(proc, stderr_of)}") from None
+    stderr = stderr_of()
     assert code == 0, stderr
     assert "Traceback" not in stderr
     # ... and after the stop it is closed: a header and whole rows, none lost.

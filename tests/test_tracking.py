@@ -198,3 +198,60 @@ def test_the_compiled_walk_of_the_torque_profile_is_numpys() -> None:
         assert (lo, hi) == _walk_in_numpy(bound, steps, lim, c)
         if lo >= 0:
             assert np.all(bound[lo:hi + 1].max(axis=0) + (steps[lo:hi].max(axis=0) if hi > lo else 0.0) <= lim)
+
+
+def _fixed_points(config: SimConfig, accelerate: bool) -> tuple[tracking.TrackingCertificate, int, object]:
+    """The certificate at ``config`` with or without the secant guess, the residual calls it took, and its
+    bounds (eq. T7)."""
+    from smrac.controllers import FILTER_SINGULAR_CLEARANCE
+    from smrac.system import singular_band
+
+    seen: dict[str, object] = {}
+    original = tracking.fixed_point
+
+    def counted(cfg: SimConfig, bounds: tracking.ArmBounds,
+                samples: int) -> tuple[object, tracking.TrackingCertificate]:
+        asked = bounds.residuals
+        calls = [0]
+
+        def residuals(*args: float) -> tuple[float, float, tuple[float, ...]]:
+            calls[0] += 1
+            return asked(*args)  # type: ignore[arg-type]
+
+        bounds.residuals = residuals  # type: ignore[method-assign]
+        seen.update(bounds=bounds, calls=calls, asked=asked)
+        return original(cfg, bounds, samples, accelerate=accelerate)
+
+    tracking.fixed_point = counted  # type: ignore[assignment]
+    try:
+        _, cert = tracking.certify_tracking(config, ARM, singular_band(ARM)[1] + FILTER_SINGULAR_CLEARANCE)
+    finally:
+        tracking.fixed_point = original
+    return cert, seen["calls"][0], seen["asked"]  # type: ignore[index]
+
+
+def test_the_secant_guess_ends_where_the_plain_rounds_end_and_its_premise_holds() -> None:
+    """The fixed point's secant guess (eq. T7) against the plain rounds on 40 random configurations: the
+    same verdict, the margin within 5 %, fewer residuals asked in all; and where the certificate holds, the
+    residual asked again at the envelope it reports is within the one it assumed (the induction's premise)."""
+    rng = np.random.default_rng(23)
+    fast_calls = plain_calls = held = 0
+    for _ in range(40):
+        config = _random_config(rng)
+        if config is None:
+            continue
+        fast, n_fast, asked = _fixed_points(config, True)
+        plain, n_plain, _ = _fixed_points(config, False)
+        fast_calls, plain_calls = fast_calls + n_fast, plain_calls + n_plain
+        assert fast.holds == plain.holds, (config, fast.failures, plain.failures)
+        if not fast.holds:
+            continue
+        held += 1
+        assert fast.margin == pytest.approx(plain.margin, rel=0.05)
+        found_x, found_v, _ = asked(fast.radii, fast.speed_bound + fast.velocity_margin, fast.command_accel,  # type: ignore[operator]
+                                    config.sensor_error)
+        assert tracking.SAMPLE_FACTOR * found_x <= fast.residual[0]
+        assert tracking.SAMPLE_FACTOR * found_v <= fast.residual[1]
+    assert held >= 5, f"only {held} configurations were certified: the test tests too little"
+    assert fast_calls < plain_calls
+    print(f"{held} certified; residuals asked: {fast_calls} with the secant guess, {plain_calls} without")
