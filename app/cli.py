@@ -15,7 +15,7 @@ from typing import Any, cast
 
 from smrac.cli import build_parser, format_summary, main
 from smrac.config import SimConfig
-from smrac.faces import install_sigterm
+from smrac.faces import install_sigterm, wait_for_stop
 
 __all__ = ["build_parser", "main", "serve"]
 
@@ -79,7 +79,7 @@ def serve(args: argparse.Namespace, config: SimConfig) -> int:
         busy = "" if dashboard.port == args.port else f" (port {args.port} was busy)"
         print(f"SMRAC dashboard: http://{shown}:{dashboard.port}{busy}  (Ctrl-C stops)", flush=True)
         _say_when_compiled(loop)
-        threading.Event().wait(timeout=args.duration)  # None: until Ctrl-C or SIGTERM
+        wait_for_stop(args.duration)  # None: until Ctrl-C or SIGTERM
     except KeyboardInterrupt:
         print("\nsmrac dashboard: stopping", file=sys.stderr)
     finally:

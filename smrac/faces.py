@@ -9,9 +9,13 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
 import urllib.parse
 
-__all__ = ["install_sigterm", "normalize_origin"]
+__all__ = ["install_sigterm", "normalize_origin", "wait_for_stop"]
+
+#: [s] the longest a stop signal waits for the main thread to notice it
+STOP_POLL_S = 0.1
 
 
 def normalize_origin(origin: str) -> str:
@@ -26,3 +30,16 @@ def install_sigterm() -> None:
     """SIGTERM unwinds like Ctrl-C (KeyboardInterrupt), so every ``finally`` runs."""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, signal.default_int_handler)
+
+
+def wait_for_stop(seconds: float | None) -> None:
+    """Block for ``seconds`` (None: until Ctrl-C or SIGTERM raises KeyboardInterrupt), in waits of
+    STOP_POLL_S. One long wait is not enough: the kernel may hand a process's signal to any of its
+    threads, and Python raises KeyboardInterrupt only when the main thread next runs, which a thread
+    blocked on a lock never does. A dashboard ignored Ctrl-C this way (for 30 s and more, in a suite run)."""
+    end = None if seconds is None else time.monotonic() + seconds
+    while True:
+        left = STOP_POLL_S if end is None else min(STOP_POLL_S, end - time.monotonic())
+        if left <= 0.0:
+            return
+        time.sleep(left)

@@ -189,6 +189,30 @@ def test_stop_signal_stops_thread_and_server_cleanly(sig: signal.Signals, tmp_pa
     assert all(line.count(",") == len(CSV_COLUMNS) - 1 for line in lines[1:])
 
 
+_SIGNAL_TO_A_THREAD = """
+import signal, sys, threading, time
+from smrac.faces import install_sigterm, wait_for_stop
+install_sigterm()
+def other():
+    time.sleep(0.3)  # then the signal goes to this thread, not to the main one
+    signal.pthread_kill(threading.get_ident(), getattr(signal, sys.argv[1]))
+threading.Thread(target=other).start()
+try:
+    wait_for_stop(None)
+except KeyboardInterrupt:
+    print("stopped")
+"""
+
+
+@pytest.mark.parametrize("name", ["SIGINT", "SIGTERM"])
+def test_a_stop_signal_that_another_thread_receives_stops_the_wait(name: str) -> None:
+    """The kernel may deliver Ctrl-C to any thread of the dashboard's process (the loop's, viser's): the
+    main thread's wait answers it all the same (an Event().wait() without a timeout never did)."""
+    run = subprocess.run([sys.executable, "-c", _SIGNAL_TO_A_THREAD, name], cwd=ROOT, capture_output=True,
+                         text=True, timeout=STOP_TIMEOUT)
+    assert run.stdout.strip() == "stopped", run.stderr
+
+
 def test_python_m_app_serves_for_a_duration_then_prints_summary() -> None:
     port = free_port()
     result = run_app("--port", str(port), "--duration", "1")
