@@ -20,7 +20,7 @@ import pytest
 
 from app.dashboard import Dashboard
 from tests.support.dashboard import CHROMIUM, TWO_FRAMES_JS, mouse_drag_axis, poll, running_dashboard
-from tests.test_browser_e2e import ARM_PIXELS, EFFECT_TIMEOUT, TIMING, _count_colour, open_page
+from tests.test_browser_e2e import EFFECT_TIMEOUT, TIMING, _count_colour, open_page
 
 pytestmark = [pytest.mark.browser, pytest.mark.skipif(
     not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} is absent (apt-get install chromium)"
@@ -31,6 +31,7 @@ PANDA_SCREENSHOT = ROOT / "docs" / "dashboard-panda.png"
 PANDA_LOAD_TIMEOUT = 240.0  # [s] 60-90 s measured at load 7-9 (59 meshes in software WebGL)
 PANDA_LIFT = 0.2  # [m] the z arrow is dragged this far up
 PANDA_MIN_RISE = 0.02  # [m] of end-effector travel in z that counts as "followed"
+PANDA_CUBE_PIXELS = 80  # [px] of the cube's green in the test's 1024 × 576 page (188 measured during the drag)
 
 
 @pytest.fixture(scope="module")
@@ -77,4 +78,4 @@ def test_panda_mouse_drag_along_z_lifts_the_end_effector(panda_page: Any, panda_
         shutil.copyfile(shot, PANDA_SCREENSHOT)
     image = np.asarray(Image.open(shot).convert("RGB"))
     green = _count_colour(image, REGION_COLOURS[1], 40)  # the cube's compliant faces
-    assert green >= ARM_PIXELS, f"cube pixels: green {green}"
+    assert green >= PANDA_CUBE_PIXELS, f"cube pixels: green {green}"

@@ -36,6 +36,10 @@ from app._gizmo import GIZMO_NAME, GIZMO_SCALE
 
 #: The browser the tests drive: $SMRAC_CHROMIUM, else chromium on PATH (Debian's package).
 CHROMIUM = os.environ.get("SMRAC_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
+#: The test pages' size [px]. Software WebGL renders every frame on the CPU, so a page costs CPU in
+#: proportion to its pixels for as long as it is open: at 1600 × 900 the Panda's module took 88 CPU-s, and
+#: 60 at 1024 × 576. The README's pictures (SMRAC_UPDATE_SCREENSHOT=1) are taken at 1600 × 900.
+VIEWPORT = (1600, 900) if os.environ.get("SMRAC_UPDATE_SCREENSHOT") == "1" else (1024, 576)
 CHROMIUM_ARGS = (
     "--headless",
     "--no-sandbox",
@@ -217,7 +221,7 @@ class StandInClient:
         self._reader.join(timeout=5.0)
 
 
-def launch_chromium(playwright: Any, *, width: int = 1600, height: int = 900) -> Any:
+def launch_chromium(playwright: Any, *, width: int = VIEWPORT[0], height: int = VIEWPORT[1]) -> Any:
     """A persistent headless Chromium context with a fresh profile."""
     return playwright.chromium.launch_persistent_context(
         tempfile.mkdtemp(prefix="smrac-chromium-"),
