@@ -65,6 +65,11 @@ HELPER_TIMEOUT = 600.0
 _RTF_WINDOW = 1.0  # [s] window of the reported real-time factor
 _BEHIND_SHOWN = 1.0  # [s] how long a dropped backlog keeps ``behind`` raised
 _FAST_CHUNK = 5000  # steps per compiled call when running as fast as possible
+#: Rows folded into the running summary at once. A fold costs about the same for 2 rows as for 250
+#: (~120 µs of numpy calls), and a snapshot ~70 µs: done at every 2 ms tick they took most of the
+#: loop thread (a third of a core for the two-link). Both are now made when read (snapshot, summary),
+#: and the fold at least every FOLD_ROWS steps.
+FOLD_ROWS = 256
 #: [s] the smallest live step: the loop keeps every step of its 30 s plot history and sizes a
 #: tick's rows for MAX_CATCHUP, so below 0.1 ms its buffers pass 70 MB (and real time is out of reach).
 MIN_LIVE_DT = 1e-4
@@ -119,6 +124,9 @@ class RealtimeLoop:
         self._state: Arr = np.empty(0)
         self._wall_start = 0.0
         self._acc = SummaryAccumulator.for_system(self._system)
+        self._unfolded: list[Arr] = []  # rows stepped and not yet in the summary, oldest first
+        self._unfolded_rows = 0
+        self._stale = False  # the state moved on since the snapshot was made
         self._paused = False
         self._error: str | None = None
         self._behind_until = 0.0
@@ -171,7 +179,7 @@ class RealtimeLoop:
         n_axes = self._system.model.n_axes
         values = tuple(float(v) for v in point)
         if n_axes == 3 and len(values) == 2:
-            values = (*values, float(self._snap.ee[2]))
+            values = (*values, float(self.snapshot().ee[2]))
         if len(values) != n_axes or not all(math.isfinite(v) for v in values):
             raise ConfigError("hand", point, f"must be {n_axes} finite numbers")
         self._hand = values
@@ -241,7 +249,12 @@ class RealtimeLoop:
         return list(self._recorder.files) if self._recorder is not None else []
 
     def snapshot(self) -> Snapshot:
+        """The loop's state now, made when asked for (once per tick at most)."""
         with self._lock:
+            if self._stale:
+                self._fold()
+                self._snap = self._make_snapshot()
+                self._stale = False
             return self._snap
 
     def recent_log(self, window_s: float = 30.0) -> Arr:
@@ -262,8 +275,9 @@ class RealtimeLoop:
     def summary(self) -> Summary:
         """The running summary of everything stepped since start or the last reset."""
         with self._lock:
+            self._fold()
             return self._acc.summary(time.perf_counter() - self._wall_start,
-                                     self._snap.error or "ok", sim_time=float(self._state[T]))
+                                     self._error or "ok", sim_time=float(self._state[T]))
 
     def wait_until(self, t_sim: float, timeout: float,
                    progress: Callable[[int, int], None] | None = None) -> bool:
@@ -383,6 +397,8 @@ class RealtimeLoop:
             self._state = self._system.initial_state()
             self._wall_start = time.perf_counter()
             self._acc = SummaryAccumulator.for_system(self._system)
+            self._unfolded.clear()
+            self._unfolded_rows = 0
             self._ring.clear()
             self._paused = False
             self._error = None
@@ -392,6 +408,7 @@ class RealtimeLoop:
             self._pending_config = None
             self._last_row = np.full(self._width, np.nan)
             self._snap = self._make_snapshot()
+            self._stale = False
 
     def _apply_commands(self) -> bool:
         """Apply queued commands at this step boundary; True if the pacing must restart."""
@@ -436,6 +453,7 @@ class RealtimeLoop:
             self._system = system
             if self._pending_config is system.config:
                 self._pending_config = None
+            self._fold()  # the rows so far against the limits they ran under
             self._acc.set_limits(system)
             self._pacer.dt = system.config.dt
             return (system.model.n_models != old.model.n_models
@@ -470,7 +488,7 @@ class RealtimeLoop:
                 with self._lock:
                     self._paused = True
                     self._error = f"{what} at t = {float(self._state[T]):.3f} s; paused (Reset recovers)"
-                    self._snap = self._make_snapshot()
+                    self._stale = True
             if self._realtime:
                 spare = TICK - (time.perf_counter() - tick)
                 if spare > 0:
@@ -526,7 +544,10 @@ class RealtimeLoop:
         with self._lock:
             self._state = state
             if done:
-                self._acc.add(good)
+                self._unfolded.append(good.copy())  # ``rows`` is the thread's buffer, reused next tick
+                self._unfolded_rows += done
+                if self._unfolded_rows >= FOLD_ROWS:
+                    self._fold()
                 self._ring.extend(good)
                 self._last_row = good[-1].copy()
             if status != OK:
@@ -538,11 +559,20 @@ class RealtimeLoop:
             self._recorder.write(good)
 
     def _publish(self) -> None:
-        """Update the real-time factor and the snapshot after a tick."""
+        """Update the real-time factor after a tick; the snapshot is made when it is read."""
         now = time.perf_counter()
         with self._lock:
             self._rate.add(now, float(self._state[T]), paused=self._paused)
-            self._snap = self._make_snapshot()
+            self._stale = True
+
+    def _fold(self) -> None:
+        """Fold the rows stepped since the last fold into the running summary (caller holds the lock).
+        One fold of consecutive chunks is the folds of each (SummaryAccumulator carries the last row)."""
+        if self._unfolded:
+            rows = self._unfolded[0] if len(self._unfolded) == 1 else np.concatenate(self._unfolded)
+            self._unfolded.clear()
+            self._unfolded_rows = 0
+            self._acc.add(rows)
 
     def _make_snapshot(self) -> Snapshot:
         """The snapshot of the current state (caller holds the lock)."""

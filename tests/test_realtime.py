@@ -282,3 +282,34 @@ def test_force_column_matches_spring_law(loop) -> None:  # type: ignore[no-untyp
     np.testing.assert_allclose(fx[1:-1], expected[1:-1], atol=2e-3)
     assert math.isclose(float(h["hand_x"][ok][-1]), float(ee0[0] + 0.1))
     assert COL["hand_x"] == CSV_COLUMNS.index("hand_x")
+
+
+def test_the_live_summary_is_the_whole_log_folded_at_once() -> None:
+    """The loop folds its rows lazily (a few ticks at a time, or when read): its summary equals one fold of
+    the whole log, and a loop nobody reads makes no snapshot per tick."""
+    from smrac import realtime
+    from smrac.sim import SummaryAccumulator
+
+    made: list[float] = []
+    lp = RealtimeLoop(SimConfig(), scenario="paper", stop_at=1.5)
+    original = lp._make_snapshot
+
+    def counted():  # type: ignore[no-untyped-def]
+        made.append(1.0)
+        return original()
+
+    lp._make_snapshot = counted  # type: ignore[method-assign]
+    lp.start()
+    try:
+        time.sleep(0.6)  # about 300 ticks that nobody reads
+        assert len(made) <= 2, f"{len(made)} snapshots made in 300 ticks"
+        assert lp.wait_until(1.5, _POLL)
+        live = lp.summary()
+        log = lp.recent_log(30.0)
+    finally:
+        lp.stop()
+    assert log.shape[0] == 1500 and realtime.FOLD_ROWS < 1500
+    once = SummaryAccumulator.for_system(lp.system)
+    once.add(log)
+    want = once.summary(live.wall_time, sim_time=live.sim_time).as_dict()
+    assert live.as_dict() == want
