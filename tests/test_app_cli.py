@@ -113,13 +113,20 @@ def test_headless_record_writes_every_step(tmp_path: Path, capsys: pytest.Captur
     assert float(rows[-1][COL["t"]]) == pytest.approx(0.249, abs=1e-9)
 
 
+#: ``python -m app`` with Ctrl-C as a terminal leaves it. A job that a shell starts in the background
+#: (``cmd &`` without job control, as CI scripts do) inherits SIGINT ignored, and Python then keeps it
+#: ignored: Ctrl-C could not reach such a server, and the test would say it does not stop.
+AS_FROM_A_TERMINAL = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                      "sys.argv[0] = 'app'; runpy.run_module('app', run_name='__main__', alter_sys=True)")
+
+
 def _start_server(*extra: str) -> tuple[subprocess.Popen[str], Callable[[], str]]:
     """The dashboard in a process of its own (with faulthandler, so that SIGABRT prints every thread's
     stack), once it says where it serves; and its stderr once it has ended, read as it comes (a full pipe
     would block the server)."""
     port = free_port()
     proc = subprocess.Popen(
-        [sys.executable, "-X", "faulthandler", "-m", "app", "--port", str(port), *extra],
+        [sys.executable, "-X", "faulthandler", "-c", AS_FROM_A_TERMINAL, "--port", str(port), *extra],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     lines: list[str] = []
@@ -192,6 +199,7 @@ def test_stop_signal_stops_thread_and_server_cleanly(sig: signal.Signals, tmp_pa
 _SIGNAL_TO_A_THREAD = """
 import signal, sys, threading, time
 from smrac.faces import install_sigterm, wait_for_stop
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as from a terminal (AS_FROM_A_TERMINAL)
 install_sigterm()
 def other():
     time.sleep(0.3)  # then the signal goes to this thread, not to the main one
