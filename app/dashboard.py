@@ -40,6 +40,10 @@ from smrac.robot.chain import PRISMATIC
 DISPLAY_HZ = 30.0  # scene pose rate; ViserUrdf.update_cfg costs ~1.5 ms, never call it at physics rate
 DRAG_DISPLAY_HZ = 60.0  # while a hand is held: halves the wait from motion to scene (~10 % of a core)
 SLOW_HZ = 10.0  # plots, trail and readout; scheduled by the clock, so late frames do not slow them
+#: With no page open, the scene, plots and readout are drawn at this rate, enough to keep viser's state
+#: (what a page that connects is sent first) fresh; a page that connects wakes the display at once.
+#: At 30 Hz with nobody watching, drawing took 10 % of a core (the two-link) and 14 % (the Panda).
+IDLE_DISPLAY_HZ = 2.0
 TRAIL_S = 3.0  # [s] length of the fading end-effector trail
 TRAIL_POINTS = 90
 PUBLISHED_KEPT = 256  # display frames and hand events remembered for the latency benchmark
@@ -169,6 +173,7 @@ class Dashboard:
             client.camera.fov = CAMERA_FOV
             ee = self.loop.snapshot().ee
             self.gizmos.attach(client, tuple(float(v) for v in ee[:n_axes]))
+            self._wake.set()  # from the idle rate to DISPLAY_HZ
 
         @self.server.on_client_disconnect
         async def _(client: viser.ClientHandle) -> None:
@@ -215,8 +220,9 @@ class Dashboard:
     def _display_loop(self) -> None:
         """Fixed-rate display loop with a rate limiter that never bursts.
 
-        The scene runs at DISPLAY_HZ, and at DRAG_DISPLAY_HZ while someone drags
-        (a grab wakes the loop, so the faster rate starts at once): a pull shows
+        The scene runs at DISPLAY_HZ, at IDLE_DISPLAY_HZ while no page is open, and at
+        DRAG_DISPLAY_HZ while someone drags (a grab or a page that connects wakes the
+        loop, so the faster rate starts at once): a pull shows
         up in the scene within the physics response plus at most 17 ms. Plots,
         trail and readout stay at SLOW_HZ.
         """
@@ -238,8 +244,9 @@ class Dashboard:
             self.frames += 1
             # Wait out the frame period; a hand event may shorten it (the rate is re-read).
             while not self._stop.is_set():
-                dragging = self.ownership.owner is not None
-                delay = started + 1.0 / (DRAG_DISPLAY_HZ if dragging else DISPLAY_HZ) - time.perf_counter()
+                hz = (DRAG_DISPLAY_HZ if self.ownership.owner is not None
+                      else DISPLAY_HZ if self.server.get_clients() else IDLE_DISPLAY_HZ)
+                delay = started + 1.0 / hz - time.perf_counter()
                 if delay <= 0.0 or not self._wake.wait(delay):
                     break
                 self._wake.clear()

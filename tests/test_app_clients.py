@@ -223,7 +223,8 @@ def test_loop_error_is_shown_and_reset_recovers(dash: Dashboard, connect: Any) -
     poll(lambda: dash.controls.gui_pause.label == "Pause", TIMEOUT)
 
 
-def test_plots_stream_at_ten_hertz_or_more(dash: Dashboard) -> None:
+def test_plots_stream_at_ten_hertz_or_more(dash: Dashboard, connect: Any) -> None:
+    connect()  # to a page: with none open the display idles (IDLE_DISPLAY_HZ)
     poll(lambda: dash.plots.updates > 0, TIMEOUT)
     start, t0 = dash.plots.updates, time.monotonic()
     poll(lambda: dash.plots.updates >= start + 20, TIMEOUT)
@@ -359,3 +360,19 @@ def test_the_page_answers_while_a_first_run_compiles(monkeypatch: pytest.MonkeyP
     finally:
         dashboard.stop()
         loop.stop()
+
+
+def test_with_no_page_open_the_display_idles_and_a_page_wakes_it(dash: Dashboard, connect: Any) -> None:
+    """No client: the scene is drawn at IDLE_DISPLAY_HZ (2 Hz), not 30. One connects: DISPLAY_HZ at once."""
+    from app.dashboard import DISPLAY_HZ, IDLE_DISPLAY_HZ
+
+    time.sleep(0.5)  # past the first frames
+    before, start = dash.frames, time.monotonic()
+    time.sleep(2.0)
+    idle = (dash.frames - before) / (time.monotonic() - start)
+    assert idle <= 1.5 * IDLE_DISPLAY_HZ, f"{idle:.1f} frames/s with no page open"
+    connect()
+    before, start = dash.frames, time.monotonic()
+    time.sleep(1.0)
+    watched = (dash.frames - before) / (time.monotonic() - start)
+    assert watched >= 0.3 * DISPLAY_HZ, f"{watched:.1f} frames/s with a page open"  # 9: three times idle
