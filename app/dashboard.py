@@ -164,6 +164,11 @@ class Dashboard:
         else:
             self.gizmos = GizmoSet(self.ownership, scale=SPATIAL_GIZMO_SCALE, n_axes=n_axes)
 
+        self._stop = threading.Event()
+        # Set on hand changes, on a page's connect and on stop; made before the handlers, which viser runs
+        # at once for a page already open.
+        self._wake = threading.Event()
+
         @self.server.on_client_connect
         async def _(client: viser.ClientHandle) -> None:
             # Queue-only work: fine on the event loop, and ordered with disconnects.
@@ -180,8 +185,6 @@ class Dashboard:
             # viser also synthesizes a drag "end"; either one releases the hand.
             self.gizmos.detach(client.client_id)
 
-        self._stop = threading.Event()
-        self._wake = threading.Event()  # set on hand changes and on stop
         self._thread: threading.Thread | None = None
         self.frames = 0
         """Display frames drawn so far (for tests and the benchmark)."""

@@ -36,7 +36,7 @@ def wait_for_stop(seconds: float | None) -> None:
     """Block for ``seconds`` (None: until Ctrl-C or SIGTERM raises KeyboardInterrupt), in waits of
     STOP_POLL_S. One long wait is not enough: the kernel may hand a process's signal to any of its
     threads, and Python raises KeyboardInterrupt only when the main thread next runs, which a thread
-    blocked on a lock never does. A dashboard ignored Ctrl-C this way (for 30 s and more, in a suite run)."""
+    blocked on a lock never does (tests/test_app_cli.py sends the signal to another thread)."""
     end = None if seconds is None else time.monotonic() + seconds
     while True:
         left = STOP_POLL_S if end is None else min(STOP_POLL_S, end - time.monotonic())

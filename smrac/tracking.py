@@ -618,8 +618,9 @@ def fixed_point(config: SimConfig, bounds: ArmBounds, samples: int, accelerate: 
             plain = (max(rho_x, 1.05 * new_x), max(rho_v, 1.05 * new_v))
             jump = _secant(last, (rho_x, rho_v, new_x, new_v)) if may_jump and last is not None else None
             last = (rho_x, rho_v, new_x, new_v)
-            before_jump = plain if jump is not None and jump != plain else None
-            rho_x, rho_v = (max(plain[0], jump[0]), max(plain[1], jump[1])) if jump is not None else plain
+            used = (max(plain[0], jump[0]), max(plain[1], jump[1])) if jump is not None else plain
+            before_jump = plain if used != plain else None
+            rho_x, rho_v = used
         if not consistent:
             if result:
                 failures.append(f"the tracking bound has no fixed point here (eq. T7): the residual the gap "

@@ -116,8 +116,8 @@ def test_headless_record_writes_every_step(tmp_path: Path, capsys: pytest.Captur
 #: ``python -m app`` with Ctrl-C as a terminal leaves it. A job that a shell starts in the background
 #: (``cmd &`` without job control, as CI scripts do) inherits SIGINT ignored, and Python then keeps it
 #: ignored: Ctrl-C could not reach such a server, and the test would say it does not stop.
-AS_FROM_A_TERMINAL = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-                      "sys.argv[0] = 'app'; runpy.run_module('app', run_name='__main__', alter_sys=True)")
+AS_FROM_A_TERMINAL = ("import runpy, signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                      "runpy.run_module('app', run_name='__main__', alter_sys=True)")
 
 
 def _start_server(*extra: str) -> tuple[subprocess.Popen[str], Callable[[], str]]:
@@ -166,6 +166,7 @@ def _stacks_of(proc: subprocess.Popen[str], stderr: Callable[[], str]) -> str:
         proc.wait(timeout=10.0)
     except subprocess.TimeoutExpired:
         proc.kill()
+        proc.wait(10.0)
     return stderr()[-6000:]
 
 

@@ -86,7 +86,14 @@ def test_a_disconnect_mid_drag_stops_the_push(dash: Dashboard) -> None:
 
 
 def test_the_panda_loop_holds_real_time_behind_the_page(dash: Dashboard) -> None:
-    poll(lambda: dash.frames > 10, EFFECT_TIMEOUT)
-    assert dash.display_errors == 0
-    snap = dash.loop.snapshot()
-    assert snap.error is None and not snap.behind
+    client = StandInClient(dash.port)  # a page open: the display draws at DISPLAY_HZ, not the idle rate
+    try:
+        client.register()
+        poll(lambda: dash.server.get_clients(), EFFECT_TIMEOUT)
+        start = dash.frames
+        poll(lambda: dash.frames > start + 30, EFFECT_TIMEOUT)
+        assert dash.display_errors == 0
+        snap = dash.loop.snapshot()
+        assert snap.error is None and not snap.behind
+    finally:
+        client.close()

@@ -45,7 +45,8 @@ LOAD_TIMEOUT = 90.0  # [s] the page needs 5-8 s here; SwiftShader under load can
 EFFECT_TIMEOUT = 15.0  # [s] for a server-side effect of a page action
 DRAG_DISTANCE = 0.3  # [m] along +x
 MIN_MOTION = 0.03  # [m] of end-effector travel that counts as "moved"
-ARM_PIXELS = 400  # pixels of each link's colour that count as "the arm is in the picture"
+ARM_PIXELS = 400  # pixels of each link's colour that count as "the arm is in the picture" (in the tests'
+# 1024 × 576 page: 1191 blue and 987 orange measured)
 #: Browser timeouts are this many times one calibration screenshot of the page, taken here with no timeout:
 #: software WebGL takes 1-2 s per screenshot on an idle machine and 40-60 s at load 6 (a fixed 30 s failed).
 CALIBRATION_FACTOR = 5.0
