@@ -202,7 +202,7 @@ def test_the_compiled_walk_of_the_torque_profile_is_numpys() -> None:
 
 def _fixed_points(config: SimConfig, accelerate: bool) -> tuple[tracking.TrackingCertificate, int, object]:
     """The certificate at ``config`` with or without the secant guess, the residual calls it took, and its
-    bounds (eq. T7)."""
+    bounds' residual, uncounted (eq. T7)."""
     from smrac.controllers import FILTER_SINGULAR_CLEARANCE
     from smrac.system import singular_band
 
@@ -219,7 +219,7 @@ def _fixed_points(config: SimConfig, accelerate: bool) -> tuple[tracking.Trackin
             return asked(*args)  # type: ignore[arg-type]
 
         bounds.residuals = residuals  # type: ignore[method-assign]
-        seen.update(bounds=bounds, calls=calls, asked=asked)
+        seen.update(calls=calls, asked=asked)
         return original(cfg, bounds, samples, accelerate=accelerate)
 
     tracking.fixed_point = counted  # type: ignore[assignment]
