@@ -26,7 +26,7 @@ from smrac.config import SimConfig
 from smrac.controller import control_torque
 from smrac.layout import ARM, DM1, GAINS, Q2, QD, Q, T, axis_slot, d_slice, dm_slice, gain_vector
 from smrac.sim import RunResult, read_hand_csv, run, write_csv
-from smrac.step import COL, CSV_COLUMNS, LOG_COLUMNS, OK, external_force, step
+from smrac.step import COL, CSV_COLUMNS, LOG_COLUMNS, OK, external_force, simulate
 from smrac.system import System, build
 from smrac.urdf import DEFAULT_URDF
 
@@ -125,10 +125,13 @@ def _random_loop_state(system: System, rng: np.random.Generator) -> np.ndarray:
 
 def _one_step(system: System, s: np.ndarray, hand: tuple[float, float] = (math.nan, math.nan),
               ) -> tuple[np.ndarray, np.ndarray]:
-    out, row = np.empty_like(s), np.empty(len(LOG_COLUMNS))
-    assert step(system.model, system.table, None, s, hand[0], hand[1], math.nan, out, row) == OK
+    """One step of the loop from ``s`` (left as it is): the next state and the step's log row. Through
+    :func:`simulate`, the kernel the product runs (a direct call of ``step`` is a specialisation of its own,
+    seconds of compile for this test alone)."""
+    out, log = s.copy(), np.empty((1, len(LOG_COLUMNS)))
+    assert simulate(system.model, system.table, out, np.array([hand], dtype=float), log) == (1, OK)
     assert np.all(np.isfinite(out))
-    return out, row
+    return out, log[0]
 
 
 def test_a_step_applies_the_controller_to_the_advanced_admittance(vertical: System) -> None:

@@ -37,14 +37,11 @@ SCRIPT = textwrap.dedent("""
     from smrac.realtime import RealtimeLoop
     from tests.test_warmup import FOUR_CELLS
 
-    import sys
-    warm = sys.argv[1] == "warm"
-    loop = RealtimeLoop(SimConfig(partition=FOUR_CELLS), scenario="drag", realtime=True, warm=warm)
-    helpers = len(loop._helpers)  # warm: the constructor has waited for its helper already
+    loop = RealtimeLoop(SimConfig(partition=FOUR_CELLS), scenario="drag", realtime=True, warm=False)
     loop.start()
     while loop.compiling.is_set():
         time.sleep(0.05)
-    helpers = max(helpers, len(loop._helpers))
+    helpers = len(loop._helpers)
     from smrac.step import simulate
     misses_before = sum(simulate.stats.cache_misses.values())
     loop.set_controller("compliant")
@@ -65,15 +62,15 @@ SCRIPT = textwrap.dedent("""
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("warm", ["loop's thread", "warm"])
-def test_a_cold_start_compiles_the_other_family_beside_the_loop(tmp_path: pathlib.Path, warm: str) -> None:
-    """In the loop's thread (the dashboard's ``warm=False``) and in the constructor (``warm=True``)."""
+def test_a_cold_start_compiles_the_other_family_beside_the_loop(tmp_path: pathlib.Path) -> None:
+    """In the loop's thread (the dashboard's ``warm=False``). The constructor's wait for the same helper
+    (``warm=True``) is :func:`test_the_constructor_waits_for_the_helper_and_the_loop_then_needs_none`."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": str(ROOT)}
-    run = subprocess.run([sys.executable, "-c", SCRIPT, warm], env=env, cwd=tmp_path, capture_output=True,
-                         text=True, timeout=900)
+    run = subprocess.run([sys.executable, "-c", SCRIPT], env=env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stderr[-3000:]
     out = json.loads(run.stdout.strip().splitlines()[-1])
-    assert out["helpers"] == (0 if warm == "warm" else 1)  # cold: the other family went to a helper ...
+    assert out["helpers"] == 1  # cold: the other family went to a helper ...
     assert out["misses_before"] == 1  # this process compiled its own family's loop, once
     assert out["controller"] == "compliant" and out["t"] > 0.05 and out["error"] is None
     assert out["misses_after"] == 1  # ... and not the other's: that came from the helper, through the cache
@@ -98,6 +95,32 @@ def _fake_helpers(monkeypatch: pytest.MonkeyPatch, code: str) -> None:
 
     monkeypatch.setattr(realtime, "is_compiled", lambda system: False)
     monkeypatch.setattr(realtime, "start_helper", fake)
+
+
+def test_the_constructor_waits_for_the_helper_and_the_loop_then_needs_none(monkeypatch: pytest.MonkeyPatch,
+                                                                          tmp_path: pathlib.Path) -> None:
+    """``warm=True`` (every face but the dashboard): the constructor returns once the other family's helper
+    (here one that takes 1.5 s) has ended and its kernels are loaded, so the loop starts with no helper
+    left and a switch to that family waits for nothing. The helper's real compile, and the load of its
+    kernels through the cache, are :func:`test_a_cold_start_compiles_the_other_family_beside_the_loop`'s."""
+    from smrac import realtime
+    from smrac.config import SimConfig
+
+    done = tmp_path / "helper-done"
+    _fake_helpers(monkeypatch, f"import pathlib, time; time.sleep(1.5); pathlib.Path({str(done)!r}).touch()")
+    loop = realtime.RealtimeLoop(SimConfig(), scenario="drag", realtime=False, warm=True)
+    assert done.exists()  # waited for, not stopped: a helper left running is killed on return
+    assert loop._helpers == {} and not loop.compiling.is_set()
+    loop.start()
+    try:
+        poll(lambda: loop.snapshot().t > 0.05, 60.0)
+        loop.set_controller("compliant")
+        poll(lambda: loop.snapshot().controller == "compliant" and loop.snapshot().t > 0.1, 60.0)
+        assert loop.compile_seconds is None  # the switch did not wait
+        assert loop.snapshot().error is None
+        assert not any("helper" in e for _, e in loop.events), list(loop.events)
+    finally:
+        loop.stop()
 
 
 def test_a_helper_that_fails_is_named_and_its_family_compiled_in_the_loop(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -222,14 +222,17 @@ class StandInClient:
 
 
 def launch_chromium(playwright: Any, *, width: int = VIEWPORT[0], height: int = VIEWPORT[1]) -> Any:
-    """A persistent headless Chromium context with a fresh profile."""
-    return playwright.chromium.launch_persistent_context(
-        tempfile.mkdtemp(prefix="smrac-chromium-"),
+    """A persistent headless Chromium context with a fresh profile, removed when the context closes."""
+    profile = tempfile.mkdtemp(prefix="smrac-chromium-")
+    context = playwright.chromium.launch_persistent_context(
+        profile,
         executable_path=CHROMIUM,
         args=list(CHROMIUM_ARGS),
         headless=True,
         viewport={"width": width, "height": height},
     )
+    context.on("close", lambda _context: shutil.rmtree(profile, ignore_errors=True))
+    return context
 
 
 def wait_for_scene(page: Any, timeout_s: float = 60.0) -> None:
