@@ -112,10 +112,12 @@ def test_off_means_off(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch) 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("argv", [["certify"], ["certify", "--json", "--phi", "0.25"],
-                                  ["certify", "--payload-max", "0.5", "--mass-tolerance", "0.1",
+                                  ["certify", "--payload-max", "2", "--mass-tolerance", "0.1",
                                    "--sensor-error", "0.5"]])
 def test_a_hit_prints_what_a_miss_prints(argv: list[str], tmp_path: pathlib.Path) -> None:
-    """Byte for byte and with the same exit status, against the cache turned off (the last case fails)."""
+    """Byte for byte and with the same exit status, against the cache turned off. The last case's
+    certificate does not hold (its torque, at x_d already: the cheapest failure with a plant set, 3 s a run
+    against 8 s for a payload of 0.5 kg, which fails only at the largest box's search)."""
     def certify(**env: str) -> tuple[int, str]:
         done = subprocess.run([sys.executable, "-m", "smrac", *argv], cwd=_REPO, capture_output=True, text=True,
                               timeout=600, env={**os.environ, **env})
