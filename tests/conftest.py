@@ -28,10 +28,21 @@ def paper_run() -> RunResult:
     return run(build(SimConfig()))
 
 
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
+    """``-n auto``: one worker more than the cores this process may use. A worker waiting on a browser, a
+    subprocess, a compile lock or a real-time loop leaves its core idle, and the extra worker takes it: on
+    this 2-core machine, with a cold numba cache, 3 workers ran the suite in 4 min 54 s and 2 workers in
+    5 min 19 s, the same tree in successive runs, and used the same CPU (584 and 576 CPU-s). Set
+    PYTEST_XDIST_AUTO_NUM_WORKERS to choose another number."""
+    if config.option.numprocesses != "auto" or "PYTEST_XDIST_AUTO_NUM_WORKERS" in os.environ:
+        return None  # pytest-xdist's own rule
+    return len(os.sched_getaffinity(0)) + 1 if hasattr(os, "sched_getaffinity") else None
+
+
 def pytest_configure(config: pytest.Config) -> None:
     # pytest-xdist's --dist loadfile hands out whole modules, by default the ones with the most tests first;
-    # the order below (the slow modules first) packs the two workers' loads better: a long module taken
-    # last leaves the other worker idle (a 50 s tail measured on the suite).
+    # the order below (the slow modules first) packs the workers' loads better: a long module taken
+    # last leaves the other workers idle (a 50 s tail measured on the suite).
     if hasattr(config.option, "loadscopereorder"):
         config.option.loadscopereorder = False
 
