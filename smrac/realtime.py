@@ -60,6 +60,10 @@ TICK = 0.002  # [s] wall time between ticks; each tick runs the steps that are d
 #: cost of a step (~1 µs): a whole second of catch-up is ~1 ms of CPU, so any stall short of
 #: a suspended process (GIL hand-offs, a busy core, a garbage collection) is made up, not lost.
 MAX_CATCHUP = 1.0
+#: [s] how often :meth:`RealtimeLoop.wait_until` reads the snapshot; each read after a tick folds the new rows
+#: and makes one. A paced paper run waited on took 16–20 % of a core, loop included, at 5 ms; at 20 ms it takes
+#: 10–12 %, and the wait returns at most 20 ms late.
+WAIT_POLL = 0.02
 #: [s] the longest wait for a compile helper (smrac.warmup) before this process compiles the family itself
 HELPER_TIMEOUT = 600.0
 _RTF_WINDOW = 1.0  # [s] window of the reported real-time factor
@@ -296,7 +300,7 @@ class RealtimeLoop:
                 shown = time.perf_counter()
             if done or snap.error is not None:
                 return done
-            time.sleep(0.005)
+            time.sleep(WAIT_POLL)
         return False
 
     @property
