@@ -45,9 +45,9 @@ from smrac.faces import normalize_origin
 from tests.support.dashboard import (
     CHROMIUM,
     StandInClient,
+    chromium,
     decode_frame,
     free_port,
-    launch_chromium,
     poll,
     running_dashboard,
 )
@@ -385,16 +385,12 @@ def test_a_page_from_another_origin_cannot_connect_in_a_real_browser(server: vis
     sync_api = pytest.importorskip("playwright.sync_api")
     allowing, _ = make_server("127.0.0.1", free_port(), allow_origins=(foreign_page,))
     try:
-        with sync_api.sync_playwright() as playwright:
-            context = launch_chromium(playwright, width=400, height=300)
-            try:
-                page = context.new_page()
-                titles = {}
-                for name, srv in (("guarded", server), ("allowing", allowing)):
-                    page.goto(f"{foreign_page}/?port={srv.get_port()}")
-                    titles[name] = poll(lambda: (t := page.title()) != "waiting" and t, TIMEOUT)
-            finally:
-                context.close()
+        with sync_api.sync_playwright() as playwright, chromium(playwright, width=400, height=300) as context:
+            page = context.new_page()
+            titles = {}
+            for name, srv in (("guarded", server), ("allowing", allowing)):
+                page.goto(f"{foreign_page}/?port={srv.get_port()}")
+                titles[name] = poll(lambda: (t := page.title()) != "waiting" and t, TIMEOUT)
     finally:
         allowing.stop()
     assert titles == {"guarded": "error", "allowing": "open"}  # the second proves the page would connect

@@ -28,7 +28,7 @@ import pytest
 from app.dashboard import Dashboard
 from tests.support.dashboard import (
     CHROMIUM,
-    launch_chromium,
+    chromium,
     mouse_drag_x,
     poll,
     running_dashboard,
@@ -63,20 +63,16 @@ def dash() -> Iterator[Dashboard]:
 def open_page(dash: Dashboard, load_timeout: float = LOAD_TIMEOUT) -> Iterator[Any]:
     """A headless Chromium page on ``dash``, its scene ready and its timeouts calibrated (in TIMING)."""
     sync_api = pytest.importorskip("playwright.sync_api")
-    with sync_api.sync_playwright() as playwright:
-        context = launch_chromium(playwright)
-        try:
-            page = context.new_page()
-            page.goto(f"http://127.0.0.1:{dash.port}")
-            wait_for_scene(page, load_timeout)  # step 1
-            start = time.monotonic()
-            page.screenshot(timeout=0)  # the calibration: how long one screenshot takes on this machine now
-            TIMING["screenshot_s"] = time.monotonic() - start
-            TIMING["timeout_s"] = max(MIN_BROWSER_TIMEOUT, CALIBRATION_FACTOR * TIMING["screenshot_s"])
-            page.set_default_timeout(TIMING["timeout_s"] * 1000.0)
-            yield page
-        finally:
-            context.close()
+    with sync_api.sync_playwright() as playwright, chromium(playwright) as context:
+        page = context.new_page()
+        page.goto(f"http://127.0.0.1:{dash.port}")
+        wait_for_scene(page, load_timeout)  # step 1
+        start = time.monotonic()
+        page.screenshot(timeout=0)  # the calibration: how long one screenshot takes on this machine now
+        TIMING["screenshot_s"] = time.monotonic() - start
+        TIMING["timeout_s"] = max(MIN_BROWSER_TIMEOUT, CALIBRATION_FACTOR * TIMING["screenshot_s"])
+        page.set_default_timeout(TIMING["timeout_s"] * 1000.0)
+        yield page
 
 
 @pytest.fixture(scope="module")

@@ -221,18 +221,21 @@ class StandInClient:
         self._reader.join(timeout=5.0)
 
 
-def launch_chromium(playwright: Any, *, width: int = VIEWPORT[0], height: int = VIEWPORT[1]) -> Any:
-    """A persistent headless Chromium context with a fresh profile, removed when the context closes."""
-    profile = tempfile.mkdtemp(prefix="smrac-chromium-")
-    context = playwright.chromium.launch_persistent_context(
-        profile,
-        executable_path=CHROMIUM,
-        args=list(CHROMIUM_ARGS),
-        headless=True,
-        viewport={"width": width, "height": height},
-    )
-    context.on("close", lambda _context: shutil.rmtree(profile, ignore_errors=True))
-    return context
+@contextlib.contextmanager
+def chromium(playwright: Any, *, width: int = VIEWPORT[0], height: int = VIEWPORT[1]) -> Iterator[Any]:
+    """A persistent headless Chromium context with a fresh profile, closed and its profile removed on exit."""
+    with tempfile.TemporaryDirectory(prefix="smrac-chromium-", ignore_cleanup_errors=True) as profile:
+        context = playwright.chromium.launch_persistent_context(
+            profile,
+            executable_path=CHROMIUM,
+            args=list(CHROMIUM_ARGS),
+            headless=True,
+            viewport={"width": width, "height": height},
+        )
+        try:
+            yield context
+        finally:
+            context.close()
 
 
 def wait_for_scene(page: Any, timeout_s: float = 60.0) -> None:
