@@ -253,11 +253,23 @@ class RealtimeLoop:
         return list(self._recorder.files) if self._recorder is not None else []
 
     def snapshot(self) -> Snapshot:
-        """The loop's state now, made when asked for (once per tick at most)."""
+        """The loop's state now, made when asked for (once per tick at most).
+
+        The reader's thread makes it (the display's, a page's handler, a headless wait). If that fails,
+        which would be a bug, the loop pauses and says why, as for a failing step, and the reader gets
+        the last good snapshot marked so: it never raises in a reader.
+        """
         with self._lock:
             if self._stale:
-                self._fold()
-                self._snap = self._make_snapshot()
+                try:
+                    self._fold()
+                    self._snap = self._make_snapshot()
+                except Exception as exc:
+                    self._paused = True
+                    if self._error is None:
+                        self._error = (f"{type(exc).__name__}: {exc} (making the display's snapshot) at "
+                                       f"t = {float(self._state[T]):.3f} s; paused (Reset recovers)")
+                    self._snap = dataclasses.replace(self._snap, paused=True, error=self._error)
                 self._stale = False
             return self._snap
 

@@ -13,6 +13,7 @@ import pytest
 from smrac.commands import SwapSystem
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
+from smrac.layout import T
 from smrac.realtime import RealtimeLoop, run_headless
 from smrac.sim import read_hand_csv, run, write_csv
 from smrac.step import COL, CSV_COLUMNS, OK, simulate
@@ -144,6 +145,32 @@ def test_error_pauses_and_reset_recovers(loop) -> None:  # type: ignore[no-untyp
     assert lp._thread is not None and lp._thread.is_alive()  # the thread survived
     assert np.all(np.isfinite(snap.q))  # the last good state is kept
     lp.set_params(kp=410.0)  # a valid setting rebuilds the model
+    lp.reset()
+    assert _poll(lambda: lp.snapshot().error is None and lp.snapshot().t > 0.2)
+
+
+def test_a_snapshot_that_fails_pauses_the_loop_and_never_raises_in_its_reader(
+        loop, monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
+    """The snapshot is made by the thread that reads it; a failure there (a bug, injected here) pauses the
+    loop with the error shown, as a failing step does, and the reader gets the last good state."""
+    from smrac import realtime
+
+    lp = loop(scenario="paper")
+    assert lp.wait_until(0.1, _POLL)
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("a broken snapshot")
+
+    monkeypatch.setattr(realtime, "take_snapshot", broken)
+    assert _poll(lambda: lp.snapshot().paused)
+    snap = lp.snapshot()
+    assert snap.error is not None and "RuntimeError: a broken snapshot" in snap.error and "paused" in snap.error
+    assert np.all(np.isfinite(snap.q)) and snap.t >= 0.1
+    t_paused = lp._state[T]
+    time.sleep(0.2)
+    assert lp._state[T] == t_paused  # the loop does not step on
+    assert lp._thread is not None and lp._thread.is_alive()
+    monkeypatch.undo()
     lp.reset()
     assert _poll(lambda: lp.snapshot().error is None and lp.snapshot().t > 0.2)
 
