@@ -293,12 +293,11 @@ def main() -> int:
 
     from playwright.sync_api import sync_playwright
 
-    from tests.support.dashboard import free_port, launch_chromium, poll, wait_for_scene
+    from tests.support.dashboard import chromium, free_port, poll, wait_for_scene
 
     child = Child(free_port(), args.max_catchup)
     try:
-        with sync_playwright() as playwright:
-            context = launch_chromium(playwright, width=VIEWPORT[0], height=VIEWPORT[1])
+        with sync_playwright() as playwright, chromium(playwright, width=VIEWPORT[0], height=VIEWPORT[1]) as context:
             page = context.new_page()
             page.goto(f"http://127.0.0.1:{child.port}")
             wait_for_scene(page, 90.0)
@@ -307,7 +306,6 @@ def main() -> int:
             with busy_load(args.load):
                 s = steady(child, args.seconds)
             d = drag_trials(child, page, args.trials)
-            context.close()
     finally:
         child.close()
 

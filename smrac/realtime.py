@@ -12,7 +12,8 @@ and reads immutable :class:`~smrac.snapshot.Snapshot` objects and a decimated
 - :mod:`smrac.commands`: what the faces send.
 
 Failures: a non-finite state, a state outside the partition or any exception
-in the step pauses the loop and sets ``error``; Reset recovers.
+in the step pauses the loop and sets ``error``; Reset recovers. So does an exception
+while a reader's thread makes the snapshot (a bug): the reader gets the last good one.
 """
 
 from __future__ import annotations
@@ -261,16 +262,7 @@ class RealtimeLoop:
         """
         with self._lock:
             if self._stale:
-                try:
-                    self._fold()
-                    self._snap = self._make_snapshot()
-                except Exception as exc:
-                    self._paused = True
-                    if self._error is None:
-                        self._error = (f"{type(exc).__name__}: {exc} (making the display's snapshot) at "
-                                       f"t = {float(self._state[T]):.3f} s; paused (Reset recovers)")
-                    self._snap = dataclasses.replace(self._snap, paused=True, error=self._error)
-                self._stale = False
+                self._refresh()
             return self._snap
 
     def recent_log(self, window_s: float = 30.0) -> Arr:
@@ -423,8 +415,7 @@ class RealtimeLoop:
             self._rate.clear()
             self._pending_config = None
             self._last_row = np.full(self._width, np.nan)
-            self._snap = self._make_snapshot()
-            self._stale = False
+            self._refresh()
 
     def _apply_commands(self) -> bool:
         """Apply queued commands at this step boundary; True if the pacing must restart."""
@@ -447,11 +438,13 @@ class RealtimeLoop:
                     restart = True
                 self.events.append((t, f"scenario {self._scenario}"))
             elif isinstance(command, Pause):
-                self._paused = True
+                with self._lock:  # a reader that fails to make the snapshot writes these too
+                    self._paused = True
                 self.events.append((t, "pause"))
             elif isinstance(command, Resume):
-                if self._error is None:
-                    self._paused = False
+                with self._lock:
+                    if self._error is None:
+                        self._paused = False
                 self.events.append((t, "resume"))
                 restart = True
             elif isinstance(command, Reset):
@@ -589,6 +582,25 @@ class RealtimeLoop:
             self._unfolded.clear()
             self._unfolded_rows = 0
             self._acc.add(rows)
+
+    def _refresh(self) -> None:
+        """Fold the new rows and make the snapshot (caller holds the lock). If that fails, which would be a
+        bug, pause with the error and keep the last good snapshot, marked so; the constructor's first one
+        has none to keep and raises."""
+        try:
+            self._fold()
+            self._snap = self._make_snapshot()
+        except Exception as exc:
+            if not hasattr(self, "_snap"):
+                raise
+            self._paused = True
+            if self._error is None:
+                t = float(self._state[T])
+                self._error = (f"{type(exc).__name__}: {exc} (making the loop's snapshot) at t = {t:.3f} s; "
+                               "paused (Reset retries)")
+                self.events.append((t, "error"))
+            self._snap = dataclasses.replace(self._snap, paused=True, error=self._error)
+        self._stale = False
 
     def _make_snapshot(self) -> Snapshot:
         """The snapshot of the current state (caller holds the lock)."""

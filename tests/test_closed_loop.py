@@ -129,7 +129,7 @@ def _one_step(system: System, s: np.ndarray, hand: tuple[float, float] = (math.n
     :func:`simulate`, the kernel the product runs (a direct call of ``step`` is a specialisation of its own,
     seconds of compile for this test alone)."""
     out, log = s.copy(), np.empty((1, len(LOG_COLUMNS)))
-    assert simulate(system.model, system.table, out, np.array([hand], dtype=float), log) == (1, OK)
+    assert simulate(system.model, system.table, out, np.array([hand], dtype=float), log, system.robot) == (1, OK)
     assert np.all(np.isfinite(out))
     return out, log[0]
 

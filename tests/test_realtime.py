@@ -166,9 +166,14 @@ def test_a_snapshot_that_fails_pauses_the_loop_and_never_raises_in_its_reader(
     snap = lp.snapshot()
     assert snap.error is not None and "RuntimeError: a broken snapshot" in snap.error and "paused" in snap.error
     assert np.all(np.isfinite(snap.q)) and snap.t >= 0.1
+    assert "error" in [e for _, e in lp.events]
+    time.sleep(0.05)  # a tick that began before the pause may end after it
     t_paused = lp._state[T]
     time.sleep(0.2)
     assert lp._state[T] == t_paused  # the loop does not step on
+    lp.reset()  # still broken: the loop's own thread makes the reset's snapshot, and fails the same way
+    assert _poll(lambda: lp._state[T] < t_paused and lp.snapshot().paused and lp.snapshot().error is not None)
+    assert "Reset retries" in (lp.snapshot().error or "")
     assert lp._thread is not None and lp._thread.is_alive()
     monkeypatch.undo()
     lp.reset()

@@ -124,6 +124,7 @@ def test_a_hit_prints_what_a_miss_prints(argv: list[str], tmp_path: pathlib.Path
         return done.returncode, done.stdout
 
     off = certify(SMRAC_NO_RESULT_CACHE="1")
+    assert ("does NOT hold" in off[1]) == ("--payload-max" in argv)  # the cases are what they say they are
     on = {"SMRAC_NO_RESULT_CACHE": "0", "SMRAC_CACHE_DIR": str(tmp_path)}
     assert certify(**on) == off  # the miss
     assert len(list(tmp_path.glob("certify-*.pickle"))) == 1

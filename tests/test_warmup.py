@@ -100,16 +100,31 @@ def _fake_helpers(monkeypatch: pytest.MonkeyPatch, code: str) -> None:
 def test_the_constructor_waits_for_the_helper_and_the_loop_then_needs_none(monkeypatch: pytest.MonkeyPatch,
                                                                           tmp_path: pathlib.Path) -> None:
     """``warm=True`` (every face but the dashboard): the constructor returns once the other family's helper
-    (here one that takes 1.5 s) has ended and its kernels are loaded, so the loop starts with no helper
-    left and a switch to that family waits for nothing. The helper's real compile, and the load of its
-    kernels through the cache, are :func:`test_a_cold_start_compiles_the_other_family_beside_the_loop`'s."""
+    (here one that ends 1 s after the loop's own compile) has ended and its kernels are loaded, so the loop
+    starts with no helper left and a switch to that family waits for nothing. The helper's real compile,
+    and the load of its kernels through the cache, are
+    :func:`test_a_cold_start_compiles_the_other_family_beside_the_loop`'s."""
     from smrac import realtime
     from smrac.config import SimConfig
 
-    done = tmp_path / "helper-done"
-    _fake_helpers(monkeypatch, f"import pathlib, time; time.sleep(1.5); pathlib.Path({str(done)!r}).touch()")
+    go, done = tmp_path / "go", tmp_path / "helper-done"
+    compile_loop = realtime.compile_loop
+
+    def own_compile_then_go(system: object) -> None:  # the helper finishes only after the loop's own compile
+        compile_loop(system)
+        go.touch()
+
+    monkeypatch.setattr(realtime, "compile_loop", own_compile_then_go)
+    _fake_helpers(monkeypatch, textwrap.dedent(f"""
+        import pathlib, time
+        go, done = pathlib.Path({str(go)!r}), pathlib.Path({str(done)!r})
+        while not go.exists():
+            time.sleep(0.01)
+        time.sleep(1.0)
+        done.touch()
+    """))
     loop = realtime.RealtimeLoop(SimConfig(), scenario="drag", realtime=False, warm=True)
-    assert done.exists()  # waited for, not stopped: a helper left running is killed on return
+    assert done.exists()  # waited for, not stopped: a helper still running on return is killed
     assert loop._helpers == {} and not loop.compiling.is_set()
     loop.start()
     try:
