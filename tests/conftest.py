@@ -30,11 +30,12 @@ def paper_run() -> RunResult:
 
 @pytest.hookimpl(optionalhook=True)  # without pytest-xdist, a hook of no plugin's
 def pytest_xdist_auto_num_workers(config: pytest.Config) -> int | None:
-    """``-n auto``: one worker more than pytest-xdist's own count (the physical cores). A worker waiting on a
-    browser, a subprocess, a compile lock or a real-time loop leaves its core idle, and the extra worker
-    takes it: on this 2-core machine, with a cold numba cache, 3 workers ran the suite in 4 min 54 s and 2
-    workers in 5 min 19 s, the same tree in successive runs, and used the same CPU (584 and 576 CPU-s).
-    PYTEST_XDIST_AUTO_NUM_WORKERS, or ``-n logical`` or a number, keeps pytest-xdist's rule."""
+    """``-n auto``: one worker more than pytest-xdist's own count (the physical cores with psutil, else the
+    usable CPUs). A worker waiting on a browser, a subprocess, a compile lock or a real-time loop leaves
+    its core idle, and the extra worker takes it: on this 2-core machine, with a cold numba cache, 3
+    workers ran the suite in 4 min 54 s and 2 workers in 5 min 19 s, the same tree in successive runs,
+    and used the same CPU (584 and 576 CPU-s). PYTEST_XDIST_AUTO_NUM_WORKERS, or ``-n logical`` or a
+    number, keeps pytest-xdist's rule."""
     if config.option.numprocesses != "auto" or "PYTEST_XDIST_AUTO_NUM_WORKERS" in os.environ:
         return None
     from xdist.plugin import pytest_xdist_auto_num_workers as xdist_count
