@@ -11,6 +11,7 @@ import dataclasses
 import functools
 import math
 import pathlib
+from collections.abc import Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -561,7 +562,48 @@ def _solve_cached(models_key: tuple[float, ...], q_key: tuple[float, ...], n: in
 
     models = list(np.array(models_key).reshape(n, 2, 2))
     Q = list(np.array(q_key).reshape(n, 2, 2))
-    return _result_cache.cached("cqlf", lambda: cqlf.solve(models, Q), (models_key, q_key, n))
+    return _result_cache.cached("cqlf", lambda: cqlf.solve(models, Q), (models_key, q_key, n),
+                                encode=cqlf.CqlfReport.as_dict, decode=cqlf_report_from_dict,
+                                check=lambda report: cqlf_report_mismatch(report, models, Q))
+
+
+def _number(value: object, field: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{field}: {value!r} is not a number")
+    return float(value)
+
+
+def cqlf_report_from_dict(data: object) -> cqlf.CqlfReport:
+    """The :class:`~smrac.cqlf.CqlfReport` that ``report.as_dict()`` gave (ValueError on any other shape)."""
+    if not isinstance(data, dict) or set(data) != {"feasible", "P", "max_eig", "margin", "condition", "message"}:
+        raise ValueError("not a CQLF report")
+    P = np.array([[_number(x, "P") for x in row] for row in data["P"]], dtype=float)
+    if P.shape != (2, 2) or not isinstance(data["feasible"], bool) or not isinstance(data["message"], str):
+        raise ValueError("not a CQLF report")
+    margin = None if data["margin"] is None else _number(data["margin"], "margin")
+    return cqlf.CqlfReport(data["feasible"], P, tuple(_number(e, "max_eig") for e in data["max_eig"]), margin,
+                           _number(data["condition"], "condition"), data["message"])
+
+
+# A stored report's λ_max of each LMI is accepted within this of the one computed again: the same P through
+# the same eigvalsh gives the same bits; the slack only allows another LAPACK build's rounding.
+_STORED_EIG_TOL = 1e-9
+
+
+def cqlf_report_mismatch(report: cqlf.CqlfReport, models: Sequence[NDArray[np.float64]],
+                         Q: Sequence[NDArray[np.float64]]) -> str | None:
+    """Why a stored ``report`` is not the answer for ``models`` and ``Q``, or None: its P is checked again
+    against every LMI (:func:`smrac.cqlf.verify`), which must give the same verdict and the same λ_max."""
+    try:
+        again = cqlf.verify(models, Q, report.P)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return f"holds a P that cannot be checked ({exc})"
+    if report.feasible and not again.feasible:
+        return f"holds a P that fails the models' LMIs ({again.message})"
+    if report.feasible != again.feasible or len(report.max_eig) != len(again.max_eig) or not np.allclose(
+            report.max_eig, again.max_eig, rtol=_STORED_EIG_TOL, atol=_STORED_EIG_TOL, equal_nan=True):
+        return "holds a report that its own P does not give"
+    return None
 
 
 def lyapunov_matrix(config: SimConfig) -> tuple[cqlf.CqlfReport, str]:

@@ -91,7 +91,7 @@ def test_a_corrupt_entry_is_computed_again_and_an_error_is_not_kept(cache_on: pa
 
     assert _result_cache.cached("probe", compute, (1, 2)) == 42
     assert _result_cache.cached("probe", compute, (1, 2)) == 42 and len(calls) == 1  # a hit
-    (entry,) = cache_on.glob("probe-*.pickle")
+    (entry,) = cache_on.glob("probe-*.json")
     entry.write_bytes(b"not a pickle")
     assert _result_cache.cached("probe", compute, (1, 2)) == 42 and len(calls) == 2
 
@@ -100,7 +100,7 @@ def test_a_corrupt_entry_is_computed_again_and_an_error_is_not_kept(cache_on: pa
 
     with pytest.raises(ValueError, match="no"):
         _result_cache.cached("probe", fails, (3,))
-    assert len(list(cache_on.glob("probe-*.pickle"))) == 1
+    assert len(list(cache_on.glob("probe-*.json"))) == 1
 
 
 def test_off_means_off(tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -127,7 +127,7 @@ def test_a_hit_prints_what_a_miss_prints(argv: list[str], tmp_path: pathlib.Path
     assert ("does NOT hold" in off[1]) == ("--payload-max" in argv)  # the cases are what they say they are
     on = {"SMRAC_NO_RESULT_CACHE": "0", "SMRAC_CACHE_DIR": str(tmp_path)}
     assert certify(**on) == off  # the miss
-    assert len(list(tmp_path.glob("certify-*.pickle"))) == 1
+    assert len(list(tmp_path.glob("certify-*.json"))) == 1
     assert certify(**on) == off  # the hit
 
 
@@ -144,3 +144,160 @@ def test_a_new_configuration_on_solved_models_does_not_import_cvxpy(cache_on: pa
     lmi = [next(line for line in out.splitlines() if line.startswith("cvxpy:")) for out in outs]
     assert lmi[0] == lmi[1] and "found a CQLF" in lmi[0]
     assert any(p.name.startswith("cqlf-") for p in cache_on.iterdir())
+
+
+# --- the cache is never the source of a verdict it cannot check (issue 25, item 2) ---------------------------
+
+_NO_CQLF = ((-0.1, 1.0, -10.0, -0.1), (-0.1, 10.0, -1.0, -0.1))  # two stable foci, turned: no common P
+_HAS_CQLF = ((0.0, 1.0, -5.0, -9.0), (0.0, 1.0, -20.0, -25.0))  # the paper's models
+_Q = (1e-3, 0.0, 0.0, 1e-3) * 2
+
+
+def _entry(cache: pathlib.Path, kind: str) -> pathlib.Path:
+    (entry,) = (p for p in cache.iterdir() if p.name.startswith(f"{kind}-"))
+    return entry
+
+
+def _at_key(cache: pathlib.Path, kind: str, inputs: object) -> list[pathlib.Path]:
+    """Every name an entry for ``inputs`` may have (this format's, and the pickles of the first)."""
+    digest = _result_cache.key(kind, inputs, ())
+    return [cache / f"{kind}-{digest}.json", cache / f"{kind}-{digest}.pickle"]
+
+
+def _solve(models: tuple[tuple[float, ...], ...]) -> object:
+    from smrac import system
+
+    system._solve_cached.cache_clear()  # the in-process cache in front of the disk's
+    return system._solve_cached(tuple(x for A in models for x in A), _Q, len(models))
+
+
+def test_an_entry_copied_under_another_key_is_computed_again(
+        cache_on: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _result_cache.cached("probe", lambda: "for a", ("a",)) == "for a"
+    first = _entry(cache_on, "probe")
+    assert _result_cache.cached("probe", lambda: "for b", ("b",)) == "for b"
+    (second,) = set(cache_on.iterdir()) - {first}
+    shutil.copyfile(first, second)
+    capsys.readouterr()
+    assert _result_cache.cached("probe", lambda: "for b", ("b",)) == "for b"
+    err = capsys.readouterr().err
+    assert err.startswith("smrac: result cache entry ") and err.count("\n") == 1 and "computed again" in err
+    assert _result_cache.cached("probe", lambda: "not computed", ("b",)) == "for b"  # overwritten: a hit
+
+
+def test_a_pickle_at_a_key_is_never_unpickled(cache_on: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    import pickle
+
+    marker = tmp_path / "code ran"
+
+    class Payload:
+        def __reduce__(self) -> tuple[object, ...]:
+            return (pathlib.Path.touch, (marker,))
+
+    cache_on.mkdir()
+    for path in _at_key(cache_on, "probe", (1,)):
+        path.write_bytes(pickle.dumps(Payload()))
+    assert _result_cache.cached("probe", lambda: 7, (1,)) == 7
+    assert not marker.exists()
+
+
+def test_a_fifo_at_a_key_does_not_block(tmp_path: pathlib.Path) -> None:
+    cache = tmp_path / "cache"
+    env = {**os.environ, "SMRAC_NO_RESULT_CACHE": "0", "SMRAC_CACHE_DIR": str(cache), "PYTHONPATH": str(_REPO)}
+    script = "from smrac import _result_cache; print(_result_cache.cached('probe', lambda: 7, (1,)))"
+    key_script = "from smrac import _result_cache; print(_result_cache.key('probe', (1,), ()))"
+    digest = subprocess.run([sys.executable, "-c", key_script], env=env, capture_output=True, text=True,
+                            check=True, timeout=60).stdout.strip()  # the key in that environment
+    cache.mkdir()
+    for suffix in (".json", ".pickle"):
+        os.mkfifo(cache / f"probe-{digest}{suffix}")
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=30)
+    assert done.returncode == 0 and done.stdout == "7\n", done.stderr
+    assert "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize("stored", [b"[1, 2]", b'{"format": 2}', b"\xff\xfe", b"{" * 100_000],
+                         ids=["a list", "no result", "not UTF-8", "nested too deep"])
+def test_an_entry_of_the_wrong_shape_is_computed_again(cache_on: pathlib.Path, stored: bytes) -> None:
+    import pickle
+
+    from smrac.cqlf import CqlfReport
+
+    cache_on.mkdir()
+    inputs = (tuple(x for A in _HAS_CQLF for x in A), _Q, 2)
+    json_path, pickle_path = _at_key(cache_on, "cqlf", inputs)
+    json_path.write_bytes(stored)
+    pickle_path.write_bytes(pickle.dumps({"P": [1, 2]}))
+    report = _solve(_HAS_CQLF)
+    assert isinstance(report, CqlfReport) and report.feasible
+
+
+def test_a_cqlf_entry_whose_p_fails_the_models_lmis_is_not_used(cache_on: pathlib.Path) -> None:
+    """A forged entry at the right key, for models with no common Lyapunov matrix, that claims one (the P of the
+    paper's models): the P is checked against the models' LMIs, and the problem solved again."""
+    import json
+    import pickle
+
+    good = _solve(_HAS_CQLF)
+    assert good.feasible  # type: ignore[attr-defined]
+    for entry in list(cache_on.iterdir()):
+        entry.unlink()
+    assert not _solve(_NO_CQLF).feasible  # type: ignore[attr-defined]
+    entry = _entry(cache_on, "cqlf")
+    if entry.suffix == ".json":
+        stored = json.loads(entry.read_text())
+        stored["result"].update(good.as_dict())  # type: ignore[attr-defined]
+        entry.write_text(json.dumps(stored))
+    else:  # the first format's pickle
+        entry.write_bytes(pickle.dumps(good))
+    report = _solve(_NO_CQLF)
+    assert not report.feasible and "no CQLF exists" in report.message  # type: ignore[attr-defined]
+
+
+def test_a_cqlf_entry_copied_from_other_models_is_not_used(cache_on: pathlib.Path) -> None:
+    assert _solve(_HAS_CQLF).feasible  # type: ignore[attr-defined]
+    good = _entry(cache_on, "cqlf")
+    assert not _solve(_NO_CQLF).feasible  # type: ignore[attr-defined]
+    (bad,) = set(cache_on.iterdir()) - {good}
+    shutil.copyfile(good, bad)
+    assert not _solve(_NO_CQLF).feasible  # type: ignore[attr-defined]
+
+
+@pytest.mark.slow
+def test_a_copied_certify_entry_gives_the_verdict_of_its_own_configuration(
+        cache_on: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The issue's case: the entry of a configuration that holds, copied over the key of one that run refuses
+    (dt = 0.01 s, K_p = 25, K_d = 10): certify prints that one's own verdict, as with no cache, and says that
+    the entry did not match."""
+    from smrac.cli import main
+
+    holds = ["certify", "--controller", "certified"]
+    fails = [*holds, "--dt", "0.01", "--kp", "25", "--kd", "10"]
+    first = main(holds), capsys.readouterr().out
+    assert "safety (controller certified" in first[1] and ": holds" in first[1]
+    entry = _entry(cache_on, "certify")
+    entry.unlink()
+    fresh = main(fails), capsys.readouterr().out
+    assert "does NOT hold" in fresh[1] and "dt = 0.01 s" in fresh[1]
+    other = _entry(cache_on, "certify")
+    main(holds)
+    capsys.readouterr()
+    (entry,) = set(cache_on.glob("certify-*")) - {other}
+    shutil.copyfile(entry, other)
+    again = main(fails), capsys.readouterr()
+    assert (again[0], again[1].out) == fresh
+    assert "did not match" in again[1].err and "Traceback" not in again[1].err
+
+
+@pytest.mark.slow
+def test_a_certify_entry_of_the_wrong_shape_is_computed_again(
+        cache_on: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import pickle
+
+    from smrac.cli import main
+
+    fresh = main(["certify"]), capsys.readouterr().out
+    entry = _entry(cache_on, "certify")
+    entry.write_bytes(b'{"result": [1, 2, 3]}' if entry.suffix == ".json" else pickle.dumps((1, 2, 3)))
+    again = main(["certify"]), capsys.readouterr()
+    assert (again[0], again[1].out) == fresh

@@ -186,9 +186,13 @@ def cmd_certify(args: argparse.Namespace) -> int:
 
         urdf = resolve_arm(config.arm).urdf
     # The same inputs, URDF and code give the same figures: kept on disk (smrac/_result_cache.py), a repeat
-    # needs neither numba nor cvxpy.
+    # needs neither numba nor cvxpy. Kept as data, and checked again on a hit (smrac/cli/_certify_cache.py).
+    from smrac.cli import _certify_cache
+
     warnings, safety, partition_report, hurwitz, used, source, solved = cached(
-        "certify", lambda: _certify_figures(config, tell), config, files=[urdf] if urdf.is_file() else [])
+        "certify", lambda: _certify_figures(config, tell), config, files=[urdf] if urdf.is_file() else [],
+        encode=_certify_cache.encode, decode=_certify_cache.decode,
+        check=lambda figures: _certify_cache.mismatch(figures, config))
     data = {
         "feasible": bool(used.feasible),
         "P": used.P.tolist(),
