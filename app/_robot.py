@@ -6,59 +6,58 @@ Panda's gripper finger). :meth:`ArmVisual.configuration` places each of the chai
 on its URDF joint and leaves the others at zero, which is where the chain reader takes
 off-path branches to be (its fingers closed).
 
-Meshes: ``package://NAME/...`` URIs are looked up in the arm's package folders
-(:attr:`smrac.robot.catalog.ArmSource.package_dirs`), anything else as yourdfpy's
-``filename_handler_magic`` finds it beside the URDF. When a visual mesh cannot be found, or
-is a COLLADA (``.dae``) file and ``pycollada`` is not installed, the collision meshes are drawn
-instead, in one grey; :attr:`ArmVisual.geometry` says which was drawn.
+Meshes (:mod:`smrac.robot.meshes`): a mesh file is read only from inside the URDF's folder or the arm's
+package folders (:attr:`smrac.robot.catalog.ArmSource.package_dirs`), symlinks and ``..`` resolved first;
+``package://../..``, ``file://`` and absolute paths elsewhere are refused unread. The file is parsed with
+the same reader as ``smrac run`` (:func:`smrac.urdf.parse_xml`: no external entity is read, an entity
+bomb is refused), so the dashboard draws every arm a run accepts. Whatever cannot be drawn is drawn as a
+plain shape (:data:`PLAIN_RADIUS` sphere), said in one line (:attr:`ArmVisual.notes`):
+
+- a visual mesh refused, missing or unreadable here (a COLLADA ``.dae`` without ``pycollada``): the
+  collision geometry is drawn instead, in one grey (:attr:`ArmVisual.geometry` says which), and a link
+  with visuals and no collision gets a plain shape;
+- a collision mesh refused or missing, an unknown or empty ``<geometry>``, a primitive with a size that
+  is not a positive finite number: a plain shape in its place;
+- meshes that fail to load all the same (a broken file): every mesh of the arm a plain shape;
+- a ``<mimic>`` that names no moving joint of the URDF, or sits on one of the loop's own joints (which
+  the loop moves independently): dropped, so that the joint follows q.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
-import importlib.util
+import logging
 import pathlib
 from collections.abc import Sequence
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import yourdfpy
 
-__all__ = ["COLLISION_GREY", "ArmVisual", "Geometry", "dashboard_arm", "load_arm_visual", "resolve_mesh"]
+from app._drawable import PLAIN_RADIUS, Geometry, drawable, lxml_root, notes_line, plain_everywhere
+from smrac.errors import UrdfError
+from smrac.robot import meshes
+from smrac.text import printable
+from smrac.urdf import parse_xml
 
-Geometry = Literal["visual", "collision"]
+__all__ = ["COLLISION_GREY", "PLAIN_RADIUS", "ArmVisual", "Geometry", "dashboard_arm", "load_arm_visual",
+           "resolve_mesh"]
+
 COLLISION_GREY = (0.78, 0.79, 0.82)  # RGB in [0, 1]: collision meshes carry no material
-PACKAGE = "package://"
 
 
 def resolve_mesh(fname: str, urdf_dir: pathlib.Path, package_dirs: Sequence[pathlib.Path]) -> str:
-    """The file a URDF's mesh ``fname`` names: ``package://`` in ``package_dirs`` first, else beside the URDF.
+    """The file a URDF's mesh ``fname`` names, inside the URDF's folder or a package folder, else ``""``
+    (which yourdfpy takes for a missing file: it draws nothing and reads nothing).
 
-    (``fname``: yourdfpy calls its filename handler with that keyword.)
+    The filename handler yourdfpy calls (with that keyword); :func:`load_arm_visual` has already replaced
+    each mesh it keeps by its resolved file, so this is the second check, not the search.
     """
-    if fname.startswith(PACKAGE):
-        rest = fname[len(PACKAGE):]
-        for folder in package_dirs:
-            candidate = pathlib.Path(folder) / rest
-            if candidate.is_file():
-                return str(candidate)
-    return str(yourdfpy.filename_handler_magic(fname, dir=str(urdf_dir)))
-
-
-def _visuals_loadable(urdf: yourdfpy.URDF, handler: functools.partial[str]) -> bool:
-    """Whether every visual mesh of ``urdf`` exists and can be read here (``.dae`` needs pycollada)."""
-    collada = importlib.util.find_spec("collada") is not None
-    for link in urdf.robot.links:
-        for visual in link.visuals:
-            mesh = visual.geometry.mesh if visual.geometry is not None else None
-            if mesh is None:
-                continue
-            path = pathlib.Path(handler(fname=mesh.filename))
-            if not path.is_file() or (path.suffix.lower() == ".dae" and not collada):
-                return False
-    return True
+    try:
+        return str(meshes.resolve_mesh(fname, urdf_dir, package_dirs))
+    except UrdfError:
+        return ""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -69,11 +68,13 @@ class ArmVisual:
         urdf: the URDF, its visual (or collision) meshes loaded.
         geometry: which meshes were loaded: ``"visual"`` or ``"collision"``.
         index: (n_urdf,) for each actuated URDF joint, the index in the loop's q of its angle, or −1.
+        notes: what is drawn other than the URDF says (a plain shape, a mimic dropped), one entry each.
     """
 
     urdf: yourdfpy.URDF
     geometry: Geometry
     index: npt.NDArray[np.int64]
+    notes: tuple[str, ...] = ()
 
     def configuration(self, q: npt.ArrayLike) -> npt.NDArray[np.float64]:
         """The URDF's actuated configuration (n_urdf,) for the loop's q (n_joints,) [rad or m]."""
@@ -83,44 +84,70 @@ class ArmVisual:
         full[moved] = q[self.index[moved]]
         return full
 
+    @property
+    def terminal_line(self) -> str | None:
+        """The one line the terminal shows about how the arm is drawn, or None when it is drawn as given."""
+        return notes_line(self.notes, self.geometry)
+
 
 def load_arm_visual(urdf_path: pathlib.Path, package_dirs: Sequence[pathlib.Path] = (),
                     joint_names: Sequence[str] | None = None) -> ArmVisual:
-    """Load ``urdf_path`` with its meshes for display.
+    """Load ``urdf_path`` with its meshes for display; whatever cannot be drawn is drawn plain (module doc).
 
     Args:
         urdf_path: the URDF file.
         package_dirs: folders that ``package://`` URIs are resolved against.
         joint_names: the loop's joints, in q order (a chain's ``joint_names``); None: the URDF's actuated
             joints in their own order (the two-link arm).
+
+    Raises:
+        UrdfError: the file cannot be read or parsed (as ``smrac run`` says it).
     """
     urdf_path = pathlib.Path(urdf_path)
-    handler = functools.partial(resolve_mesh, urdf_dir=urdf_path.parent, package_dirs=tuple(package_dirs))
-    bare = yourdfpy.URDF.load(str(urdf_path), filename_handler=handler, build_scene_graph=False,
-                              load_meshes=False)
-    geometry: Geometry = "visual" if _visuals_loadable(bare, handler) else "collision"
-    visual = geometry == "visual"
-    urdf = yourdfpy.URDF.load(str(urdf_path), filename_handler=handler, build_scene_graph=visual,
-                              load_meshes=visual, build_collision_scene_graph=not visual,
-                              load_collision_meshes=not visual)
+    root, geometry, notes = drawable(parse_xml(urdf_path), urdf_path.parent, package_dirs, joint_names)
+
+    def handler(fname: str) -> str:  # yourdfpy calls it with fname=
+        return resolve_mesh(fname, urdf_path.parent, tuple(package_dirs))
+
+    try:
+        urdf = _load(root, geometry, handler)
+    except UrdfError:
+        raise
+    except Exception as exc:  # a mesh file that trimesh fails on: draw every mesh plain
+        logging.getLogger(__name__).debug("meshes of %s failed to load", urdf_path, exc_info=True)
+        notes.append(f"its meshes failed to load ({type(exc).__name__}: {printable(exc)}); all drawn plain")
+        try:
+            urdf = _load(plain_everywhere(root), geometry, handler)
+        except Exception as again:  # what yourdfpy refuses that the run's reader accepts
+            raise UrdfError("urdf", str(urdf_path), f"cannot be drawn ({type(again).__name__}: "
+                            f"{printable(again)})") from again
     actuated = list(urdf.actuated_joint_names)
     if joint_names is None:
         index = np.arange(len(actuated), dtype=np.int64)
     else:
         where = {name: k for k, name in enumerate(joint_names)}
         index = np.array([where.get(name, -1) for name in actuated], dtype=np.int64)
-    return ArmVisual(urdf, geometry, index)
+    return ArmVisual(urdf, geometry, index, tuple(notes))
 
 
-def dashboard_arm(system: Any) -> pathlib.Path | ArmVisual:
-    """What the scene draws for a ``smrac.system.System``: the two-link's URDF file as it is (primitives,
-    loaded by ViserUrdf), or a chain's :class:`ArmVisual`, its meshes found in the named arm's package folders."""
+def _load(root: Any, geometry: Geometry, handler: Any) -> yourdfpy.URDF:
+    """yourdfpy's URDF of the drawable ``root``, its ``geometry`` meshes loaded (yourdfpy's own parser of
+    the element, ``URDF._parse_robot``: the file itself was read by :func:`smrac.urdf.parse_xml`)."""
+    visual = geometry == "visual"
+    robot = yourdfpy.URDF._parse_robot(xml_element=lxml_root(root))
+    return yourdfpy.URDF(robot=robot, filename_handler=handler, build_scene_graph=visual, load_meshes=visual,
+                         build_collision_scene_graph=not visual, load_collision_meshes=not visual)
+
+
+def dashboard_arm(system: Any) -> ArmVisual:
+    """What the scene draws for a ``smrac.system.System``: its URDF loaded for display, the two-link's
+    (primitives) as a chain's, a named arm's meshes found in its package folders."""
     from smrac.robot.catalog import resolve_arm
     from smrac.urdf import DEFAULT_URDF
 
     config = system.config
     if system.chain is None:
-        return pathlib.Path(config.urdf) if config.urdf else DEFAULT_URDF
+        return load_arm_visual(pathlib.Path(config.urdf) if config.urdf else DEFAULT_URDF)
     package_dirs = resolve_arm(config.arm).package_dirs if config.arm else ()
     return load_arm_visual(system.chain.path, package_dirs, system.chain.joint_names)
 

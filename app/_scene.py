@@ -24,7 +24,7 @@ import viser
 from viser.extras import ViserUrdf
 from viser.transforms import SO3
 
-from app._robot import COLLISION_GREY, ArmVisual, joint_transform, moving_joint_values
+from app._robot import COLLISION_GREY, ArmVisual, joint_transform, load_arm_visual, moving_joint_values
 
 RGB = tuple[int, int, int]
 
@@ -148,8 +148,9 @@ class SceneView:
 
     Args:
         server: the viser server.
-        arm: the arm's URDF file (``smrac.urdf.DEFAULT_URDF``: primitives, loaded by ViserUrdf itself), or an
-            :class:`~app._robot.ArmVisual` (a chain's meshes, and its q mapped onto the URDF's joints).
+        arm: the arm's URDF file (loaded by :func:`~app._robot.load_arm_visual`, its actuated joints in q's
+            order), or an :class:`~app._robot.ArmVisual` (a chain's meshes, and its q mapped onto the URDF's
+            joints).
         x_d: desired location (n_axes,) [m].
         limit: safety limit L [m].
         phi: switching margin φ (threshold (1 − φ)L).
@@ -173,15 +174,14 @@ class SceneView:
         # does not create its root frame (docs/viser-notes.md). In viser 1.1.1 its
         # target is the server itself, not server.scene.
         scene.add_frame("/arm", show_axes=False)
-        self.arm = arm if isinstance(arm, ArmVisual) else None
-        if not isinstance(arm, ArmVisual):
-            self._urdf = ViserUrdf(server, pathlib.Path(arm), root_node_name="/arm")
-        else:  # a collision mesh has no material: one grey for all
-            grey = COLLISION_GREY if arm.geometry == "collision" else None
-            self._urdf = ViserUrdf(server, arm.urdf, root_node_name="/arm",
-                                   load_meshes=arm.geometry == "visual",
-                                   load_collision_meshes=arm.geometry == "collision",
-                                   collision_mesh_color_override=grey)
+        # A file is loaded as a chain's is (app._robot): meshes only from its own folder, the rest plain
+        self.arm = arm if isinstance(arm, ArmVisual) else load_arm_visual(pathlib.Path(arm))
+        # a collision mesh has no material: one grey for all
+        grey = COLLISION_GREY if self.arm.geometry == "collision" else None
+        self._urdf = ViserUrdf(server, self.arm.urdf, root_node_name="/arm",
+                               load_meshes=self.arm.geometry == "visual",
+                               load_collision_meshes=self.arm.geometry == "collision",
+                               collision_mesh_color_override=grey)
         self._q: npt.NDArray[np.float64] | None = None
         self.pose_arm(np.zeros(n_joints))
         # Shadows of a planar arm on its own plane add little, and they are the
@@ -317,12 +317,12 @@ class SceneView:
         if self._q is not None and np.array_equal(q, self._q):
             return
         # A chain at rest still drifts by rounding: re-posing it for that would send frames for nothing
-        if self.arm is not None and self._q is not None and np.abs(q - self._q).max() < POSE_TOLERANCE:
+        if self._q is not None and np.abs(q - self._q).max() < POSE_TOLERANCE:
             return
         first = self._q is None
         self._q = q
-        if self.arm is None or first:
-            self._urdf.update_cfg(q if self.arm is None else self.arm.configuration(q))
+        if first:
+            self._urdf.update_cfg(self.arm.configuration(q))
         else:
             self._pose_moving_frames(self.arm.configuration(q))
 

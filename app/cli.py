@@ -53,7 +53,7 @@ def _cleared(event: threading.Event, timeout: float) -> bool:
 
 def serve(args: argparse.Namespace, config: SimConfig) -> int:
     """Serve the dashboard for ``args.duration`` seconds, or until Ctrl-C / SIGTERM."""
-    from app._robot import ArmVisual, dashboard_arm
+    from app._robot import dashboard_arm
     from app._server import exposure_warning
     from app.dashboard import Dashboard
     from smrac.realtime import RealtimeLoop, Scenario
@@ -65,9 +65,8 @@ def serve(args: argparse.Namespace, config: SimConfig) -> int:
     # warm=False: the page answers at once; a first run on a machine compiles in the loop's thread
     loop = RealtimeLoop(config, scenario=scenario, realtime=True, record=args.record, warm=False)
     arm = dashboard_arm(loop.system)
-    if isinstance(arm, ArmVisual) and arm.geometry == "collision":
-        print("smrac dashboard: the arm's visual meshes cannot be read here; drawing its collision meshes",
-              file=sys.stderr)
+    if arm.terminal_line is not None:  # a plain shape drawn, or collision meshes: one line
+        print(arm.terminal_line, file=sys.stderr)
     install_sigterm()
     dashboard = None
     try:

@@ -121,8 +121,9 @@ class Dashboard:
 
     Args:
         loop: a ``smrac.realtime.RealtimeLoop``; the caller starts and stops it.
-        urdf_path: the arm's URDF (the two-link's, drawn by ViserUrdf as it is), or its
-            :class:`~app._robot.ArmVisual` (any chain: meshes loaded, q mapped onto the URDF's joints).
+        urdf_path: the arm's URDF file (loaded by :func:`~app._robot.load_arm_visual`), or its
+            :class:`~app._robot.ArmVisual` (:func:`~app._robot.dashboard_arm`: meshes loaded, q mapped onto
+            the URDF's joints).
         host: interface to bind; loopback unless the user asked otherwise.
         port: preferred port; viser moves to the next free one if busy.
         allow_origins: further web origins whose pages may open the websocket.
