@@ -45,6 +45,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import pathlib
 import threading
 import time
 from collections.abc import Callable
@@ -467,8 +469,27 @@ def excursion(result: RunResult) -> Excursion:
 
 def write_force_csv(path: str, force: ForceTable) -> None:
     """``force`` as a ``--force-from`` CSV (header ``t,f_x,f_y[,f_z]``), 17 significant digits: it reads back
-    exactly."""
+    exactly.
+
+    Written beside ``path`` and renamed into place (as a sweep's table is), so that a write that fails leaves
+    an earlier file whole; a ``path`` that is there and is not a regular file (``/dev/stdout``, a pipe) is
+    written directly, and a link to a file has the file replaced, not the link.
+    """
     header = "t,f_x,f_y" + (",f_z" if force.f.shape[1] == 3 else "")
-    with open(path, "w", encoding="ascii", newline="\n") as fh:
-        np.savetxt(fh, np.column_stack([force.t, force.f]), fmt=CSV_FORMAT, delimiter=",",
-                   header=header, comments="")
+
+    def write(target: pathlib.Path) -> None:
+        with open(target, "w", encoding="ascii", newline="\n") as fh:
+            np.savetxt(fh, np.column_stack([force.t, force.f]), fmt=CSV_FORMAT, delimiter=",",
+                       header=header, comments="")
+
+    target = pathlib.Path(path)
+    if target.exists() and not target.is_file():
+        write(target)
+        return
+    target = target.resolve()
+    tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
+    try:
+        write(tmp)
+        os.replace(tmp, target)
+    finally:
+        tmp.unlink(missing_ok=True)

@@ -301,3 +301,51 @@ def test_bad_input_is_one_line_and_exit_2(flags: list[str], message: str,
     assert captured.err.count("\n") == 1 and captured.err.startswith(message)
     if not message.endswith("(choose from "):
         assert captured.err == message + "\n"
+
+
+@pytest.mark.parametrize("failure", [KeyboardInterrupt, RuntimeError])
+def test_an_existing_out_survives_a_search_that_does_not_finish(
+        failure: type[BaseException], tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The start-up probe writes beside ``--out``, not into it (issue 25, item 8): an interrupted or crashed
+    search leaves the earlier file whole, and no probe or temporary file beside it."""
+    import smrac.worst
+
+    csv = tmp_path / "worst.csv"
+    earlier = b"t,f_x,f_y\n0,1,2\n3,4,5\n"
+    csv.write_bytes(earlier)
+
+    def stops(*args: object, **kwargs: object) -> None:
+        raise failure("stopped mid-search")
+
+    monkeypatch.setattr(smrac.worst, "search", stops)
+    try:
+        status = cli.main(["worst", *_SMALL, "--out", str(csv)])  # an interrupt is one line and a status
+    except RuntimeError as exc:  # a crash propagates
+        assert str(exc) == "stopped mid-search"
+    else:
+        assert failure is KeyboardInterrupt and status == 130
+    assert csv.read_bytes() == earlier
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["worst.csv"]
+
+
+def test_writing_the_force_csv_replaces_the_file_whole(tmp_path: pathlib.Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """A write that fails half-way leaves the earlier file as it was (written beside it, then renamed)."""
+    from smrac import worst
+
+    csv = tmp_path / "worst.csv"
+    csv.write_text("earlier\n")
+    table = ForceTable(np.array([0.0, 1.0]), np.array([[1.0, 2.0], [3.0, 4.0]]))
+
+    def fails(fh: object, *args: object, **kwargs: object) -> None:
+        fh.write("t,f_x")  # type: ignore[attr-defined]
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(worst.np, "savetxt", fails)
+    with pytest.raises(OSError, match="No space left"):
+        worst.write_force_csv(str(csv), table)
+    assert csv.read_text() == "earlier\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["worst.csv"]
+    monkeypatch.undo()
+    worst.write_force_csv(str(csv), table)
+    assert read_force_csv(csv).f.tolist() == table.f.tolist()

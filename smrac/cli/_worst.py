@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import pathlib
 import shlex
 import sys
@@ -70,8 +71,8 @@ def cmd_worst(args: argparse.Namespace) -> int:
     _check_output_paths(args.out, args.figures)
     system = base_system(config, space.horizon)
     offline_steps(space.horizon, config.dt)  # ConfigError now, not after the search, if the replay would not fit
-    if args.out:
-        _probe_out(args.out)
+    if args.out:  # beside it, as the sweep's: an earlier file stays whole until the new one replaces it
+        _probe_out(args.out, probe=_probe_beside(args.out))
     if args.figures:
         _probe_directory(args.figures)
     progress = None if args.json or not sys.stderr.isatty() else ProgressBar(budget.evaluations, unit="runs", rate=True)
@@ -181,6 +182,16 @@ def _as_dict(result: WorstForce, where: Excursion, replay_mm: float, threads: in
         "stopped": result.stopped,
         "notes": list(notes), "warnings": list(warnings),
     }
+
+
+def _probe_beside(out: str) -> pathlib.Path | None:
+    """Where to probe ``--out`` (smrac.worst.write_force_csv writes there and renames): beside the file it
+    names, or, for a ``out`` that is there and is not a regular file (``/dev/stdout``), ``out`` itself."""
+    path = pathlib.Path(out)
+    if path.exists() and not path.is_file():
+        return None
+    path = path.resolve()
+    return path.with_name(f".{path.name}.probe-{os.getpid()}")
 
 
 def _replay_command(args: argparse.Namespace, controller: str) -> str:
