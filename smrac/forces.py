@@ -53,6 +53,18 @@ class ForceTable:
         object.__setattr__(self, "t", np.ascontiguousarray(t))
         object.__setattr__(self, "f", np.ascontiguousarray(f))
 
+    def check_axes(self, n_axes: int) -> None:
+        """ConfigError if the table pushes along an axis the arm's task does not have (a non-zero f_z on a
+        planar arm, ``n_axes = 2``), rather than dropping that push without a word."""
+        if self.f.shape[1] <= n_axes:
+            return
+        pushed = np.flatnonzero((self.f[:, n_axes:] != 0.0).any(axis=1))
+        if pushed.size:
+            k = int(pushed[0])
+            raise ConfigError("force-from", self.source,
+                              f"row {k + 1} (t = {self.t[k]:g} s) has f_z = {self.f[k, n_axes]:g} N, and this arm's "
+                              f"task has no z axis ({n_axes} task axes): drop the column or make it 0")
+
     @property
     def end(self) -> float:
         """The time [s] after which the force is zero."""

@@ -373,9 +373,15 @@ def _read_columns(path: pathlib.Path, names: tuple[str, ...], field: str = "hand
             header = fh.readline(_MAX_HEADER + 1)
             if len(header) > _MAX_HEADER:
                 raise ConfigError(field, where, f"{not_ours} (its first line is over {_MAX_HEADER} characters)")
-            columns = header.strip().split(",")
+            # a column's name is read without case or surrounding spaces (" f_z" and "F_Z" are f_z), so that
+            # no spelling of a column drops it silently
+            columns = [name.strip().lower() for name in header.split(",")]
             if not all(name in columns for name in names):
                 raise ConfigError(field, where, not_ours)
+            for name in (*names, *optional):
+                if columns.count(name) > 1:
+                    raise ConfigError(field, where, f"has the column {name!r} twice (names are read without "
+                                                    "case or surrounding spaces)")
             if not _skip_to_data(fh):
                 raise ConfigError(field, where, "has no rows")
             wanted = [*names, *(n for n in optional if n in columns)]

@@ -237,3 +237,40 @@ def test_the_paper_csv_is_bit_identical_to_the_cores(tmp_path: pathlib.Path,
     np.testing.assert_array_equal(rows[:, [COL["tau1"], COL["tau2"]]],
                                   rows[:, [COL["tau_applied1"], COL["tau_applied2"]]])
     assert math.isfinite(float(blob.splitlines()[-1].split(b",")[COL["ee_x"]]))
+
+
+# --- column names and f_z (issue 25, item 10) ----------------------------------------------------
+
+
+@pytest.mark.parametrize("header", ["t,f_x,f_y,f_z", "t,f_x,f_y, f_z", "T,F_X,F_Y,F_Z", " t , f_x ,f_y,f_z ",
+                                    "t,f_x,f_y,F_z\r"])
+def test_column_names_are_read_without_case_or_surrounding_spaces(header: str, tmp_path: pathlib.Path) -> None:
+    """Every spelling reads the same four columns: f_z is never dropped for a space or its case."""
+    path = _write(tmp_path / "force.csv", f"{header}\n0,1,2,3\n1,0,0,0\n")
+    table = read_force_csv(path)
+    assert table.f.tolist() == [[1.0, 2.0, 3.0], [0.0, 0.0, 0.0]]
+
+
+def test_a_column_given_twice_is_refused(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = _write(tmp_path / "force.csv", "t,f_x,f_y,F_Z,f_z\n0,1,2,3,4\n")
+    assert _main(["run", "--force-from", path]) == 2
+    assert capsys.readouterr().err == (f"smrac: error: force-from = {path!r}: has the column 'f_z' twice (names "
+                                       "are read without case or surrounding spaces)\n")
+
+
+@pytest.mark.parametrize("header", ["t,f_x,f_y,f_z", "t,f_x,f_y, F_Z"])
+def test_a_non_zero_f_z_on_a_planar_arm_is_refused(header: str, tmp_path: pathlib.Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """The two-link arm's task has no z axis: a 20 N f_z is refused in one line, not dropped."""
+    path = _write(tmp_path / "force.csv", f"{header}\n0,1,0,0\n0.5,1,0,20\n1,0,0,0\n")
+    out = tmp_path / "never.csv"
+    assert _main(["run", "--force-from", path, "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    assert captured.err == (f"smrac: error: force-from = {path!r}: row 2 (t = 0.5 s) has f_z = 20 N, and this "
+                            "arm's task has no z axis (2 task axes): drop the column or make it 0\n")
+    assert captured.out == "" and not out.exists()
+
+
+def test_a_zero_f_z_on_a_planar_arm_runs(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = _write(tmp_path / "force.csv", "t,f_x,f_y,f_z\n0,1,0,0\n1,0,0,0\n")
+    assert _main(["run", "--force-from", path, "--json"]) == 0
