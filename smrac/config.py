@@ -210,6 +210,8 @@ class SimConfig:
         if self.elbow not in (1.0, -1.0):
             raise ConfigError("elbow", self.elbow, "must be +1 or -1")
         _numbers(self.x_d, "x_d", (2, 3))
+        if isinstance(self.force_table, ForceTable):  # a push along an axis the task has not: refused, not dropped
+            self.force_table.check_axes(len(self.x_d))
         force = _vector(self.constant_force, "constant_force")
         if math.hypot(float(force[0]), float(force[1])) > self.f_max:  # math: no overflow warning near 1.8e308
             raise ConfigError("constant_force", self.constant_force,
