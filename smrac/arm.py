@@ -142,6 +142,8 @@ def _plant_forward_dynamics(
         b1 -= damping * qd1 + friction * math.tanh(qd1 / FRICTION_SPEED)
         b2 -= damping * qd2 + friction * math.tanh(qd2 / FRICTION_SPEED)
     det = M11 * M22 - M12 * M12
+    if det == 0.0:  # a massless plant (a caller's own Model): NaN, which the step reports, not a ZeroDivisionError
+        return math.nan, math.nan
     return (M22 * b1 - M12 * b2) / det, (M11 * b2 - M12 * b1) / det
 
 

@@ -36,6 +36,9 @@ PAPER_P: Matrix2 = ((8.16, 2.22), (2.22, 3.90))
 _IDENTITY: Matrix2 = ((1.0, 0.0), (0.0, 1.0))
 
 MAX_DT = 0.01  # [s] the loop's RK4 and zero-order holds are made for dt <= 10 ms
+#: The plant's mass scale: a plant 1000 times lighter or heavier than its model is another arm, and 1e-300
+#: made the plant's mass matrix underflow to a zero determinant.
+_MASS_SCALES = (1e-3, 1e3)
 
 
 def _param(default: Any, help: str, unit: str = "", *, flag: bool = True,
@@ -290,6 +293,9 @@ def _check_plant(cfg: SimConfig) -> None:
             raise ConfigError(name, getattr(cfg, name), "must be >= 0")
     if not cfg.plant_mass_scale > 0.0:
         raise ConfigError("plant_mass_scale", cfg.plant_mass_scale, "must be > 0")
+    if not _MASS_SCALES[0] <= cfg.plant_mass_scale <= _MASS_SCALES[1]:
+        raise ConfigError("plant_mass_scale", cfg.plant_mass_scale,
+                          f"must be a finite number in [{_MASS_SCALES[0]:g}, {_MASS_SCALES[1]:g}]")
     if not 0.0 <= cfg.mass_tolerance < 1.0:
         raise ConfigError("mass_tolerance", cfg.mass_tolerance, "must lie in [0, 1)")
     if not cfg.accel_limit > 0.0:

@@ -192,7 +192,10 @@ def chain_torque(
     for i in range(n):
         for j in range(n):
             L[i, j] = M[i, j]
-    cholesky_factor(L)  # M = L Lᵀ
+    if not cholesky_factor(L):  # M = L Lᵀ; a singular model M (a caller's own arrays): τ is NaN, reported as such
+        for j in range(n):
+            tau[j] = math.nan
+        return tau
     for r in range(k):  # Y_r = L⁻¹ J_t,rᵀ
         jr = rows[r]
         for i in range(n):
@@ -213,7 +216,10 @@ def chain_torque(
         damping = dls_damping(m, smallest_eigenvalue_pd(lam_inv, test, V[2], V[3]))
     for r in range(k):
         lam_inv[r, r] += damping
-    cholesky_factor(lam_inv)
+    if not cholesky_factor(lam_inv):  # non-finite, or singular with no damping: τ is NaN, reported as such
+        for j in range(n):
+            tau[j] = math.nan
+        return tau
     cholesky_solve(lam_inv, b, F)  # Λ (a − J̇_t q̇ − J_t q̈₀)
     for a in range(na):
         F[a] -= fm[a]

@@ -402,6 +402,8 @@ def chain_aba(c: ChainArrays, q: Arr, qd: Arr, tau: Arr, gravity: Arr, f_ee: Arr
             W[i, 69 + r] = t
             D += W[i, 15 + r] * t
             u -= W[i, 15 + r] * W[i, 63 + r]
+        if D == 0.0:  # nothing resists joint i (a massless plant): q̈ is NaN, which the step reports as such
+            D = math.nan
         W[i, 75], W[i, 76] = D, u
         if i > 0:
             Uc = 0.0
