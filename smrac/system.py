@@ -426,7 +426,7 @@ def _build_chain(config: SimConfig, chain: Chain) -> System:
     notes = (f"{chain.name}: {chain.n} joints, {task}; the box is covered by sampling "
              f"({cover.samples} points reached, σ_min(J) = {cover.sigma_min:.3g} m), not proven",
              *([f"limit = {config.limit:g} {cover.singular_text()}: only the runtime stop guards it there "
-                "(--singular-box refuse rejects such a box)"] if cover.near_singular else []))
+                "(--singular-box refuse rejects such a box)"] if cover.near_singular else []), *chain.notes)
     return System(config=config, arm=None, model=model, cqlf=report, P_source=source, warnings=notes,
                   plan=plan, table=force_table, chain=chain,
                   robot=(chain.arrays, plant_chain(config, chain), setup.gravity), q0=setup.q0)

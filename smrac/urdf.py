@@ -28,12 +28,132 @@ import numpy as np
 
 from smrac.errors import UrdfError
 
-__all__ = ["DEFAULT_URDF", "ArmGeometry", "load_arm", "parse_xml"]
+__all__ = ["DEFAULT_URDF", "MAX_INERTIA", "MAX_MASS", "ArmGeometry", "Refusal", "check_inertia", "check_tree",
+           "load_arm", "parse_xml", "quoted"]
 
 DEFAULT_URDF = pathlib.Path(__file__).resolve().parent.parent / "urdf" / "two_link.urdf"
 
 # A point-mass inertial must sit at the link's tip; URDF numbers are decimal text.
 _POSITION_TOL = 1e-9
+#: [kg], [kg m²] the largest mass and inertia entry a link may have: beyond any arm (a 10⁶ kg link), and far
+#: enough from float64's range that M(q), its Cholesky factor and τ stay finite (1e300 overflowed them).
+MAX_MASS = 1e6
+MAX_INERTIA = 1e6
+#: Principal moments within this fraction of the largest count as meeting a bound (a rod's a + b = c, or a
+#: point mass's zero, computed through a rotation).
+_INERTIA_TOL = 1e-9
+_QUOTE = 80  # characters a value from the file is cut to in a message: a 10⁶-character entity made a 1 MB line
+_FEW = 8  # how many names a message lists
+
+
+def quoted(value: object) -> str:
+    """``repr`` of the text of a value read from a file, cut to about 80 characters."""
+    text = str(value)
+    return repr(text if len(text) <= _QUOTE else text[:_QUOTE - 3] + "...")
+
+
+def listed(names: list[str]) -> str:
+    """The first few of ``names``, quoted and cut, and how many more."""
+    shown = ", ".join(quoted(n) for n in names[:_FEW])
+    return shown + (f" and {len(names) - _FEW} more" if len(names) > _FEW else "")
+
+
+class Refusal(Exception):  # noqa: N818 - not an error of smrac's: what is wrong with the file
+    """What is wrong with a URDF: its reader makes it ``UrdfError("urdf", path, reason)``."""
+
+
+def check_tree(links: list[str | None], joints: list[tuple[str, str, str]]) -> str:
+    """The root link of a URDF whose ``links`` (names, in the file's order) and ``joints`` ((name, parent,
+    child) each) form one tree; else Refusal, before anything walks it (a loop was walked forever).
+
+    Checked: every link has a name, no two links and no two joints share one, every joint's parent and child
+    are links, no link has two parents, exactly one link has none (the root), and every link lies below the
+    root (a link that does not is on, or below, a loop of its own).
+    """
+    seen: set[str] = set()
+    for name in links:
+        if name is None:
+            raise Refusal("has a <link> without a name")
+        if name in seen:
+            raise Refusal(f"has two links named {quoted(name)}")
+        seen.add(name)
+    joint_names: set[str] = set()
+    parent_of: dict[str, tuple[str, str]] = {}  # child link: (joint, parent link)
+    children: dict[str, list[str]] = {name: [] for name in seen}
+    for name, parent, child in joints:
+        if name in joint_names:
+            raise Refusal(f"has two joints named {quoted(name)}")
+        joint_names.add(name)
+        for end in (parent, child):
+            if end not in seen:
+                raise Refusal(f"joint {quoted(name)} names link {quoted(end)}, which is not a <link>")
+        if child in parent_of:
+            raise Refusal(f"link {quoted(child)} has two parents ({quoted(parent_of[child][0])} and "
+                          f"{quoted(name)}): a closed loop, not a serial chain")
+        parent_of[child] = (name, parent)
+        children[parent].append(child)
+    roots = [name for name in links if name not in parent_of]
+    if len(roots) != 1:
+        raise Refusal(f"has {len(roots)} root links ({listed(roots)}), needs one" if roots  # type: ignore[arg-type]
+                      else "has no root link: its joints form a loop")
+    root = str(roots[0])
+    below, stack = {root}, [root]
+    while stack:
+        for child in children[stack.pop()]:
+            below.add(child)
+            stack.append(child)
+    if len(below) < len(seen):  # one parent each and one root: a link not below it leads up into a loop
+        link = next(name for name in links if name not in below)
+        path: list[str] = []
+        while link not in path:
+            path.append(str(link))
+            link = parent_of[str(link)][1]
+        loop = set(path[path.index(str(link)):])
+        loop_links = [str(name) for name in links if name in loop]
+        loop_joints = [name for name, _, child in joints if child in loop]
+        raise Refusal(f"link{'s' * (len(loop_links) > 1)} {listed(loop_links)} form{'s' * (len(loop_links) == 1)} "
+                      f"a closed loop apart from the root link {quoted(root)} (joint"
+                      f"{'s' * (len(loop_joints) > 1)} {listed(loop_joints)})")
+    return root
+
+
+def check_inertia(where: str, inertia: np.ndarray) -> None:
+    """Refusal unless the symmetric ``inertia`` (3, 3) [kg m²] of ``where`` is physical, as MuJoCo checks it:
+    its entries finite and at most MAX_INERTIA, its principal moments a ≤ b ≤ c not negative, and a + b ≥ c
+    (the triangle inequality of a rigid body's moments)."""
+    if not np.all(np.isfinite(inertia)):
+        raise Refusal(f"{where} <inertia>: is not finite")
+    if float(np.abs(inertia).max()) > MAX_INERTIA:
+        raise Refusal(f"{where} <inertia>: has an entry beyond {MAX_INERTIA:g} kg m²")
+    a, b, c = (float(v) for v in np.linalg.eigvalsh(inertia))
+    moments = f"({a:.3g}, {b:.3g}, {c:.3g}) kg m²"
+    tol = _INERTIA_TOL * max(abs(a), abs(c))
+    if a < -tol:
+        raise Refusal(f"{where} <inertia>: its principal moments {moments} must not be negative")
+    if a + b < c - tol:
+        raise Refusal(f"{where} <inertia>: its principal moments {moments} break the triangle inequality (a + b ≥ c)")
+
+
+def check_mass(where: str, mass: float, text: object) -> None:
+    """Refusal unless a link's mass [kg] (``text`` as the file writes it) lies in [0, MAX_MASS]."""
+    if math.isnan(mass):
+        raise Refusal(f"{where} <mass value={quoted(text)}>: is not a number")
+    if mass < 0.0:
+        raise Refusal(f"{where} <mass value={quoted(text)}>: must not be negative")
+    if mass > MAX_MASS:
+        raise Refusal(f"{where} <mass value={quoted(text)}>: is beyond {MAX_MASS:g} kg")
+
+
+def check_limit(where: str, attribute: str, value: float | None, text: object) -> float:
+    """A joint's ``<limit velocity>`` or ``<limit effort>``: inf when absent or 0 (URDF's "not given"), else
+    the positive value; Refusal when it is negative (it was taken as no limit at all) or not a number."""
+    if value is None or value == 0.0:
+        return math.inf
+    if math.isnan(value):
+        raise Refusal(f"{where} <limit {attribute}={quoted(text)}>: is not a number")
+    if value < 0.0:
+        raise Refusal(f"{where} <limit {attribute}={quoted(text)}>: must not be negative (0 means no limit)")
+    return value
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,6 +254,7 @@ def _checked_file(path: str | pathlib.Path) -> pathlib.Path:
 class _Inertial:
     origin: np.ndarray | None
     mass: float | None
+    inertia: np.ndarray | None = None
 
 
 @dataclasses.dataclass
@@ -148,6 +269,11 @@ class _Limit:
 
 
 @dataclasses.dataclass
+class _Mimic:
+    joint: str | None
+
+
+@dataclasses.dataclass
 class _Joint:
     name: str
     type: str | None
@@ -156,6 +282,7 @@ class _Joint:
     origin: np.ndarray | None
     axis: np.ndarray
     limit: _Limit | None
+    mimic: _Mimic | None = None
 
 
 @dataclasses.dataclass
@@ -231,15 +358,15 @@ def _read_inertial(e: ElementTree.Element | None) -> _Inertial | None:
     if e is None:
         return None
     origin = _read_origin(e.find("origin"))
-    inertia = e.find("inertia")
-    if inertia is not None:
-        x = inertia
-        np.array([[x.get("ixx", default=1.0), x.get("ixy", default=0.0), x.get("ixz", default=0.0)],
+    inertia_e, inertia = e.find("inertia"), None
+    if inertia_e is not None:
+        x = inertia_e
+        inertia = np.array([[x.get("ixx", default=1.0), x.get("ixy", default=0.0), x.get("ixz", default=0.0)],
                   [x.get("ixy", default=0.0), x.get("iyy", default=1.0), x.get("iyz", default=0.0)],
                   [x.get("ixz", default=0.0), x.get("iyz", default=0.0), x.get("izz", default=1.0)]],
                  dtype=np.float64)
     mass = e.find("mass")
-    return _Inertial(origin, None if mass is None else _float(mass.get("value", default=0.0)))
+    return _Inertial(origin, None if mass is None else _float(mass.get("value", default=0.0)), inertia)
 
 
 def _read_geometry(e: ElementTree.Element | None) -> None:
@@ -284,10 +411,11 @@ def _read_joint(e: ElementTree.Element) -> _Joint:
         limit = _Limit(_float(limit_e.get("effort", default=None)))
         for bound in ("velocity", "lower", "upper"):
             _float(limit_e.get(bound, default=None))
-    mimic = e.find("mimic")
-    if mimic is not None:
-        _float(mimic.get("multiplier", 1.0))
-        _float(mimic.get("offset", 0.0))
+    mimic_e, mimic = e.find("mimic"), None
+    if mimic_e is not None:
+        mimic = _Mimic(mimic_e.get("joint"))
+        _float(mimic_e.get("multiplier", 1.0))
+        _float(mimic_e.get("offset", 0.0))
     calibration = e.find("calibration")
     if calibration is not None:
         for key in ("rising", "falling"):
@@ -296,10 +424,14 @@ def _read_joint(e: ElementTree.Element) -> _Joint:
     if safety is not None:
         for key in ("soft_lower_limit", "soft_upper_limit", "k_position", "k_velocity"):
             _float(safety.get(key))
-    return _Joint(name, kind, parent, child, origin, axis, limit)
+    return _Joint(name, kind, parent, child, origin, axis, limit, mimic)
 
 
 def _geometry_of(robot: object, where: str) -> ArmGeometry:
+    try:
+        _check_robot(robot)
+    except Refusal as exc:
+        raise UrdfError("urdf", where, str(exc)) from None
     joints = list(robot.joints)  # type: ignore[attr-defined]
     links = {link.name: link for link in robot.links}  # type: ignore[attr-defined]
     revolute = [j for j in joints if j.type in ("revolute", "continuous")]
@@ -328,50 +460,85 @@ def _geometry_of(robot: object, where: str) -> ArmGeometry:
     for joint in (j1, j2):
         axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), dtype=float)
         if axis.shape != (3,) or not np.allclose(np.abs(axis), (0.0, 0.0, 1.0)):
-            raise UrdfError(f"urdf joint {joint.name} axis", axis.tolist(), "must be z (planar arm)")
+            raise UrdfError(f"urdf joint {_cut(joint.name)} axis", axis.tolist(), "must be z (planar arm)")
     for joint in chain:
         rot = _origin(joint.origin)[:3, :3]
         if not np.allclose(rot, np.eye(3)):
-            raise UrdfError(f"urdf joint {joint.name} origin", "rpy", "must be unrotated")
+            raise UrdfError(f"urdf joint {_cut(joint.name)} origin", "rpy", "must be unrotated")
     if np.linalg.norm(_origin(j1.origin)[:3, 3]) > _POSITION_TOL:
-        raise UrdfError(f"urdf joint {j1.name} origin", _origin(j1.origin)[:3, 3].tolist(),
+        raise UrdfError(f"urdf joint {_cut(j1.name)} origin", _origin(j1.origin)[:3, 3].tolist(),
                         "the base joint must sit at the base origin")
     lengths = []
     for joint in (j2, tip):
         offset = _origin(joint.origin)[:3, 3]
         if abs(offset[1]) > _POSITION_TOL or abs(offset[2]) > _POSITION_TOL or offset[0] <= 0:
-            raise UrdfError(f"urdf joint {joint.name} origin", offset.tolist(),
+            raise UrdfError(f"urdf joint {_cut(joint.name)} origin", offset.tolist(),
                             "must lie on the parent link's +x axis")
         lengths.append(float(offset[0]))
     masses = []
     for joint, length in ((j1, lengths[0]), (j2, lengths[1])):
         if joint.child not in links:
-            raise UrdfError(f"urdf joint {joint.name} child", joint.child, "is not a <link> of the URDF")
+            raise UrdfError(f"urdf joint {_cut(joint.name)} child", joint.child, "is not a <link> of the URDF")
         link_ = links[joint.child]
         inertial = link_.inertial
         if inertial is None or inertial.mass is None or not inertial.mass > 0:
-            raise UrdfError(f"urdf link {link_.name} mass", getattr(inertial, "mass", None),
+            raise UrdfError(f"urdf link {_cut(link_.name)} mass", getattr(inertial, "mass", None),
                             "must be a positive point mass")
         com = _origin(inertial.origin)[:3, 3]
         if np.linalg.norm(com - (length, 0.0, 0.0)) > _POSITION_TOL:
-            raise UrdfError(f"urdf link {link_.name} inertial origin", com.tolist(),
+            raise UrdfError(f"urdf link {_cut(link_.name)} inertial origin", com.tolist(),
                             f"must sit at the link end ({length}, 0, 0) for the point-mass model")
         masses.append(float(inertial.mass))
     return ArmGeometry(
         l1=lengths[0], l2=lengths[1], m1=masses[0], m2=masses[1],
-        ee_link=tip.child, joint_names=(j1.name, j2.name), effort=(_effort(j1), _effort(j2)),
+        ee_link=tip.child, joint_names=(j1.name, j2.name), effort=(_effort(j1, where), _effort(j2, where)),
     )
 
 
-def _effort(joint: object) -> float:
-    """A joint's ``<limit effort>`` [N·m]; inf when absent, zero or not a positive finite number."""
+def _check_robot(robot: object) -> None:
+    """What both readers refuse before the two-link's own checks (Refusal): not one tree (:func:`check_tree`),
+    a mimic joint, a non-physical inertial (:func:`check_mass`, :func:`check_inertia`)."""
+    joints = list(robot.joints)  # type: ignore[attr-defined]
+    check_tree([link.name for link in robot.links],  # type: ignore[attr-defined]
+               [(j.name, j.parent, j.child) for j in joints])
+    for joint in joints:
+        mimic = getattr(joint, "mimic", None)
+        if mimic is not None and joint.type != "fixed":
+            raise Refusal(_mimic_reason(joint.name, getattr(mimic, "joint", None)))
+    for link in robot.links:  # type: ignore[attr-defined]
+        inertial = link.inertial
+        if inertial is None:
+            continue
+        where = f"link {quoted(link.name)}"
+        if inertial.mass is not None:
+            check_mass(where, float(inertial.mass), inertial.mass)
+        if getattr(inertial, "inertia", None) is not None:
+            check_inertia(where, np.asarray(inertial.inertia, dtype=np.float64))
+
+
+def _mimic_reason(name: object, leader: object) -> str:
+    return (f"joint {quoted(name)} mimics joint {quoted(leader)}: smrac simulates every moving joint of the arm "
+            "as independent, so it refuses mimic joints")
+
+
+def _cut(name: object) -> str:
+    """A name from the file, cut as :func:`quoted` cuts it, for a field."""
+    return quoted(name)[1:-1]
+
+
+def _effort(joint: object, where: str) -> float:
+    """A joint's ``<limit effort>`` [N·m]; inf when absent or zero (:func:`check_limit`), or not a number
+    that yourdfpy reads; UrdfError when it is negative or NaN."""
     limit = getattr(joint, "limit", None)
     effort = getattr(limit, "effort", None)
     try:
         value = float(effort)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         return math.inf
-    return value if math.isfinite(value) and value > 0.0 else math.inf
+    try:
+        return check_limit(f"joint {quoted(getattr(joint, 'name', ''))}", "effort", value, f"{value:g}")
+    except Refusal as exc:
+        raise UrdfError("urdf", where, str(exc)) from None
 
 
 def _origin(origin: object) -> np.ndarray:

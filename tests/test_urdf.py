@@ -220,9 +220,12 @@ def test_a_urdf_that_is_not_the_planar_two_link_chain_is_rejected(
     try:
         chain = arm_chain(SimConfig(urdf=str(path)))
     except UrdfError as exc:
-        assert case == "three_joints" and "link 'link3' (joint 'joint3') has no <inertial>" in str(exc)
+        if case == "axis_x":  # both point masses on joint 1's axis at q = 0: nothing resists joint 1 there
+            assert "its mass matrix M(q) is singular or ill-conditioned at q = (0, 0)" in str(exc)
+        else:
+            assert case == "three_joints" and "link 'link3' (joint 'joint3') has no <inertial>" in str(exc)
     else:
-        assert chain is not None and case != "three_joints"
+        assert chain is not None and case not in ("three_joints", "axis_x")
 
 
 # --- the two readers: xml.etree (load_arm, every command) and yourdfpy (the dashboard's scene) ---------

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac.errors import UrdfError
-from smrac.urdf import parse_xml
+from smrac.urdf import Refusal, check_inertia, check_limit, check_mass, check_tree, listed, parse_xml, quoted
 
 __all__ = ["PRISMATIC", "REVOLUTE", "Chain", "ChainArrays", "load_chain"]
 
@@ -51,7 +51,13 @@ ChainArrays: TypeAlias = tuple[
 
 _MOVING = {"revolute": REVOLUTE, "continuous": REVOLUTE, "prismatic": PRISMATIC}
 _REFUSED = ("floating", "planar")
-_FEW = 8  # how many link names an error lists
+#: The most moving joints a chain may have: a 500-joint arm took 327 s and 541 MB for 0.1 s of a run;
+#: the catalogue's largest is the Panda's 7.
+MAX_JOINTS = 32
+#: M(q)'s largest condition number at the configurations it is checked at: past it the controller's Cholesky
+#: factor and the plant's articulated-body pivots keep fewer than 6 of float64's 16 digits.
+_MAX_CONDITION = 1e10
+_CONFIGURATIONS = 8  # seeded configurations M(q) is checked at, besides q = 0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -69,9 +75,11 @@ class Chain:
         ee_R, ee_p: (3, 3), (3,) the transform from the last moving joint's frame to the ee frame [m].
         lower, upper: (n,) position limits [rad or m]; ±inf for continuous joints.
         velocity, effort: (n,) limits [rad/s or m/s], [N m or N]; inf where the URDF gives none.
-        damping, friction: (n,) ``<dynamics>`` coefficients; 0 where absent.
+        damping, friction: (n,) ``<dynamics>`` coefficients; 0 where absent. Read, and not simulated: both
+            plants take ``joint_damping`` and ``joint_friction``, one value for every joint (``notes``).
         name: the robot's name; joint_names: the n moving joints; ee_frame, base_frame: link names.
         path: the URDF read.
+        notes: what the file holds that is read and not used, one line each, for a run to print.
     """
 
     jtype: IntArray
@@ -94,6 +102,7 @@ class Chain:
     ee_frame: str
     base_frame: str
     path: pathlib.Path
+    notes: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -117,11 +126,12 @@ def _numbers(where: str, e: ElementTree.Element, attribute: str, default: str, c
     try:
         values = np.array([float(w) for w in words], dtype=np.float64)
     except ValueError:
-        raise _RefusedError(f"{where} <{e.tag} {attribute}={text!r}>: not a number") from None
+        raise _RefusedError(f"{where} <{e.tag} {attribute}={quoted(text)}>: not a number") from None
     if values.shape != (count,):
-        raise _RefusedError(f"{where} <{e.tag} {attribute}={text!r}>: needs {count} number{'s' * (count > 1)}")
+        raise _RefusedError(f"{where} <{e.tag} {attribute}={quoted(text)}>: needs {count} "
+                            f"number{'s' * (count > 1)}")
     if not np.all(np.isfinite(values)):
-        raise _RefusedError(f"{where} <{e.tag} {attribute}={text!r}>: not a finite number")
+        raise _RefusedError(f"{where} <{e.tag} {attribute}={quoted(text)}>: not a finite number")
     return values
 
 
@@ -150,8 +160,7 @@ def _origin(where: str, e: ElementTree.Element | None) -> tuple[FloatArray, Floa
     return _rpy(*rpy), xyz
 
 
-class _RefusedError(Exception):
-    """What is wrong with the file, to become UrdfError("urdf", path, reason)."""
+_RefusedError = Refusal  # what is wrong with the file, to become UrdfError("urdf", path, reason)
 
 
 # --- the tree ------------------------------------------------------------------------------------------
@@ -182,27 +191,27 @@ def _read_joint(e: ElementTree.Element) -> _Joint:
     kind = e.get("type", "")
     parent, child = e.find("parent"), e.find("child")
     if parent is None or child is None or parent.get("link") is None or child.get("link") is None:
-        raise _RefusedError(f"joint {name!r} needs <parent link> and <child link>")
-    R, p = _origin(f"joint {name!r}", e.find("origin"))
+        raise _RefusedError(f"joint {quoted(name)} needs <parent link> and <child link>")
+    R, p = _origin(f"joint {quoted(name)}", e.find("origin"))
     return _Joint(name, kind, str(parent.get("link")), str(child.get("link")), R, p, e)
 
 
 def _read_inertial(name: str, e: ElementTree.Element | None) -> _Inertial | None:
     if e is None:
         return None
-    where = f"link {name!r}"
+    where = f"link {quoted(name)}"
     mass_e = e.find("mass")
     if mass_e is None or mass_e.get("value") is None:
         raise _RefusedError(f"{where} <inertial> has no <mass value>")
     mass = _number(where, mass_e, "value", 0.0)
-    if mass < 0.0:
-        raise _RefusedError(f"{where} <mass value={mass_e.get('value')!r}>: must not be negative")
+    check_mass(where, mass, mass_e.get("value"))
     R, com = _origin(where, e.find("origin"))
     I_e = e.find("inertia")
     I = np.zeros((3, 3))
     if I_e is not None:
         xx, xy, xz, yy, yz, zz = (_number(where, I_e, k, 0.0) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"))
         I = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+        check_inertia(where, I)
     return _Inertial(mass, com, R @ I @ R.T)
 
 
@@ -211,11 +220,6 @@ def _parse(path: pathlib.Path) -> ElementTree.Element:
     if root.tag != "robot":
         raise UrdfError("urdf", str(path), f"is not a URDF (its root element is <{root.tag}>, not <robot>)")
     return root
-
-
-def _listed(names: list[str]) -> str:
-    shown = ", ".join(repr(n) for n in names[:_FEW])
-    return shown + (f" and {len(names) - _FEW} more" if len(names) > _FEW else "")
 
 
 def load_chain(path: str | pathlib.Path, ee_frame: str | None = None, base_frame: str | None = None) -> Chain:
@@ -231,7 +235,12 @@ def load_chain(path: str | pathlib.Path, ee_frame: str | None = None, base_frame
             finite; two links share a name; a link has two parents (a closed loop); a frame does not exist
             or the ee is not below the base; the tree branches before its tip and no ee_frame is given; a
             joint is floating, planar or of no known type; no moving joint lies between base and ee; a
-            moving link has no ``<inertial>``.
+            moving link has no ``<inertial>``. And before anything walks the tree: two joints share a
+            name, a joint names a link that is not one, a loop stands apart from the root. And what is not
+            physical (MuJoCo's checks): a mass negative or beyond MAX_MASS, an inertia not positive
+            semi-definite or breaking the triangle inequality, a moving body without mass, a negative
+            ``<limit effort velocity>`` or ``<dynamics>``; M(q) not finite or singular at a seeded
+            configuration; a moving joint of the arm that mimics another; more than MAX_JOINTS joints.
     """
     path = pathlib.Path(path)
     root = _parse(path)
@@ -242,40 +251,26 @@ def load_chain(path: str | pathlib.Path, ee_frame: str | None = None, base_frame
 
 
 def _chain(root: ElementTree.Element, path: pathlib.Path, ee_frame: str | None, base_frame: str | None) -> Chain:
-    link_elements: dict[str, ElementTree.Element] = {}
-    for e in root.findall("link"):
-        name = e.get("name")
-        if name is None or name in link_elements:
-            raise _RefusedError("has a <link> without a name" if name is None else f"has two links named {name!r}")
-        link_elements[name] = e
-    links = list(link_elements)
+    link_names = [e.get("name") for e in root.findall("link")]
     joints = [_read_joint(e) for e in root.findall("joint")]
-    parent_of: dict[str, _Joint] = {}
+    tree_root = check_tree(link_names, [(j.name, j.parent, j.child) for j in joints])  # before any walk
+    link_elements = {str(e.get("name")): e for e in root.findall("link")}
+    links = list(link_elements)
+    parent_of = {joint.child: joint for joint in joints}
     children: dict[str, list[_Joint]] = {name: [] for name in links}
     for joint in joints:
-        for end in (joint.parent, joint.child):
-            if end not in link_elements:
-                raise _RefusedError(f"joint {joint.name!r} names link {end!r}, which is not a <link>")
-        if joint.child in parent_of:
-            raise _RefusedError(f"link {joint.child!r} has two parents ({parent_of[joint.child].name!r} and "
-                                f"{joint.name!r}): a closed loop, not a serial chain")
-        parent_of[joint.child] = joint
         children[joint.parent].append(joint)
-    roots = [name for name in links if name not in parent_of]
-    if len(roots) != 1:
-        raise _RefusedError(f"has {len(roots)} root links ({_listed(roots)}), needs one" if roots
-                            else "has no root link: its joints form a loop")
 
     for field, frame in (("base_frame", base_frame), ("ee_frame", ee_frame)):
         if frame is not None and frame not in link_elements:
-            raise UrdfError(field, frame, f"no such link in {path} (links: {_listed(links)})")
-    base = roots[0] if base_frame is None else base_frame
+            raise UrdfError(field, frame, f"no such link in {path} (links: {listed(links)})")
+    base = tree_root if base_frame is None else base_frame
     if ee_frame is None:
         ee = base
         while children[ee]:
             if len(children[ee]) > 1:
-                raise _RefusedError(f"branches at link {ee!r} (into {_listed([j.child for j in children[ee]])}) "
-                                    "before its tip: name the end-effector link with ee_frame")
+                raise _RefusedError(f"branches at link {quoted(ee)} (into {listed([j.child for j in children[ee]])})"
+                                    " before its tip: name the end-effector link with ee_frame")
             ee = children[ee][0].child
     else:
         ee = ee_frame
@@ -284,7 +279,7 @@ def _chain(root: ElementTree.Element, path: pathlib.Path, ee_frame: str | None, 
     link = ee
     while link != base:
         if link not in parent_of:
-            raise UrdfError("ee_frame", ee, f"is not below base_frame {base!r} in {path}")
+            raise UrdfError("ee_frame", ee, f"is not below base_frame {quoted(base)} in {path}")
         path_joints.append(parent_of[link])
         link = parent_of[link].parent
     path_joints.reverse()
@@ -292,7 +287,15 @@ def _chain(root: ElementTree.Element, path: pathlib.Path, ee_frame: str | None, 
         _check_kind(joint)
     moving = [j for j in path_joints if j.kind in _MOVING]
     if not moving:
-        raise _RefusedError(f"has no moving joint between base_frame {base!r} and ee_frame {ee!r}")
+        raise _RefusedError(f"has no moving joint between base_frame {quoted(base)} and ee_frame {quoted(ee)}")
+    if len(moving) > MAX_JOINTS:
+        raise _RefusedError(f"has {len(moving)} moving joints between base_frame {quoted(base)} and ee_frame "
+                            f"{quoted(ee)}: smrac takes at most {MAX_JOINTS}")
+    for joint in moving:
+        mimic = joint.element.find("mimic")
+        if mimic is not None:  # off the arm, a mimic joint rides rigid at its zero, as every branch does
+            raise _RefusedError(f"joint {quoted(joint.name)} mimics joint {quoted(mimic.get('joint'))}: smrac "
+                                "simulates every moving joint of the arm as independent, so it refuses mimic joints")
 
     # Each moving joint's transform from the previous moving joint's frame, fixed joints folded in.
     n = len(moving)
@@ -315,35 +318,48 @@ def _chain(root: ElementTree.Element, path: pathlib.Path, ee_frame: str | None, 
         inertials = [(_read_inertial(name, link_elements[name].find("inertial")), R, p) for name, R, p in parts]
         first = inertials[0][0]
         if first is None:
-            raise _RefusedError(f"moving link {joint.child!r} (joint {joint.name!r}) has no <inertial>")
+            raise _RefusedError(f"moving link {quoted(joint.child)} (joint {quoted(joint.name)}) has no <inertial>")
         mass[i], com[i], inertia[i] = _lumped([(e, R, p) for e, R, p in inertials if e is not None])
+        if not mass[i] > 0.0:  # MuJoCo's "mass and inertia of moving bodies must be larger than mjMINVAL"
+            raise _RefusedError(f"moving body of joint {quoted(joint.name)} (link {quoted(joint.child)}) has mass "
+                                f"{mass[i]:g} kg: a moving body needs a positive mass")
 
     axis, lower, upper, velocity, effort, damping, friction = (np.empty((n, 3)), *(np.empty(n) for _ in range(6)))
     for i, joint in enumerate(moving):
-        where = f"joint {joint.name!r}"
+        where = f"joint {quoted(joint.name)}"
         axis_e = joint.element.find("axis")
         a = np.array([1.0, 0.0, 0.0]) if axis_e is None else _numbers(where, axis_e, "xyz", "1 0 0", 3)
         norm = float(np.linalg.norm(a))
         if not norm > 0.0:
-            raise _RefusedError(f"{where} <axis xyz={axis_e.get('xyz') if axis_e is not None else ''!r}>: is zero")
+            raise _RefusedError(f"{where} <axis xyz={quoted(axis_e.get('xyz') if axis_e is not None else '')}>: "
+                                "is zero")
         axis[i] = a / norm
         limit = joint.element.find("limit")
         if joint.kind == "continuous":
             lower[i], upper[i] = -math.inf, math.inf
         else:
             lower[i], upper[i] = _number(where, limit, "lower", 0.0), _number(where, limit, "upper", 0.0)
-        velocity[i] = _positive_or_inf(_number(where, limit, "velocity", math.inf))
-        effort[i] = _positive_or_inf(_number(where, limit, "effort", math.inf))
+        for attribute, values in (("velocity", velocity), ("effort", effort)):
+            values[i] = check_limit(where, attribute, _number(where, limit, attribute, 0.0),
+                                    None if limit is None else limit.get(attribute))
         dynamics = joint.element.find("dynamics")
-        damping[i] = _number(where, dynamics, "damping", 0.0)
-        friction[i] = _number(where, dynamics, "friction", 0.0)
+        for attribute, values in (("damping", damping), ("friction", friction)):
+            values[i] = _number(where, dynamics, attribute, 0.0)
+            if values[i] < 0.0:
+                raise _RefusedError(f"{where} <dynamics {attribute}="
+                                    f"{quoted(dynamics.get(attribute) if dynamics is not None else '')}>: "
+                                    "must not be negative")
+    dynamic = [j.name for j, b, f in zip(moving, damping, friction, strict=True) if b != 0.0 or f != 0.0]
+    notes = (f"urdf: the <dynamics damping friction> of joint{'s' * (len(dynamic) > 1)} {listed(dynamic)} is not "
+             "simulated; both plants take --joint-damping and --joint-friction instead (one value for every joint)",
+             ) if dynamic else ()
 
     def frozen(a: NDArray[np.generic]) -> NDArray[np.generic]:
         a = np.ascontiguousarray(a)
         a.setflags(write=False)
         return a
 
-    return Chain(
+    chain = Chain(
         jtype=frozen(np.array([_MOVING[j.kind] for j in moving], dtype=np.int64)),  # type: ignore[arg-type]
         axis=frozen(axis), origin_R=frozen(origin_R), origin_p=frozen(origin_p),  # type: ignore[arg-type]
         mass=frozen(mass), com=frozen(com), inertia=frozen(inertia),  # type: ignore[arg-type]
@@ -351,16 +367,73 @@ def _chain(root: ElementTree.Element, path: pathlib.Path, ee_frame: str | None, 
         lower=frozen(lower), upper=frozen(upper), velocity=frozen(velocity),  # type: ignore[arg-type]
         effort=frozen(effort), damping=frozen(damping), friction=frozen(friction),  # type: ignore[arg-type]
         name=root.get("name", ""), joint_names=tuple(j.name for j in moving), ee_frame=ee, base_frame=base,
-        path=path,
+        path=path, notes=notes,
     )
+    _check_mass_matrix(chain)
+    return chain
+
+
+def _check_mass_matrix(chain: Chain) -> None:
+    """Refusal unless M(q) is finite, positive definite and not too ill-conditioned (_MAX_CONDITION) at q = 0
+    and at seeded configurations within the joints' ranges: a singular M made the controller's Cholesky and
+    the plant's pivots divide by zero."""
+    rng = np.random.default_rng(0)
+    lower = np.where(np.isfinite(chain.lower), chain.lower, -math.pi)
+    upper = np.where(np.isfinite(chain.upper), chain.upper, math.pi)
+    for k in range(_CONFIGURATIONS + 1):
+        q = np.zeros(chain.n) if k == 0 else rng.uniform(np.minimum(lower, upper), np.maximum(lower, upper))
+        M = mass_matrix(chain, q)
+        at = "(" + ", ".join(f"{v:.3g}" for v in q) + ")"
+        if not np.all(np.isfinite(M)):
+            raise _RefusedError(f"its mass matrix M(q) is not finite at q = {at}: check the moving links' "
+                                "<inertial> and <origin>")
+        eigenvalues = np.linalg.eigvalsh(M)
+        if not eigenvalues[0] > eigenvalues[-1] / _MAX_CONDITION:
+            raise _RefusedError(f"its mass matrix M(q) is singular or ill-conditioned at q = {at} (eigenvalues "
+                                f"{eigenvalues[0]:.3g} to {eigenvalues[-1]:.3g}): check the moving links' <inertial>")
+
+
+def mass_matrix(chain: Chain, q: FloatArray) -> FloatArray:
+    """M(q) (n, n) [kg m²] in numpy, ``Σ_i m_i J_v,iᵀ J_v,i + J_ω,iᵀ I_i J_ω,i`` over the bodies' centre-of-mass
+    Jacobians: the reader's own check, without the compiled kernels (:mod:`smrac.robot.dynamics` has those)."""
+    n = chain.n
+    R, p = np.eye(3), np.zeros(3)
+    frames: list[tuple[FloatArray, FloatArray]] = []
+    for i in range(n):  # T_i = T_{i−1} · T_origin,i · T_motion(q_i)
+        p, R = R @ chain.origin_p[i] + p, R @ chain.origin_R[i]
+        if chain.jtype[i] == REVOLUTE:
+            R = R @ _rotation(chain.axis[i], float(q[i]))
+        else:
+            p = p + R @ chain.axis[i] * float(q[i])
+        frames.append((R, p))
+    M = np.zeros((n, n))
+    for b in range(n):
+        Rb, pb = frames[b]
+        c, I = Rb @ chain.com[b] + pb, Rb @ chain.inertia[b] @ Rb.T
+        Jv, Jw = np.zeros((3, n)), np.zeros((3, n))
+        for j in range(b + 1):
+            Rj, pj = frames[j]
+            z = Rj @ chain.axis[j]
+            if chain.jtype[j] == REVOLUTE:
+                Jw[:, j], Jv[:, j] = z, np.cross(z, c - pj)
+            else:
+                Jv[:, j] = z
+        M += chain.mass[b] * Jv.T @ Jv + Jw.T @ I @ Jw
+    return M
+
+
+def _rotation(axis: FloatArray, angle: float) -> FloatArray:
+    """Rodrigues: the rotation by ``angle`` [rad] about the unit ``axis``."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * (K @ K)
 
 
 def _check_kind(joint: _Joint) -> None:
     if joint.kind in _REFUSED:
-        raise _RefusedError(f"joint {joint.name!r} is {joint.kind}: only revolute, continuous, prismatic and fixed "
-                            "joints make a serial arm")
+        raise _RefusedError(f"joint {quoted(joint.name)} is {joint.kind}: only revolute, continuous, prismatic and "
+                            "fixed joints make a serial arm")
     if joint.kind not in _MOVING and joint.kind != "fixed":
-        raise _RefusedError(f"joint {joint.name!r} has type {joint.kind!r}, "
+        raise _RefusedError(f"joint {quoted(joint.name)} has type {quoted(joint.kind)}, "
                             "not revolute, continuous, prismatic or fixed")
 
 
@@ -399,8 +472,3 @@ def _lumped(parts: list[tuple[_Inertial, FloatArray, FloatArray]]) -> tuple[floa
         d = x - c
         I += R @ e.inertia @ R.T + e.mass * (float(d @ d) * np.eye(3) - np.outer(d, d))
     return float(m), c, I
-
-
-def _positive_or_inf(value: float) -> float:
-    """URDF writes 0 for "not given" in ``<limit velocity effort>``."""
-    return value if value > 0.0 else math.inf
