@@ -14,6 +14,10 @@ module adds four small guards, each at the point where the input arrives:
 - :class:`OneLineHandshakeErrors` turns a failed opening handshake (a port
   scan, a bare TCP connect) into one log line instead of a traceback.
 - :class:`DownloadGate` keeps at most one file download in flight per client.
+- :func:`screen_malformed` replaces viser's per-connection message reader: a frame viser cannot decode
+  into a message (not msgpack, not a mapping, no or an unknown ``type``, a field missing or extra)
+  becomes a :class:`Malformed` that :class:`MessageScreen` drops with one line, at most one per client
+  every :data:`MALFORMED_WINDOW_S`, instead of a traceback and the client closed with 1011.
 
 Every refusal is logged on the ``app.guard`` logger, one line each (client
 strings shown quoted and cut short), at most :data:`LOG_LIMIT` a minute per
@@ -35,9 +39,11 @@ import urllib.parse
 from collections.abc import Callable, Coroutine, Hashable
 from typing import Any
 
+import msgspec
 import viser
 import websockets.asyncio.server
 from viser import _messages, infra
+from viser.infra import _infra
 from websockets.datastructures import Headers
 from websockets.http11 import Request, Response
 
@@ -70,6 +76,9 @@ REFUSED_MESSAGES: tuple[type[_messages.Message], ...] = (
 DOWNLOAD_MESSAGES = (_messages.FileTransferStartDownload, _messages.FileTransferPart)
 
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]")
+
+MALFORMED_WINDOW_S = 10.0
+"""At most one line per client in this many seconds about messages viser cannot decode."""
 
 Dispatch = Callable[[Any, infra.Message], Coroutine[Any, Any, None]]
 
@@ -129,10 +138,15 @@ class MessageScreen:
 
     def __init__(self) -> None:
         self._quota = _Quota()
+        self._malformed = _Throttle(MALFORMED_WINDOW_S)
         self._server: viser.ViserServer | None = None
 
     def screen(self, client_id: int, message: infra.Message, *, report: bool = True) -> infra.Message | None:
         """The message as viser may see it, or ``None`` to drop it."""
+        if isinstance(message, Malformed):
+            if report:
+                self._malformed.say(client_id, message.kind)
+            return None
         if isinstance(message, REFUSED_MESSAGES):
             if report:
                 self._refuse(client_id, type(message).__name__, "refused: the dashboard accepts no uploads")
@@ -186,6 +200,7 @@ class MessageScreen:
         and only the first reports.
         """
         self._server = server
+        screen_malformed()
         websock = server._websock_server
         websock._handle_incoming_message = self.wrap(  # type: ignore[method-assign, assignment]
             websock._handle_incoming_message, report=True
@@ -198,6 +213,89 @@ class MessageScreen:
         for message_cls in REFUSED_MESSAGES:
             if message_cls in websock._incoming_handlers:
                 websock.unregister_handler(message_cls)
+
+
+# --- 12: a message viser cannot decode is one line -------------------------------------------
+
+
+class Malformed:
+    """A frame from a client that viser could not decode into a message; ``kind`` says what it was."""
+
+    __slots__ = ("kind",)
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+
+
+def malformed_kind(raw: object, exc: BaseException) -> str:
+    """What was wrong with ``raw`` (one line, client strings quoted and cut short)."""
+    if not isinstance(raw, bytes):
+        return "a text frame"
+    try:
+        mapping = msgspec.msgpack.decode(raw)
+    except msgspec.DecodeError:
+        return f"{len(raw)} bytes that are not msgpack"
+    if not isinstance(mapping, dict):
+        return f"a msgpack {type(mapping).__name__}, not a message"
+    if "type" not in mapping:
+        return "a message without a type"
+    name = mapping["type"]
+    if not isinstance(name, str) or name not in _messages.Message._subclass_from_type_string():
+        return f"a message of unknown type {_shown(name)}"
+    return f"a {name} viser cannot read ({type(exc).__name__}: {_shown(exc)})"
+
+
+def _decode(raw: object) -> infra.Message | Malformed:
+    """viser's decoding of one frame, or :class:`Malformed` (viser's own reader asserts ``bytes``)."""
+    try:
+        if not isinstance(raw, bytes):
+            raise TypeError("a text frame")
+        return _messages.Message.deserialize(raw)
+    except Exception as exc:  # whatever the client sent: KeyError, TypeError, AttributeError, DecodeError
+        return Malformed(malformed_kind(raw, exc))
+
+
+async def _screened_consumer(websocket: Any, handle_message: Callable[[Any], None],
+                             message_class: type[infra.Message]) -> None:
+    """viser's ``_message_consumer`` (viser/infra/_infra.py), its frames decoded by :func:`_decode`."""
+    while True:
+        handle_message(_decode(await websocket.recv()))
+
+
+def screen_malformed() -> None:
+    """Read every viser connection's frames with :func:`_screened_consumer` (idempotent).
+
+    viser's own reader raises on the first frame it cannot decode; the exception ends the connection's
+    handler, which websockets logs with a traceback, and closes that client with 1011. The reader is the
+    module function ``viser.infra._infra._message_consumer``, looked up for each new connection, so this
+    covers every server in the process; a :class:`Malformed` goes to the dispatchers like any message,
+    and only :class:`MessageScreen` does anything with it.
+    """
+    _infra._message_consumer = _screened_consumer
+
+
+class _Throttle:
+    """One line per key and ``window_s``; the next line counts the ones left unsaid."""
+
+    def __init__(self, window_s: float) -> None:
+        self._window_s = window_s
+        self._lock = threading.Lock()
+        self._last: dict[Hashable, tuple[float, int]] = {}  # key -> (when said, unsaid since)
+        self.lines = 0
+
+    def say(self, client_id: int, kind: str) -> None:
+        now = time.monotonic()
+        with self._lock:
+            if len(self._last) > 1024:  # one key per client ever seen: forget the quiet ones
+                self._last = {k: w for k, w in self._last.items() if now - w[0] < self._window_s}
+            said, unsaid = self._last.get(client_id, (-math.inf, 0))
+            if now - said < self._window_s:
+                self._last[client_id] = (said, unsaid + 1)
+                return
+            self._last[client_id] = (now, 0)
+            self.lines += 1
+        more = f" (and {unsaid} more since the last line)" if unsaid else ""
+        log.warning("guard: client %s sent %s: dropped%s", client_id, kind, more)
 
 
 # --- 4: who may connect ------------------------------------------------------------------------

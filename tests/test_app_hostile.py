@@ -10,7 +10,9 @@ reads), plain sockets, and a headless Chromium on a page from another origin.
 4. only the dashboard's own origin (and ``allow_origins``) opens the websocket,
    and only a loopback or bound ``Host`` is served;
 5. upload messages are refused, none buffered;
-11. a bare TCP connect logs one line, no traceback.
+11. a bare TCP connect logs one line, no traceback;
+12. a message viser cannot decode (eight kinds, and text or non-msgpack frames) is dropped with one line
+    per client every ``MALFORMED_WINDOW_S``, and the client stays connected.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from websockets.typing import Origin, Subprotocol
 from websockets.uri import parse_uri
 
 from app._controls import EXPORT_BUSY_TITLE
-from app._guard import LOG_LIMIT, OriginPolicy
+from app._guard import LOG_LIMIT, MALFORMED_WINDOW_S, OriginPolicy
 from app._server import make_server
 from app.dashboard import Dashboard
 from smrac.faces import normalize_origin
@@ -408,4 +410,75 @@ def test_a_bare_tcp_connect_logs_one_line(server: viser.ViserServer, caplog: pyt
     failed = [r for r in caplog.records if "handshake failed" in r.getMessage()]
     assert all(r.exc_info is None and "\n" not in r.getMessage() for r in failed)
     assert "from 127.0.0.1" in failed[0].getMessage() and "HTTP request line" in failed[0].getMessage()
+    assert "Traceback" not in caplog.text
+
+
+# --- 12: messages viser cannot decode ---------------------------------------------------------------
+
+_CAMERA = {"type": "ViewerCameraMessage", "wxyz": [1, 0, 0, 0], "position": [0, 0, 3], "fov": 0.9, "near": 0.01,
+           "far": 100.0, "image_height": 600, "image_width": 800, "look_at": [0, 0, 0], "up_direction": [0, 0, 1]}
+_CLICK = {"type": "SceneNodeClickMessage", "name": "/arm", "instance_index": None, "ray_origin": [0, 0, 0],
+          "ray_direction": [0, 0, 1], "screen_pos": [0.5, 0.5]}
+MALFORMED: dict[str, tuple[bytes | str, str]] = {  # kind: (the frame, a word of its line)
+    "no_updates": (msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": "x"}), "'updates'"),
+    "unknown_type": (msgspec.msgpack.encode({"type": "NoSuchMessage"}), "unknown type 'NoSuchMessage'"),
+    "no_type": (msgspec.msgpack.encode({"uuid": "x"}), "without a type"),
+    "a_list": (msgspec.msgpack.encode([1, 2, 3]), "a msgpack list"),
+    "an_int": (msgspec.msgpack.encode(7), "a msgpack int"),
+    "extra_field": (msgspec.msgpack.encode({**_CAMERA, "extra": 1}), "'extra'"),
+    "short_camera": (msgspec.msgpack.encode({"type": "ViewerCameraMessage", "wxyz": [1, 0, 0, 0]}),
+                     "ViewerCameraMessage viser cannot read"),
+    "click_without_modifier": (msgspec.msgpack.encode(_CLICK), "SceneNodeClickMessage viser cannot read"),
+    "text_frame": ("not binary", "a text frame"),
+    "not_msgpack": (b"\xc1\xc1\xc1", "not msgpack"),
+}
+MALFORMED_REPEATS = 25  # of each kind: unguarded, the first one closed the client with 1011
+
+
+def _viser_client(port: int) -> Any:
+    return websockets.sync.client.connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], max_size=None,
+                                          compression=None)
+
+
+def _still_served(ws: Any) -> None:
+    """The client's connection is open and viser still reads it: a valid message, then a ping answered."""
+    ws.send(msgspec.msgpack.encode(_CAMERA))
+    assert ws.ping().wait(TIMEOUT)
+
+
+def _dropped_lines(caplog: pytest.LogCaptureFixture) -> list[str]:
+    """The guard's "dropped" lines, once the first is there and the rest of the frames had time to land
+    (viser dispatches each frame in a task of its own, after the ping is answered)."""
+    poll(lambda: [line for line in guard_lines(caplog) if "dropped" in line], TIMEOUT)
+    time.sleep(0.5)
+    return [line for line in guard_lines(caplog) if "dropped" in line]
+
+
+@pytest.mark.parametrize("kind", list(MALFORMED))
+def test_a_malformed_message_is_one_line_and_the_client_stays(server: viser.ViserServer, kind: str,
+                                                              caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.INFO)
+    frame, said = MALFORMED[kind]
+    with _viser_client(server.get_port()) as ws:
+        for _ in range(MALFORMED_REPEATS):
+            ws.send(frame)
+        _still_served(ws)
+        lines = _dropped_lines(caplog)
+        assert len(lines) == 1 and said in lines[0] and "\n" not in lines[0]
+    assert not [r for r in caplog.records if r.exc_info is not None]
+    assert "Traceback" not in caplog.text and "connection handler failed" not in caplog.text
+
+
+def test_malformed_messages_of_every_kind_from_one_client_are_one_line(server: viser.ViserServer,
+                                                                       caplog: pytest.LogCaptureFixture) -> None:
+    caplog.set_level(logging.INFO)
+    started = time.monotonic()
+    with _viser_client(server.get_port()) as ws:
+        for _ in range(MALFORMED_REPEATS):
+            for frame, _ in MALFORMED.values():
+                ws.send(frame)
+        _still_served(ws)
+        lines = _dropped_lines(caplog)
+        assert time.monotonic() - started < MALFORMED_WINDOW_S  # else a second line would be due
+        assert len(lines) == 1
     assert "Traceback" not in caplog.text
