@@ -308,6 +308,7 @@ def _check_plant(cfg: SimConfig) -> None:
             or not cfg.torque_rate_limit > 0.0:
         raise ConfigError("torque_rate_limit", cfg.torque_rate_limit, "must be > 0 N·m/s (inf: none)")
     if cfg.torque_limit is not None:
+        _no_booleans(cfg.torque_limit, "torque_limit")
         try:
             limits = np.asarray(cfg.torque_limit, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError) as exc:
@@ -326,8 +327,21 @@ def _finite(cfg: SimConfig, *names: str) -> None:
             raise ConfigError(name, value, "must be finite")
 
 
+def _no_booleans(value: object, field: str) -> None:
+    """ConfigError if ``value`` is, or holds, a boolean: numpy (and ``float()``) would take true for 1 and false
+    for 0, so that TOML's ``torque_limit = [true, 1.0]`` became 1 N·m."""
+    def has(v: object) -> bool:
+        if isinstance(v, (bool, np.bool_)):
+            return True
+        return isinstance(v, (tuple, list)) and any(has(item) for item in v)
+
+    if has(value):
+        raise ConfigError(field, value, "must be numbers, not true or false")
+
+
 def _numbers(value: object, field: str, sizes: tuple[int, ...] | None = None) -> np.ndarray:
     """``value`` as a vector of finite numbers (of one of ``sizes``, when given), or ConfigError."""
+    _no_booleans(value, field)
     try:
         v = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -341,6 +355,7 @@ def _numbers(value: object, field: str, sizes: tuple[int, ...] | None = None) ->
 
 
 def _vector(value: object, field: str) -> np.ndarray:
+    _no_booleans(value, field)
     try:
         v = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:

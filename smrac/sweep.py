@@ -84,6 +84,11 @@ class Axis:
     values: tuple[float, ...]
 
 
+# Fields a random axis cannot draw (SimConfig refuses all but a few values), with what they take: each draw would
+# be a "config error" row, and the sweep would exit 0.
+_DISCRETE = {"sensor_seed": "whole numbers", "elbow": "+1 or -1"}
+
+
 @dataclasses.dataclass(frozen=True)
 class RandomAxis:
     """A random axis: a swept field drawn uniformly from [low, high] by the sweep's sampler."""
@@ -158,6 +163,10 @@ class Sweep:
             for value in axis.values:
                 self._check(axis.field, value, "grid")
         for r in self.random:
+            if r.field in _DISCRETE:  # its ends may be valid, every draw between them is not
+                raise ConfigError(f"random {r.field}", f"{r.low:g}:{r.high:g}",
+                                  f"takes {_DISCRETE[r.field]} only, and a random axis draws any number between "
+                                  f"LOW and HIGH: give its values with --grid {r.field}=V1,V2,...")
             self._check(r.field, r.low, "random")
             self._check(r.field, r.high, "random")
         for name in self.forces:  # a file is read now, so that a bad one fails before the sweep starts

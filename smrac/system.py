@@ -183,6 +183,10 @@ def build(config: SimConfig) -> System:
         raise ConfigError("x_d", tuple(config.x_d), "needs 2 numbers for the planar two-link arm")
     if len(config.sensor_bias) != 2:
         raise ConfigError("sensor_bias", tuple(config.sensor_bias), "needs 2 numbers for the planar two-link arm")
+    if config.posture is not None:  # refused, not ignored
+        raise ConfigError("posture", tuple(config.posture), "is a redundant chain's null-space task, and the "
+                                                            "two-link arm has none (its closed form fixes q by x): "
+                                                            "drop --posture")
     _check_workspace(config, arm)
     warnings = _singular_box_warnings(config, arm)
     plan = controllers.plan(config, arm)

@@ -21,7 +21,7 @@ from smrac.cli._commands import EXIT_FAILED, cmd_bench, cmd_certify, cmd_run
 from smrac.cli._compare import add_compare_arguments, cmd_compare
 from smrac.cli._dashboard import PROG as DASHBOARD_PROG
 from smrac.cli._dashboard import add_dashboard_arguments, cmd_dashboard
-from smrac.cli._flags import _number, add_config_arguments, config_from_args, load_toml
+from smrac.cli._flags import _number, add_config_arguments, add_field_arguments, config_from_args, load_toml
 from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, fail, format_summary, summary_json
 from smrac.cli._sweep import add_sweep_arguments, cmd_sweep
 from smrac.cli._worst import add_worst_arguments, cmd_worst
@@ -100,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                    "pinocchio's dynamics terms on the same states")
     bench.add_argument("--urdf", default=None, help="time the arm of this URDF (with --ee-frame)")
     bench.add_argument("--ee-frame", dest="ee_frame", default=None, help="the URDF's end-effector link")
+    add_field_arguments(bench, ("x_d", "limit"))  # an arm whose reach is not the two-link's needs its own box
     bench.add_argument("--sweep", action="store_true",
                        help="instead: µs per scenario-step per core of a batch on 1 and 2 threads, the scaling, "
                             "and a local Dask cluster's overhead (with Dask installed)")

@@ -319,7 +319,8 @@ def _bench_arm(args: argparse.Namespace) -> int:
     from smrac.bench import bench_arm
     from smrac.cli._flags import config_from_args
 
-    config = config_from_args(argparse.Namespace(arm=args.arm, urdf=args.urdf, ee_frame=args.ee_frame))
+    config = config_from_args(argparse.Namespace(arm=args.arm, urdf=args.urdf, ee_frame=args.ee_frame,
+                                                 x_d=args.x_d, limit=args.limit))
     r = bench_arm(config, repeats=args.repeats)
     if args.json:
         print(json.dumps(finite_json(r.as_dict()), allow_nan=False))

@@ -51,11 +51,16 @@ def _help(field: dataclasses.Field[Any]) -> str:
 def add_config_arguments(p: argparse.ArgumentParser, skip: tuple[str, ...] = ()) -> None:
     """One flag per SimConfig field marked ``flag`` (but the fields in ``skip``, which the command
     defines its own way), plus ``--config FILE.toml``."""
-    hints = typing.get_type_hints(SimConfig)
     g = p.add_argument_group("parameters (override --config)")
     g.add_argument("--config", metavar="FILE.toml", help="any SimConfig field, as TOML")
+    add_field_arguments(g, tuple(f.name for f in config_fields() if f.name not in skip))
+
+
+def add_field_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup, names: tuple[str, ...]) -> None:
+    """The flags of the SimConfig fields ``names``, each as every command defines it (its help, unit, type)."""
+    hints = typing.get_type_hints(SimConfig)
     for field in config_fields():
-        if field.name in skip:
+        if field.name not in names:
             continue
         kind = hints[field.name]
         options: dict[str, Any] = {"help": _help(field), "dest": field.name}
@@ -70,7 +75,7 @@ def add_config_arguments(p: argparse.ArgumentParser, skip: tuple[str, ...] = ())
                            metavar=tuple(n.upper() for n in "xyz"[: len(typing.get_args(kind))]))
         else:  # str | None: a path
             options["type"] = str
-        g.add_argument(_flag(field), **options)
+        p.add_argument(_flag(field), **options)
 
 
 def config_from_args(args: argparse.Namespace, **extra: Any) -> SimConfig:
