@@ -13,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from smrac.layout import AXIS_NAMES as AXES  # x, y and z: a planar arm's readout has two
+from smrac.text import one_line
 
 REGION_NAMES = {1: "1 · compliant", 2: "2 · stiff"}
 VIOLATION_TOLERANCE = 0.0  # [m] any positive excess over L is reported, never rounded away
@@ -134,8 +135,8 @@ def format_readout(snap: ReadoutSnapshot) -> str:
         f"end-effector: {violation_text(snap.ee_violation, 'the box')}",
         filter_text(snap),
         ("**CQLF** ✓ " if snap.cqlf_ok else "**CQLF** ✗ ") + snap.cqlf_message,
-        *snap.notes,
-        *(f"**⚠ Warning:** {warning}" for warning in snap.warnings),
+        *map(one_line, snap.notes),  # a name from a file inside may hold a newline: one line each
+        *(f"**⚠ Warning:** {one_line(warning)}" for warning in snap.warnings),
     ]
     return "  \n".join(lines)
 
@@ -145,6 +146,6 @@ def format_error(snap: ReadoutSnapshot) -> str | None:
     if not snap.error:
         return None
     return (
-        f"**⛔ The simulation stopped:** {snap.error}  \n"
+        f"**⛔ The simulation stopped:** {one_line(snap.error)}  \n"
         "It is paused; the server is still up. Press **Reset** to recover."
     )

@@ -35,6 +35,7 @@ from smrac.model import Model
 from smrac.robot.chain import Chain, ChainArrays
 from smrac.robot.dynamics import ABA_COLUMNS, TERMS_COLUMNS, chain_terms
 from smrac.step import _chain_rk4
+from smrac.text import printable
 from smrac.tracking import SAMPLES, TrackingCertificate, _radii, fixed_point
 
 if TYPE_CHECKING:
@@ -180,9 +181,9 @@ class ChainBounds:
         """No wall is moved on a chain: the torque must fit over the whole box."""
         bound, _ = self.torque(region, speed, accel, f_meas)
         j = int(np.argmax(bound / np.asarray(self.limits)))
-        return None, (f"joint {j + 1} of {self.probe.chain.name} may need {bound[j]:.4g} N·m, beyond its limit "
-                      f"{self.limits[j]:g} N·m, to follow commands of {accel:.3g} m/s² at {speed:.3g} m/s over the "
-                      "box (sampled configurations; a smaller accel_limit, F_max or box may fit)")
+        return None, (f"joint {j + 1} of {printable(self.probe.chain.name)} may need {bound[j]:.4g} N·m, beyond "
+                      f"its limit {self.limits[j]:g} N·m, to follow commands of {accel:.3g} m/s² at {speed:.3g} m/s "
+                      "over the box (sampled configurations; a smaller accel_limit, F_max or box may fit)")
 
     def residuals(self, region: tuple[float, float], speed: float, accel: float,
                   sensor_error: float) -> tuple[float, float, tuple[float, ...]]:

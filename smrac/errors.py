@@ -7,6 +7,8 @@ and the dashboard can show it as it is.
 
 from __future__ import annotations
 
+from smrac.text import one_line
+
 __all__ = ["ClusterError", "ConfigError", "CqlfError", "SimulationError", "SmracError", "UrdfError"]
 
 
@@ -27,7 +29,8 @@ class ConfigError(SmracError, ValueError):
         self.field = field
         self.value = value
         self.reason = reason
-        super().__init__(f"{field} = {_short(value)}: {reason}")
+        # one line whatever a name from a file inside field or reason holds (smrac.text)
+        super().__init__(f"{one_line(field)} = {_short(value)}: {one_line(reason)}")
 
 
 class UrdfError(ConfigError):

@@ -18,6 +18,7 @@ from smrac.config import SimConfig
 from smrac.controllers import certified_partition, certified_walls
 from smrac.errors import ConfigError
 from smrac.system import arm_chain, arm_geometry, chain_probe
+from smrac.text import printable
 
 __all__ = ["CHAIN_ASSUMPTIONS", "FILTER_ASSUMPTIONS", "SafetyReport", "safety_report"]
 
@@ -127,7 +128,7 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
                      f"{cert.threshold:.5g} m{phi_note} and stays within {cert.position_bound:.6g} m while the "
                      "filter is idle")
         if probe is not None:
-            guarantee += (f"; on {probe.chain.name} the torque and the residual are bounded over "
+            guarantee += (f"; on {printable(probe.chain.name)} the torque and the residual are bounded over "
                           f"{probe.configurations.shape[0] * probe.configurations.shape[1]} sampled configurations "
                           "of the box (see 'sampled, not proven')")
     searched = search_box and not on_chain

@@ -47,6 +47,7 @@ from smrac.robot.catalog import resolve_arm
 from smrac.robot.chain import Chain, load_chain
 from smrac.robot.dynamics import forward_kinematics
 from smrac.step import MIN_DET_J
+from smrac.text import printable
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
 from smrac.workspace import BoxCover, check_box, inverse_kinematics, task_axes
 
@@ -369,9 +370,11 @@ def _chain_setup(config: SimConfig, chain: Chain) -> _ChainSetup:
     n_axes = task_axes(chain)
     if len(config.x_d) != n_axes:
         kind = "a spatial" if n_axes == 3 else "a planar"
-        raise ConfigError("x_d", tuple(config.x_d), f"needs {n_axes} numbers for {kind} arm ({chain.name})")
+        raise ConfigError("x_d", tuple(config.x_d),
+                          f"needs {n_axes} numbers for {kind} arm ({printable(chain.name)})")
     if len(config.sensor_bias) not in (2, n_axes):
-        raise ConfigError("sensor_bias", tuple(config.sensor_bias), f"needs {n_axes} numbers for {chain.name}")
+        raise ConfigError("sensor_bias", tuple(config.sensor_bias),
+                          f"needs {n_axes} numbers for {printable(chain.name)}")
     seed = home_posture(config, chain)
     orient = n_axes == 3 and chain.n >= 6  # the orientation is held where the arm has joints enough for it
     q0, R_home, cover = _reach(chain, tuple(float(v) for v in config.x_d), float(config.limit),
@@ -399,7 +402,7 @@ def _reach(chain: Chain, x_d: tuple[float, ...], limit: float, seed: tuple[float
     if q0 is None:
         home = ", ".join(f"{v:.3g}" for v in forward_kinematics(chain, np.asarray(seed))[0][:len(x_d)])
         hint = f"its end-effector is at ({home}) m there: try --x-d {home.replace(',', '')}"
-        raise ConfigError("x_d", x_d, f"is out of {chain.name}'s reach from its home posture ({hint})")
+        raise ConfigError("x_d", x_d, f"is out of {printable(chain.name)}'s reach from its home posture ({hint})")
     try:
         cover = check_box(chain, q0, target, limit, R_target)
     except ConfigError as exc:
@@ -427,7 +430,7 @@ def _build_chain(config: SimConfig, chain: Chain) -> System:
     model = setup.model(config, fields)
     n_axes, cover = setup.n_axes, setup.cover
     task = f"{n_axes} task axes" + (" and the orientation" if setup.orient else "")
-    notes = (f"{chain.name}: {chain.n} joints, {task}; the box is covered by sampling "
+    notes = (f"{printable(chain.name)}: {chain.n} joints, {task}; the box is covered by sampling "
              f"({cover.samples} points reached, σ_min(J) = {cover.sigma_min:.3g} m), not proven",
              *([f"limit = {config.limit:g} {cover.singular_text()}: only the runtime stop guards it there "
                 "(--singular-box refuse rejects such a box)"] if cover.near_singular else []), *chain.notes)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import unicodedata
 
-__all__ = ["NAME_LIMIT", "printable"]
+__all__ = ["NAME_LIMIT", "one_line", "printable"]
 
 NAME_LIMIT = 80  # characters of a name shown; a longer one is cut, ending in "…"
 # Cc: C0, DEL and C1 controls; Cf: format characters (bidi overrides, zero-width); Zl, Zp: U+2028, U+2029;
@@ -28,8 +28,14 @@ def printable(name: object, limit: int = NAME_LIMIT) -> str:
     >>> printable("a\\x85b\\u2028c")
     'a\\\\x85b\\\\u2028c'
     """
-    text = "".join(_escape(c) if unicodedata.category(c) in _ESCAPED else c for c in str(name))
+    text = one_line(name)
     return text if len(text) <= limit else text[: max(limit - 1, 0)] + "…"
+
+
+def one_line(text: object) -> str:
+    """``text`` with every control, format and line-separator character escaped, uncut: a message that
+    may quote a name, printed as the one line it is meant to be (``"a\\nb"`` for ``"a\nb"``)."""
+    return "".join(_escape(c) if unicodedata.category(c) in _ESCAPED else c for c in str(text))
 
 
 def _escape(c: str) -> str:

@@ -8,6 +8,8 @@ import sys
 import time
 from typing import Any
 
+from smrac.text import one_line
+
 __all__ = ["EXIT_CLUSTER", "EXIT_USAGE", "ProgressBar", "fail", "finite_json", "format_summary", "json_default",
            "summary_json"]
 
@@ -17,8 +19,9 @@ EXIT_CLUSTER = 3
 
 
 def fail(message: str, prog: str = "smrac") -> int:
-    """Print ``PROG: error: MESSAGE`` (one line) on stderr and return exit status 2."""
-    print(f"{prog}: error: {message}", file=sys.stderr)
+    """Print ``PROG: error: MESSAGE`` (one line: control characters in it escaped) on stderr and return
+    exit status 2."""
+    print(f"{prog}: error: {one_line(message)}", file=sys.stderr)
     return EXIT_USAGE
 
 
