@@ -22,7 +22,7 @@ from smrac.errors import UrdfError
 from smrac.robot.meshes import resolve_mesh
 from smrac.text import printable
 
-__all__ = ["PLAIN_RADIUS", "Geometry", "drawable", "lxml_root", "notes_line", "plain_everywhere"]
+__all__ = ["PLAIN_RADIUS", "Geometry", "bare", "drawable", "lxml_root", "notes_line"]
 
 Geometry = Literal["visual", "collision"]
 PLAIN_RADIUS = 0.03  # [m] the sphere drawn for what cannot be drawn: small beside any link, visible
@@ -56,14 +56,25 @@ def drawable(root: ElementTree.Element, urdf_dir: pathlib.Path, package_dirs: Se
     return root, "collision", notes + [note for note, mesh in visual if mesh] + [note for note, _ in collision]
 
 
-def plain_everywhere(root: ElementTree.Element) -> ElementTree.Element:
-    """A copy of ``root`` with every mesh a plain shape (for meshes that failed to load all the same)."""
+def bare(root: ElementTree.Element) -> ElementTree.Element:
+    """A copy of ``root`` with only what places and shapes the links: every mesh a plain shape, no material,
+    and no joint ``<limit>``, ``<dynamics>``, ``<calibration>``, ``<safety_controller>`` or ``<mimic>``
+    (for a file yourdfpy fails on as given: a broken mesh file, a colour it cannot convert, a number it
+    reads where the run's reader does not)."""
     root = copy.deepcopy(root)
     for kind in ("visual", "collision"):
         for e, _ in _elements(root, kind):
             geometry = e.find("geometry")
             if geometry is not None and geometry.find("mesh") is not None:
                 _make_plain(geometry)
+            for material in e.findall("material"):
+                e.remove(material)
+    for material in root.findall("material"):
+        root.remove(material)
+    for joint in root.findall("joint"):
+        for tag in ("limit", "dynamics", "calibration", "safety_controller", "mimic"):
+            for child in joint.findall(tag):
+                joint.remove(child)
     return root
 
 
@@ -117,6 +128,14 @@ def _fix(e: ElementTree.Element, link: str, kind: str, urdf_dir: pathlib.Path,
          package_dirs: Sequence[os.PathLike[str]]) -> tuple[str, bool] | None:
     """Check one ``<visual>`` or ``<collision>``; when it cannot be drawn, make it a plain sphere and say why
     (and whether it was a mesh)."""
+    origin = e.find("origin")
+    if origin is not None and (problem := _origin_problem(origin)) is not None:  # viser cannot place NaN
+        e.remove(origin)  # at the link's own frame, and drawn plain: where it was meant to be is unknown
+        geometry = e.find("geometry")
+        if geometry is None:
+            geometry = ElementTree.SubElement(e, "geometry")
+        _make_plain(geometry)
+        return f"link {printable(link)!r} {kind}: {problem}", False
     geometry = e.find("geometry")
     shapes = [] if geometry is None else list(geometry)
     mesh = bool(shapes) and shapes[0].tag == "mesh"
@@ -176,6 +195,15 @@ def _primitive_problem(shape: ElementTree.Element) -> str | None:
         text = shape.get(attribute)
         if text is None or not _numbers(text.replace(",", " "), (count,), positive=True):
             return f"<{shape.tag} {attribute}> = {printable(text)!r}: is not {count} positive finite number(s)"
+    return None
+
+
+def _origin_problem(origin: ElementTree.Element) -> str | None:
+    """Why an ``<origin>`` cannot place a shape (xyz and rpy: 3 finite numbers each, default 0), or None."""
+    for attribute in ("xyz", "rpy"):
+        text = origin.get(attribute)
+        if text is not None and not _numbers(text, (3,), positive=False):
+            return f"<origin {attribute}> = {printable(text)!r}: is not 3 finite numbers; drawn at the link's frame"
     return None
 
 

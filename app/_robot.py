@@ -18,7 +18,8 @@ plain shape (:data:`PLAIN_RADIUS` sphere), said in one line (:attr:`ArmVisual.no
   with visuals and no collision gets a plain shape;
 - a collision mesh refused or missing, an unknown or empty ``<geometry>``, a primitive with a size that
   is not a positive finite number: a plain shape in its place;
-- meshes that fail to load all the same (a broken file): every mesh of the arm a plain shape;
+- a file yourdfpy fails on all the same (a broken mesh file, a colour it cannot convert, a joint limit
+  it reads where the run's reader does not): drawn bare, every mesh plain and no material or limit;
 - a ``<mimic>`` that names no moving joint of the URDF, or sits on one of the loop's own joints (which
   the loop moves independently): dropped, so that the joint follows q.
 """
@@ -35,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 import yourdfpy
 
-from app._drawable import PLAIN_RADIUS, Geometry, drawable, lxml_root, notes_line, plain_everywhere
+from app._drawable import PLAIN_RADIUS, Geometry, bare, drawable, lxml_root, notes_line
 from smrac.errors import UrdfError
 from smrac.robot import meshes
 from smrac.text import printable
@@ -113,11 +114,12 @@ def load_arm_visual(urdf_path: pathlib.Path, package_dirs: Sequence[pathlib.Path
         urdf = _load(root, geometry, handler)
     except UrdfError:
         raise
-    except Exception as exc:  # a mesh file that trimesh fails on: draw every mesh plain
-        logging.getLogger(__name__).debug("meshes of %s failed to load", urdf_path, exc_info=True)
-        notes.append(f"its meshes failed to load ({type(exc).__name__}: {printable(exc)}); all drawn plain")
+    except Exception as exc:  # a broken mesh file, a colour or a number yourdfpy fails on: draw it bare
+        logging.getLogger(__name__).debug("yourdfpy failed on %s", urdf_path, exc_info=True)
+        notes.append(f"yourdfpy cannot load it as given ({type(exc).__name__}: {printable(exc)}); every mesh "
+                     "drawn plain, without materials")
         try:
-            urdf = _load(plain_everywhere(root), geometry, handler)
+            urdf = _load(bare(root), geometry, handler)
         except Exception as again:  # what yourdfpy refuses that the run's reader accepts
             raise UrdfError("urdf", str(urdf_path), f"cannot be drawn ({type(again).__name__}: "
                             f"{printable(again)})") from again
