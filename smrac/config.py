@@ -154,6 +154,10 @@ class SimConfig:
                                                default_text="the initial configuration")
     posture_kp: float = _param(25.0, "K_p of the posture task (redundant arms)", "1/s²")
     posture_kd: float = _param(10.0, "K_d of the posture task (redundant arms)", "1/s")
+    joint_allowance: float = _param(0.5, "the certified controller on a chain: how far past the range of the "
+                                         "box's sampled configurations its joints may go; the certificate "
+                                         "covers the self-motion over that range and the run stops at its edge",
+                                    "rad")
     orient_kp: float = _param(400.0, "K_p of a spatial arm's orientation task", "1/s²")
     orient_kd: float = _param(40.0, "K_d of a spatial arm's orientation task", "1/s")
     accel_limit: float = _param(10.0, "the certified controller's cap on |ẍ_r| per axis; the certificate "
@@ -165,7 +169,7 @@ class SimConfig:
                 "spring_d", "f_max", "elbow", "brake_decel", "inner_margin", "payload", "plant_mass_scale",
                 "joint_damping", "joint_friction", "armature", "sensor_noise", "sensor_cutoff", "sensor_deadband",
                 "sensor_seed", "payload_max", "mass_tolerance", "sensor_error", "accel_limit", "speed_limit",
-                "posture_kp", "posture_kd", "orient_kp", "orient_kd")
+                "posture_kp", "posture_kd", "orient_kp", "orient_kd", "joint_allowance")
         _check_plant(self)
         if self.urdf is not None and not isinstance(self.urdf, str):
             raise ConfigError("urdf", self.urdf, "must be a path (text)")
@@ -174,7 +178,7 @@ class SimConfig:
                 raise ConfigError(name, getattr(self, name), "must be a name (text)")
         if self.arm is not None and self.urdf is not None:
             raise ConfigError("arm", self.arm, f"names an arm, and urdf = {self.urdf!r} another: give one of them")
-        for name in ("posture_kp", "posture_kd", "orient_kp", "orient_kd"):
+        for name in ("posture_kp", "posture_kd", "orient_kp", "orient_kd", "joint_allowance"):
             if getattr(self, name) < 0.0:
                 raise ConfigError(name, getattr(self, name), "must be >= 0")
         if self.posture is not None:

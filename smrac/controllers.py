@@ -174,6 +174,9 @@ def plan(config: SimConfig, arm: ArmGeometry | ChainProbe | None) -> ControllerP
         if arm is None:
             raise ConfigError("controller", name, "needs the arm's probe for its end-effector certificate "
                                                   "(smrac.system.chain_probe)")
+        sensor = sensor_failure(config)
+        if sensor is not None:  # a measurement the certificate does not bound is refused, not run uncovered
+            raise ConfigError("sensor_error", config.sensor_error, f"controller {name}: {sensor}")
         walls, tracking = certified_walls(config, arm)
         if not tracking.holds:
             raise ConfigError("controller", name, f"has no end-effector certificate here: {tracking.failures[0]} "
@@ -220,10 +223,43 @@ def certified_walls(config: SimConfig, arm: ArmGeometry | ChainProbe) -> tuple[t
 #: The fields the end-effector certificate depends on (the plant's actual payload, mass scale and sensor
 #: are not among them: it covers the declared ones, and :func:`uncovered` says when a run's are beyond).
 _TRACKING_FIELDS = ("arm", "urdf", "ee_frame", "posture", "posture_kp", "posture_kd", "orient_kp", "orient_kd",
+                    "joint_allowance",
                     "plane", "x_d", "kp", "kd", "dt", "limit", "inner_margin", "brake_decel", "accel_limit",
                     "speed_limit", "f_max", "sensor_error", "payload_max", "mass_tolerance", "armature",
                     "joint_damping", "joint_friction", "torque_limit", "torque_rate_limit", "elbow")
 _TRACKING: dict[tuple[object, ...], tuple[tuple[tuple[float, float], ...], TrackingCertificate]] = {}
+
+
+#: A declared bound is met within rounding: 1.1 − 1 is 0.10000000000000009 in binary floating point.
+_DECLARED_SLACK = 1e-9
+
+
+def sensor_reach(config: SimConfig) -> tuple[float, str]:
+    """(the largest |F_meas − F| [N] the sensor model can give before the controller's saturation, how): the
+    bias's norm, plus the deadband (it zeroes |F| below it), plus, with a low-pass, 2 F_max (the filter's
+    output is a weighted mean of past forces, all within the F_max ball, so it lags a force that jumps by at
+    most the ball's diameter); inf with noise (Gaussian: no bound)."""
+    parts, reach = [], math.hypot(*config.sensor_bias)
+    if reach > 0.0:
+        parts.append(f"bias {reach:.3g} N")
+    if config.sensor_deadband > 0.0:
+        reach += config.sensor_deadband
+        parts.append(f"deadband {config.sensor_deadband:g} N")
+    if config.sensor_cutoff > 0.0:
+        reach += 2.0 * config.f_max
+        parts.append(f"the {config.sensor_cutoff:g} Hz low-pass's lag ≤ 2 F_max = {2.0 * config.f_max:g} N")
+    if config.sensor_noise > 0.0:
+        return math.inf, f"noise σ = {config.sensor_noise:g} N (Gaussian: no bound)"
+    return reach, " + ".join(parts)
+
+
+def sensor_failure(config: SimConfig) -> str | None:
+    """Why the declared sensor_error does not cover the sensor model, or None when it does."""
+    reach, how = sensor_reach(config)
+    if reach <= config.sensor_error + _DECLARED_SLACK:
+        return None
+    return (f"the sensor's error can reach {reach:.4g} N ({how}), beyond sensor_error = {config.sensor_error:g} N: "
+            "declare it (--sensor-error) or drop the setting")
 
 
 def uncovered(config: SimConfig) -> tuple[str, ...]:
@@ -232,18 +268,12 @@ def uncovered(config: SimConfig) -> tuple[str, ...]:
     if config.payload > config.payload_max:
         out.append(f"the plant's payload {config.payload:g} kg is beyond payload_max = {config.payload_max:g} kg: "
                    "the certificate does not cover this run")
-    if abs(config.plant_mass_scale - 1.0) > config.mass_tolerance:
+    if abs(config.plant_mass_scale - 1.0) > config.mass_tolerance + _DECLARED_SLACK:
         out.append(f"the plant's mass scale {config.plant_mass_scale:g} is beyond 1 ± mass_tolerance = "
                    f"1 ± {config.mass_tolerance:g}: the certificate does not cover this run")
-    bias = math.hypot(*config.sensor_bias)
-    if config.sensor_noise > 0.0 or bias > 0.0 or config.sensor_cutoff > 0.0 or config.sensor_deadband > 0.0:
-        reach = bias + config.sensor_deadband + 4.0 * math.sqrt(len(config.x_d)) * config.sensor_noise
-        if reach > config.sensor_error:
-            out.append(f"the sensor's bias, deadband and 4σ noise reach {reach:.3g} N, beyond sensor_error = "
-                       f"{config.sensor_error:g} N: the certificate does not cover this run")
-        if config.sensor_cutoff > 0.0:
-            out.append("the sensor's low-pass lags a changing force: sensor_error must bound that lag too "
-                       "(the run's max_sensor_error measures it)")
+    sensor = sensor_failure(config)
+    if sensor is not None:
+        out.append(f"{sensor}: the certificate does not cover this run")
     return tuple(out)
 
 

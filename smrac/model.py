@@ -205,6 +205,10 @@ class Model(NamedTuple):
     orient_kd: float = 0.0  # [1/s]
     dls_threshold: float = 0.0  # [m²/kg]: below this eigenvalue of J M⁻¹ Jᵀ, Λ is damped
     dls_max: float = 0.0  # [m²/kg]: the damping's value at the singular point
+    # The certified controller on a chain (docs/safety.md, section 9): the joint range its certificate covers.
+    # The step stops the arm at its faces (LEFT_RANGE); ±inf (every other controller): no check.
+    joint_lo: tuple[float, ...] = (-math.inf,) * PAD_JOINTS  # (≥ n_joints,) [rad or m]
+    joint_hi: tuple[float, ...] = (math.inf,) * PAD_JOINTS
 
     @property
     def n_models(self) -> int:

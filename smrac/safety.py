@@ -15,7 +15,7 @@ from typing import Any
 
 from smrac import brake
 from smrac.config import SimConfig
-from smrac.controllers import certified_partition, certified_walls
+from smrac.controllers import certified_partition, certified_walls, sensor_failure, uncovered
 from smrac.errors import ConfigError
 from smrac.system import arm_chain, arm_geometry, chain_probe
 from smrac.text import printable
@@ -43,15 +43,28 @@ FILTER_ASSUMPTIONS = (
 #: What a chain's certificate samples where the two-link's has closed forms (docs/safety.md, section 9): it
 #: replaces the last of FILTER_ASSUMPTIONS.
 CHAIN_ASSUMPTIONS = (
-    "the arm stays on its initial configuration's IK branch, with the orientation (spatial arms with 6 or more "
-    "joints) at its target and the joint speed the law produces from rest (q̇ = J̄ ẋ, the dynamically "
-    "consistent inverse): the configurations of eqs. T5 and T9 are those; the posture task pulls the null "
-    "space back but nothing bounds its drift",
+    "the configurations of eqs. T5 and T9 are the box's rays from x_d on the initial configuration's IK branch "
+    "and, on a redundant arm, seeded points of the self-motion anywhere in the certified joint range (the range "
+    "of the rays and of the posture task's rest configurations at their points, widened by joint_allowance), "
+    "with the orientation (spatial arms with 6 or more joints) at its target "
+    "and the joint speed the law produces from rest (q̇ = J̄ ẋ, the dynamically consistent inverse)",
     "the box is reached at sampled points only (its corners, edge midpoints, face centres and 64 seeded points, "
-    "each by continuation along the ray from x_d): sampled, not proven",
+    "each by continuation along the ray from x_d; 48 seeded points of the self-motion): sampled, not proven",
     "the torque bound (eq. T9) is exact at each of those configurations over the envelope's commands, speeds "
     "and forces; along each ray it adds the largest step between neighbours, between rays nothing: sampled, "
     "not proven",
+)
+
+
+#: What a chain's run checks at every step, where no bound is proven (docs/safety.md, section 9).
+CHAIN_CHECKED = (
+    "every joint within the certified joint range: the step stops the arm (status 'the safety stop') before it "
+    "commands a torque at a configuration outside it, so every torque a run commands is at a configuration "
+    "the certificate's range holds",
+    "every commanded torque within its limit: the step stops the arm (the safety stop) before it applies one "
+    "that is not. The samples take the joint speed the law produces from rest (no null-space speed), which a "
+    "long run's self-motion does not keep: on the three-link, 60 s of bang-bang at F_max commanded up to 1.18 "
+    "τ_max inside the range before this check",
 )
 
 
@@ -73,6 +86,9 @@ class SafetyReport:
         assumptions: every assumption, the partition's and the end-effector's.
         sampled: on a chain, what of the certificate is sampled where the two-link's is derived (one line
             each; empty for the two-link arm).
+        checked: what the run checks at every step instead (one line each: a chain's joint range).
+        uncovered: what of this configuration's own plant lies outside the declared set (one line each): the
+            guarantee is for the declared set, not for this plant.
     """
 
     feasible: bool
@@ -87,6 +103,8 @@ class SafetyReport:
     failures: tuple[str, ...]
     assumptions: tuple[str, ...]
     sampled: tuple[str, ...] = ()
+    checked: tuple[str, ...] = ()
+    uncovered: tuple[str, ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
@@ -101,6 +119,9 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
     cert, raised = certified_partition(config)
     phi_note = "" if raised is None else f" (at φ = {raised:.4g}, the smallest that holds at dt = {config.dt:g} s)"
     failures: list[str] = [] if cert.feasible else [f"the switching surface: {cert.reason}"]
+    sensor = sensor_failure(config)
+    if sensor is not None:
+        failures.append(f"the sensor: {sensor}")
     walls: tuple[tuple[float, float], ...] = ()
     tracking: dict[str, Any] = {}
     tracked = None
@@ -140,7 +161,8 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
                         brake_decel=float(config.brake_decel), largest_box=largest, failures=tuple(failures),
                         assumptions=(*cert.assumptions, *(FILTER_ASSUMPTIONS[:-1] if on_chain else
                                                           FILTER_ASSUMPTIONS), *_plant_assumption(config)),
-                        sampled=CHAIN_ASSUMPTIONS if on_chain else ())
+                        sampled=CHAIN_ASSUMPTIONS if on_chain else (), checked=CHAIN_CHECKED if on_chain else (),
+                        uncovered=uncovered(config))
 
 
 def _plant_assumption(config: SimConfig) -> tuple[str, ...]:

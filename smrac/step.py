@@ -61,11 +61,15 @@ MIN_DET_J = 1e-2
 #: which the loop stops. Before it, the controller's damped least squares have taken over (smrac.controller).
 MIN_SIGMA_J = 1e-2
 
-OK, NO_REGION, NOT_FINITE, SINGULAR = 0, 1, 2, 3
+OK, NO_REGION, NOT_FINITE, SINGULAR, LEFT_RANGE, OVER_LIMIT = 0, 1, 2, 3, 4, 5
 STATUS = {OK: "ok", NO_REGION: "the reference state lies in no region of the partition",
           NOT_FINITE: "the state became non-finite",
           SINGULAR: f"the arm reached a singular configuration (|det J| < {MIN_DET_J} m², "
-                    f"or a chain's σ_min(J) < {MIN_SIGMA_J} m)"}
+                    f"or a chain's σ_min(J) < {MIN_SIGMA_J} m)",
+          LEFT_RANGE: "the safety stop: a joint left the range the certificate covers (the self-motion drifted "
+                      "past --joint-allowance); stopped before commanding a torque there",
+          OVER_LIMIT: "the safety stop: the command would pass a joint's torque limit, which the certificate's "
+                      "samples did not foresee; stopped before applying it"}
 
 
 
@@ -290,7 +294,7 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     chain's arrays (:data:`smrac.model.Arm`). ``hand_x, hand_y, hand_z`` [m]: the hand point coupled by
     the spring, NaN for none (``hand_z`` is read with 3 axes only). ``s`` and ``out`` may not alias.
     ``ws``: a chain's work arrays (:func:`chain_workspace`), overwritten; None: allocated in the step.
-    Status: OK, NO_REGION, NOT_FINITE or SINGULAR.
+    Status: OK, NO_REGION, NOT_FINITE, SINGULAR, LEFT_RANGE or OVER_LIMIT.
     """
     n = len(m.A_m)
     nj, na = m.n_joints, m.n_axes
@@ -314,6 +318,9 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
         chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, h, W)
         if _singular(J, na, G):
             return SINGULAR
+        for j in range(nj):  # the certified controller's monitor (±inf for the others): docs/safety.md, section 9
+            if not m.joint_lo[j] <= q[j] <= m.joint_hi[j]:
+                return LEFT_RANGE
         x, y, z = p[0], p[1], p[2]
         vx, vy, vz = 0.0, 0.0, 0.0
         for j in range(nj):
@@ -399,6 +406,8 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
         for j in range(nj):
             if not math.isfinite(tau[j]):
                 return NOT_FINITE
+            if m.joint_lo[0] > -math.inf and abs(tau[j]) > m.tau_max[j]:  # certified: its run-time check
+                return OVER_LIMIT
             applied[j] = actuate(m, s[act0 + j], j, tau[j])
             out[act0 + j] = applied[j]
             row[c_q + j], row[c_tau + j], row[c_tau_applied + j] = q[j], tau[j], applied[j]

@@ -49,7 +49,15 @@ from smrac.robot.dynamics import forward_kinematics
 from smrac.step import MIN_DET_J
 from smrac.text import printable
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
-from smrac.workspace import BoxCover, check_box, inverse_kinematics, task_axes
+from smrac.workspace import (
+    BoxCover,
+    check_box,
+    inverse_kinematics,
+    joint_range,
+    posture_rest,
+    self_motion,
+    task_axes,
+)
 
 __all__ = [
     "MAX_STEPS",
@@ -331,8 +339,37 @@ class _ChainSetup:
     limits: tuple[float, ...]
     gravity: NDArray[np.float64]
 
-    def model(self, config: SimConfig, fields: dict[str, Any]) -> Model:
+    @property
+    def redundant(self) -> bool:
+        """More joints than task rows: a self-motion the task does not fix."""
+        return self.chain.n > self.n_axes + (3 if self.orient else 0)
+
+    def joint_range(self, config: SimConfig) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The certified controller's joint range (smrac.workspace.joint_range): around the box's rays and,
+        on a redundant arm, the posture's rest configurations at their points."""
+        rests = None
+        if self.redundant:
+            rests = _posture_rests(self.chain, tuple(float(v) for v in self.cover.positions.reshape(-1)),
+                                   len(config.x_d), tuple(float(v) for v in self.posture),
+                                   tuple(self.R_home.reshape(-1)) if self.orient else None,
+                                   tuple(float(v) for v in self.q0))
+        return joint_range(self.chain, self.cover, float(config.joint_allowance), rests)
+
+    def range_fields(self, config: SimConfig, certified: bool) -> dict[str, Any]:
+        """The certified controller's joint-range monitor (docs/safety.md, section 9); none for the others."""
+        if not certified:
+            return {}
+        lo, hi = self.joint_range(config)
+        n = max(PAD_JOINTS, self.chain.n)
+        return dict(joint_lo=padded([float(v) for v in lo], n, -math.inf),
+                    joint_hi=padded([float(v) for v in hi], n, math.inf))
+
+    def model(self, config: SimConfig, fields: dict[str, Any], certified: bool | None = None) -> Model:
+        """The Model of ``config`` with the plan's ``fields``; ``certified`` (default: the configured
+        controller is): with the certified controller's joint range."""
         x_d = config.x_d
+        if certified is None:
+            certified = config.controller == "certified"
         return Model(
             l1=math.nan, l2=math.nan, m1=math.nan, m2=math.nan, g=0.0,
             xd_x=float(x_d[0]), xd_y=float(x_d[1]), xd_z=float(x_d[2]) if self.n_axes == 3 else 0.0,
@@ -342,7 +379,7 @@ class _ChainSetup:
             posture_kp=float(config.posture_kp), posture_kd=float(config.posture_kd),
             orient_on=self.orient, orient_target=tuple(float(v) for v in self.R_home.reshape(-1)),
             orient_kp=float(config.orient_kp), orient_kd=float(config.orient_kd),
-            dls_threshold=DLS_THRESHOLD, dls_max=DLS_MAX,
+            dls_threshold=DLS_THRESHOLD, dls_max=DLS_MAX, **self.range_fields(config, certified),
         )
 
     def probe(self, config: SimConfig) -> ChainProbe:
@@ -355,14 +392,25 @@ class _ChainSetup:
             if exc.field != "controller":
                 raise
             raise ConfigError("controller", config.controller, exc.reason) from None
+        if self.redundant and not (config.posture_kp > 0.0 and config.posture_kd > 0.0):
+            field = "posture_kp" if not config.posture_kp > 0.0 else "posture_kd"
+            raise ConfigError(field, getattr(config, field), f"leaves {printable(self.chain.name)}'s self-motion "
+                                                             "free: the certified controller needs a posture task "
+                                                             "(> 0) to keep it within the range its certificate covers")
         tolerance = max(float(config.mass_tolerance), 0.0)
         vertices = tuple((plant_chain(dataclasses.replace(config, payload=p, plant_mass_scale=s), self.chain), s, p)
                          for s in sorted({1.0 - tolerance, 1.0 + tolerance})
                          for p in sorted({0.0, max(float(config.payload_max), 0.0)}))
-        return ChainProbe(chain=self.chain, model=self.model(config, fields), ctrl=self.chain.arrays,
+        configurations, positions = self.cover.configurations, self.cover.positions
+        if self.redundant:  # the self-motion over the certified joint range, beside the box's rays
+            lo, hi = self.joint_range(config)
+            more, where = _self_motion(self.chain, tuple(float(v) for v in config.x_d), float(config.limit),
+                                       tuple(lo), tuple(hi), tuple(self.R_home.reshape(-1)) if self.orient else None)
+            configurations = np.concatenate([configurations, more])
+            positions = np.concatenate([positions, where])
+        return ChainProbe(chain=self.chain, model=self.model(config, fields, certified=True), ctrl=self.chain.arrays,
                           vertices=vertices, gravity=self.gravity, x_d=np.asarray(config.x_d, dtype=np.float64),
-                          configurations=self.cover.configurations, positions=self.cover.positions,
-                          limits=self.limits)
+                          configurations=configurations, positions=positions, limits=self.limits)
 
 
 def _chain_setup(config: SimConfig, chain: Chain) -> _ChainSetup:
@@ -388,6 +436,29 @@ def _chain_setup(config: SimConfig, chain: Chain) -> _ChainSetup:
     limits = plant.torque_limits(config, tuple(float(v) for v in chain.effort))
     gravity = np.array([0.0, -GRAVITY, 0.0] if config.plane == "vertical" else [0.0, 0.0, -GRAVITY])
     return _ChainSetup(chain, n_axes, q0, cover, orient, R_home, posture, limits, gravity)
+
+
+@functools.lru_cache(maxsize=32)
+def _posture_rests(chain: Chain, points: tuple[float, ...], na: int, posture: tuple[float, ...],
+                   R_target: tuple[float, ...] | None, q0: tuple[float, ...]) -> NDArray[np.float64]:
+    """smrac.workspace.posture_rest at each of ``points`` (flat, na a point), from q0; (k, n), read-only."""
+    R = None if R_target is None else np.asarray(R_target).reshape(3, 3)
+    target = np.asarray(points).reshape(-1, na)
+    found = [posture_rest(chain, x, np.asarray(q0), np.asarray(posture), R) for x in target]
+    out = np.array([q for q in found if q is not None]).reshape(-1, chain.n)
+    out.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=32)
+def _self_motion(chain: Chain, x_d: tuple[float, ...], limit: float, lo: tuple[float, ...], hi: tuple[float, ...],
+                 R_target: tuple[float, ...] | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """smrac.workspace.self_motion, once per arm, box and range (read-only arrays)."""
+    out = self_motion(chain, np.asarray(x_d), limit, np.asarray(lo), np.asarray(hi),
+                      None if R_target is None else np.asarray(R_target).reshape(3, 3))
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 @functools.lru_cache(maxsize=32)

@@ -25,9 +25,9 @@ from numpy.typing import NDArray
 from smrac.controller import orientation_error
 from smrac.errors import ConfigError
 from smrac.robot.chain import Chain
-from smrac.robot.dynamics import forward_kinematics, jacobian
+from smrac.robot.dynamics import forward_kinematics, jacobian, mass_matrix
 
-__all__ = ["BoxCover", "check_box", "inverse_kinematics", "task_axes"]
+__all__ = ["BoxCover", "check_box", "inverse_kinematics", "joint_range", "posture_rest", "self_motion", "task_axes"]
 
 Arr = NDArray[np.float64]
 _orientation_error = cast(Any, orientation_error).py_func  # plain numpy: IK runs once, no compile
@@ -166,3 +166,90 @@ def check_box(chain: Chain, q0: Arr, x_d: Arr, limit: float, R_target: Arr | Non
             if sigma < worst:
                 worst, where = sigma, tuple(float(v) for v in target)
     return BoxCover(len(points), worst, where, configurations, positions)
+
+
+#: Seeded groups of configurations on the self-motion of points of the box (:func:`self_motion`), each of
+#: CONTINUATION + 1 neighbours, beside the box's rays: the certificate's configurations of a chain.
+SELF_MOTION_GROUPS = 48
+#: [rad] the spread of a group's neighbours around its first configuration, before IK puts them back on the
+#: point's self-motion: the step along which the torque bound's Lipschitz margin is taken.
+SELF_MOTION_SPREAD = 0.15
+
+
+def posture_rest(chain: Chain, target: Arr, seed: Arr, posture: Arr, R_target: Arr | None,
+                 rounds: int = 40) -> Arr | None:
+    """The configuration at ``target`` (and ``R_target``) where a posture task toward ``posture`` comes to
+    rest: from ``seed``, alternately a step of ``posture − q`` projected on the law's dynamically consistent
+    null space (N = I − M⁻¹J_tᵀ(J_t M⁻¹ J_tᵀ)⁻¹J_t, smrac.controller.chain_torque) and IK back onto the target,
+    until the projected step is below 1e-6 rad: where N (posture − q) = 0, the posture task's rest."""
+    q = inverse_kinematics(chain, target, seed, R_target, iterations=100)
+    na = target.shape[0]
+    for _ in range(rounds):
+        if q is None:
+            return None
+        J = jacobian(chain, q)
+        rows = np.vstack([J[:na], J[3:]]) if R_target is not None else J[:na]
+        Minv_Jt = np.linalg.solve(mass_matrix(chain, q), rows.T)  # the law's dynamically consistent null space
+        N = np.eye(chain.n) - Minv_Jt @ np.linalg.solve(rows @ Minv_Jt, rows)
+        step = N @ (posture - q)
+        step *= min(1.0, MAX_IK_STEP / max(float(np.abs(step).max()), 1e-300))
+        if float(np.abs(step).max()) < 1e-6:
+            return q
+        q = inverse_kinematics(chain, target, q + step, R_target, iterations=100)
+    return q
+
+
+def joint_range(chain: Chain, cover: BoxCover, allowance: float, rests: Arr | None = None) -> tuple[Arr, Arr]:
+    """The certified joint range (lo, hi) (n,) [rad or m]: the range that the box's sampled configurations
+    and the posture's rest configurations at the same points (``rests``, (k, n)) span, widened by
+    ``allowance`` on each side, within the URDF's joint limits. The certified controller's step stops the
+    arm at its faces (smrac.step, LEFT_RANGE), so every configuration a certified run commands a torque at
+    lies in it; the certificate samples the self-motion over it (:func:`self_motion`)."""
+    q = cover.configurations.reshape(-1, chain.n)
+    if rests is not None and rests.size:
+        q = np.concatenate([q, rests.reshape(-1, chain.n)])
+    lo = np.maximum(q.min(axis=0) - allowance, chain.lower)
+    hi = np.minimum(q.max(axis=0) + allowance, chain.upper)
+    return lo, hi
+
+
+def self_motion(chain: Chain, x_d: Arr, limit: float, lo: Arr, hi: Arr, R_target: Arr | None,
+                groups: int = SELF_MOTION_GROUPS, seed: int = 1) -> tuple[Arr, Arr]:
+    """(configurations (groups, CONTINUATION + 1, n), positions (groups, CONTINUATION + 1, n_a)): seeded points
+    of the box, each reached by IK from a seed drawn uniformly in the joint range [lo, hi], then the group's
+    other members by IK from that configuration moved by SELF_MOTION_SPREAD at random: configurations on the
+    point's self-motion anywhere in the range, not only on the initial configuration's branch. A draw whose
+    IK fails or leaves the range is drawn again (at most 20 times a group; a group short of members repeats
+    its last). Sampled, not proven: a part of the self-motion no seed led to is not in the set."""
+    na, n = x_d.shape[0], chain.n
+    rng = np.random.default_rng(seed)
+    points = CONTINUATION + 1
+    configurations = np.empty((groups, points, n))
+    positions = np.empty((groups, points, na))
+
+    def inside(q: Arr | None) -> bool:
+        return q is not None and bool(np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9))
+
+    filled = 0
+    for _ in range(20 * groups):
+        if filled == groups:
+            break
+        target = x_d + limit * rng.uniform(-1.0, 1.0, na)
+        first = inverse_kinematics(chain, target, rng.uniform(lo, hi), R_target, iterations=100)
+        if not inside(first):
+            continue
+        assert first is not None
+        members = [first]
+        for _ in range(4 * (points - 1)):
+            if len(members) == points:
+                break
+            q = inverse_kinematics(chain, target, members[-1] + rng.normal(0.0, SELF_MOTION_SPREAD, n), R_target,
+                                   iterations=100)
+            if inside(q):
+                assert q is not None
+                members.append(q)
+        members += [members[-1]] * (points - len(members))
+        configurations[filled] = members
+        positions[filled] = target
+        filled += 1
+    return configurations[:filled], positions[:filled]

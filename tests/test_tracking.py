@@ -94,7 +94,7 @@ def test_the_issues_counterexamples_are_refused(argv: list[str], capsys: pytest.
 
 
 def test_certify_names_what_fails_and_by_how_much(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["certify", "--torque-limit", "60"]) in (0, 1)
+    assert main(["certify", "--torque-limit", "60"]) == 4  # the verdict's own exit status (EXIT_NOT_CERTIFIED)
     out = capsys.readouterr().out
     assert "safety (controller certified" in out and "does NOT hold" in out
     assert "fails:" in out and "N·m" in out

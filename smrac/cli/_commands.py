@@ -26,6 +26,9 @@ if TYPE_CHECKING:
 __all__ = ["EXIT_FAILED", "cmd_bench", "cmd_certify", "cmd_run"]
 
 EXIT_FAILED = 1
+#: smrac certify: the common Lyapunov matrix and the partition are valid, but the certified controller's
+#: guarantee does NOT hold here (a run of --controller certified would refuse it), so ``certify && run`` stops.
+EXIT_NOT_CERTIFIED = 4
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -218,7 +221,9 @@ def cmd_certify(args: argparse.Namespace) -> int:
         for warning in warnings:
             print(f"warning: {warning}")
         _print_safety(safety)
-    return 0 if used.feasible and partition_report["valid"] else EXIT_FAILED
+    if not (used.feasible and partition_report["valid"]):
+        return EXIT_FAILED
+    return 0 if safety.feasible else EXIT_NOT_CERTIFIED
 
 
 def _certify_figures(config: Any, progress: Any) -> tuple[Any, ...]:
@@ -252,6 +257,8 @@ def _print_safety(report: Any) -> None:
     p, t = report.partition, report.tracking
     verdict = ("holds on sampled configurations" if report.sampled else "holds") if report.feasible else "does NOT hold"
     print(f"safety (controller certified, F_max = {p['f_max']:g} N, dt = {p['dt']:g} s): {verdict}")
+    for line in report.uncovered:
+        print(f"  not covered: {line}")
     print(f"  partition: velocity gain c = 1/|λ_f| = {p['velocity_gain']:.6g} s, x* = F_max/K_2 = "
           f"{p['x_star']:.6g} m, threshold {p['threshold']:.6g} m, one-step overshoot "
           f"{p['overshoot'] * 1e3:.4g} mm, reference bound {p['position_bound']:.7g} m")
@@ -287,6 +294,10 @@ def _print_safety(report: Any) -> None:
     if report.sampled:
         print("  sampled, not proven (a chain: docs/safety.md, section 9):")
         for line in report.sampled:
+            print(f"    - {line}")
+    if report.checked:
+        print("  checked at run time (the step stops the arm otherwise):")
+        for line in report.checked:
             print(f"    - {line}")
 
 

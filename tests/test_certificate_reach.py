@@ -1,0 +1,120 @@
+"""Issue 24: a chain's certificate covers the self-motion its run can reach, for as long as it runs, and what it
+cannot cover it refuses or stops; the sensor model and the declared set are in the verdict; certify's verdict has
+an exit status of its own."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from smrac import forces
+from smrac.config import SimConfig
+from smrac.controllers import sensor_reach, uncovered
+from smrac.errors import ConfigError
+from smrac.robot.catalog import resolve_arm
+from smrac.sim import run
+from smrac.step import LEFT_RANGE, OVER_LIMIT, STATUS
+from smrac.system import build
+
+
+def _three_link(**fields: object) -> SimConfig:
+    source = resolve_arm("three_link")
+    base: dict[str, object] = dict(arm="three_link", x_d=source.x_d, limit=source.limit, controller="certified",
+                                   f_max=5.0)
+    base.update(fields)
+    return SimConfig(**base)  # type: ignore[arg-type]
+
+
+def _bang_bang(seed: int, duration: float, f_max: float) -> forces.ForceTable:
+    """The skeptic's force: F_max in a random direction, held 0.05–1 s, switched again and again."""
+    rng = np.random.default_rng(seed)
+    t = [0.0]
+    while t[-1] < duration:
+        t.append(t[-1] + float(rng.uniform(0.05, 1.0)))
+    angle = rng.uniform(0.0, 2.0 * np.pi, len(t))
+    return forces.ForceTable(np.array(t), f_max * np.column_stack([np.cos(angle), np.sin(angle)]), "bang-bang")
+
+
+@pytest.mark.slow
+def test_long_hard_pushes_on_the_three_link_stay_in_the_box_within_the_torque_limits_or_stop_safely() -> None:
+    """docs/safety.md §9's own example under 60 s of bang-bang at F_max. Before the joint range, seed 0 ran into
+    a singular configuration at t = 20.4 s and seed 3 commanded 1.19 τ_max; seed 1 was fine. Now each run
+    ends at its horizon or at a safety stop (the joint range, or a torque past its limit: seed 3 reaches
+    1.18 τ_max inside the range, which the samples, taken at no null-space speed, did not foresee), inside
+    the box, every commanded torque within its limit, every configuration within the certified range."""
+    base = _three_link()
+    system = build(base)
+    lo = np.array(system.model.joint_lo[:3])
+    hi = np.array(system.model.joint_hi[:3])
+    assert np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))
+    stops = 0
+    for seed in (0, 1, 3):
+        cfg = dataclasses.replace(base, force="table", force_table=_bang_bang(seed, 60.0, base.f_max), duration=60.0)
+        result = run(build(cfg), raise_on_failure=False)
+        assert result.status.ok or result.status.detail in (STATUS[LEFT_RANGE], STATUS[OVER_LIMIT]), str(result.status)
+        stops += not result.status.ok
+        assert result.summary.ee_violation == 0.0
+        assert result.summary.max_torque_ratio <= 1.0
+        q = np.column_stack([result.column(f"q{j}") for j in (1, 2, 3)])
+        assert np.all(q >= lo) and np.all(q <= hi)
+    assert stops < 3  # the stop is the exception, not the rule (seed 1 reaches its horizon)
+
+
+def test_the_safety_stop_fires_before_a_torque_is_commanded_outside_the_range() -> None:
+    """A run started with a joint past the certified range stops at its first step, with no torque commanded."""
+    system = build(_three_link(force="off", duration=0.01))
+    state = system.initial_state()
+    state[3] = system.model.joint_hi[2] + 0.01  # q3, just past its face (state: t, q1..q3, ...)
+    from smrac.step import simulate
+
+    log = np.zeros((10, len(system.layout.LOG_COLUMNS)))
+    done, status = simulate(system.model, system.table, state, np.full((1, 2), np.nan), log, system.robot)
+    assert (done, status) == (0, LEFT_RANGE)
+
+
+def test_other_controllers_have_no_joint_range() -> None:
+    system = build(_three_link(controller="compliant"))
+    assert all(v == -np.inf for v in system.model.joint_lo) and all(v == np.inf for v in system.model.joint_hi)
+
+
+@pytest.mark.parametrize("field", ["posture_kp", "posture_kd"])
+def test_a_free_self_motion_is_refused(field: str) -> None:
+    with pytest.raises(ConfigError, match=rf"{field} = 0.0: leaves smrac_three_link's self-motion free"):
+        build(_three_link(**{field: 0.0}))
+
+
+def test_the_sensor_models_reach_is_bias_deadband_and_the_low_pass_lag() -> None:
+    cfg = SimConfig(sensor_bias=(0.3, 0.4), sensor_deadband=0.2, sensor_cutoff=1.0, f_max=5.0)
+    reach, how = sensor_reach(cfg)
+    assert reach == pytest.approx(0.5 + 0.2 + 10.0, rel=1e-15)
+    assert "bias 0.5 N" in how and "deadband 0.2 N" in how and "2 F_max = 10 N" in how
+    assert sensor_reach(dataclasses.replace(cfg, sensor_noise=0.1))[0] == np.inf
+
+
+def test_the_low_pass_the_certificate_does_not_bound_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    from smrac.cli import main
+
+    assert main(["run", "--controller", "certified", "--sensor-cutoff", "1", "--duration", "0.1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "sensor_error = 0.0" in err[0] and "low-pass" in err[0]
+
+
+def test_a_declared_bound_is_met_within_rounding() -> None:
+    """1.1 − 1 = 0.10000000000000009 > 0.1 in floating point: the README's own run was flagged."""
+    assert uncovered(SimConfig(plant_mass_scale=1.1, mass_tolerance=0.1)) == ()
+    assert uncovered(SimConfig(plant_mass_scale=1.1001, mass_tolerance=0.1)) != ()
+
+
+@pytest.mark.slow
+def test_certify_says_what_it_does_not_cover_and_exits_4_when_nothing_holds(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from smrac.cli import main
+
+    assert main(["certify", "--payload", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "not covered: the plant's payload 0.5 kg is beyond payload_max = 0 kg" in out
+    assert main(["certify", "--sensor-cutoff", "1"]) == 4
+    out = capsys.readouterr().out
+    assert "does NOT hold" in out and "the sensor: the sensor's error can reach 40 N" in out
