@@ -252,4 +252,4 @@ def test_the_notes_say_when_the_plant_is_beyond_what_the_certificate_covers() ->
     assert len(notes) == 3
     assert notes[0].startswith("the plant's payload 0.5 kg is beyond payload_max = 0.2 kg")
     assert "mass scale 1.2 is beyond 1 ± mass_tolerance = 1 ± 0.1" in notes[1]
-    assert "4σ noise reach 2.83 N, beyond sensor_error = 0.5 N" in notes[2]
+    assert "noise σ = 0.5 N (Gaussian: no bound)), beyond sensor_error = 0.5 N" in notes[2]

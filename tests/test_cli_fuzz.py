@@ -175,13 +175,14 @@ def generate(n: int, seed: int, places: Places) -> list[list[str]]:
 
 
 def _judge(argv: list[str], code: int, out: str, err: str) -> None:
-    """Status 2 and one line on stderr, or a run (0/1) whose stderr holds no traceback and at most one line."""
+    """Status 2 and one line on stderr, or a run (0/1; certify's 4: its guarantee does not hold) whose stderr
+    holds no traceback and at most one line."""
     assert "Traceback" not in err + out, (argv, err)
     lines = err.count("\n")
     if code == 2:
         assert lines == 1 and err.endswith("\n") and ": error: " in err, (argv, err)
     else:
-        assert code in (0, 1), (argv, code, err)
+        assert code in ((0, 1, 4) if argv[0] == "certify" else (0, 1)), (argv, code, err)
         assert lines <= 1, (argv, err)
 
 
