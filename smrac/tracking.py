@@ -60,6 +60,9 @@ SECANT_MAX_SLOPE = 0.9
 #: Points of the q2 grid for the torque bound (eq. T6).
 GRID = 4001
 _SEED = 20261217
+#: [m] A wall moved to keep the box's nearest radius at r_floor puts it there only to rounding (the torque is
+#: still bounded over the box's own radii: this only stops a wall that is already there from moving again).
+_FLOOR_ROUNDING = 1e-9
 
 
 @dataclasses.dataclass(frozen=True)
@@ -454,7 +457,13 @@ class ArmBounds(Protocol):
 @dataclasses.dataclass
 class _TwoLinkBounds:
     """The planar two-link arm's bounds: the torque by norms over a q2 grid (eq. T6), the wall that faces
-    the base moved in where it does not fit, the residual over the radii (eq. T5)."""
+    the base moved in where it does not fit, the residual over the radii (eq. T5).
+
+    ``r_floor`` [m]: no radius below it is bounded (the runtime stop's singular band, plus the clearance the
+    caller chooses). A box that reaches inside it has no torque bound (:meth:`torque` is inf), so the wall
+    that faces the base moves until the box's nearest radius is at least r_floor (:meth:`refit`): what the
+    walls allow is what is bounded (issue 24, item 2: the radii between the band and r_floor were allowed
+    and never bounded)."""
 
     m: Model
     vertices: list[Model]
@@ -464,8 +473,7 @@ class _TwoLinkBounds:
     limits: tuple[float, ...]
 
     def region(self, walls: list[list[float]], e: float) -> tuple[float, float]:
-        near, far = _radii(self.x_d, walls, e)
-        return max(near, self.r_floor), far
+        return _radii(self.x_d, walls, e)  # the radii the box spans, the base's band included if it does
 
     def hold_torque(self) -> NDArray[np.float64]:
         """A bound on |τ_j| at rest: the gravity terms of eq. T6 (0 in the horizontal plane)."""
@@ -474,14 +482,20 @@ class _TwoLinkBounds:
 
     def torque(self, region: tuple[float, float], speed: float, accel: float,
                f_meas: float) -> tuple[NDArray[np.float64], float]:
+        """Eq. T6 over ``region``; unbounded (inf) if the region reaches inside r_floor: no radius there is
+        bounded, so the wall that faces the base must move (:meth:`refit`) until the box excludes them."""
+        if region[0] < self.r_floor - _FLOOR_ROUNDING:
+            return np.full(len(self.limits), math.inf), math.inf
         return torque_bound(self.m, region, self.elbow, speed, accel, f_meas)
 
     def refit(self, walls: list[list[float]], e: float, region: tuple[float, float], speed: float, accel: float,
               f_meas: float) -> tuple[list[list[float]] | None, str]:
-        """Move the walls until the torque fits (T6 over an interval of radii): the wall that faces the base
-        out to r_lo, and the walls on the far sides in to r_hi; (None, why) if no room is left."""
+        """Move the walls until the torque fits (T6 over an interval of radii, never below r_floor): the wall
+        that faces the base out to r_lo ≥ r_floor, and the walls on the far sides in to r_hi; (None, why) if
+        no room is left."""
         x_d, limits = self.x_d, self.limits
-        found_r = feasible_radii(self.m, region, math.hypot(*x_d), self.elbow, speed, accel, f_meas, limits)
+        found_r = feasible_radii(self.m, (max(region[0], self.r_floor), region[1]), math.hypot(*x_d), self.elbow,
+                                 speed, accel, f_meas, limits)
         if found_r is None:
             return None, (f"at x_d itself the arm may need more torque than its limits "
                           f"({', '.join(f'{t:g}' for t in limits)} N·m) to follow commands of {accel:.3g} m/s² "
@@ -513,10 +527,11 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
         tuple[tuple[float, float], ...], TrackingCertificate]:
     """The certified controller's filter walls and the end-effector certificate (docs/safety.md, section 8).
 
-    The walls start at ±(L − inner_margin − ē) per axis; where the torque the arm needs near its singular
-    point (the base) exceeds the limits, the wall that faces the base moves in until it does not (never
-    inside ``r_floor``, the runtime stop's band). ē, the envelope and the residual are iterated to a
-    fixed point (eq. T7). ConfigError only for inputs no certificate can be asked about.
+    The walls start at ±(L − inner_margin − ē) per axis; where the box reaches inside ``r_floor`` [m] (the
+    runtime stop's band and its clearance) or the torque the arm needs near its singular point (the base)
+    exceeds the limits, the wall that faces the base moves in until neither holds: the box's nearest radius
+    is then at least r_floor, and every radius it spans is bounded. ē, the envelope and the residual are
+    iterated to a fixed point (eq. T7). ConfigError only for inputs no certificate can be asked about.
     """
     m = plant.arm_model(config, arm)
     bounds = _TwoLinkBounds(m, plant_vertices(m, max(float(config.payload_max), 0.0), float(config.mass_tolerance)),
