@@ -20,7 +20,9 @@ exactly. This module bounds the gap and the torque:
   ``SAMPLE_FACTOR``.
 - **The torque (eq. T6).** A bound of the commanded |τ_j| by norms at each configuration (exact
   there), over a grid of q2 (the bound depends on q2 alone: ``J(q) = R(q1) J(0, q2)``), with the
-  grid's largest step added between its points (sampled Lipschitz). It must lie within τ_max,j.
+  grid's largest step added between its points (sampled Lipschitz). It must lie within τ_max,j, over
+  every radius the box allows: one that reaches inside ``r_floor`` (the singular band and its clearance)
+  has no bound, and the wall that faces the base moves out until it does not.
 
 The gap and the envelope depend on each other; :func:`certify_tracking` iterates them to a fixed
 point and checks that the bounds it ends with hold for the envelope they imply.

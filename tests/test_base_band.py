@@ -37,7 +37,7 @@ _ROUNDING = 1e-9
 #: The skeptic's configuration (the paper's box otherwise: x_d = (0, 0.3) m, L = 1 m).
 BREAK = SimConfig(controller="certified", f_max=5.0, accel_limit=2.0, brake_decel=2.0, speed_limit=0.5,
                   duration=2.0)
-#: [deg] push directions from x_d = (0, 0.3) m that pass the base within 2–13 mm, on both sides: before the
+#: [deg] push directions from x_d = (0, 0.3) m aimed 0–3 mm beside the base, on both sides: before the
 #: fix -90.45 stopped at the singular point (4.5 τ_max) and -90.55 and -89.45 ran at 3.6–3.7 τ_max
 BREAK_ANGLES = (-90.55, -90.45, -90.0, -89.45)
 
