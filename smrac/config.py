@@ -39,6 +39,9 @@ MAX_DT = 0.01  # [s] the loop's RK4 and zero-order holds are made for dt <= 10 m
 #: The plant's mass scale: a plant 1000 times lighter or heavier than its model is another arm, and 1e-300
 #: made the plant's mass matrix underflow to a zero determinant.
 _MASS_SCALES = (1e-3, 1e3)
+#: [m] the farthest a payload's centre of mass may lie from the end-effector (payload_com, payload_com_max): a
+#: tool 2 m long is already longer than the arms of the catalogue.
+MAX_PAYLOAD_COM = 2.0
 
 
 def _param(default: Any, help: str, unit: str = "", *, flag: bool = True,
@@ -129,6 +132,8 @@ class SimConfig:
     plant: PlantKind = _param("smrac", "the plant that the controller drives: smrac (our RK4 of the arm's "
                                        "equations) or mujoco (MuJoCo's own integrator, from the URDF)")
     payload: float = _param(0.0, "an unknown point mass at the end-effector (plant only)", "kg")
+    payload_com: tuple[float, ...] = _param((0.0, 0.0, 0.0), "the payload's centre of mass in the end-effector "
+                                            "frame (x y, or x y z; plant only)", "m", nargs="+")
     plant_mass_scale: float = _param(1.0, "the plant's link masses × this (plant only)")
     joint_damping: float = _param(0.0, "viscous joint damping (plant only)", "N·m·s/rad")
     joint_friction: float = _param(0.0, "Coulomb joint friction (plant only)", "N·m")
@@ -145,6 +150,8 @@ class SimConfig:
     sensor_seed: float = _param(0.0, "seed of the sensor noise (a whole number)")
     # --- what the certificate is asked to cover (docs/safety.md, section 8)
     payload_max: float = _param(0.0, "the certificate covers any payload in [0, this]", "kg")
+    payload_com_max: float = _param(0.0, "the certificate covers a payload whose centre of mass lies within this of "
+                                         "the end-effector (sampled: docs/safety.md, section 9)", "m")
     mass_tolerance: float = _param(0.0, "the certificate covers link masses within ± this fraction", "")
     sensor_error: float = _param(0.0, "the certificate covers |F_meas − F| ≤ this", "N")
     speed_limit: float = _param(1.0, "the certified controller's cap on |ẋ_r| per axis (collaborative-speed "
@@ -168,7 +175,8 @@ class SimConfig:
                 "velocity_gain", "force_amplitude", "force_omega", "step_time", "spring_k",
                 "spring_d", "f_max", "elbow", "brake_decel", "inner_margin", "payload", "plant_mass_scale",
                 "joint_damping", "joint_friction", "armature", "sensor_noise", "sensor_cutoff", "sensor_deadband",
-                "sensor_seed", "payload_max", "mass_tolerance", "sensor_error", "accel_limit", "speed_limit",
+                "sensor_seed", "payload_max", "payload_com_max", "mass_tolerance", "sensor_error", "accel_limit",
+                "speed_limit",
                 "posture_kp", "posture_kd", "orient_kp", "orient_kd", "joint_allowance")
         _check_plant(self)
         if self.urdf is not None and not isinstance(self.urdf, str):
@@ -320,6 +328,12 @@ def _check_plant(cfg: SimConfig) -> None:
         if limits.size == 0 or not np.all(limits > 0.0) or not np.all(np.isfinite(limits)):
             raise ConfigError("torque_limit", cfg.torque_limit, "must be finite numbers > 0 N·m")
     _numbers(cfg.sensor_bias, "sensor_bias", (2, 3))
+    offset = float(np.linalg.norm(_numbers(cfg.payload_com, "payload_com", (2, 3))))
+    if offset > MAX_PAYLOAD_COM:
+        raise ConfigError("payload_com", cfg.payload_com, f"lies {offset:.4g} m from the end-effector, beyond "
+                                                          f"{MAX_PAYLOAD_COM:g} m: that is another arm, not a tool")
+    if not 0.0 <= cfg.payload_com_max <= MAX_PAYLOAD_COM:
+        raise ConfigError("payload_com_max", cfg.payload_com_max, f"must lie in [0, {MAX_PAYLOAD_COM:g}] m")
 
 
 def _finite(cfg: SimConfig, *names: str) -> None:

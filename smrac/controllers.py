@@ -225,7 +225,8 @@ def certified_walls(config: SimConfig, arm: ArmGeometry | ChainProbe) -> tuple[t
 _TRACKING_FIELDS = ("arm", "urdf", "ee_frame", "posture", "posture_kp", "posture_kd", "orient_kp", "orient_kd",
                     "joint_allowance",
                     "plane", "x_d", "kp", "kd", "dt", "limit", "inner_margin", "brake_decel", "accel_limit",
-                    "speed_limit", "f_max", "sensor_error", "payload_max", "mass_tolerance", "armature",
+                    "speed_limit", "f_max", "sensor_error", "payload_max", "payload_com_max", "mass_tolerance",
+                    "armature",
                     "joint_damping", "joint_friction", "torque_limit", "torque_rate_limit", "elbow")
 _TRACKING: dict[tuple[object, ...], tuple[tuple[tuple[float, float], ...], TrackingCertificate]] = {}
 
@@ -268,6 +269,10 @@ def uncovered(config: SimConfig) -> tuple[str, ...]:
     if config.payload > config.payload_max:
         out.append(f"the plant's payload {config.payload:g} kg is beyond payload_max = {config.payload_max:g} kg: "
                    "the certificate does not cover this run")
+    offset = math.sqrt(sum(float(v) ** 2 for v in config.payload_com))
+    if config.payload > 0.0 and offset > config.payload_com_max + _DECLARED_SLACK:
+        out.append(f"the plant's payload has its centre of mass {offset:.4g} m from the end-effector, beyond "
+                   f"payload_com_max = {config.payload_com_max:g} m: the certificate does not cover this run")
     if abs(config.plant_mass_scale - 1.0) > config.mass_tolerance + _DECLARED_SLACK:
         out.append(f"the plant's mass scale {config.plant_mass_scale:g} is beyond 1 ± mass_tolerance = "
                    f"1 ± {config.mass_tolerance:g}: the certificate does not cover this run")

@@ -3,8 +3,8 @@
 MuJoCo compiles the same URDF with its own parser, and steps it with its own RK4 integrator, joints,
 rotor inertia (``armature``), viscous ``damping``, dry friction (``frictionloss``, a constraint, where our
 plant regularises Coulomb friction) and motor actuators whose ``ctrlrange`` is the torque limits. The
-payload is a point-mass body at the end-effector; ``plant_mass_scale`` scales every link's mass and
-inertia. On the two-link arm the human force acts at link 2's centre of mass, its tip, through
+payload is a point-mass body at ``payload_com`` in the end-effector frame; ``plant_mass_scale`` scales every
+link's mass and inertia. On the two-link arm the human force acts at link 2's centre of mass, its tip, through
 ``xfrc_applied``; on any other chain (:mod:`smrac.robot.chain`: its joints, the rest welded) at the
 end-effector point, through ``xfrc_applied`` on a body whose centre of mass is that point, and gravity is
 the chain's (``System.robot[2]``).
@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from smrac.errors import ConfigError
 
 if TYPE_CHECKING:
+    from smrac.config import SimConfig
     from smrac.system import System
 
 __all__ = ["INSTALL_HINT", "MujocoPlant", "load_mujoco"]
@@ -102,9 +103,13 @@ def _two_link_model(mujoco: Any, system: System) -> tuple[Any, str, list[str]]:
         if body.mass > 0.0:
             body.mass = body.mass * scale
             body.inertia = np.asarray(body.inertia) * scale
-    if cfg.payload > 0.0:  # a point mass at the end-effector frame
-        spec.body(system.arm.ee_link).add_body(name="payload", pos=[0.0, 0.0, 0.0], mass=float(cfg.payload),
-                                               inertia=[_POINT_INERTIA] * 3)
+    if cfg.payload > 0.0:  # a point mass at payload_com in the end-effector frame
+        offset = _offset(cfg)
+        if any(offset):  # kept a body of its own: fused into link2, it would move the point the force acts at
+            spec.compiler.fusestatic = False
+        spec.body(system.arm.ee_link).add_body(name="payload", pos=offset, ipos=[0.0, 0.0, 0.0],
+                                               mass=float(cfg.payload), inertia=[_POINT_INERTIA] * 3,
+                                               explicitinertial=True)
     return _compiled(spec, path), "link2", names
 
 
@@ -146,12 +151,24 @@ def _chain_model(mujoco: Any, system: System) -> tuple[Any, str, list[str]]:
                 body.fullinertia = np.asarray(body.fullinertia) * scale
     # The force acts at the end-effector point: MuJoCo applies xfrc_applied at a body's centre of mass, so
     # it goes on a body whose centre of mass is the ee frame's origin, at every stage of RK4 (where our
-    # plant takes J_v(q)ᵀ F). That body is the payload's point mass, or massless without one.
-    payload = float(cfg.payload)
+    # plant takes J_v(q)ᵀ F). That body is the payload's point mass when it sits at the ee point, else massless,
+    # and the payload a body of its own at payload_com in the ee frame.
+    payload, offset = float(cfg.payload), _offset(cfg)
+    at_point = payload if not any(offset) else 0.0
     spec.body(chain.ee_frame).add_body(name=_FORCE_BODY, pos=[0.0, 0.0, 0.0], ipos=[0.0, 0.0, 0.0],
-                                       mass=payload, inertia=[_POINT_INERTIA if payload > 0.0 else 0.0] * 3,
+                                       mass=at_point, inertia=[_POINT_INERTIA if at_point > 0.0 else 0.0] * 3,
                                        explicitinertial=True)
+    if payload > 0.0 and any(offset):
+        spec.body(chain.ee_frame).add_body(name="payload", pos=offset, ipos=[0.0, 0.0, 0.0], mass=payload,
+                                           inertia=[_POINT_INERTIA] * 3, explicitinertial=True)
     return _compiled(spec, chain.path), _FORCE_BODY, names
+
+
+def _offset(cfg: SimConfig) -> list[float]:
+    """The payload's centre of mass in the end-effector frame [m], as 3 numbers (``payload_com``'s z is 0 when
+    it gives 2)."""
+    offset = [float(v) for v in cfg.payload_com]
+    return offset + [0.0] * (3 - len(offset))
 
 
 def _joints_and_motors(mujoco: Any, spec: Any, names: list[str], system: System) -> None:

@@ -45,6 +45,8 @@ def fields(config: SimConfig, arm: ArmGeometry | None, limits: tuple[float, ...]
                  or config.sensor_deadband > 0.0)
     if limits is None:
         limits = torque_limits(config, arm.effort if arm is not None else ())
+    if arm is not None:
+        _point_payload_only(config)
     return {
         "pm1": arm.m1 * scale if arm is not None else math.nan,
         "pm2": arm.m2 * scale + float(config.payload) if arm is not None else math.nan,
@@ -56,6 +58,22 @@ def fields(config: SimConfig, arm: ArmGeometry | None, limits: tuple[float, ...]
         "sensor_alpha": -math.expm1(-2.0 * math.pi * cutoff * float(config.dt)) if cutoff > 0.0 else 1.0,
         "sensor_deadband": float(config.sensor_deadband), "sensor_seed": int(config.sensor_seed),
     }
+
+
+#: What takes an offset payload where the built-in two-link's closed forms (m2 a point at the tip) cannot.
+_CHAIN_HINT = "a chain does (--arm three_link, or a two-joint URDF with rotational inertia, which runs as one)"
+
+
+def _point_payload_only(config: SimConfig) -> None:
+    """ConfigError unless the payload sits at the built-in two-link's tip: its closed forms lump it into m2, and
+    its certificate (smrac.tracking) covers no other; MuJoCo (``--plant mujoco``) carries an offset as it is."""
+    if config.payload_com_max > 0.0:
+        raise ConfigError("payload_com_max", config.payload_com_max, "the built-in two-link's certificate covers a "
+                                                                     f"payload at its tip only: {_CHAIN_HINT}")
+    if any(float(v) != 0.0 for v in config.payload_com) and config.plant != "mujoco":
+        raise ConfigError("payload_com", tuple(config.payload_com), "the built-in two-link's closed forms hold a "
+                                                                    "payload at its tip only: run it with --plant "
+                                                                    f"mujoco, or {_CHAIN_HINT}")
 
 
 def arm_model(config: SimConfig, arm: ArmGeometry) -> Model:

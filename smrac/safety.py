@@ -31,8 +31,9 @@ FILTER_ASSUMPTIONS = (
     "the human force is |F| ≤ F_max and held over each step; the controller measures F_meas with "
     "|F_meas − F| ≤ sensor_error and saturates it at F_max",
     "the plant is the arm's URDF with every link's mass (on a chain, and inertia) scaled by one common factor "
-    "within 1 ± mass_tolerance, a point payload at the end-effector in [0, payload_max], and rotor inertia, "
-    "viscous damping and Coulomb friction each between 0 and the configured value",
+    "within 1 ± mass_tolerance, a payload of at most payload_max kg with its centre of mass within "
+    "payload_com_max m of the end-effector, and rotor inertia, viscous damping and Coulomb friction each between 0 "
+    "and the configured value",
     "every step starts from the state the loop left (the run starts at rest at x_d): a live change of a "
     "setting restarts the argument",
     "the plant's one-step residual ρ̄ is bounded by seeded sampling of the envelope (eq. T5), times "
@@ -161,8 +162,19 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
                         brake_decel=float(config.brake_decel), largest_box=largest, failures=tuple(failures),
                         assumptions=(*cert.assumptions, *(FILTER_ASSUMPTIONS[:-1] if on_chain else
                                                           FILTER_ASSUMPTIONS), *_plant_assumption(config)),
-                        sampled=CHAIN_ASSUMPTIONS if on_chain else (), checked=CHAIN_CHECKED if on_chain else (),
+                        sampled=(*CHAIN_ASSUMPTIONS, *_payload_sampled(config)) if on_chain else (),
+                        checked=CHAIN_CHECKED if on_chain else (),
                         uncovered=uncovered(config))
+
+
+def _payload_sampled(config: SimConfig) -> tuple[str, ...]:
+    """How a chain's certificate covers the payload's centre of mass (smrac.system.payload_ball)."""
+    if not (config.payload_max > 0.0 and config.payload_com_max > 0.0):
+        return ()
+    return (f"the payload's centre of mass is sampled at 14 points of the sphere of radius payload_com_max = "
+            f"{config.payload_com_max:g} m around the end-effector (± along each of its axes and the 8 diagonals), "
+            "where the plant's mass, first and second moments are extreme; between them nothing: sampled, not "
+            "proven",)
 
 
 def _plant_assumption(config: SimConfig) -> tuple[str, ...]:
