@@ -51,10 +51,11 @@ from smrac.text import printable
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
 from smrac.workspace import (
     BoxCover,
+    PostureBranch,
     check_box,
     inverse_kinematics,
     joint_range,
-    posture_rest,
+    posture_branch,
     self_motion,
     task_axes,
 )
@@ -346,13 +347,21 @@ class _ChainSetup:
 
     def joint_range(self, config: SimConfig) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The certified controller's joint range (smrac.workspace.joint_range): around the box's rays and,
-        on a redundant arm, the posture's rest configurations at their points."""
+        on a redundant arm, the posture task's rests over the box (smrac.workspace.posture_branch).
+
+        Raises:
+            ConfigError: (field ``limit``) on a redundant arm, a box over which the posture's rest is not one
+                branch (sampled), or comes near a singular configuration."""
         rests = None
         if self.redundant:
-            rests = _posture_rests(self.chain, tuple(float(v) for v in self.cover.positions.reshape(-1)),
-                                   len(config.x_d), tuple(float(v) for v in self.posture),
-                                   tuple(self.R_home.reshape(-1)) if self.orient else None,
-                                   tuple(float(v) for v in self.q0))
+            branch = _posture_branch(self.chain, tuple(float(v) for v in config.x_d), float(config.limit),
+                                     tuple(float(v) for v in self.posture),
+                                     tuple(self.R_home.reshape(-1)) if self.orient else None,
+                                     tuple(float(v) for v in self.q0), self.cover)
+            failure = branch.failure()
+            if failure is not None:
+                raise ConfigError("limit", config.limit, failure)
+            rests = branch.rests
         return joint_range(self.chain, self.cover, float(config.joint_allowance), rests)
 
     def range_fields(self, config: SimConfig, certified: bool) -> dict[str, Any]:
@@ -439,15 +448,14 @@ def _chain_setup(config: SimConfig, chain: Chain) -> _ChainSetup:
 
 
 @functools.lru_cache(maxsize=32)
-def _posture_rests(chain: Chain, points: tuple[float, ...], na: int, posture: tuple[float, ...],
-                   R_target: tuple[float, ...] | None, q0: tuple[float, ...]) -> NDArray[np.float64]:
-    """smrac.workspace.posture_rest at each of ``points`` (flat, na a point), from q0; (k, n), read-only."""
+def _posture_branch(chain: Chain, x_d: tuple[float, ...], limit: float, posture: tuple[float, ...],
+                    R_target: tuple[float, ...] | None, q0: tuple[float, ...], cover: BoxCover) -> PostureBranch:
+    """smrac.workspace.posture_branch, once per arm, box and posture (its rests read-only; the cover is the
+    box's, a function of the others)."""
     R = None if R_target is None else np.asarray(R_target).reshape(3, 3)
-    target = np.asarray(points).reshape(-1, na)
-    found = [posture_rest(chain, x, np.asarray(q0), np.asarray(posture), R) for x in target]
-    out = np.array([q for q in found if q is not None]).reshape(-1, chain.n)
-    out.setflags(write=False)
-    return out
+    branch = posture_branch(chain, np.asarray(x_d), limit, np.asarray(posture), R, np.asarray(q0), cover)
+    branch.rests.setflags(write=False)
+    return branch
 
 
 @functools.lru_cache(maxsize=32)

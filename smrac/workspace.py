@@ -27,7 +27,8 @@ from smrac.errors import ConfigError
 from smrac.robot.chain import Chain
 from smrac.robot.dynamics import forward_kinematics, jacobian, mass_matrix
 
-__all__ = ["BoxCover", "check_box", "inverse_kinematics", "joint_range", "posture_rest", "self_motion", "task_axes"]
+__all__ = ["BoxCover", "PostureBranch", "check_box", "inverse_kinematics", "joint_range", "posture_branch",
+           "posture_rest", "self_motion", "task_axes"]
 
 Arr = NDArray[np.float64]
 _orientation_error = cast(Any, orientation_error).py_func  # plain numpy: IK runs once, no compile
@@ -176,27 +177,49 @@ SELF_MOTION_GROUPS = 48
 SELF_MOTION_SPREAD = 0.15
 
 
+def _null_projector(chain: Chain, q: Arr, rows: Arr) -> Arr:
+    """The law's dynamically consistent null-space projector N = I − M⁻¹J_tᵀ(J_t M⁻¹ J_tᵀ)⁻¹J_t (n, n)."""
+    Minv_Jt = np.linalg.solve(mass_matrix(chain, q), rows.T)
+    return np.eye(chain.n) - Minv_Jt @ np.linalg.solve(rows @ Minv_Jt, rows)
+
+
 def posture_rest(chain: Chain, target: Arr, seed: Arr, posture: Arr, R_target: Arr | None,
-                 rounds: int = 40) -> Arr | None:
+                 iterations: int = 60) -> Arr | None:
     """The configuration at ``target`` (and ``R_target``) where a posture task toward ``posture`` comes to
-    rest: from ``seed``, alternately a step of ``posture − q`` projected on the law's dynamically consistent
-    null space (N = I − M⁻¹J_tᵀ(J_t M⁻¹ J_tᵀ)⁻¹J_t, smrac.controller.chain_torque) and IK back onto the target,
-    until the projected step is below 1e-6 rad: where N (posture − q) = 0, the posture task's rest."""
+    rest in the law's dynamically consistent null space (:func:`_null_projector`, as
+    smrac.controller.chain_torque), from ``seed``; None when Gauss-Newton does not get there.
+
+    At rest the task holds and N(q) (posture − q) = 0. Both are solved together by Gauss-Newton on
+    r(q) = (task error, N(q)(posture − q)), with r's Jacobian by forward differences, each step at most
+    MAX_IK_STEP and halved until |r| falls: the seed's own branch, where the closed loop's self-motion settles."""
     q = inverse_kinematics(chain, target, seed, R_target, iterations=100)
-    na = target.shape[0]
-    for _ in range(rounds):
-        if q is None:
-            return None
-        J = jacobian(chain, q)
-        rows = np.vstack([J[:na], J[3:]]) if R_target is not None else J[:na]
-        Minv_Jt = np.linalg.solve(mass_matrix(chain, q), rows.T)  # the law's dynamically consistent null space
-        N = np.eye(chain.n) - Minv_Jt @ np.linalg.solve(rows @ Minv_Jt, rows)
-        step = N @ (posture - q)
-        step *= min(1.0, MAX_IK_STEP / max(float(np.abs(step).max()), 1e-300))
-        if float(np.abs(step).max()) < 1e-6:
+    if q is None:
+        return None
+    na, n = target.shape[0], chain.n
+
+    def residual(q: Arr) -> Arr:
+        e, rows = _error(chain, q, target, R_target)
+        return np.concatenate([e, _null_projector(chain, q, rows) @ (posture - q)])
+
+    r = residual(q)
+    for _ in range(iterations):
+        if np.linalg.norm(r[:na]) < IK_TOLERANCE and float(np.abs(r[na:]).max()) < 1e-9:
             return q
-        q = inverse_kinematics(chain, target, q + step, R_target, iterations=100)
-    return q
+        h = 1e-7
+        D = np.column_stack([(residual(q + h * np.eye(n)[j]) - r) / h for j in range(n)])
+        step = np.linalg.lstsq(D, -r, rcond=None)[0]
+        step *= min(1.0, MAX_IK_STEP / max(float(np.abs(step).max()), 1e-300))
+        size = float(np.linalg.norm(r))
+        for _ in range(30):
+            trial = np.clip(q + step, chain.lower, chain.upper)
+            r_trial = residual(trial)
+            if np.linalg.norm(r_trial) < size:
+                break
+            step *= 0.5
+        else:
+            return None  # no step lowers the residual: a rest at a joint limit, or none on this branch
+        q, r = trial, r_trial
+    return None
 
 
 def joint_range(chain: Chain, cover: BoxCover, allowance: float, rests: Arr | None = None) -> tuple[Arr, Arr]:
@@ -253,3 +276,118 @@ def self_motion(chain: Chain, x_d: Arr, limit: float, lo: Arr, hi: Arr, R_target
         positions[filled] = target
         filled += 1
     return configurations[:filled], positions[:filled]
+
+
+#: [rad] the farthest apart two rests of the posture task at one point of the box may settle, reached along
+#: different paths, for the rest to count as one branch (:func:`posture_branch`).
+BRANCH_TOLERANCE = 0.05
+#: Points per edge of the box on the loops :func:`posture_branch` walks.
+LOOP_POINTS = 8
+
+
+@dataclasses.dataclass(frozen=True)
+class PostureBranch:
+    """Where a redundant arm's posture task comes to rest over the box (:func:`posture_branch`), sampled.
+
+    ``rests`` (k, n): every rest found, on every path. ``spread`` [rad]: the largest distance (max-norm) between
+    two rests at one point reached along different paths, at ``where``; ``sigma_min`` [m]: the smallest σ(J)
+    of the position rows at a rest, at ``sigma_where``. ``missing``: a point where the rest was not found."""
+
+    rests: Arr
+    spread: float
+    where: tuple[float, ...]
+    sigma_min: float
+    sigma_where: tuple[float, ...]
+    missing: tuple[float, ...] | None = None
+
+    def failure(self) -> str | None:
+        """Why the rest is not one branch the certificate can cover, or None."""
+        def at(x: tuple[float, ...]) -> str:
+            return "(" + ", ".join(f"{v:.3g}" for v in x) + ") m"
+        if self.missing is not None:
+            return f"has no rest of the posture task at {at(self.missing)} (sampled)"
+        if self.spread > BRANCH_TOLERANCE:
+            return (f"lets the posture task settle {self.spread:.2g} rad apart at {at(self.where)}, by the path "
+                    "taken there: its rest is not one branch over the box, so a long run's self-motion can wind "
+                    "off it (sampled; a smaller box or another posture may fit)")
+        if self.sigma_min < BOX_SIGMA_MIN:
+            return (f"puts the posture task's rest near a singular configuration at {at(self.sigma_where)} "
+                    f"(σ_min(J) = {self.sigma_min:.3g} m < {BOX_SIGMA_MIN} m, sampled)")
+        return None
+
+
+def _loops(x_d: Arr, limit: float) -> list[Arr]:
+    """Closed walks over the box's surface, LOOP_POINTS points an edge: the square's perimeter in 2-D, each
+    face's perimeter in 3-D; each starts and ends at a corner."""
+    na = x_d.shape[0]
+    square = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+    out = []
+    faces = [(None, None)] if na == 2 else [(axis, side) for axis in range(3) for side in (-1.0, 1.0)]
+    for axis, side in faces:
+        walk = []
+        for c in range(4):
+            a, b = np.array(square[c]), np.array(square[(c + 1) % 4])
+            for s in np.linspace(0.0, 1.0, LOOP_POINTS, endpoint=False):
+                u = a + s * (b - a)
+                if axis is None:
+                    walk.append(u)
+                else:
+                    walk.append(np.insert(u, axis, side))
+        walk.append(walk[0])
+        out.append(x_d + limit * np.array(walk))
+    return out
+
+
+def posture_branch(chain: Chain, x_d: Arr, limit: float, posture: Arr, R_target: Arr | None, q0: Arr,
+                   cover: BoxCover) -> PostureBranch:
+    """The posture task's rests over the box, and whether they are one branch (sampled).
+
+    The rest at each of the cover's points is reached by continuation from q0 along its ray (the cover's own
+    points, in order). Then each loop of :func:`_loops` is walked once in each direction, by continuation
+    from the rest at its first corner: a rest that depends on the path (a fold of the rest's branch, where the
+    self-motion jumps to another one) shows as a spread between the walks, or between a walk and the ray's
+    rest at the same corner or edge midpoint. A long run's end-effector can take any of these paths.
+
+    Returns:
+        the rests and their figures; :meth:`PostureBranch.failure` says why they are not one branch."""
+    na, n = x_d.shape[0], chain.n
+    rests: list[Arr] = []
+    at_point: dict[tuple[float, ...], list[Arr]] = {}
+    sigma, sigma_where = math.inf, tuple(float(v) for v in x_d)
+
+    def settle(x: Arr, seed: Arr) -> Arr | None:
+        nonlocal sigma, sigma_where
+        q = posture_rest(chain, x, seed, posture, R_target)
+        if q is None:
+            return None
+        rests.append(q)
+        at_point.setdefault(tuple(np.round(x, 9)), []).append(q)
+        s = sigma_min(chain, q, na)
+        if s < sigma:
+            sigma, sigma_where = s, tuple(float(v) for v in x)
+        return q
+
+    for ray in cover.positions:
+        q = q0
+        for x in ray:
+            found = settle(x, q)
+            if found is None:
+                return PostureBranch(np.empty((0, n)), 0.0, (), sigma, sigma_where, tuple(float(v) for v in x))
+            q = found
+    for walk in _loops(x_d, limit):
+        start = at_point.get(tuple(np.round(walk[0], 9)))
+        q = start[0] if start else q0
+        for path in (walk, walk[::-1]):  # once each way round: a fold shows as the two walks parting
+            for x in path[1:]:
+                found = settle(x, q)
+                if found is None:
+                    return PostureBranch(np.asarray(rests), 0.0, (), sigma, sigma_where, tuple(float(v) for v in x))
+                q = found
+    spread, where = 0.0, tuple(float(v) for v in x_d)
+    for x, found in at_point.items():
+        if len(found) > 1:
+            qs = np.asarray(found)
+            s = float((qs.max(axis=0) - qs.min(axis=0)).max())
+            if s > spread:
+                spread, where = s, x
+    return PostureBranch(np.asarray(rests), spread, where, sigma, sigma_where)

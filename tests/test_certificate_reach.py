@@ -38,28 +38,66 @@ def _bang_bang(seed: int, duration: float, f_max: float) -> forces.ForceTable:
 
 
 @pytest.mark.slow
-def test_long_hard_pushes_on_the_three_link_stay_in_the_box_within_the_torque_limits_or_stop_safely() -> None:
-    """docs/safety.md §9's own example under 60 s of bang-bang at F_max. Before the joint range, seed 0 ran into
-    a singular configuration at t = 20.4 s and seed 3 commanded 1.19 τ_max; seed 1 was fine. Now each run
-    ends at its horizon or at a safety stop (the joint range, or a torque past its limit: seed 3 reaches
-    1.18 τ_max inside the range, which the samples, taken at no null-space speed, did not foresee), inside
-    the box, every commanded torque within its limit, every configuration within the certified range."""
+def test_long_hard_pushes_on_the_three_link_stay_in_the_box_within_the_torque_limits_and_never_stop() -> None:
+    """docs/safety.md §9's own example under 60 s of bang-bang at F_max. At L = 0.4 m seed 0 ran into a
+    singular configuration at t = 20.4 s and seed 3 commanded 1.19 τ_max; with the joint range alone, both
+    ended at a safety stop. Over the catalogued box (L = 0.25 m), where the posture's rest is one branch, every
+    run reaches its horizon: inside the box, every commanded torque within its limit, every configuration
+    within the certified range, and the stop never fires."""
     base = _three_link()
     system = build(base)
     lo = np.array(system.model.joint_lo[:3])
     hi = np.array(system.model.joint_hi[:3])
     assert np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))
-    stops = 0
     for seed in (0, 1, 3):
         cfg = dataclasses.replace(base, force="table", force_table=_bang_bang(seed, 60.0, base.f_max), duration=60.0)
         result = run(build(cfg), raise_on_failure=False)
-        assert result.status.ok or result.status.detail in (STATUS[LEFT_RANGE], STATUS[OVER_LIMIT]), str(result.status)
-        stops += not result.status.ok
+        assert result.status.ok, f"seed {seed}: {result.status}"
         assert result.summary.ee_violation == 0.0
         assert result.summary.max_torque_ratio <= 1.0
         q = np.column_stack([result.column(f"q{j}") for j in (1, 2, 3)])
         assert np.all(q >= lo) and np.all(q <= hi)
-    assert stops < 3  # the stop is the exception, not the rule (seed 1 reaches its horizon)
+
+
+def test_a_box_over_which_the_posture_rest_folds_is_refused() -> None:
+    """The skeptic's box (L = 0.4 m): walking the end-effector down the left wall and back up lands the
+    posture task on another branch (3.2 rad away at (−0.4, 0.5) m), from which a long run wound into a singular
+    configuration. The certified controller refuses it in one line, naming the field."""
+    with pytest.raises(ConfigError, match=r"^limit = 0.4: lets the posture task settle [0-9.]+ rad apart at "
+                                          r"\(-0.4, 0.5\) m, by the path taken there"):
+        build(_three_link(limit=0.4))
+    build(_three_link(limit=0.4, controller="compliant"))  # the others have no certificate to refuse
+
+
+def test_the_posture_rest_is_where_pinocchio_finds_the_null_space_posture_error_zero() -> None:
+    """smrac.workspace.posture_rest against an independent rigid-body library: at each rest, pinocchio's mass
+    matrix and Jacobian give N (q₀ − q) = 0 with N the dynamically consistent null-space projector, and the
+    end-effector is at its target."""
+    import pinocchio as pin
+
+    from smrac.workspace import posture_rest
+
+    system = build(_three_link(controller="compliant"))
+    chain = system.chain
+    assert chain is not None
+    model = pin.buildModelFromUrdf(str(resolve_arm("three_link").urdf))
+    data = model.createData()
+    frame = model.getFrameId("ee_link")
+    posture = np.array(system.model.posture[:3])
+    rng = np.random.default_rng(3)
+    for _ in range(8):
+        target = np.array([0.0, 0.9]) + rng.uniform(-0.25, 0.25, 2)
+        q = posture_rest(chain, target, posture, posture, None)
+        assert q is not None
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)[:2]
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        Minv_Jt = np.linalg.solve(M, J.T)
+        N = np.eye(3) - Minv_Jt @ np.linalg.solve(J @ Minv_Jt, J)
+        assert np.abs(N @ (posture - q)).max() < 1e-8
+        assert np.abs(data.oMf[frame].translation[:2] - target).max() < 1e-9
 
 
 def test_the_safety_stop_fires_before_a_torque_is_commanded_outside_the_range() -> None:

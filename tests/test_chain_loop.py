@@ -258,11 +258,11 @@ def test_smrac_run_on_a_named_arm_writes_its_csv_and_figures(tmp_path: pathlib.P
 
 def test_smrac_certify_on_a_chain_where_the_partition_fails_guarantees_nothing(
         capsys: pytest.CaptureFixture[str]) -> None:
-    """At the catalogued box (L = 0.4 m) F_max = 20 N pushes the stiff model past L: nothing holds, and the
+    """At the catalogued box (L = 0.25 m) F_max = 20 N pushes the stiff model past L: nothing holds, and the
     chain's certificate is not searched for a smaller box (tests/test_chain_tracking.py has where it holds)."""
     from smrac import cli
 
     cli.main(["certify", "--arm", "three_link"])
     out = capsys.readouterr().out
-    assert "does NOT hold" in out and "F_max/K2 = 1 m > L = 0.4 m" in out
+    assert "does NOT hold" in out and "F_max/K2 = 1 m > L = 0.25 m" in out
     assert "guaranteed:" not in out

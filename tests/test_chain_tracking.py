@@ -71,7 +71,8 @@ def _random(arm: str, rng: np.random.Generator) -> SimConfig | None:
     source = resolve_arm(arm)
     assert source.x_d is not None and source.limit is not None
     spatial = len(source.x_d) == 3
-    L = float(rng.uniform(0.05, 0.12) if spatial else rng.uniform(0.15, 0.4))
+    # the planar three-link's posture rest folds beyond L ≈ 0.35 m, which the certified controller refuses
+    L = float(rng.uniform(0.05, 0.12) if spatial else rng.uniform(0.12, 0.3))
     x_d = tuple(float(v) for v in np.asarray(source.x_d) + rng.uniform(-0.05, 0.05, len(source.x_d)))
     wn, zeta = rng.uniform(10.0, 40.0), rng.uniform(0.7, 1.3)
     a_cap = float(rng.uniform(1.0, 4.0) if spatial else rng.uniform(2.0, 12.0))
@@ -167,4 +168,4 @@ def test_a_sweeps_certified_column_on_a_chain_is_its_certificate() -> None:
 
     assert certified_here(_config("three_link", f_max=5.0))
     assert not certified_here(_config("three_link", f_max=5.0, torque_rate_limit=1000.0))
-    assert not certified_here(_config("three_link"))  # F_max = 20 N: the partition itself fails at L = 0.4 m
+    assert not certified_here(_config("three_link"))  # F_max = 20 N: the partition itself fails at L = 0.25 m

@@ -64,8 +64,10 @@ def resolve_arm(name: str) -> ArmSource:
     if name == "two_link":
         return ArmSource(_URDF_DIR / f"{name}.urdf", "ee_link", x_d=(0.0, 0.3))
     if name == "three_link":
+        # L = 0.25 m: over a larger box the posture task's rest folds (at L = 0.4 m its rests at (−0.4, 0.5) m
+        # lie 3.2 rad apart by the path taken there), which the certified controller refuses (issue 24)
         return ArmSource(_URDF_DIR / f"{name}.urdf", "ee_link", home=(1.2, -1.4, -1.0), x_d=(0.0, 0.9),
-                         limit=0.4)
+                         limit=0.25)
     if name == "panda":
         share = _robot_data_share()
         # home: Franka's own "ready" posture; x_d in front of it and a box of ±0.15 m that it covers
