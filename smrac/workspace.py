@@ -322,17 +322,15 @@ def _loops(x_d: Arr, limit: float) -> list[Arr]:
     na = x_d.shape[0]
     square = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
     out = []
-    faces = [(None, None)] if na == 2 else [(axis, side) for axis in range(3) for side in (-1.0, 1.0)]
-    for axis, side in faces:
+    faces: list[tuple[int, float] | None] = [None] if na == 2 else [(axis, side) for axis in range(3)
+                                                                    for side in (-1.0, 1.0)]
+    for face in faces:
         walk = []
         for c in range(4):
             a, b = np.array(square[c]), np.array(square[(c + 1) % 4])
             for s in np.linspace(0.0, 1.0, LOOP_POINTS, endpoint=False):
                 u = a + s * (b - a)
-                if axis is None:
-                    walk.append(u)
-                else:
-                    walk.append(np.insert(u, axis, side))
+                walk.append(u if face is None else np.insert(u, face[0], face[1]))
         walk.append(walk[0])
         out.append(x_d + limit * np.array(walk))
     return out
@@ -384,9 +382,9 @@ def posture_branch(chain: Chain, x_d: Arr, limit: float, posture: Arr, R_target:
                     return PostureBranch(np.asarray(rests), 0.0, (), sigma, sigma_where, tuple(float(v) for v in x))
                 q = found
     spread, where = 0.0, tuple(float(v) for v in x_d)
-    for x, found in at_point.items():
-        if len(found) > 1:
-            qs = np.asarray(found)
+    for x, seen in at_point.items():
+        if len(seen) > 1:
+            qs = np.asarray(seen)
             s = float((qs.max(axis=0) - qs.min(axis=0)).max())
             if s > spread:
                 spread, where = s, x
