@@ -15,7 +15,7 @@ from smrac.controllers import sensor_reach, uncovered
 from smrac.errors import ConfigError
 from smrac.robot.catalog import resolve_arm
 from smrac.sim import run
-from smrac.step import LEFT_RANGE, OVER_LIMIT, STATUS
+from smrac.step import LEFT_RANGE
 from smrac.system import build
 
 
