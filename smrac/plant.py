@@ -61,7 +61,7 @@ def fields(config: SimConfig, arm: ArmGeometry | None, limits: tuple[float, ...]
 
 
 #: What takes an offset payload where the built-in two-link's closed forms (m2 a point at the tip) cannot.
-_CHAIN_HINT = "a chain does (--arm three_link, or a two-joint URDF with rotational inertia, which runs as one)"
+_CHAINS = "(--arm three_link, or a two-joint URDF with rotational inertia, which runs as one)"
 
 
 def _point_payload_only(config: SimConfig) -> None:
@@ -69,11 +69,12 @@ def _point_payload_only(config: SimConfig) -> None:
     its certificate (smrac.tracking) covers no other; MuJoCo (``--plant mujoco``) carries an offset as it is."""
     if config.payload_com_max > 0.0:
         raise ConfigError("payload_com_max", config.payload_com_max, "the built-in two-link's certificate covers a "
-                                                                     f"payload at its tip only: {_CHAIN_HINT}")
+                                                                     "payload at its tip only: certify a chain "
+                                                                     f"{_CHAINS}")
     if any(float(v) != 0.0 for v in config.payload_com) and config.plant != "mujoco":
         raise ConfigError("payload_com", tuple(config.payload_com), "the built-in two-link's closed forms hold a "
                                                                     "payload at its tip only: run it with --plant "
-                                                                    f"mujoco, or {_CHAIN_HINT}")
+                                                                    f"mujoco, or on a chain {_CHAINS}")
 
 
 def arm_model(config: SimConfig, arm: ArmGeometry) -> Model:
