@@ -41,6 +41,7 @@ def _runs(arm: str) -> tuple[int, list[RunRecord]]:
     return certified, records
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("arm", ARMS)
 def test_long_runs_at_f_max_keep_what_the_certificate_claims(arm: str) -> None:
     certified, records = _runs(arm)
