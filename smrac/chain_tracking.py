@@ -85,6 +85,14 @@ def _task_inverse(J: Arr, M: Arr, na: int, orient: bool) -> Arr:
     return np.ascontiguousarray(P[:, :na])
 
 
+def _null_basis(J: Arr, na: int, orient: bool) -> Arr:
+    """(n, n − k): an orthonormal basis of null(J_t), the task's rows (as :func:`_task_inverse`): the
+    directions of the self-motion's speed N q̇ (range(N) = null(J_t) for the dynamically consistent N)."""
+    rows = [*range(na), *((3, 4, 5) if orient and na == 3 else ())]
+    _, _, vt = np.linalg.svd(J[rows])
+    return np.ascontiguousarray(vt[len(rows):].T)
+
+
 def _command(m: Model, probe: ChainProbe, q: Arr, qd: Arr, a: Arr, fm: Arr) -> Arr:
     """The controller's τ at (q, q̇) for the task command ``a`` with x_r at the arm (the PD terms vanish)."""
     n, na = q.shape[0], m.n_axes
@@ -97,46 +105,54 @@ def _command(m: Model, probe: ChainProbe, q: Arr, qd: Arr, a: Arr, fm: Arr) -> A
     return np.asarray(chain_torque(chain_gains(m), q, qd, p, R, J, jdqd, M, h, xr, fm))
 
 
-def torque_coefficients(probe: ChainProbe) -> tuple[Arr, Arr]:
-    """Per configuration and joint (rays, points, n, 5): ‖row of ∂τ/∂a‖₁, the spectral radius of τ's
-    quadratic form in ẋ, ‖row of its linear part in ẋ‖₁, |τ| at rest with a = 0 and F = 0, and ‖col_j J_v‖₂;
-    and the task pseudo-inverses P (rays, points, n, na). Read off the controller's own law: τ is affine in a
-    and in F_meas, and quadratic plus linear in ẋ at a fixed q (polarisation over the axes)."""
+def torque_coefficients(probe: ChainProbe) -> tuple[Arr, Arr, Arr]:
+    """Per configuration and joint (rays, points, n, 6): ‖row of ∂τ/∂a‖₁, the spectral radius of τ's
+    quadratic form in u = (ẋ, η), ‖row of its linear part in ẋ‖₁, |τ| at rest with a = 0 and F = 0,
+    ‖col_j J_v‖₂ and ‖row of its linear part in η‖₂; the task pseudo-inverses P (rays, points, n, na) and the
+    self-motion's bases B (rays, points, n, n), zero past n − k columns. The joint speed is q̇ = P ẋ + B η: the
+    law's own from rest, plus a self-motion of speed |N q̇| = |η|. Read off the controller's own law: τ is
+    affine in a and in F_meas, and quadratic plus linear in u at a fixed q (polarisation over u's axes)."""
     m, chain = probe.model, probe.chain
     n, na = chain.n, m.n_axes
     rays, points = probe.configurations.shape[:2]
-    coef = np.empty((rays, points, n, 5))
+    coef = np.empty((rays, points, n, 6))
     P_all = np.empty((rays, points, n, na))
+    B_all = np.zeros((rays, points, n, n))
     zero_a, zero_f, zero_v = np.zeros(na), np.zeros(3), np.zeros(n)
-    eye = np.eye(na)
     for i in range(rays):
         for k in range(points):
             q = np.ascontiguousarray(probe.configurations[i, k])
             p, R, J, jdqd, M = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6), np.empty((n, n))
             chain_terms(probe.ctrl, q, zero_v, probe.gravity, p, R, J, jdqd, M, np.empty(n))
             P = P_all[i, k] = _task_inverse(J, M, na, bool(m.orient_on))
+            B = _null_basis(J, na, bool(m.orient_on))
+            B_all[i, k, :, :B.shape[1]] = B
+            speeds = np.hstack([P, B])  # q̇ = speeds @ u, u = (ẋ, η)
+            d = speeds.shape[1]
+            eye, eye_a = np.eye(d), np.eye(na)
             c = _command(m, probe, q, zero_v, zero_a, zero_f)
-            A = np.column_stack([_command(m, probe, q, zero_v, eye[a], zero_f) - c for a in range(na)])
+            A = np.column_stack([_command(m, probe, q, zero_v, eye_a[a], zero_f) - c for a in range(na)])
 
-            def g(u: Arr, q: Arr = q, P: Arr = P, c: Arr = c) -> Arr:
-                return _command(m, probe, q, np.ascontiguousarray(P @ u), zero_a, zero_f) - c
+            def g(u: Arr, q: Arr = q, speeds: Arr = speeds, c: Arr = c) -> Arr:
+                return _command(m, probe, q, np.ascontiguousarray(speeds @ u), zero_a, zero_f) - c
 
-            plus = [g(eye[a]) for a in range(na)]
-            minus = [g(-eye[a]) for a in range(na)]
+            plus = [g(eye[a]) for a in range(d)]
+            minus = [g(-eye[a]) for a in range(d)]
             lin = np.column_stack([0.5 * (pl - mi) for pl, mi in zip(plus, minus, strict=True)])
             diag = [0.5 * (pl + mi) for pl, mi in zip(plus, minus, strict=True)]
-            Q = np.empty((n, na, na))
-            for a in range(na):
+            Q = np.empty((n, d, d))
+            for a in range(d):
                 Q[:, a, a] = diag[a]
-                for b in range(a + 1, na):
+                for b in range(a + 1, d):
                     both = 0.5 * (g(eye[a] + eye[b]) + g(-eye[a] - eye[b]))  # Q_aa + Q_bb + 2 Q_ab
                     Q[:, a, b] = Q[:, b, a] = 0.5 * (both - diag[a] - diag[b])
             coef[i, k, :, 0] = np.abs(A).sum(axis=1)
             coef[i, k, :, 1] = np.abs(np.linalg.eigvalsh(Q)).max(axis=1)
-            coef[i, k, :, 2] = np.abs(lin).sum(axis=1)
+            coef[i, k, :, 2] = np.abs(lin[:, :na]).sum(axis=1)
             coef[i, k, :, 3] = np.abs(c)
             coef[i, k, :, 4] = np.linalg.norm(J[:na], axis=0)
-    return coef, P_all
+            coef[i, k, :, 5] = np.linalg.norm(lin[:, na:], axis=1)
+    return coef, P_all, B_all
 
 
 @dataclasses.dataclass
@@ -148,6 +164,7 @@ class ChainBounds:
     limits: tuple[float, ...] = ()
     _coef: Arr = dataclasses.field(init=False, repr=False)
     _P: Arr = dataclasses.field(init=False, repr=False)
+    _B: Arr = dataclasses.field(init=False, repr=False)
     #: residuals by (speed, accel, sensor error): the fixed point's last round asks again what its previous
     #: one asked (the region is not an input here: the samples cover the whole box)
     _seen: dict[tuple[float, float, float], tuple[float, float, tuple[float, ...]]] = dataclasses.field(
@@ -155,7 +172,14 @@ class ChainBounds:
 
     def __post_init__(self) -> None:
         self.limits = self.probe.limits
-        self._coef, self._P = torque_coefficients(self.probe)
+        self._coef, self._P, self._B = torque_coefficients(self.probe)
+
+    @property
+    def null_speed(self) -> float:
+        """[rad/s] the self-motion's speed the samples cover: the model's null_speed_max on a redundant arm
+        (the step stops the arm past it), 0 where the task takes every joint."""
+        redundant = self.probe.chain.n > self.probe.model.n_axes + (3 if self.probe.model.orient_on else 0)
+        return float(self.probe.model.null_speed_max) if redundant else 0.0
 
     def region(self, walls: list[list[float]], e: float) -> tuple[float, float]:
         return _radii(tuple(float(v) for v in self.probe.x_d), walls, e)  # type: ignore[arg-type]
@@ -169,7 +193,9 @@ class ChainBounds:
         """(per joint the bound on |τ| [N m] (eq. T9), on its rate [N m/s]) over every configuration."""
         na = self.probe.model.n_axes
         c = self._coef
-        bound = c[..., 0] * accel + c[..., 1] * na * speed * speed + c[..., 2] * speed + c[..., 3] + c[..., 4] * f_meas
+        nu = self.null_speed
+        bound = (c[..., 0] * accel + c[..., 1] * (na * speed * speed + nu * nu) + c[..., 2] * speed + c[..., 3]
+                 + c[..., 4] * f_meas + c[..., 5] * nu)
         step = np.abs(np.diff(bound, axis=1)).max(axis=(0, 1)) if bound.shape[1] > 1 else 0.0
         rate = (2.0 * accel * c[..., 0] + 2.0 * f_meas * c[..., 4]).max() / self.probe.model.dt
         out = bound.max(axis=(0, 1)) + step
@@ -197,6 +223,7 @@ class ChainBounds:
         na, n = m.n_axes, probe.chain.n
         qs = np.ascontiguousarray(probe.configurations.reshape(-1, n))
         P = np.ascontiguousarray(self._P.reshape(-1, n, na))
+        B = np.ascontiguousarray(self._B.reshape(-1, n, n))
         rng = np.random.default_rng(_SEED)
         total = self.samples
         idx = rng.integers(0, qs.shape[0], total).astype(np.float64)
@@ -206,7 +233,14 @@ class ChainBounds:
         fm = f + sensor_error * _unit(rng, total, na)
         norm = np.linalg.norm(fm, axis=1)
         fm *= np.minimum(1.0, m.f_max / np.maximum(norm, 1e-300))[:, None]  # the controller saturates it too
-        samples = np.ascontiguousarray(np.column_stack([*cols, f, fm]))
+        free = n - na - (3 if m.orient_on else 0)  # the self-motion's dimension
+        eta = np.zeros((total, n))
+        if free > 0:  # its speed: a uniform direction, half of them at |η| = null_speed, half inside
+            v = rng.normal(size=(total, free))
+            v /= np.maximum(np.linalg.norm(v, axis=1), 1e-300)[:, None]
+            size = np.where(rng.random(total) < 0.5, self.null_speed, rng.uniform(0.0, self.null_speed, total))
+            eta[:, :free] = v * size[:, None]
+        samples = np.ascontiguousarray(np.column_stack([*cols, f, fm, eta]))
         worst = np.zeros(2 * na + n)
         per = max(1, total // len(probe.vertices))
         rotors = _rotor_vertices(m)
@@ -214,7 +248,7 @@ class ChainBounds:
             del scale, payload  # in the arrays already
             chunk = np.ascontiguousarray(samples[i * per:(i + 1) * per] if len(probe.vertices) > 1 else samples)
             out = np.empty((rotors.shape[0], chunk.shape[0], 2 * na + n))
-            _chain_residuals(m, rotors, probe.ctrl, arrays, probe.gravity, qs, P, chunk, out)
+            _chain_residuals(m, rotors, probe.ctrl, arrays, probe.gravity, qs, P, B, chunk, out)
             worst = np.maximum(worst, out.max(axis=(0, 1)))
         return float(worst[:na].max()), float(worst[na:2 * na].max()), tuple(float(v) for v in worst[2 * na:])
 
@@ -240,9 +274,10 @@ def _unit(rng: np.random.Generator, size: int, na: int) -> Arr:
 
 
 @kernel
-def _chain_residuals(m: Model, rotors: Arr, ctrl: tuple, plant: tuple, gravity: Arr, qs: Arr, P: Arr,
+def _chain_residuals(m: Model, rotors: Arr, ctrl: tuple, plant: tuple, gravity: Arr, qs: Arr, P: Arr, B: Arr,
                      samples: Arr, out: Arr) -> None:
-    """For each sample row (configuration index, ẋ (na), a (na), F (3), F_meas (3)): the controller's τ for
+    """For each sample row (configuration index, ẋ (na), a (na), F (3), F_meas (3), η (n)), at q̇ = P ẋ + B η
+    (the law's speed from rest, plus a self-motion: :func:`torque_coefficients`): the controller's τ for
     the command a at x_r = x (the PD terms vanish), then for each rotor corner r (``rotors`` rows of
     damping, friction, armature, which the controller does not see: the same τ for all) one plant step
     under it and the true force, and the residual against ``x + hẋ + h²a/2``, ``ẋ + ha``. ``out[r]`` rows:
@@ -263,6 +298,8 @@ def _chain_residuals(m: Model, rotors: Arr, ctrl: tuple, plant: tuple, gravity: 
             s = 0.0
             for a in range(na):
                 s += P[c, j, a] * samples[k, 1 + a]
+            for b in range(n):
+                s += B[c, j, b] * samples[k, 7 + 2 * na + b]
             qd[j] = s
         chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, hv, terms_work)
         for a in range(3):

@@ -165,6 +165,9 @@ class SimConfig:
                                          "box's sampled configurations its joints may go; the certificate "
                                          "covers the self-motion over that range and the run stops at its edge",
                                     "rad")
+    null_speed_limit: float = _param(1.0, "the certified controller on a redundant arm: the largest speed of its "
+                                          "self-motion, |N q̇|, that the certificate covers; the run stops past it",
+                                     "rad/s")
     orient_kp: float = _param(400.0, "K_p of a spatial arm's orientation task", "1/s²")
     orient_kd: float = _param(40.0, "K_d of a spatial arm's orientation task", "1/s")
     accel_limit: float = _param(10.0, "the certified controller's cap on |ẍ_r| per axis; the certificate "
@@ -177,7 +180,7 @@ class SimConfig:
                 "joint_damping", "joint_friction", "armature", "sensor_noise", "sensor_cutoff", "sensor_deadband",
                 "sensor_seed", "payload_max", "payload_com_max", "mass_tolerance", "sensor_error", "accel_limit",
                 "speed_limit",
-                "posture_kp", "posture_kd", "orient_kp", "orient_kd", "joint_allowance")
+                "posture_kp", "posture_kd", "orient_kp", "orient_kd", "joint_allowance", "null_speed_limit")
         _check_plant(self)
         if self.urdf is not None and not isinstance(self.urdf, str):
             raise ConfigError("urdf", self.urdf, "must be a path (text)")
@@ -189,6 +192,8 @@ class SimConfig:
         for name in ("posture_kp", "posture_kd", "orient_kp", "orient_kd", "joint_allowance"):
             if getattr(self, name) < 0.0:
                 raise ConfigError(name, getattr(self, name), "must be >= 0")
+        if not self.null_speed_limit > 0.0:
+            raise ConfigError("null_speed_limit", self.null_speed_limit, "must be > 0")
         if self.posture is not None:
             _numbers(self.posture, "posture")
         if self.plane not in ("horizontal", "vertical"):

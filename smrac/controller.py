@@ -23,8 +23,8 @@ from smrac.arm import _coriolis, _fk, _gravity, _jacobian, _jacobian_dot, _mass
 from smrac.model import Model
 from smrac.robot.dynamics import cholesky_factor, cholesky_solve, smallest_eigenvalue_pd
 
-__all__ = ["ChainGains", "chain_control_work", "chain_gains", "chain_torque", "control_torque", "dls_damping",
-           "orientation_error"]
+__all__ = ["ChainGains", "chain_control_work", "chain_gains", "chain_null_speed", "chain_torque", "control_torque",
+           "dls_damping", "orientation_error"]
 
 
 @inline_kernel
@@ -103,11 +103,11 @@ def dls_damping(m: Model | ChainGains, smallest: float) -> float:
 
 @inline_kernel
 def chain_control_work(m: Model | ChainGains, n: int) -> tuple[NDArray[np.float64], ...]:
-    """The scratch of :func:`chain_torque` for n joints, k task rows: L (n, n), Y (k + 1, n),
-    Λ⁻¹ and its test copy (k, k) each, and the task vectors (4, k). Allocated once by a caller that steps
-    many times; every call overwrites it."""
+    """The scratch of :func:`chain_torque` (and :func:`chain_null_speed`) for n joints, k task rows: L (n, n),
+    Y (k + 2, n), Λ⁻¹ and its test copy (k, k) each, and the task vectors (4, k). Allocated once by a caller
+    that steps many times; every call overwrites it."""
     k = m.n_axes + 3 if m.orient_on else m.n_axes
-    return np.empty((n, n)), np.empty((k + 1, n)), np.empty((k, k)), np.empty((k, k)), np.empty((4, k))
+    return np.empty((n, n)), np.empty((k + 2, n)), np.empty((k, k)), np.empty((k, k)), np.empty((4, k))
 
 
 class ChainGains(NamedTuple):
@@ -231,3 +231,38 @@ def chain_torque(
             t += M[j, c] * qdd0[c]
         tau[j] = t
     return tau
+
+
+@kernel
+def chain_null_speed(m: ChainGains, qd: NDArray[np.float64], J: NDArray[np.float64],
+                     work: tuple[NDArray[np.float64], ...]) -> float:
+    """|N q̇| [rad/s]: the self-motion's speed, with N = I − M⁻¹J_tᵀ Λ J_t the law's own dynamically consistent
+    null-space projector (its Λ damped as the law damped it). Read off the factors :func:`chain_torque` left in
+    ``work`` (M = L Lᵀ, Y_r = L⁻¹ J_t,rᵀ, the factor of Λ⁻¹): call it right after, at the same q; NaN when that
+    call found M or Λ singular. No allocation: its vectors are ``work``'s spare rows."""
+    n = qd.shape[0]
+    na = m.n_axes
+    k = na + 3 if m.orient_on else na
+    rows = (0, 1, 2, 3, 4, 5) if na == 3 else (0, 1, 3, 4, 5, 5)
+    L, Y, lam_inv, _, V = work
+    v, z, u = V[2], V[3], Y[k + 1]
+    for r in range(k):  # v = J_t q̇
+        t = 0.0
+        for j in range(n):
+            t += J[rows[r], j] * qd[j]
+        v[r] = t
+    cholesky_solve(lam_inv, v, z)  # z = Λ J_t q̇
+    for i in range(n):  # u = L⁻¹ J_tᵀ z = Σ_r z_r Y_r, then M⁻¹ J_tᵀ z = L⁻ᵀ u
+        t = 0.0
+        for r in range(k):
+            t += Y[r, i] * z[r]
+        u[i] = t
+    for i in range(n - 1, -1, -1):
+        t = u[i]
+        for c in range(i + 1, n):
+            t -= L[c, i] * u[c]
+        u[i] = t / L[i, i]
+    s = 0.0
+    for j in range(n):
+        s += (qd[j] - u[j]) ** 2
+    return math.sqrt(s)

@@ -223,7 +223,7 @@ def certified_walls(config: SimConfig, arm: ArmGeometry | ChainProbe) -> tuple[t
 #: The fields the end-effector certificate depends on (the plant's actual payload, mass scale and sensor
 #: are not among them: it covers the declared ones, and :func:`uncovered` says when a run's are beyond).
 _TRACKING_FIELDS = ("arm", "urdf", "ee_frame", "posture", "posture_kp", "posture_kd", "orient_kp", "orient_kd",
-                    "joint_allowance",
+                    "joint_allowance", "null_speed_limit",
                     "plane", "x_d", "kp", "kd", "dt", "limit", "inner_margin", "brake_decel", "accel_limit",
                     "speed_limit", "f_max", "sensor_error", "payload_max", "payload_com_max", "mass_tolerance",
                     "armature",

@@ -209,6 +209,9 @@ class Model(NamedTuple):
     # The step stops the arm at its faces (LEFT_RANGE); ±inf (every other controller): no check.
     joint_lo: tuple[float, ...] = (-math.inf,) * PAD_JOINTS  # (≥ n_joints,) [rad or m]
     joint_hi: tuple[float, ...] = (math.inf,) * PAD_JOINTS
+    # [rad/s] and its self-motion's speed |N q̇| on a redundant arm: the step stops the arm past it (NULL_SPEED);
+    # inf: no check.
+    null_speed_max: float = math.inf
 
     @property
     def n_models(self) -> int:

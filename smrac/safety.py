@@ -46,9 +46,13 @@ FILTER_ASSUMPTIONS = (
 CHAIN_ASSUMPTIONS = (
     "the configurations of eqs. T5 and T9 are the box's rays from x_d on the initial configuration's IK branch "
     "and, on a redundant arm, seeded points of the self-motion anywhere in the certified joint range (the range "
-    "of the rays and of the posture task's rest configurations at their points, widened by joint_allowance), "
+    "of the rays and of the posture task's rests over the box, widened by joint_allowance), "
     "with the orientation (spatial arms with 6 or more joints) at its target "
-    "and the joint speed the law produces from rest (q̇ = J̄ ẋ, the dynamically consistent inverse)",
+    "and the joint speed the law produces from rest plus, on a redundant arm, a self-motion of any speed "
+    "|N q̇| ≤ null_speed_limit (q̇ = J̄ ẋ + N q̇, J̄ the dynamically consistent inverse)",
+    "on a redundant arm, the posture task's rest is one branch over the box: its rests along the rays and along "
+    "loops round the box's faces, each way, agree to 0.05 rad wherever two paths meet, and keep σ_min(J) ≥ "
+    "0.05 m (else the box is refused): sampled, not proven",
     "the box is reached at sampled points only (its corners, edge midpoints, face centres and 64 seeded points, "
     "each by continuation along the ray from x_d; 48 seeded points of the self-motion): sampled, not proven",
     "the torque bound (eq. T9) is exact at each of those configurations over the envelope's commands, speeds "
@@ -62,10 +66,11 @@ CHAIN_CHECKED = (
     "every joint within the certified joint range: the step stops the arm (status 'the safety stop') before it "
     "commands a torque at a configuration outside it, so every torque a run commands is at a configuration "
     "the certificate's range holds",
+    "on a redundant arm, the self-motion's speed |N q̇| within null_speed_limit: the step stops the arm (the "
+    "safety stop) before it commands a torque past it, so every torque a run commands is at a speed the "
+    "samples cover",
     "every commanded torque within its limit: the step stops the arm (the safety stop) before it applies one "
-    "that is not. The samples take the joint speed the law produces from rest (no null-space speed), which a "
-    "long run's self-motion does not keep: on the three-link, 60 s of bang-bang at F_max commanded up to 1.18 "
-    "τ_max inside the range before this check",
+    "that is not; the last line of defence, where the samples missed a configuration",
 )
 
 
@@ -171,10 +176,10 @@ def _payload_sampled(config: SimConfig) -> tuple[str, ...]:
     """How a chain's certificate covers the payload's centre of mass (smrac.system.payload_ball)."""
     if not (config.payload_max > 0.0 and config.payload_com_max > 0.0):
         return ()
-    return (f"the payload's centre of mass is sampled at 14 points of the sphere of radius payload_com_max = "
-            f"{config.payload_com_max:g} m around the end-effector (± along each of its axes and the 8 diagonals), "
-            "where the plant's mass, first and second moments are extreme; between them nothing: sampled, not "
-            "proven",)
+    return (f"the payload's centre of mass is sampled at the end-effector and at 14 points of the sphere of radius "
+            f"payload_com_max = {config.payload_com_max:g} m around it (± along each of its axes and the 8 "
+            "diagonals); every other point of the ball is an extreme plant too (the second moment is quadratic in "
+            "the offset), and nothing is checked there: sampled, not proven",)
 
 
 def _plant_assumption(config: SimConfig) -> tuple[str, ...]:

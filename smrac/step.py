@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from smrac._jit import inline_kernel, kernel
 from smrac.arm import FRICTION_SPEED, _fk, _jacobian, _plant_forward_dynamics
 from smrac.brake import filter_acceleration, stopping_point
-from smrac.controller import chain_control_work, chain_gains, chain_torque, control_torque
+from smrac.controller import chain_control_work, chain_gains, chain_null_speed, chain_torque, control_torque
 from smrac.layout import (
     COL,
     CSV_COLUMNS,
@@ -61,7 +61,7 @@ MIN_DET_J = 1e-2
 #: which the loop stops. Before it, the controller's damped least squares have taken over (smrac.controller).
 MIN_SIGMA_J = 1e-2
 
-OK, NO_REGION, NOT_FINITE, SINGULAR, LEFT_RANGE, OVER_LIMIT = 0, 1, 2, 3, 4, 5
+OK, NO_REGION, NOT_FINITE, SINGULAR, LEFT_RANGE, OVER_LIMIT, NULL_SPEED = 0, 1, 2, 3, 4, 5, 6
 STATUS = {OK: "ok", NO_REGION: "the reference state lies in no region of the partition",
           NOT_FINITE: "the state became non-finite",
           SINGULAR: f"the arm reached a singular configuration (|det J| < {MIN_DET_J} m², "
@@ -69,7 +69,9 @@ STATUS = {OK: "ok", NO_REGION: "the reference state lies in no region of the par
           LEFT_RANGE: "the safety stop: a joint left the range the certificate covers (the self-motion drifted "
                       "past --joint-allowance); stopped before commanding a torque there",
           OVER_LIMIT: "the safety stop: the command would pass a joint's torque limit, which the certificate's "
-                      "samples did not foresee; stopped before applying it"}
+                      "samples did not foresee; stopped before applying it",
+          NULL_SPEED: "the safety stop: the self-motion's speed passed the null_speed_limit the certificate "
+                      "covers; stopped before commanding a torque there"}
 
 
 
@@ -294,7 +296,7 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     chain's arrays (:data:`smrac.model.Arm`). ``hand_x, hand_y, hand_z`` [m]: the hand point coupled by
     the spring, NaN for none (``hand_z`` is read with 3 axes only). ``s`` and ``out`` may not alias.
     ``ws``: a chain's work arrays (:func:`chain_workspace`), overwritten; None: allocated in the step.
-    Status: OK, NO_REGION, NOT_FINITE, SINGULAR, LEFT_RANGE or OVER_LIMIT.
+    Status: OK, NO_REGION, NOT_FINITE, SINGULAR, LEFT_RANGE, OVER_LIMIT or NULL_SPEED.
     """
     n = len(m.A_m)
     nj, na = m.n_joints, m.n_axes
@@ -401,7 +403,10 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     else:
         fm, f = forces[0], forces[1]
         fm[0], fm[1], fm[2] = fmx, fmy, fmz
-        tau = chain_torque(chain_gains(m), q, qd, p, R, J, jdqd, M, h, xr_next, fm, cw, taus[0])
+        gains = chain_gains(m)
+        tau = chain_torque(gains, q, qd, p, R, J, jdqd, M, h, xr_next, fm, cw, taus[0])
+        if m.null_speed_max < math.inf and chain_null_speed(gains, qd, J, cw) > m.null_speed_max:
+            return NULL_SPEED  # the certified controller's monitor on a redundant arm: docs/safety.md, section 9
         applied = taus[1]
         for j in range(nj):
             if not math.isfinite(tau[j]):

@@ -371,7 +371,8 @@ class _ChainSetup:
         lo, hi = self.joint_range(config)
         n = max(PAD_JOINTS, self.chain.n)
         return dict(joint_lo=padded([float(v) for v in lo], n, -math.inf),
-                    joint_hi=padded([float(v) for v in hi], n, math.inf))
+                    joint_hi=padded([float(v) for v in hi], n, math.inf),
+                    null_speed_max=float(config.null_speed_limit) if self.redundant else math.inf)
 
     def model(self, config: SimConfig, fields: dict[str, Any], certified: bool | None = None) -> Model:
         """The Model of ``config`` with the plan's ``fields``; ``certified`` (default: the configured

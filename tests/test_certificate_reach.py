@@ -156,3 +156,90 @@ def test_certify_says_what_it_does_not_cover_and_exits_4_when_nothing_holds(
     assert main(["certify", "--sensor-cutoff", "1"]) == 4
     out = capsys.readouterr().out
     assert "does NOT hold" in out and "the sensor: the sensor's error can reach 40 N" in out
+
+
+def _null_speed_numpy(chain: object, q: np.ndarray, qd: np.ndarray) -> float:
+    """|N q̇| with N = I − M⁻¹J_vᵀ(J_v M⁻¹ J_vᵀ)⁻¹J_v by numpy's own solves (a planar arm: the position rows)."""
+    from smrac.robot.dynamics import jacobian, mass_matrix
+
+    J = jacobian(chain, q)[:2]  # type: ignore[arg-type]
+    Minv_Jt = np.linalg.solve(mass_matrix(chain, q), J.T)  # type: ignore[arg-type]
+    N = np.eye(q.shape[0]) - Minv_Jt @ np.linalg.solve(J @ Minv_Jt, J)
+    return float(np.linalg.norm(N @ qd))
+
+
+def test_the_step_reads_the_self_motions_speed_as_numpy_does_and_stops_past_its_limit() -> None:
+    """chain_null_speed (the compiled step's, read off the law's own factors) against numpy's projector at
+    seeded states; a run started with a self-motion faster than null_speed_limit stops at its first step,
+    and one just under it does not."""
+    from smrac.controller import chain_control_work, chain_gains, chain_null_speed, chain_torque
+    from smrac.robot.dynamics import chain_terms
+    from smrac.step import NULL_SPEED, simulate
+
+    system = build(_three_link(force="off", duration=0.01))
+    chain = system.chain
+    assert chain is not None and system.model.null_speed_max == 1.0
+    gains = chain_gains(system.model)
+    rng = np.random.default_rng(5)
+    n = chain.n
+    for _ in range(20):
+        q = system.initial_state()[1:1 + n] + rng.uniform(-0.3, 0.3, n)
+        qd = rng.normal(0.0, 1.0, n)
+        p, R, J, jdqd, M, h = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n)
+        chain_terms(chain.arrays, q, qd, np.array([0.0, 0.0, -9.81]), p, R, J, jdqd, M, h)
+        work = chain_control_work(gains, n)
+        xr = np.zeros((3, 3))
+        xr[:2, 0] = p[:2]
+        chain_torque(gains, q, qd, p, R, J, jdqd, M, h, xr, np.zeros(3), work)
+        assert chain_null_speed(gains, qd, J, work) == pytest.approx(_null_speed_numpy(chain, q, qd), rel=1e-9)
+    state = system.initial_state()
+    q0 = state[1:1 + n].copy()
+    from smrac.robot.dynamics import jacobian
+
+    _, _, vt = np.linalg.svd(jacobian(chain, q0)[:2])
+    for speed, expected in ((1.01, (0, NULL_SPEED)), (0.99, None)):
+        state[1 + n:1 + 2 * n] = speed * vt[2]  # a pure self-motion: N q̇ = q̇, |q̇| = speed
+        log = np.zeros((10, len(system.layout.LOG_COLUMNS)))
+        done, status = simulate(system.model, system.table, state.copy(), np.full((1, 2), np.nan), log, system.robot)
+        if expected is None:
+            assert status != NULL_SPEED and done > 0
+        else:
+            assert (done, status) == expected
+
+
+def test_the_torque_bound_holds_at_every_sampled_state_with_a_self_motion() -> None:
+    """Eq. T9 with the self-motion's speed: at the certificate's own configurations, the controller's command
+    at seeded states of the envelope (|ẋ_a| ≤ speed, |N q̇| ≤ null_speed_limit, |a_a| ≤ accel, |F_meas| ≤ F_max)
+    never passes the bound the coefficients give there. The law is evaluated directly, not through its
+    polarised coefficients; half the states sit on the envelope's faces, where the bound is tightest."""
+    from smrac.chain_tracking import ChainBounds, _command
+
+    system = build(_three_link(force="off", duration=0.01))
+    assert system.chain is not None
+    from smrac.system import _chain_setup
+
+    setup = _chain_setup(system.config, system.chain)
+    probe = setup.probe(system.config)
+    bounds = ChainBounds(probe)
+    coef, P, B = bounds._coef, bounds._P, bounds._B
+    speed, accel, f_meas, nu = 1.0, 11.6, 5.0, bounds.null_speed
+    assert nu == 1.0
+    rng = np.random.default_rng(11)
+    rays, points = probe.configurations.shape[:2]
+    worst = 0.0
+    for _ in range(300):
+        i, k = int(rng.integers(rays)), int(rng.integers(points))
+        q = np.ascontiguousarray(probe.configurations[i, k])
+        xd = rng.choice([-1.0, 1.0], 2) * speed if rng.random() < 0.5 else rng.uniform(-speed, speed, 2)
+        eta = rng.choice([-1.0, 1.0]) * (nu if rng.random() < 0.5 else rng.uniform(0.0, nu))
+        a = rng.choice([-1.0, 1.0], 2) * accel if rng.random() < 0.5 else rng.uniform(-accel, accel, 2)
+        f = rng.normal(size=2)
+        f = np.array([*(f / np.linalg.norm(f) * f_meas), 0.0])
+        qd = np.ascontiguousarray(P[i, k] @ xd + B[i, k][:, 0] * eta)
+        tau = _command(probe.model, probe, q, qd, a, f)
+        c = coef[i, k]
+        bound = (c[:, 0] * accel + c[:, 1] * (2 * speed ** 2 + nu ** 2) + c[:, 2] * speed + c[:, 3] + c[:, 4] * f_meas
+                 + c[:, 5] * nu)
+        assert np.all(np.abs(tau) <= bound * (1 + 1e-9) + 1e-9)
+        worst = max(worst, float((np.abs(tau) / bound).max()))
+    assert worst > 0.5  # the states reach well into the bound: the test is not vacuous

@@ -75,14 +75,14 @@ def _random(arm: str, rng: np.random.Generator) -> SimConfig | None:
     L = float(rng.uniform(0.05, 0.12) if spatial else rng.uniform(0.12, 0.3))
     x_d = tuple(float(v) for v in np.asarray(source.x_d) + rng.uniform(-0.05, 0.05, len(source.x_d)))
     wn, zeta = rng.uniform(10.0, 40.0), rng.uniform(0.7, 1.3)
-    a_cap = float(rng.uniform(1.0, 4.0) if spatial else rng.uniform(2.0, 12.0))
+    a_cap = float(rng.uniform(1.0, 3.0) if spatial else rng.uniform(2.0, 12.0))
     f_max = float(rng.uniform(1.0, 6.0) if spatial else rng.uniform(2.0, 15.0))
     K2 = max(f_max / L * 1.3, 20.0)
     try:
         return SimConfig(arm=arm, controller="certified", x_d=x_d, limit=L, kp=wn * wn, kd=2.0 * zeta * wn,
                          dt=float(rng.choice([0.0005, 0.001, 0.002])), accel_limit=a_cap,
                          brake_decel=float(rng.uniform(0.5, 1.0)) * a_cap,
-                         speed_limit=float(rng.uniform(0.1, 0.6) if spatial else rng.uniform(0.2, 1.5)),
+                         speed_limit=float(rng.uniform(0.1, 0.4) if spatial else rng.uniform(0.2, 1.5)),
                          f_max=f_max, payload_max=float(rng.choice([0.0, rng.uniform(0.0, 0.8)])),
                          mass_tolerance=float(rng.choice([0.0, rng.uniform(0.0, 0.2)])),
                          sensor_error=float(rng.choice([0.0, rng.uniform(0.0, 0.5)])),
@@ -90,7 +90,9 @@ def _random(arm: str, rng: np.random.Generator) -> SimConfig | None:
                          gamma1=float(rng.uniform(10.0, 2000.0)), gamma2=float(rng.uniform(50.0, 5000.0)),
                          armature=float(rng.choice([0.0, rng.uniform(0.0, 0.05)])),
                          joint_damping=float(rng.choice([0.0, rng.uniform(0.0, 0.5)])),
-                         joint_friction=float(rng.choice([0.0, rng.uniform(0.0, 0.3)])), duration=3.0)
+                         joint_friction=float(rng.choice([0.0, rng.uniform(0.0, 0.3)])), duration=3.0,
+                         # the Panda's self-motion reached 0.31 rad/s under 60 s of bang-bang
+                         null_speed_limit=float(rng.uniform(0.4, 0.8) if spatial else 1.0))
     except ConfigError:
         return None
 
