@@ -288,7 +288,8 @@ def _tracking_note(walls: tuple[tuple[float, float], ...], tracking: TrackingCer
     return (f"controller {config.controller}: the braking filter (a_b = {config.brake_decel:g} m/s², "
             f"|ẍ_r| ≤ {config.accel_limit:g} m/s², |ẋ_r| ≤ {config.speed_limit:g} m/s) keeps {inner}: L less the "
             f"derived tracking margin {tracking.margin * 1e3:.3g} mm"
-            + (", the wall that faces the base where the torque the arm needs stays within its limits"
+            + (", the wall that faces the base where the torque the arm needs stays within its limits, and "
+               f"clear of the singular band near the base by {FILTER_SINGULAR_CLEARANCE * 100:g} cm"
                if not chain else " (no wall moved: a chain's torque must fit "
                "over the whole box)")
             + f" (bound {tracking.torque_ratio:.3f} of τ_max)")
