@@ -305,15 +305,18 @@ def _chain_cached(path: str, ee_frame: str | None) -> Chain:
 
 def plant_chain(config: SimConfig, chain: Chain) -> ChainArrays:
     """The plant's arrays: the chain's masses and inertias × ``plant_mass_scale``, and the payload as a point
-    mass at the end-effector, lumped into the last body (parallel-axis theorem)."""
+    mass at ``payload_com`` in the end-effector frame, lumped into the last body (parallel-axis theorem)."""
     scale = float(config.plant_mass_scale)
     mass, com, inertia = (np.array(a, dtype=np.float64) for a in (chain.mass * scale, chain.com, chain.inertia * scale))
     payload = float(config.payload)
     if payload > 0.0:
         k = chain.n - 1
+        offset = np.zeros(3)
+        offset[: len(config.payload_com)] = config.payload_com
+        load = chain.ee_p + chain.ee_R @ offset  # the payload in the last joint's frame [m]
         total = mass[k] + payload
-        c = (mass[k] * com[k] + payload * chain.ee_p) / total
-        d_body, d_load = com[k] - c, chain.ee_p - c
+        c = (mass[k] * com[k] + payload * load) / total
+        d_body, d_load = com[k] - c, load - c
         inertia[k] = (inertia[k] + mass[k] * (d_body @ d_body * np.eye(3) - np.outer(d_body, d_body))
                       + payload * (d_load @ d_load * np.eye(3) - np.outer(d_load, d_load)))
         mass[k], com[k] = total, c
@@ -322,6 +325,21 @@ def plant_chain(config: SimConfig, chain: Chain) -> ChainArrays:
     arrays = list(chain.arrays)
     arrays[4], arrays[5], arrays[6] = mass, com, inertia
     return cast(ChainArrays, tuple(arrays))
+
+
+def payload_ball(radius: float) -> tuple[tuple[float, float, float], ...]:
+    """The payload's centres of mass the chain certificate samples for ``payload_com_max`` = ``radius`` [m], in the
+    end-effector frame: the end-effector itself, and for a radius > 0 the sphere's points ±radius along each axis
+    and its 8 diagonal points at radius/√3. The plant is affine in the payload's mass m, first moment m r and
+    second moment m r rᵀ, but r ↦ (r, r rᵀ) is curved: every r of the ball gives an extreme plant, so no finite
+    set of points is the set's corners, and these 15 are sampled, not proven."""
+    centre = ((0.0, 0.0, 0.0),)
+    if not radius > 0.0:
+        return centre
+    d = radius / math.sqrt(3.0)
+    axes = tuple(tuple(sign * radius * float(i == a) for i in range(3)) for a in range(3) for sign in (1.0, -1.0))
+    diagonals = tuple((sx * d, sy * d, sz * d) for sx in (1.0, -1.0) for sy in (1.0, -1.0) for sz in (1.0, -1.0))
+    return cast(tuple[tuple[float, float, float], ...], centre + axes + diagonals)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -408,9 +426,11 @@ class _ChainSetup:
                                                              "free: the certified controller needs a posture task "
                                                              "(> 0) to keep it within the range its certificate covers")
         tolerance = max(float(config.mass_tolerance), 0.0)
-        vertices = tuple((plant_chain(dataclasses.replace(config, payload=p, plant_mass_scale=s), self.chain), s, p)
+        vertices = tuple((plant_chain(dataclasses.replace(config, payload=p, payload_com=r, plant_mass_scale=s),
+                                      self.chain), s, p)
                          for s in sorted({1.0 - tolerance, 1.0 + tolerance})
-                         for p in sorted({0.0, max(float(config.payload_max), 0.0)}))
+                         for p in sorted({0.0, max(float(config.payload_max), 0.0)})
+                         for r in (payload_ball(float(config.payload_com_max)) if p > 0.0 else ((0.0, 0.0, 0.0),)))
         configurations, positions = self.cover.configurations, self.cover.positions
         if self.redundant:  # the self-motion over the certified joint range, beside the box's rays
             lo, hi = self.joint_range(config)
