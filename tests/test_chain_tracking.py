@@ -106,22 +106,23 @@ def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_pla
     bias of the declared size, under pushes at F_max: the end-effector never leaves the box and the
     commanded torque never passes its limit."""
     rng = np.random.default_rng(seed)
+    rng_run = np.random.default_rng(seed + 1000)  # the runs' own: the draws do not depend on them
     accepted, runs, worst_ee, worst_tau = 0, 0, 0.0, 0.0
     for base in certified_bases(lambda r: _random(arm, r), rng, draws):
         accepted += 1
         na = len(base.x_d)
         systems = []
         for k in range(6):
-            u = rng.normal(size=na)
-            cfg = plant_corner(base, rng, tuple(float(v) for v in base.sensor_error * u / np.linalg.norm(u)))
+            u = rng_run.normal(size=na)
+            cfg = plant_corner(base, rng_run, tuple(float(v) for v in base.sensor_error * u / np.linalg.norm(u)))
             if na == 3:
-                table = _table3(rng, 3.0, cfg.f_max, k % 2)
+                table = _table3(rng_run, 3.0, cfg.f_max, k % 2)
             else:
-                angle = float(rng.uniform(0.0, 2.0 * math.pi))
+                angle = float(rng_run.uniform(0.0, 2.0 * math.pi))
                 table = (forces.step_force(3.0, cfg.dt, cfg.f_max, (math.cos(angle), math.sin(angle))) if k % 3 == 0
-                         else forces.bang_bang(3.0, cfg.dt, cfg.f_max, int(rng.integers(1 << 30)),
-                                               mean_hold=float(rng.uniform(0.05, 0.6))) if k % 3 == 1 else
-                         forces.square_wave(3.0, cfg.dt, cfg.f_max, float(rng.uniform(0.2, 3.0))))
+                         else forces.bang_bang(3.0, cfg.dt, cfg.f_max, int(rng_run.integers(1 << 30)),
+                                               mean_hold=float(rng_run.uniform(0.05, 0.6))) if k % 3 == 1 else
+                         forces.square_wave(3.0, cfg.dt, cfg.f_max, float(rng_run.uniform(0.2, 3.0))))
             systems.append(build(dataclasses.replace(cfg, force="table", force_table=table)))
         n, ee, tau = worst_of(systems)
         runs, worst_ee, worst_tau = runs + n, max(worst_ee, ee), max(worst_tau, tau)
