@@ -30,7 +30,6 @@ from smrac.urdf import ArmGeometry
 
 __all__ = [
     "GRAVITY",
-    "cartesian_dynamics",
     "coriolis_matrix",
     "forward_dynamics",
     "forward_kinematics",
@@ -200,23 +199,6 @@ def forward_dynamics(
             float(qd[0]), float(qd[1]), float(tau[0]), float(tau[1]), float(f[0]), float(f[1]),
         )
     )
-
-
-def cartesian_dynamics(
-    arm: ArmGeometry, q: Arr, qd: Arr, g: float | None = None
-) -> tuple[Arr, Arr, Arr]:
-    """M_x, C_x, G_x of eq. `cart`, from the joint-space terms.
-
-    ``M_x = J⁻ᵀ M J⁻¹``, ``C_x = J⁻ᵀ (C − M J⁻¹ J̇) J⁻¹``, ``G_x = J⁻ᵀ G``.
-    Raises numpy.linalg.LinAlgError at a singular configuration.
-    """
-    J = jacobian(arm, q)
-    J_inv = np.linalg.inv(J)
-    M = mass_matrix(arm, q)
-    M_x = J_inv.T @ M @ J_inv
-    C_x = J_inv.T @ (coriolis_matrix(arm, q, qd) - M @ J_inv @ jacobian_dot(arm, q, qd)) @ J_inv
-    G_x = J_inv.T @ gravity_vector(arm, q, g)
-    return M_x, C_x, G_x
 
 
 def inverse_kinematics(arm: ArmGeometry, x: Arr, elbow: float = 1.0) -> Arr:

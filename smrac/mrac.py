@@ -22,7 +22,7 @@ from smrac._jit import inline_kernel, kernel
 from smrac.layout import gain_slot_of
 from smrac.model import Model
 
-__all__ = ["admittance_rhs", "admittance_rk4", "lyapunov"]
+__all__ = ["admittance_rk4", "lyapunov"]
 
 
 #: What the admittance's derivative reads of a Model for model i: (A, B, P, A_mi, Γ_i, adaptive, hedge),
@@ -72,15 +72,6 @@ def _stage(
     if c[6]:  # hedge: r + (u_f − U) with U at this stage (docs/safety.md eq. H2): H3 holds at every stage
         r_ref = u_held - (k1 * d1 + k2 * d2)
     return _rhs(c, r_ref, u_held, dm1, dm2, d1, d2, k1, k2)
-
-
-@kernel
-def admittance_rhs(
-    m: Model, i: int, r: float,
-    dm1: float, dm2: float, d1: float, d2: float, k1: float, k2: float,
-) -> tuple[float, float, float, float, float, float]:
-    """Time derivative of (Δ_m, Δ, K_x,i) with model i active and force r [N]."""
-    return _stage(coefficients(m, i), r, r, 0.0, False, dm1, dm2, d1, d2, k1, k2)
 
 
 @inline_kernel

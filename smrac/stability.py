@@ -21,7 +21,7 @@ import numpy as np
 
 from smrac.errors import ConfigError
 
-__all__ = ["MIN_RATE", "check_pd_step", "pd_step_matrix", "pd_step_radius", "slowest_rate"]
+__all__ = ["MIN_RATE", "check_pd_step", "pd_step_matrix", "slowest_rate"]
 
 #: [1/s] the slowest decay the tracking error may have: K_p → 0 leaves a pole near s = 0,
 #: and an error that takes longer than ~17 min to shrink by e is no tracking at all.
@@ -31,11 +31,6 @@ MIN_RATE = 1e-3
 def pd_step_matrix(kp: float, kd: float, dt: float) -> np.ndarray:
     """Φ (2, 2): the tracking error's one-step map under the held PD acceleration."""
     return np.array([[1.0 - 0.5 * kp * dt * dt, dt - 0.5 * kd * dt * dt], [-kp * dt, 1.0 - kd * dt]])
-
-
-def pd_step_radius(kp: float, kd: float, dt: float) -> float:
-    """The spectral radius of :func:`pd_step_matrix` (< 1: the error decays)."""
-    return float(np.abs(np.linalg.eigvals(pd_step_matrix(kp, kd, dt))).max())
 
 
 def slowest_rate(kp: float, kd: float) -> float:

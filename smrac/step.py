@@ -52,7 +52,7 @@ from smrac.mrac import admittance_rk4, admittance_rk4_held, lyapunov
 from smrac.reference import region_of
 from smrac.robot.dynamics import ABA_COLUMNS, TERMS_COLUMNS, chain_aba, chain_terms, cholesky_factor
 
-__all__ = ["COL", "CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "status_text", "step"]
+__all__ = ["COL", "CSV_COLUMNS", "LOG_COLUMNS", "STATUS", "external_force", "simulate", "step"]
 
 #: |det J| [m²] below which the arm counts as singular and the loop stops: J⁻¹ in the
 #: controller would demand unbounded torque. For l1 = l2 = 0.85 m it is |x| ≈ 12 mm from the base.
@@ -73,11 +73,6 @@ STATUS = {OK: "ok", NO_REGION: "the reference state lies in no region of the par
           NULL_SPEED: "the safety stop: the self-motion's speed passed the null_speed_limit the certificate "
                       "covers; stopped before commanding a torque there"}
 
-
-
-def status_text(code: int, steps: int, dt: float) -> str:
-    """A run's status in words: "ok", or what stopped it and when (after ``steps`` steps of ``dt``)."""
-    return "ok" if code == OK else f"{STATUS[code]} at t = {steps * dt:.4f} s"
 
 @inline_kernel
 def external_force(m: Model, table: Table, t: float, x: float, y: float, z: float, vx: float, vy: float,

@@ -11,9 +11,10 @@ graphs the kinematics do not need. :func:`_read_robot` reads the elements and
 attributes exactly as ``yourdfpy.URDF.load(..., load_meshes=False,
 build_scene_graph=False)`` does, in the same order and refusing what it refuses
 with the same kind of error, so that a file is accepted, or refused with the same
-message, whichever reads it (tests/test_urdf.py holds the two readers to that;
-:func:`_load_arm_yourdfpy` is the other one). The dashboard's scene (``app``) still
-loads the URDF with yourdfpy, meshes and all.
+message, whichever reads it (tests/test_urdf.py holds the two readers to that: its
+oracle reads the file with yourdfpy and hands the robot to :func:`geometry_of`, as
+:func:`load_arm` hands it ours). The dashboard's scene (``app``) still loads the URDF
+with yourdfpy, meshes and all.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import numpy as np
 from smrac.errors import UrdfError
 
 __all__ = ["DEFAULT_URDF", "MAX_INERTIA", "MAX_MASS", "ArmGeometry", "Refusal", "check_inertia", "check_tree",
-           "load_arm", "parse_xml", "quoted"]
+           "geometry_of", "load_arm", "parse_xml", "quoted"]
 
 DEFAULT_URDF = pathlib.Path(__file__).resolve().parent.parent / "urdf" / "two_link.urdf"
 
@@ -197,27 +198,7 @@ def load_arm(path: str | pathlib.Path = DEFAULT_URDF) -> ArmGeometry:
         robot = _read_robot(root)
     except Exception as exc:  # what yourdfpy would raise on the same element: the same words
         raise UrdfError("urdf", str(path), f"cannot be parsed ({type(exc).__name__})") from exc
-    return _geometry_of(robot, str(path))
-
-
-def _load_arm_yourdfpy(path: str | pathlib.Path = DEFAULT_URDF) -> ArmGeometry:
-    """:func:`load_arm` through yourdfpy (the reader of the dashboard's scene): the reference the tests hold
-    :func:`_read_robot` to. Slow to import (trimesh); not used by any command."""
-    import yourdfpy  # deferred: it pulls in trimesh
-
-    path = _checked_file(path)
-    try:
-        # yourdfpy falls back to a recovering parser that accepts broken XML; refuse it first.
-        ElementTree.parse(path)
-    except ElementTree.ParseError as exc:
-        raise UrdfError("urdf", str(path), f"cannot be parsed (not well-formed XML: {exc})") from exc
-    try:
-        urdf = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
-    except Exception as exc:  # yourdfpy raises many kinds on bad XML
-        raise UrdfError("urdf", str(path), f"cannot be parsed ({type(exc).__name__})") from exc
-    if urdf is None or urdf.robot is None:
-        raise UrdfError("urdf", str(path), "cannot be parsed")
-    return _geometry_of(urdf.robot, str(path))
+    return geometry_of(robot, str(path))
 
 
 def parse_xml(path: pathlib.Path) -> ElementTree.Element:
@@ -427,7 +408,10 @@ def _read_joint(e: ElementTree.Element) -> _Joint:
     return _Joint(name, kind, parent, child, origin, axis, limit, mimic)
 
 
-def _geometry_of(robot: object, where: str) -> ArmGeometry:
+def geometry_of(robot: object, where: str) -> ArmGeometry:
+    """The two-link's :class:`ArmGeometry` of a parsed robot (ours, :func:`_read_robot`'s, or yourdfpy's
+    ``URDF.robot``: the same attributes), or a UrdfError naming what is not the paper's arm; ``where`` is
+    the file, for the message."""
     try:
         _check_robot(robot)
     except Refusal as exc:

@@ -1,6 +1,6 @@
 """The Cartesian FL-PD controller (eq. `controleff`), the closed-loop step, and whole runs.
 
-Oracles: Jᵀ(M_x a + C_x ẋ + G_x − F_ext) built from smrac.arm.cartesian_dynamics,
+Oracles: Jᵀ(M_x a + C_x ẋ + G_x − F_ext) built from tests.support.oracles.cartesian_dynamics,
 solve_ivp of pinocchio's forward dynamics (ABA) on the same URDF, the paper's
 force formula, and the core's acceptance figures on the paper run.
 """
@@ -29,6 +29,7 @@ from smrac.sim import RunResult, read_hand_csv, run, write_csv
 from smrac.step import COL, CSV_COLUMNS, LOG_COLUMNS, OK, external_force, simulate
 from smrac.system import System, build
 from smrac.urdf import DEFAULT_URDF
+from tests.support.oracles import cartesian_dynamics
 
 _REPO = pathlib.Path(__file__).resolve().parent.parent
 
@@ -70,7 +71,7 @@ def _cartesian_torque(system: System, q: np.ndarray, qd: np.ndarray, x_r: np.nda
     J = dyn.jacobian(arm, q)
     x, xd = dyn.forward_kinematics(arm, q), J @ qd
     a = xdd_r + cfg.kd * (xd_r - xd) + cfg.kp * (x_r - x)
-    M_x, C_x, G_x = dyn.cartesian_dynamics(arm, q, qd, g)
+    M_x, C_x, G_x = cartesian_dynamics(arm, q, qd, g)
     return J.T @ (M_x @ a + C_x @ xd + G_x - f)
 
 

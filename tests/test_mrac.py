@@ -1,7 +1,7 @@
 """MRAC of one admittance axis (eqs. `sys`, `ctrl`, `delm`, `upd`) and its Lyapunov function (eq. `lyap`).
 
-Oracles: the equations written out in numpy, solve_ivp at rtol = atol = 1e-11,
-V recomputed from the logged columns, and the identity
+Oracles: the equations written out in numpy (tests.support.oracles.admittance_rhs), solve_ivp of them at
+rtol = atol = 1e-11, V recomputed from the logged columns, and the identity
 V̇ = ½ eᵀ(A_miᵀP + PA_mi) e that the proof of Theorem 1 rests on.
 """
 
@@ -11,13 +11,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from smrac import mrac
 from smrac.config import PAPER_MODELS, PAPER_P, SimConfig
 from smrac.layout import gain_vector
 from smrac.model import Model
-from smrac.mrac import admittance_rhs, admittance_rk4
+from smrac.mrac import admittance_rk4
 from smrac.reference import Cell, Partition
 from smrac.sim import RunResult, run
 from smrac.system import build
+from tests.support.oracles import admittance_rhs
 
 _TOL_EXACT = 1e-13  # relative: the same formula evaluated twice in float64
 _TOL_IVP = 1e-11  # solve_ivp rtol = atol: far below RK4's error at dt = 1 ms
@@ -28,26 +30,11 @@ _TOL_ENERGY = 1e-3  # trapezoid rule of V̇ over 60 000 steps, relative
 _SEED = 3
 
 _P = np.array(PAPER_P)
-_A = np.array([[0.0, 1.0], [0.0, 0.0]])  # the default plant, a bare unit mass
-_B = np.array([0.0, 1.0])
 _A_M = [np.array(A) for A in PAPER_MODELS]
 #: Matching gains of eq. `matching`, A_mi = A + B K*_i: K* = [−K_i, −D_i] of each model.
 _K_STAR = np.array([[-5.0, -9.0], [-20.0, -25.0]])
 _GAMMA = [200.0 * np.eye(2), 1000.0 * np.eye(2)]
 _WHOLE_PLANE = Partition(cells=(Cell(rows=((0.0, 0.0, -1.0),), strict=(False,), model=0),))
-
-
-def _rhs_numpy(A: np.ndarray, A_m: np.ndarray, P: np.ndarray, Gamma: np.ndarray, r: float,
-               z: np.ndarray) -> np.ndarray:
-    """d/dt (Δ_m, Δ, K_x,i) written from the equations."""
-    dm, d, K = z[0:2], z[2:4], z[4:6]
-    e = d - dm
-    U = K @ d + r  # eq. `ctrl`, K_r = 1
-    return np.concatenate([
-        A_m @ dm + _B * r,  # eq. `delm`
-        A @ d + _B * U,  # eq. `sys`
-        -(_B @ P @ e) * (d @ Gamma),  # eq. `upd`, corrected (docs/decisions.md, "Update law")
-    ])
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +51,9 @@ def test_the_right_hand_side_is_the_papers_equations(full_gamma_model: Model) ->
         z = rng.normal(size=6) * np.array([1, 1, 1, 1, 10, 10])
         r = float(rng.normal(scale=5.0))
         for i in range(2):
-            ours = np.array(admittance_rhs(m, i, r, *z))
-            expected = _rhs_numpy(np.asarray(m.A), np.asarray(m.A_m[i]), np.asarray(m.P), np.asarray(m.Gamma[i]), r, z)
+            # the derivative each RK4 stage evaluates (the plant's input U = K_x,i Δ + r, no filter)
+            ours = np.array(mrac._stage(mrac.coefficients(m, i), r, r, 0.0, False, *z))
+            expected = admittance_rhs(m, i, r, z)
             assert np.all(np.isfinite(ours))
             np.testing.assert_allclose(ours, expected, rtol=_TOL_EXACT, atol=_TOL_EXACT)
 
@@ -82,7 +70,7 @@ def _rk4_run(m: Model, i: int, z0: np.ndarray, force: list[tuple[float, float]])
 def _ivp_run(m: Model, i: int, z0: np.ndarray, force: list[tuple[float, float]]) -> np.ndarray:
     z, t = z0.copy(), 0.0
     for duration, r in force:
-        sol = solve_ivp(lambda _t, y, r=r: np.array(admittance_rhs(m, i, r, *y)),
+        sol = solve_ivp(lambda _t, y, r=r: admittance_rhs(m, i, r, y),
                         (t, t + duration), z, method="DOP853", rtol=_TOL_IVP, atol=_TOL_IVP)
         assert sol.success
         z, t = sol.y[:, -1], t + duration

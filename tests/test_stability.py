@@ -11,9 +11,10 @@ from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.layout import LOG_COLUMNS
 from smrac.sim import run
-from smrac.stability import MIN_RATE, check_pd_step, pd_step_matrix, pd_step_radius, slowest_rate
+from smrac.stability import MIN_RATE, check_pd_step, pd_step_matrix, slowest_rate
 from smrac.step import OK, simulate
 from smrac.system import build
+from tests.support.oracles import pd_step_radius
 
 
 def test_the_map_is_the_zero_order_hold_double_integrator() -> None:

@@ -1,7 +1,7 @@
 """A run's status as a value (smrac.status): it renders to exactly the text that tables, summaries and
 command lines have always held, and a saved table's text reads back to it.
 
-Oracles: :func:`smrac.step.status_text`, the text every run's status was made of before the value; the
+Oracles: :func:`tests.support.oracles.status_text`, the text every run's status was made of before the value; the
 texts themselves, written out; and what the faces printed when they split that text.
 """
 
@@ -14,7 +14,8 @@ import pytest
 from smrac.compare import Metrics, verdicts
 from smrac.errors import ConfigError
 from smrac.status import RunStatus, from_step
-from smrac.step import OK, STATUS, status_text
+from smrac.step import OK, STATUS
+from tests.support.oracles import status_text
 
 _STEPS_AND_DT = [(0, 1e-3), (1, 1e-3), (4321, 1e-3), (123_456, 2.5e-4), (7, 0.0125)]
 

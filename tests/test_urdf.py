@@ -16,7 +16,8 @@ from smrac import arm as dyn
 from smrac.config import SimConfig
 from smrac.errors import UrdfError
 from smrac.system import arm_chain, build
-from smrac.urdf import DEFAULT_URDF, ArmGeometry, _load_arm_yourdfpy, load_arm
+from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
+from tests.support.oracles import load_arm_yourdfpy
 
 _TOL_PIN = 1e-9  # both sides are exact formulas in float64
 _NEGLIGIBLE_INERTIA = 1e-9  # [kg m²] "point mass": far below m l² ≈ 1 kg m²
@@ -291,7 +292,7 @@ def test_the_stdlib_reader_and_yourdfpy_read_the_same_arm(tmp_path: pathlib.Path
     with yourdfpy: both give the same lengths, masses, joint names, end-effector link and efforts, or refuse
     the file with the same message (yourdfpy's "cannot be parsed (KeyError)" included)."""
     path = _write(tmp_path, f"{case}.urdf", text)
-    ours, theirs = _outcome(load_arm, path), _outcome(_load_arm_yourdfpy, path)
+    ours, theirs = _outcome(load_arm, path), _outcome(load_arm_yourdfpy, path)
     assert ours == theirs
     if case == "two_link":
         assert ours == ("arm", 0.85, 0.85, 1.5, 1.0, ("joint1", "joint2"), "ee_link", (330.0, 150.0))
