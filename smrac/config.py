@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from smrac.controllers import CONTROLLERS, ControllerName
+from smrac.controller_names import CONTROLLERS, ControllerName
 from smrac.errors import ConfigError
 from smrac.forces import ForceTable
 from smrac.reference import Partition, as_matrix

@@ -24,38 +24,30 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import typing
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 from smrac import brake
 from smrac.certificate import PartitionCertificate, derive_partition
 from smrac.chain_tracking import ChainProbe, certify_chain_tracking
+
+# re-exported: the faces and smrac.compare read the names here
+from smrac.controller_names import CONTROLLER_NAMES, CONTROLLERS, ControllerName
 from smrac.errors import ConfigError
 from smrac.layout import AXIS_NAMES, N_AXES
 from smrac.reference import Cell, Partition
 from smrac.tracking import TrackingCertificate, certify_tracking
 from smrac.urdf import ArmGeometry
+from smrac.workspace import box_reaches_singular, singular_band
 
-if TYPE_CHECKING:  # config.py imports ControllerName from here
+if TYPE_CHECKING:
     from smrac.config import SimConfig
 
 __all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "FILTER_SINGULAR_CLEARANCE", "ControllerName", "ControllerPlan",
-           "certified_partition", "certify_partition", "filter_walls", "plan"]
+           "certified_partition", "filter_walls", "plan"]
 
-ControllerName = Literal["paper", "velocity", "certified", "compliant", "stiff", "clamp", "cbf"]
-CONTROLLERS: dict[str, str] = {
-    "paper": "the paper's SMRAC, surface on position only",
-    "velocity": "SMRAC with the certified velocity-aware partition, no output filter",
-    "certified": "SMRAC, certified partition, braking filter on the plant (hedged), inner-loop margin",
-    "compliant": "a fixed admittance M = 1, D = 9, K = 5 (unsafe but transparent)",
-    "stiff": "a fixed admittance K = 20, D = 25 everywhere",
-    "clamp": "the compliant admittance with x_r clipped to the box",
-    "cbf": "the compliant admittance with the braking filter and no switching",
-}
 #: One cell that holds every Δ_m (0·Δ_m1 + 0·Δ_m2 − 1 ≤ 0): no switching.
 #: Relative slack on the certificate's smallest φ, so that the re-derived threshold is strictly inside.
 PHI_SLACK = 1e-4
-CONTROLLER_NAMES: tuple[ControllerName, ...] = typing.get_args(ControllerName)
 #: [m] how far beyond the singular band the filter keeps the arm (as the dashboard keeps the hand).
 FILTER_SINGULAR_CLEARANCE = 0.05
 #: [m] the cbf baseline's margin for the arm's tracking: chosen, not derived (certified derives its own).
@@ -103,15 +95,6 @@ class ControllerPlan:
 def _stiffness(model: tuple[tuple[float, float], tuple[float, float]]) -> tuple[float, float]:
     """(K, D) of a unit-mass model A_m = [[0, 1], [−K, −D]]."""
     return -float(model[1][0]), -float(model[1][1])
-
-
-def certify_partition(config: SimConfig) -> PartitionCertificate:
-    """The certificate of the velocity-aware partition for ``config``'s stiff model, L, φ, F_max, dt."""
-    models = config.models
-    if len(models) != 2:
-        raise ConfigError("models", len(models), "the certified partition needs the compliant and the stiff model")
-    (K1, D1), (K2, D2) = _stiffness(models[0]), _stiffness(models[1])
-    return _derive(K2, D2, float(config.limit), float(config.phi), float(config.f_max), float(config.dt), K1, D1)
 
 
 @functools.lru_cache(maxsize=4096)
@@ -205,8 +188,6 @@ def certified_walls(config: SimConfig, arm: ArmGeometry | ChainProbe) -> tuple[t
     """The certified controller's filter walls and its end-effector certificate (smrac.tracking, or
     smrac.chain_tracking on a chain's probe), once per set of the fields they depend on (~1 s each: a sweep
     over Γ or the force certifies each once)."""
-    from smrac.system import singular_band
-
     key = tuple(getattr(config, f) for f in _TRACKING_FIELDS)
     found = _TRACKING.get(key)
     if found is None:
@@ -312,8 +293,6 @@ def filter_walls(config: SimConfig, arm: ArmGeometry | None) -> tuple[tuple[floa
     the arm through |det J| = 0 whatever keeps it in the box. A chain (``arm`` None) has its box checked
     clear of singular configurations by sampling instead (smrac.workspace.check_box).
     """
-    from smrac.system import box_reaches_singular, singular_band
-
     b = float(config.limit) - max(float(config.inner_margin), CBF_MARGIN)
     if not b > 0.0:
         raise ConfigError("inner_margin", config.inner_margin, f"leaves no room inside L = {config.limit} m")

@@ -52,11 +52,13 @@ from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
 from smrac.workspace import (
     BoxCover,
     PostureBranch,
+    box_reaches_singular,
     check_box,
     inverse_kinematics,
     joint_range,
     posture_branch,
     self_motion,
+    singular_band,
     task_axes,
 )
 
@@ -64,13 +66,11 @@ __all__ = [
     "MAX_STEPS",
     "XD_SINGULAR_CLEARANCE",
     "System",
-    "box_reaches_singular",
     "build",
     "check_partition",
     "hand_workspace",
     "lyapunov_matrix",
     "offline_steps",
-    "singular_band",
     "workspace_warnings",
 ]
 
@@ -604,32 +604,6 @@ def _check_workspace(config: SimConfig, arm: ArmGeometry) -> None:
     if math.hypot(*far) > outer:
         raise ConfigError("limit", L, f"puts the safety box corner ({far[0]:.3g}, {far[1]:.3g}) m "
                                       f"beyond the arm's reach {outer:.4g} m")
-
-
-def singular_band(arm: ArmGeometry) -> tuple[float, float]:
-    """Radii [m] from the base between which |det J| < MIN_DET_J: around the inner singular set.
-
-    det J = l1 l2 sin q2 and |x|² = l1² + l2² + 2 l1 l2 cos q2, so |det J| < d near
-    q2 = π is |l1 − l2| ≤ |x| < √(l1² + l2² − 2 l1 l2 √(1 − (d / l1 l2)²)); near
-    q2 = 0 (the outer set) it is |x| > √(l1² + l2² + 2 l1 l2 √(1 − (d / l1 l2)²)).
-    """
-    l1, l2 = arm.l1, arm.l2
-    return abs(l1 - l2), math.sqrt(l1 * l1 + l2 * l2 - 2.0 * l1 * l2 * _cos_at_min_det(arm))
-
-
-def _cos_at_min_det(arm: ArmGeometry) -> float:
-    s = min(1.0, MIN_DET_J / (arm.l1 * arm.l2))
-    return math.sqrt(1.0 - s * s)
-
-
-def box_reaches_singular(x_d: tuple[float, ...], limit: float, arm: ArmGeometry) -> bool:
-    """Whether the box |x − x_d| ≤ L (per axis) meets a band where |det J| < MIN_DET_J."""
-    low, high = singular_band(arm)
-    l1, l2 = arm.l1, arm.l2
-    outer = math.sqrt(l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * _cos_at_min_det(arm))
-    near = math.hypot(*(min(max(0.0, c - limit), c + limit) for c in x_d))  # the box's point nearest the base
-    far = max(math.hypot(x_d[0] + sx * limit, x_d[1] + sy * limit) for sx in (-1, 1) for sy in (-1, 1))
-    return (near <= high and far >= low) or far >= outer
 
 
 def workspace_warnings(config: SimConfig) -> tuple[str, ...]:

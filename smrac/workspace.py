@@ -1,8 +1,9 @@
-"""Where a chain's end-effector can go: its task axes, inverse kinematics, and the safety box's cover.
+"""Where an arm's end-effector can go: its task axes, inverse kinematics, the safety box's cover, and
+the two-link's singular band.
 
-For the two-link arm these are closed forms (:mod:`smrac.arm`, :mod:`smrac.system`); for any other
-arm (:mod:`smrac.robot`) they are numerical, and this module says so in what it reports: the box is
-checked by sampling, not proven.
+For the two-link arm these are closed forms (:mod:`smrac.arm`, :func:`singular_band`,
+:func:`box_reaches_singular`); for any other arm (:mod:`smrac.robot`) they are numerical, and this
+module says so in what it reports: the box is checked by sampling, not proven.
 
 - :func:`task_axes`: 2 for a planar arm (every revolute axis along the base's z, every prismatic
   axis across it: the end-effector moves in the base's xy plane), else 3.
@@ -10,6 +11,8 @@ checked by sampling, not proven.
   from a seed, within the joint limits.
 - :func:`check_box`: the box's corners, edge midpoints, face centres and seeded interior points, each
   reached by continuation from the initial configuration; the smallest σ(J) met on the way.
+- :func:`singular_band`, :func:`box_reaches_singular`: the two-link's radii where |det J| < MIN_DET_J,
+  the step's stop, and whether the box meets them (the controllers and the build ask them).
 """
 
 from __future__ import annotations
@@ -26,9 +29,11 @@ from smrac.controller import orientation_error
 from smrac.errors import ConfigError
 from smrac.robot.chain import Chain
 from smrac.robot.dynamics import forward_kinematics, jacobian, mass_matrix
+from smrac.step import MIN_DET_J
+from smrac.urdf import ArmGeometry
 
-__all__ = ["BoxCover", "PostureBranch", "check_box", "inverse_kinematics", "joint_range", "posture_branch",
-           "posture_rest", "self_motion", "task_axes"]
+__all__ = ["BoxCover", "PostureBranch", "box_reaches_singular", "check_box", "inverse_kinematics", "joint_range",
+           "posture_branch", "posture_rest", "self_motion", "singular_band", "task_axes"]
 
 Arr = NDArray[np.float64]
 _orientation_error = cast(Any, orientation_error).py_func  # plain numpy: IK runs once, no compile
@@ -389,3 +394,29 @@ def posture_branch(chain: Chain, x_d: Arr, limit: float, posture: Arr, R_target:
             if s > spread:
                 spread, where = s, x
     return PostureBranch(np.asarray(rests), spread, where, sigma, sigma_where)
+
+
+def singular_band(arm: ArmGeometry) -> tuple[float, float]:
+    """Radii [m] from the base between which |det J| < MIN_DET_J: around the inner singular set.
+
+    det J = l1 l2 sin q2 and |x|² = l1² + l2² + 2 l1 l2 cos q2, so |det J| < d near
+    q2 = π is |l1 − l2| ≤ |x| < √(l1² + l2² − 2 l1 l2 √(1 − (d / l1 l2)²)); near
+    q2 = 0 (the outer set) it is |x| > √(l1² + l2² + 2 l1 l2 √(1 − (d / l1 l2)²)).
+    """
+    l1, l2 = arm.l1, arm.l2
+    return abs(l1 - l2), math.sqrt(l1 * l1 + l2 * l2 - 2.0 * l1 * l2 * _cos_at_min_det(arm))
+
+
+def _cos_at_min_det(arm: ArmGeometry) -> float:
+    s = min(1.0, MIN_DET_J / (arm.l1 * arm.l2))
+    return math.sqrt(1.0 - s * s)
+
+
+def box_reaches_singular(x_d: tuple[float, ...], limit: float, arm: ArmGeometry) -> bool:
+    """Whether the box |x − x_d| ≤ L (per axis) meets a band where |det J| < MIN_DET_J."""
+    low, high = singular_band(arm)
+    l1, l2 = arm.l1, arm.l2
+    outer = math.sqrt(l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * _cos_at_min_det(arm))
+    near = math.hypot(*(min(max(0.0, c - limit), c + limit) for c in x_d))  # the box's point nearest the base
+    far = max(math.hypot(x_d[0] + sx * limit, x_d[1] + sy * limit) for sx in (-1, 1) for sy in (-1, 1))
+    return (near <= high and far >= low) or far >= outer

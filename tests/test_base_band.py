@@ -26,8 +26,9 @@ from smrac.batch import run_batch
 from smrac.config import SimConfig
 from smrac.controllers import FILTER_SINGULAR_CLEARANCE, certified_walls
 from smrac.errors import ConfigError
-from smrac.system import arm_geometry, build, singular_band
+from smrac.system import arm_geometry, build
 from smrac.tracking import TrackingCertificate
+from smrac.workspace import singular_band
 
 ARM = arm_geometry(None)
 BAND = singular_band(ARM)[1]  # [m] below it |det J| < MIN_DET_J: the runtime stop

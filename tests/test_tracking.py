@@ -204,7 +204,7 @@ def _fixed_points(config: SimConfig, accelerate: bool) -> tuple[tracking.Trackin
     """The certificate at ``config`` with or without the secant guess, the residual calls it took, and its
     bounds' residual, uncounted (eq. T7)."""
     from smrac.controllers import FILTER_SINGULAR_CLEARANCE
-    from smrac.system import singular_band
+    from smrac.workspace import singular_band
 
     seen: dict[str, object] = {}
     original = tracking.fixed_point

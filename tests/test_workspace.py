@@ -10,8 +10,9 @@ import pytest
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.step import MIN_DET_J
-from smrac.system import box_reaches_singular, build, singular_band
+from smrac.system import build
 from smrac.urdf import ArmGeometry
+from smrac.workspace import box_reaches_singular, singular_band
 
 
 def _min_det_j_on_box(arm: ArmGeometry, x_d: tuple[float, float], limit: float, n: int = 801) -> float:
