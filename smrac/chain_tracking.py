@@ -36,7 +36,7 @@ from smrac.robot.chain import Chain, ChainArrays
 from smrac.robot.dynamics import ABA_COLUMNS, TERMS_COLUMNS, chain_terms
 from smrac.step import _chain_rk4
 from smrac.text import printable
-from smrac.tracking import SAMPLES, TrackingCertificate, _radii, fixed_point
+from smrac.tracking import SAMPLES, TrackingCertificate, box_radii, fixed_point
 
 if TYPE_CHECKING:
     from smrac.config import SimConfig
@@ -182,7 +182,7 @@ class ChainBounds:
         return float(self.probe.model.null_speed_max) if redundant else 0.0
 
     def region(self, walls: list[list[float]], e: float) -> tuple[float, float]:
-        return _radii(tuple(float(v) for v in self.probe.x_d), walls, e)  # type: ignore[arg-type]
+        return box_radii(tuple(float(v) for v in self.probe.x_d), walls, e)  # type: ignore[arg-type]
 
     def hold_torque(self) -> Arr:
         """|τ_j| at rest at x_d with no force: the first step's command (the actuators start at zero)."""

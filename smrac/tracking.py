@@ -47,8 +47,8 @@ from smrac.urdf import ArmGeometry
 if TYPE_CHECKING:
     from smrac.config import SimConfig
 
-__all__ = ["SAMPLES", "SAMPLE_FACTOR", "TrackingCertificate", "certify_tracking", "loop_gains", "plant_vertices",
-           "sample_residuals", "torque_bound"]
+__all__ = ["SAMPLES", "SAMPLE_FACTOR", "TrackingCertificate", "box_radii", "certify_tracking", "loop_gains",
+           "plant_vertices", "sample_residuals", "torque_bound"]
 
 #: Seeded samples of the envelope for the plant's one-step residual (eq. T5).
 SAMPLES = 24_000
@@ -406,7 +406,7 @@ def _interval_distance(lo: float, hi: float) -> float:
     return 0.0 if lo <= 0.0 <= hi else min(abs(lo), abs(hi))
 
 
-def _radii(x_d: tuple[float, float], walls: list[list[float]], e: float) -> tuple[float, float]:
+def box_radii(x_d: tuple[float, float], walls: list[list[float]], e: float) -> tuple[float, float]:
     """(nearest, farthest) distance from the base of the box x_d + [lo − e, hi + e] per axis."""
     spans = [(x_d[a] + lo - e, x_d[a] + hi + e) for a, (lo, hi) in enumerate(walls)]
     near = math.hypot(*(_interval_distance(lo, hi) for lo, hi in spans))
@@ -427,7 +427,7 @@ def _shrink_far_sides(x_d: tuple[float, float], walls: list[list[float]], e: flo
     lo_s, hi_s = 0.0, 1.0
     for _ in range(40):
         mid = 0.5 * (lo_s + hi_s)
-        lo_s, hi_s = (mid, hi_s) if _radii(x_d, scaled(mid), e)[1] <= r_hi else (lo_s, mid)
+        lo_s, hi_s = (mid, hi_s) if box_radii(x_d, scaled(mid), e)[1] <= r_hi else (lo_s, mid)
     return scaled(lo_s)
 
 
@@ -475,7 +475,7 @@ class _TwoLinkBounds:
     limits: tuple[float, ...]
 
     def region(self, walls: list[list[float]], e: float) -> tuple[float, float]:
-        return _radii(self.x_d, walls, e)  # the radii the box spans, the base's band included if it does
+        return box_radii(self.x_d, walls, e)  # the radii the box spans, the base's band included if it does
 
     def hold_torque(self) -> NDArray[np.float64]:
         """A bound on |τ_j| at rest: the gravity terms of eq. T6 (0 in the horizontal plane)."""
@@ -513,7 +513,7 @@ class _TwoLinkBounds:
                 walls[facing][0] = max(walls[facing][0], base[facing] + need + e)
             else:
                 walls[facing][1] = min(walls[facing][1], base[facing] - need - e)
-        if _radii(x_d, walls, e)[1] > r_hi:
+        if box_radii(x_d, walls, e)[1] > r_hi:
             walls = _shrink_far_sides(x_d, walls, e, r_hi)
         if not all(lo < 0.0 < hi for lo, hi in walls):
             return None, (f"the walls that keep the arm where its torque suffices ({r_lo:.3g} m ≤ |x| ≤ "
