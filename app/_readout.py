@@ -13,9 +13,12 @@ import numpy as np
 import numpy.typing as npt
 
 from smrac.layout import AXIS_NAMES as AXES  # x, y and z: a planar arm's readout has two
+from smrac.status import RunStatus
+from smrac.step import OK, STATUS
 from smrac.text import one_line
 
 REGION_NAMES = {1: "1 · compliant", 2: "2 · stiff"}
+_STEP_STOPS = frozenset(text for code, text in STATUS.items() if code != OK)  # what the step itself stops on
 VIOLATION_TOLERANCE = 0.0  # [m] any positive excess over L is reported, never rounded away
 
 
@@ -142,10 +145,21 @@ def format_readout(snap: ReadoutSnapshot) -> str:
 
 
 def format_error(snap: ReadoutSnapshot) -> str | None:
-    """A visible error box for a stopped loop, or ``None`` when healthy."""
+    """A visible error box for a stopped loop, or ``None`` when healthy: the loop's status (its text, what
+    stopped the run and when) and the hint that Reset recovers."""
     if not snap.error:
         return None
     return (
         f"**⛔ The simulation stopped:** {one_line(snap.error)}  \n"
-        "It is paused; the server is still up. Press **Reset** to recover."
+        f"It is paused; the server is still up. Press **Reset** to recover{_undo_hint(snap.error)}."
     )
+
+
+def _undo_hint(error: str) -> str:
+    """What a stop of the step's own adds to the hint (the state, the partition, a safety stop: the setting
+    that drove the run there drives it there again after a Reset); nothing for an exception's words."""
+    try:
+        detail = RunStatus.parse(error).detail
+    except ValueError:  # not a status's text: the plain hint
+        return ""
+    return " (undo the setting that caused it first)" if detail in _STEP_STOPS else ""

@@ -4,8 +4,9 @@ Every panel shares one colour scale, a square-root one, so that millimetres show
 next to metres. Where the sweep varied more than the two mapped axes (other fields,
 force sources, random samples), a cell shows the worst scenario in it: a map never
 averages a violation away. A cell is marked × when it violates (beyond NUMERICAL,
-0.1 mm), ● when a run in it stopped (singular arm, no region, non-finite state, a
-configuration error), and the region where the certified controller's certificate
+0.1 mm), ● when a run in it did not reach its horizon (singular arm, no region, non-finite
+state, a safety stop, a configuration error or a refusal: every :class:`~smrac.status.RunStatus`
+but ok), and the region where the certified controller's certificate
 holds (the table's ``certified`` column, docs/safety.md) is outlined.
 
 An axis with more than 60 distinct values (a random one, or a fine grid) is binned into
@@ -20,10 +21,12 @@ from collections.abc import Sequence
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc  # pyarrow does not import it by itself
 from numpy.typing import NDArray
 
 from smrac.errors import ConfigError
 from smrac.metrics import FIGURES, NUMERICAL
+from smrac.status import RunStatus
 
 __all__ = ["BINS", "cells", "write_map"]
 
@@ -45,14 +48,18 @@ def _levels(values: Arr) -> tuple[Arr, NDArray[np.int64]]:
 def cells(table: pa.Table, x: str, y: str, metric: str, controller: str) -> tuple[Arr, Arr, Arr, Arr, Arr]:
     """(x centres, y centres, worst metric, stopped, certified) per cell for one controller; NaN where empty.
 
-    ``stopped`` is 1 where some run in the cell did not end "ok"; ``certified`` 1 where every
+    ``stopped`` is 1 where some run in the cell did not end ok; ``certified`` 1 where every
     scenario of the cell is in the certified region.
+
+    Raises:
+        ValueError: a ``status`` cell is not a run's status (:meth:`RunStatus.parse`).
     """
-    mine = table.filter(pa.compute.equal(table["controller"], controller))
+    mine = table.filter(pc.equal(table["controller"], controller))
     xs = np.asarray(mine[x].to_numpy(), dtype=float)
     ys = np.asarray(mine[y].to_numpy(), dtype=float)
     value = np.asarray(mine[metric].to_numpy(zero_copy_only=False), dtype=float)
-    stopped = np.array([s != "ok" for s in mine["status"].to_pylist()], dtype=float)
+    # the table's text, perhaps read from disk: parsed, so that a cell that is no status is refused, not drawn
+    stopped = np.array([not RunStatus.parse(s).ok for s in mine["status"].to_pylist()], dtype=float)
     certified = np.asarray(mine["certified"].to_numpy(zero_copy_only=False), dtype=float)
     cx, ix = _levels(xs)
     cy, iy = _levels(ys)

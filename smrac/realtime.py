@@ -11,9 +11,12 @@ and reads immutable :class:`~smrac.snapshot.Snapshot` objects and a decimated
 - :mod:`smrac.snapshot`: what the faces read;
 - :mod:`smrac.commands`: what the faces send.
 
-Failures: a non-finite state, a state outside the partition or any exception
-in the step pauses the loop and sets ``error``; Reset recovers. So does an exception
-while a reader's thread makes the snapshot (a bug): the reader gets the last good one.
+Failures: a non-finite state, a state outside the partition, a safety stop or any exception
+in the step pauses the loop; its :attr:`RealtimeLoop.status` (a :class:`~smrac.status.RunStatus`) says
+what stopped it and when, and the snapshot's ``error`` is that status's text, which
+:meth:`RunStatus.parse <smrac.status.RunStatus.parse>` reads back. Reset recovers; the faces say so where
+they show a paused run. So does an exception while a reader's thread makes the snapshot (a bug): the reader
+gets the last good one.
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ from smrac.recorder import CsvRecorder
 from smrac.ringlog import RingLog
 from smrac.sim import Summary, SummaryAccumulator
 from smrac.snapshot import LoopStatus, Snapshot, take_snapshot
+from smrac.status import RunStatus
 from smrac.step import OK, STATUS, simulate
 from smrac.system import System, build
 from smrac.warmup import Helper, compile_loop, is_compiled, start_helper
@@ -132,8 +136,8 @@ class RealtimeLoop:
         self._unfolded: list[Arr] = []  # rows stepped and not yet in the summary, oldest first
         self._unfolded_rows = 0
         self._stale = False  # the state moved on since the snapshot was made
-        self._paused = False
-        self._error: str | None = None
+        self._paused = False  # by a Pause, or by a failure (then the status is not ok)
+        self._status = RunStatus()  # ok, or what stopped the run and when
         self._behind_until = 0.0
         self._dropped = 0.0
         self._last_row: Arr = np.full(self._width, np.nan)
@@ -280,12 +284,20 @@ class RealtimeLoop:
         rows = rows[::-1][::stride][::-1]
         return {name: np.ascontiguousarray(rows[:, k]) for k, name in enumerate(self._system.layout.LOG_COLUMNS)}
 
+    @property
+    def status(self) -> RunStatus:
+        """How the run stands: ok while it runs (or is paused by hand), or what stopped it and when; a Reset
+        makes it ok again."""
+        with self._lock:
+            return self._status
+
     def summary(self) -> Summary:
-        """The running summary of everything stepped since start or the last reset."""
+        """The running summary of everything stepped since start or the last reset; its ``status`` is
+        :attr:`status`'s text."""
         with self._lock:
             self._fold()
             return self._acc.summary(time.perf_counter() - self._wall_start,
-                                     self._error or "ok", sim_time=float(self._state[T]))
+                                     str(self._status), sim_time=float(self._state[T]))
 
     def wait_until(self, t_sim: float, timeout: float,
                    progress: Callable[[int, int], None] | None = None) -> bool:
@@ -409,7 +421,7 @@ class RealtimeLoop:
             self._unfolded_rows = 0
             self._ring.clear()
             self._paused = False
-            self._error = None
+            self._status = RunStatus()
             self._behind_until = 0.0
             self._dropped = 0.0
             self._rate.clear()
@@ -443,7 +455,7 @@ class RealtimeLoop:
                 self.events.append((t, "pause"))
             elif isinstance(command, Resume):
                 with self._lock:
-                    if self._error is None:
+                    if self._status.ok:  # a stopped run stays paused until a Reset
                         self._paused = False
                 self.events.append((t, "resume"))
                 restart = True
@@ -493,10 +505,8 @@ class RealtimeLoop:
             try:
                 self._tick(tick, chunk)
             except Exception as exc:  # never let the thread die: pause and say why
-                what = str(exc) if isinstance(exc, SmracError) else f"{type(exc).__name__}: {exc}"
                 with self._lock:
-                    self._paused = True
-                    self._error = f"{what} at t = {float(self._state[T]):.3f} s; paused (Reset recovers)"
+                    self._stop(_what_failed(exc, words=isinstance(exc, SmracError)))
                     self._stale = True
             if self._realtime:
                 spare = TICK - (time.perf_counter() - tick)
@@ -546,7 +556,7 @@ class RealtimeLoop:
         except Exception as exc:  # a bug or a bad model must not kill the thread
             done, status = 0, -1
             state = self._state  # nothing of the failed call is kept
-            message = f"{type(exc).__name__}: {exc}"
+            message = _what_failed(exc)
         else:
             message = STATUS.get(status, "unknown failure")
         good = rows[:done]
@@ -560,9 +570,7 @@ class RealtimeLoop:
                 self._ring.extend(good)
                 self._last_row = good[-1].copy()
             if status != OK:
-                self._paused = True
-                self._error = (f"{message} at t = {float(state[T]):.3f} s; paused. Reset recovers "
-                               "(undo the setting that caused it first)")
+                self._stop(message)
                 self.events.append((float(state[T]), "error"))
         if done and self._recorder is not None:
             self._recorder.write(good)
@@ -593,20 +601,28 @@ class RealtimeLoop:
         except Exception as exc:
             if not hasattr(self, "_snap"):
                 raise
+            if self._status.ok:
+                self._stop(f"{_what_failed(exc)} (making the loop's snapshot)")
+                self.events.append((float(self._state[T]), "error"))
             self._paused = True
-            if self._error is None:
-                t = float(self._state[T])
-                self._error = (f"{type(exc).__name__}: {exc} (making the loop's snapshot) at t = {t:.3f} s; "
-                               "paused (Reset retries)")
-                self.events.append((t, "error"))
-            self._snap = dataclasses.replace(self._snap, paused=True, error=self._error)
+            self._snap = dataclasses.replace(self._snap, paused=True, error=self._error_text())
         self._stale = False
+
+    def _stop(self, detail: str) -> None:
+        """Pause on a failure at the current sim time (caller holds the lock): ``detail`` says what stopped
+        the run. A Reset recovers."""
+        self._paused = True
+        self._status = RunStatus.stopped(detail, float(self._state[T]))
+
+    def _error_text(self) -> str | None:
+        """The snapshot's ``error``: the status's text (RunStatus.parse reads it back), None while ok."""
+        return None if self._status.ok else str(self._status)
 
     def _make_snapshot(self) -> Snapshot:
         """The snapshot of the current state (caller holds the lock)."""
         status = LoopStatus(
             rtf=self._rate.rate, behind=time.perf_counter() < self._behind_until, dropped=self._dropped,
-            paused=self._paused, error=self._error,
+            paused=self._paused, error=self._error_text(),
             hand=self._hand if self._scenario == "drag" else None, scenario=self._scenario,
             violation=max(0.0, max(self._acc.violation)), ee_violation=max(0.0, self._acc.ee_violation),
             steps=self._acc.steps,
@@ -630,6 +646,13 @@ def check_live_run(dt: float, duration: float | None) -> None:
         raise ConfigError("duration", duration, "must be >= 0 s")
     if not duration <= MAX_LIVE_DURATION:
         raise ConfigError("duration", duration, f"is longer than a live run may be ({MAX_LIVE_DURATION:.0e} s)")
+
+
+def _what_failed(exc: Exception, *, words: bool = False) -> str:
+    """An exception as a stopped run's detail: its own words (``words``: a SmracError's message says it all),
+    else its type and words; never empty."""
+    text = str(exc)
+    return text if words and text else f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def _check_scenario(scenario: str) -> None:
@@ -661,5 +684,5 @@ def run_headless(config: SimConfig, duration: float, *, scenario: Scenario = "pa
         loop.stop()
     summary = loop.summary()
     if not reached:
-        raise SmracError(f"headless run stopped early: {loop.snapshot().error or 'timed out'}")
+        raise SmracError(f"headless run stopped early: {loop.status if not loop.status.ok else 'timed out'}")
     return summary

@@ -45,7 +45,8 @@ class Summary:
     largest commanded |τ_j| / τ_max,j (above 1 the actuator saturated), ``saturated_fraction`` the
     share of steps on which the applied torque was not the commanded one; ``max_sensor_error``
     = max ‖F_meas − F‖ [N], what the controller measured against the true force. ``status``: how the run
-    ended, as text (an offline run's :class:`~smrac.status.RunStatus` rendered; the live loop's own words).
+    ended, as text: its :class:`~smrac.status.RunStatus` rendered, offline or live (``RunStatus.parse`` reads
+    it back).
     """
 
     steps: int

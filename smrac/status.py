@@ -2,9 +2,10 @@
 run (a configuration error), or its controller refused the configuration.
 
 The library hands this value along (:class:`smrac.sim.RunResult`, :class:`smrac.batch.BatchResult`, the
-worst-force search, the comparison's rows); only the faces make text of it, with ``str()``: a summary, a
-command's line or JSON, a sweep's ``status`` column. That text is what saved tables hold, so it stays
-exactly what it has always been:
+worst-force search, the comparison's rows, the live loop's :attr:`smrac.realtime.RealtimeLoop.status`);
+only the faces make text of it, with ``str()``: a summary, a command's line or JSON, a sweep's ``status``
+column, the live snapshot's ``error``. That text is what saved tables hold, so it stays exactly what it has
+always been:
 
 ================  =================================================
 kind              text
@@ -38,8 +39,8 @@ class RunStatus:
 
     Attributes:
         kind: see the module's table.
-        detail: what stopped the run (one of :data:`smrac.step.STATUS`), the configuration error or the
-            refusal; empty for ``ok``.
+        detail: what stopped the run (one of :data:`smrac.step.STATUS`; in the live loop also an exception's
+            words), the configuration error or the refusal; empty for ``ok``.
         time: [s] the sim time a ``stopped`` run stopped at; None for the other kinds.
     """
 

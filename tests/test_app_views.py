@@ -12,7 +12,8 @@ from app._plots import CHARTS, chart_data
 from app._readout import certificate_text, filter_text, format_error, format_readout, violation_text
 from app._scene import REGION_COLOURS, box_colours, box_segments, trail_segments
 from smrac.config import SimConfig
-from smrac.step import LOG_COLUMNS
+from smrac.status import RunStatus
+from smrac.step import LEFT_RANGE, LOG_COLUMNS, NO_REGION, NOT_FINITE, NULL_SPEED, OVER_LIMIT, STATUS
 
 
 @dataclasses.dataclass
@@ -161,6 +162,24 @@ def test_error_box_says_reset_recovers() -> None:
     assert box is not None
     assert "the state became non-finite at t = 3.000 s" in box
     assert "Press **Reset** to recover" in box
+
+
+@pytest.mark.parametrize("code", [NO_REGION, NOT_FINITE, LEFT_RANGE, OVER_LIMIT, NULL_SPEED])
+def test_the_error_box_shows_the_loops_status_and_the_hint_the_loop_once_wrote(code: int) -> None:
+    """The live loop keeps a RunStatus; the box shows its text and adds the hint that Reset recovers, and for a
+    stop of the step's own (a safety stop too) that the setting which caused it is undone first, as the
+    loop's own words said before the status was a value."""
+    status = RunStatus.stopped(STATUS[code], 3.0)
+    box = format_error(Snap(error=str(status), paused=True))
+    assert box == (f"**⛔ The simulation stopped:** {STATUS[code]} at t = 3.0000 s  \n"
+                   "It is paused; the server is still up. Press **Reset** to recover "
+                   "(undo the setting that caused it first).")
+
+
+def test_the_error_box_of_an_exception_has_the_plain_hint() -> None:
+    box = format_error(Snap(error=str(RunStatus.stopped("RuntimeError: a bug", 1.25)), paused=True))
+    assert box == ("**⛔ The simulation stopped:** RuntimeError: a bug at t = 1.2500 s  \n"
+                   "It is paused; the server is still up. Press **Reset** to recover.")
 
 
 def test_box_segments_bound_each_axis() -> None:

@@ -31,6 +31,7 @@ from smrac.realtime import MAX_LIVE_DURATION, RealtimeLoop, check_live_run
 from smrac.recorder import CsvRecorder
 from smrac.reference import Cell, Partition
 from smrac.sim import read_hand_csv, run, write_csv
+from smrac.status import RunStatus
 from smrac.system import build, offline_steps
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
@@ -276,7 +277,9 @@ def test_the_live_loop_pauses_on_a_full_disk_and_a_reset_records_again(tmp_path:
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
     error, alive, after, files = proc.stdout.splitlines()
     assert error.startswith(f"record = '{record}': writing failed (File too large)")
-    assert error.endswith("paused (Reset recovers)")
+    status = RunStatus.parse(error)  # the live status's text reads back: what stopped the run, and when
+    assert status.kind == "stopped" and status.detail.endswith("the rows written before it are kept")
+    assert status.time is not None and status.time > 0.0
     assert alive == "True"  # the thread lived on, paused
     assert after == "None"
     assert files.split() == [str(record), str(tmp_path / "rec-2.csv")]

@@ -16,7 +16,8 @@ from smrac.errors import ConfigError
 from smrac.layout import T
 from smrac.realtime import RealtimeLoop, run_headless
 from smrac.sim import read_hand_csv, run, write_csv
-from smrac.step import COL, CSV_COLUMNS, OK, simulate
+from smrac.status import RunStatus
+from smrac.step import COL, CSV_COLUMNS, NOT_FINITE, OK, STATUS, simulate
 from smrac.system import build
 
 _RTF_TOL = 0.02  # the dashboard's target: the real-time factor stays within 2 %
@@ -141,12 +142,22 @@ def test_error_pauses_and_reset_recovers(loop) -> None:  # type: ignore[no-untyp
     assert _poll(lambda: lp.snapshot().error is not None)
     snap = lp.snapshot()
     assert snap.paused
-    assert "non-finite" in snap.error and "Reset recovers" in snap.error
+    # The status is a value, and the snapshot's and the summary's text read back to it: the step's own
+    # words and the time it stopped at (the hint that Reset recovers is the faces', test_app_views.py).
+    status = lp.status
+    assert status.kind == "stopped" and status.detail == STATUS[NOT_FINITE]
+    assert status.time == snap.t > 0.1
+    assert snap.error == lp.summary().status == str(status)
+    assert RunStatus.parse(snap.error) == RunStatus.stopped(STATUS[NOT_FINITE], round(snap.t, 4))
+    lp.resume()  # a stopped run stays paused until a Reset
+    time.sleep(0.05)
+    assert lp.snapshot().paused and lp.snapshot().t == snap.t
     assert lp._thread is not None and lp._thread.is_alive()  # the thread survived
     assert np.all(np.isfinite(snap.q))  # the last good state is kept
     lp.set_params(kp=410.0)  # a valid setting rebuilds the model
     lp.reset()
     assert _poll(lambda: lp.snapshot().error is None and lp.snapshot().t > 0.2)
+    assert lp.status == RunStatus() and lp.summary().status == "ok"
 
 
 def test_a_snapshot_that_fails_pauses_the_loop_and_never_raises_in_its_reader(
@@ -164,7 +175,8 @@ def test_a_snapshot_that_fails_pauses_the_loop_and_never_raises_in_its_reader(
     monkeypatch.setattr(realtime, "take_snapshot", broken)
     assert _poll(lambda: lp.snapshot().paused)
     snap = lp.snapshot()
-    assert snap.error is not None and "RuntimeError: a broken snapshot" in snap.error and "paused" in snap.error
+    assert snap.error is not None and snap.error == str(lp.status)
+    assert RunStatus.parse(snap.error).detail == "RuntimeError: a broken snapshot (making the loop's snapshot)"
     assert np.all(np.isfinite(snap.q)) and snap.t >= 0.1
     assert "error" in [e for _, e in lp.events]
     time.sleep(0.05)  # a tick that began before the pause may end after it
@@ -173,7 +185,7 @@ def test_a_snapshot_that_fails_pauses_the_loop_and_never_raises_in_its_reader(
     assert lp._state[T] == t_paused  # the loop does not step on
     lp.reset()  # still broken: the loop's own thread makes the reset's snapshot, and fails the same way
     assert _poll(lambda: lp._state[T] < t_paused and lp.snapshot().paused and lp.snapshot().error is not None)
-    assert "Reset retries" in (lp.snapshot().error or "")
+    assert lp.status.detail == "RuntimeError: a broken snapshot (making the loop's snapshot)"
     assert lp._thread is not None and lp._thread.is_alive()
     monkeypatch.undo()
     lp.reset()

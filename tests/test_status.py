@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import math
 
+import pyarrow as pa
 import pytest
 
 from smrac.compare import Metrics, verdicts
 from smrac.errors import ConfigError
+from smrac.maps import cells
 from smrac.status import RunStatus, from_step
-from smrac.step import OK, STATUS
+from smrac.step import LEFT_RANGE, NOT_FINITE, NULL_SPEED, OK, OVER_LIMIT, STATUS
 from tests.support.oracles import status_text
 
 _STEPS_AND_DT = [(0, 1e-3), (1, 1e-3), (4321, 1e-3), (123_456, 2.5e-4), (7, 0.0125)]
@@ -97,3 +99,27 @@ def test_the_verdicts_say_why_in_the_words_they_always_did() -> None:
         "certified": "",
     }
     assert _row("paper", "a", singular).as_dict()["status"] == f"{STATUS[3]} at t = 0.9000 s"
+
+
+def _table(statuses: list[str]) -> pa.Table:
+    """A sweep's table of one controller over two cells (phi = 0.1, 0.2) at one force amplitude."""
+    n = len(statuses)
+    return pa.table({"controller": ["certified"] * n, "force_amplitude": [10.0] * n,
+                     "phi": [0.1 + 0.1 * (k % 2) for k in range(n)], "ee_beyond_mm": [0.0] * n,
+                     "certified": [True] * n, "status": statuses})
+
+
+@pytest.mark.parametrize("code", [LEFT_RANGE, OVER_LIMIT, NULL_SPEED, NOT_FINITE])
+def test_a_map_marks_a_cell_whose_run_stopped_on_any_stop(code: int) -> None:
+    """A safety stop is a stop: the cell with the run that made one is marked, the other is not."""
+    statuses = ["ok", "ok", str(from_step(code, 1234, 1e-3)), "ok"]
+    _, cy, _, stopped, _ = cells(_table(statuses), "force_amplitude", "phi", "ee_beyond_mm", "certified")
+    assert cy.tolist() == [0.1, 0.2] and stopped[:, 0].tolist() == [1.0, 0.0]
+
+
+@pytest.mark.parametrize("text", ["stopped", "OK", "the safety stop: a joint left the range"])
+def test_a_map_refuses_a_status_cell_that_is_no_status(text: str) -> None:
+    """The table's text may come from disk: a cell that is no run's status is refused by name, not drawn as a
+    stop (or as a run that reached its horizon)."""
+    with pytest.raises(ValueError, match=f"^not a run's status: {text!r}$"):
+        cells(_table(["ok", text]), "force_amplitude", "phi", "ee_beyond_mm", "certified")
