@@ -297,7 +297,7 @@ class RealtimeLoop:
         with self._lock:
             self._fold()
             return self._acc.summary(time.perf_counter() - self._wall_start,
-                                     str(self._status), sim_time=float(self._state[T]))
+                                     self._status, sim_time=float(self._state[T]))
 
     def wait_until(self, t_sim: float, timeout: float,
                    progress: Callable[[int, int], None] | None = None) -> bool:

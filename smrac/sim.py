@@ -166,7 +166,9 @@ class SummaryAccumulator:
         self.limit, self.threshold = system.config.limit, system.threshold
         self.switching_gain = system.switching_gain
 
-    def summary(self, wall_time: float, status: str = "ok", sim_time: float | None = None) -> Summary:
+    def summary(self, wall_time: float, status: RunStatus | None = None, sim_time: float | None = None) -> Summary:
+        """The summary so far, after ``wall_time`` [s], of a run that ended as ``status`` (None: ok), which it
+        holds as text."""
         sim = self.sim_time if sim_time is None else sim_time
         worst = int(np.argmax(self.violation))
         return Summary(
@@ -186,7 +188,7 @@ class SummaryAccumulator:
             max_torque_ratio=self.max_torque_ratio,
             saturated_fraction=self.saturated_steps / self.steps if self.steps else 0.0,
             max_sensor_error=self.max_sensor_error,
-            switches=tuple(self.switches), status=status,
+            switches=tuple(self.switches), status=str(RunStatus() if status is None else status),
         )
 
 
@@ -250,7 +252,7 @@ def run(
     ended = from_step(status, done, cfg.dt)
     if not ended.ok and raise_on_failure:
         raise SimulationError(f"simulation stopped: {ended}")
-    summary = acc.summary(wall, str(ended), sim_time=done * cfg.dt)
+    summary = acc.summary(wall, ended, sim_time=done * cfg.dt)
     return RunResult(system=system, log=log, state=state, summary=summary, status=ended)
 
 
