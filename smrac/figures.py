@@ -36,17 +36,19 @@ def write_figures(result: RunResult, directory: str | pathlib.Path) -> list[path
 
     fig, axes = plt.subplots(rows, 1, figsize=(8, 3 * rows), sharex=True)
     for ax, a in zip(axes, lay.AXES, strict=True):
-        ax.plot(t, result.column(f"d1_{a}"), label=f"admittance Δ_1{a}", lw=1.4)
+        d1 = result.column(f"d1_{a}")
+        ax.plot(t, d1, label=f"admittance Δ_1{a}", lw=1.4)
         ax.plot(t, result.column(f"dm1_{a}"), "--", label=f"reference Δ_m1{a}", lw=1.0)
         for sign in (1, -1):
             ax.axhline(sign * L, color="crimson", lw=1.0,
-                       label="safety limit ±L" if sign > 0 else None)
+                       label=f"safety limit ±L = ±{L:g} m" if sign > 0 else None)
             ax.axhline(sign * thr, color="orange", lw=0.8, ls=":",
-                       label="switching threshold ±(1−φ)L" if sign > 0 else None)
+                       label=f"switching threshold ±(1−φ)L = ±{thr:.4g} m" if sign > 0 else None)
         ax.set_ylabel(f"Δ_1{a} [m]")
         ax.grid(alpha=0.3)
-    # one legend, outside the axes: inside, it sat on the curves
-    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+        # each axis its own legend, outside the axes: inside, it sat on the curves
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+        _limit_inset(ax, t, d1, L, thr)
     fig.set_size_inches(10, 3 * rows)
     axes[0].set_title(f"Admittance output (violation of L: {result.summary.violation * 1e3:.1f} mm)")
     axes[-1].set_xlabel("time [s]")
@@ -58,7 +60,7 @@ def write_figures(result: RunResult, directory: str | pathlib.Path) -> list[path
         ax.plot(t, result.column(f"kx2_{a}"), label="damping entry K_x(2) [1/s = N·s/(m·kg)]")
         ax.set_ylabel(f"K_x, axis {a} [1/s², 1/s]")
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     fig.set_size_inches(10, 3 * rows)
     axes[0].set_title("Adaptive admittance gains (active region's K_x)")
     axes[-1].set_xlabel("time [s]")
@@ -66,23 +68,34 @@ def write_figures(result: RunResult, directory: str | pathlib.Path) -> list[path
 
     paths.append(_path_figure(plt, result, out / FIGURES[2]))
 
-    # the torques, at most four joints to a panel so that a 7-joint arm stays readable
+    # the torques, at most four joints to a panel so that a 7-joint arm stays readable. With finite limits on
+    # an arm of more than two joints, as fractions of each joint's own τ_max (one ±1 line is every joint's
+    # limit: in N m, the Panda's 87 and 12 N m cannot share a scale with its torques)
+    limits = np.asarray(result.system.model.tau_max[:lay.n_joints], dtype=np.float64)
+    relative = lay.n_joints > 2 and bool(np.all(np.isfinite(limits)))
     groups = [list(range(j, min(j + 4, lay.n_joints))) for j in range(0, lay.n_joints, 4)]
     fig, axes = plt.subplots(len(groups), 1, figsize=(8, 4 * len(groups)), sharex=True, squeeze=False)
     for ax, joints in zip(axes[:, 0], groups, strict=True):
         for j in joints:
             colour = f"C{j % 10}"
             torque = result.column(f"tau{j + 1}")
-            ax.plot(t, torque, color=colour, label=f"τ_{j + 1} (joint {j + 1}, commanded)")
-            limit = result.system.model.tau_max[j]
-            if np.isfinite(limit) and limit <= 1.5 * float(np.abs(torque).max()):
-                ax.axhline(limit, color=colour, ls=":", lw=0.8, label=f"±τ_max,{j + 1} = {limit:g} N m")
-                ax.axhline(-limit, color=colour, ls=":", lw=0.8)
-        ax.set_ylabel("torque [N m]")
+            if relative:
+                ax.plot(t, torque / limits[j], color=colour,
+                        label=f"τ_{j + 1} / τ_max,{j + 1} (τ_max,{j + 1} = {limits[j]:g} N m)")
+            else:
+                ax.plot(t, torque, color=colour, label=f"τ_{j + 1} (joint {j + 1}, commanded)")
+                if np.isfinite(limits[j]):
+                    ax.axhline(limits[j], color=colour, ls=":", lw=0.8, label=f"±τ_max,{j + 1} = {limits[j]:g} N m")
+                    ax.axhline(-limits[j], color=colour, ls=":", lw=0.8)
+        if relative:
+            for sign in (1, -1):
+                ax.axhline(sign, color="crimson", ls=":", lw=0.9, label="±τ_max (every joint)" if sign > 0 else None)
+        ax.set_ylabel("torque / τ_max" if relative else "torque [N m]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
+    fig.set_size_inches(11, 4 * len(groups))
     axes[-1, 0].set_xlabel("time [s]")
-    axes[0, 0].set_title("Joint torques")
+    axes[0, 0].set_title("Joint torques, commanded" + (" (each joint's fraction of its limit)" if relative else ""))
     paths.append(_save(fig, out / FIGURES[3]))
     return paths
 
@@ -134,6 +147,30 @@ def _path_figure(plt: Any, result: RunResult, path: pathlib.Path) -> pathlib.Pat
     fig.set_size_inches(9, 6.5)
     ax.set_title("End-effector path in the XY plane")
     return _save(fig, path)
+
+
+def _limit_inset(ax: Any, t: Any, d1: Any, L: float, thr: float) -> None:
+    """A zoom on the band around ±L where the curve comes nearest to or passes it, when that band is too thin
+    to see at the axis's scale (φ = 0.002 puts the threshold 2 mm inside a 1 m limit; a 20 mm violation is a
+    hair on the plot): both lines and the curve, over the time around its peak."""
+    if d1.size == 0 or not np.all(np.isfinite(d1)):
+        return
+    k = int(np.argmax(np.abs(d1)))
+    peak, sign = float(abs(d1[k])), 1.0 if d1[k] >= 0.0 else -1.0
+    span = max(abs(peak - L), L - thr, 1e-6)
+    lo, hi = ax.get_ylim()
+    if span > 0.05 * (hi - lo):
+        return  # the band is visible as it is
+    window = max(0.5, 0.02 * float(t[-1] - t[0]))
+    near = (t >= t[k] - window) & (t <= t[k] + window)
+    inset = ax.inset_axes((0.62, 0.08, 0.35, 0.4))
+    inset.plot(t[near], sign * d1[near], lw=1.2)
+    inset.axhline(L, color="crimson", lw=1.0)
+    inset.axhline(thr, color="orange", lw=0.8, ls=":")
+    inset.set_ylim(min(thr, peak) - 0.5 * span, max(L, peak) + 0.5 * span)
+    inset.tick_params(labelsize=6)
+    inset.set_title(f"{'+' if sign > 0 else '−'}L: peak {(peak - L) * 1e3:+.1f} mm from L", fontsize=7)
+    inset.grid(alpha=0.3)
 
 
 def _pyplot() -> Any:
