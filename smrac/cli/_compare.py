@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from smrac.cli._flags import config_from_args
 from smrac.cli._output import ProgressBar, finite_json, json_default
 from smrac.compare import BATTERY, Metrics, compare, verdicts
-from smrac.controllers import CONTROLLER_NAMES, ControllerName
+from smrac.controller_names import CONTROLLER_NAMES, ControllerName
 from smrac.errors import ConfigError
 
 __all__ = ["add_compare_arguments", "cmd_compare", "format_table"]

@@ -16,7 +16,7 @@ from smrac.cli._axes import parse_grid, parse_random
 from smrac.cli._commands import _probe_directory, _probe_out
 from smrac.cli._flags import _number, config_from_args
 from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, finite_json
-from smrac.controllers import CONTROLLER_NAMES
+from smrac.controller_names import CONTROLLER_NAMES
 from smrac.errors import ConfigError
 from smrac.metrics import FIGURES, NUMERICAL
 from smrac.status import RunStatus
