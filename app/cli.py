@@ -86,5 +86,5 @@ def serve(args: argparse.Namespace, config: SimConfig) -> int:
             dashboard.stop()
         loop.stop()
     if args.duration is not None:
-        print(format_summary(loop.summary(), scenario=scenario))
+        print(format_summary(loop.summary(), scenario=scenario, controller=config.controller))
     return 0

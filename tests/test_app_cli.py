@@ -98,7 +98,7 @@ def test_non_loopback_host_warns(host: str, warns: bool) -> None:
 def test_headless_fast_prints_the_run_summary(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["dashboard", "--headless", "--duration", "0.5", "--fast"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("SMRAC paper run: 0.500 s simulated in ")
+    assert out.startswith("SMRAC run (controller paper, force: paper): 0.500 s simulated in ")
     assert "500 steps" in out
     assert "status: ok" in out
 
@@ -227,7 +227,7 @@ def test_python_m_app_serves_for_a_duration_then_prints_summary() -> None:
     result = run_app("--port", str(port), "--duration", "1")
     assert result.returncode == 0, result.stderr
     assert f"SMRAC dashboard: http://127.0.0.1:{port}" in result.stdout
-    assert "SMRAC drag run:" in result.stdout
+    assert "SMRAC run (controller paper, force: the hand's spring):" in result.stdout
 
 
 def test_the_terminal_says_it_compiles_with_the_time_so_far_and_when_the_loop_runs(

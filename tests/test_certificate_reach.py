@@ -185,7 +185,8 @@ def test_the_step_reads_the_self_motions_speed_as_numpy_does_and_stops_past_its_
     for _ in range(20):
         q = system.initial_state()[1:1 + n] + rng.uniform(-0.3, 0.3, n)
         qd = rng.normal(0.0, 1.0, n)
-        p, R, J, jdqd, M, h = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n)
+        p, R, J, jdqd = np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6)
+        M, h = np.empty((n, n)), np.empty(n)
         chain_terms(chain.arrays, q, qd, np.array([0.0, 0.0, -9.81]), p, R, J, jdqd, M, h)
         work = chain_control_work(gains, n)
         xr = np.zeros((3, 3))

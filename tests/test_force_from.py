@@ -136,7 +136,7 @@ def test_the_command_line_run_is_the_library_run(controller: ControllerName, tmp
     path = _table_csv(tmp_path / "force.csv", t, f)
     out = tmp_path / "cli.csv"
     assert _main(["run", "--force-from", path, "--controller", controller, "--out", str(out)]) == 0
-    assert "SMRAC force-from run" in capsys.readouterr().out
+    assert "force: recorded)" in capsys.readouterr().out
     table = ForceTable(t, f, "here")
     np.testing.assert_array_equal(read_force_csv(path).t, table.t)  # the file round-trips exactly
     np.testing.assert_array_equal(read_force_csv(path).f, table.f)

@@ -89,7 +89,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(summary_json(result.summary, scenario=scenario, P_source=system.P_source,
                            warnings=list(system.warnings), controller=config.controller, notes=list(system.notes)))
     else:
-        print(format_summary(result.summary, scenario=scenario))
+        print(format_summary(result.summary, scenario=scenario, controller=config.controller))
         for note in system.notes:
             print(f"  note: {note}")
         for warning in system.warnings:

@@ -155,5 +155,5 @@ def _headless(args: argparse.Namespace, config: SimConfig) -> int:
     except SmracError as err:
         print(f"{PROG}: {err}", file=sys.stderr)
         return EXIT_FAILED
-    print(format_summary(summary, scenario=scenario))
+    print(format_summary(summary, scenario=scenario, controller=config.controller))
     return 0

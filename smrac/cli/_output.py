@@ -81,13 +81,25 @@ def _clock(seconds: float) -> str:
     return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
 
 
-def format_summary(summary: Any, scenario: str = "") -> str:
-    """The run summary as a short table for a person."""
+#: What a scenario's force is, where its name alone does not say.
+_FORCES = {"force-from": "recorded", "replay": "a recorded hand's spring", "drag": "the hand's spring"}
+
+
+def _what(scenario: str, controller: str) -> str:
+    parts = [f"controller {controller}" if controller else "",
+             f"force: {_FORCES.get(scenario, scenario)}" if scenario else ""]
+    shown = ", ".join(p for p in parts if p)
+    return f" ({shown})" if shown else ""
+
+
+def format_summary(summary: Any, scenario: str = "", controller: str = "") -> str:
+    """The run summary as a short table for a person. Its first line names the controller and the force (the
+    scenario), so that "paper" reads as what it is."""
     s = summary
     pace = (f"real-time factor {s.realtime_factor:.3g}" if s.steps and math.isfinite(s.realtime_factor)
             else "no step simulated, no real-time factor")
     lines = [
-        f"SMRAC {scenario + ' ' if scenario else ''}run: {s.sim_time:.3f} s simulated in "
+        f"SMRAC run{_what(scenario, controller)}: {s.sim_time:.3f} s simulated in "
         f"{s.wall_time:.3f} s ({pace}), {s.steps} steps",
         f"  {'axis':<5}{'max|Δ_1| [m]':>14}{'max|Δ_m1| [m]':>15}{'L [m]':>8}"
         f"{'(1−φ)L [m]':>12}{'switches':>10}",
