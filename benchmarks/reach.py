@@ -1,7 +1,7 @@
 """The certified controller's reach on each arm (issue 24, item 6): the largest box L it certifies at a fixed
-F_max, and the largest F_max at the arm's catalogued box, each by bisection on ``smrac.system.build`` (the
-certified controller's plan: partition, filter, end-effector certificate). Prints, per arm, what it held
-with and the first reason it refused beyond.
+F_max, upward from the box it starts at, and the largest F_max at that box, each by bisection on
+``smrac.system.build`` (the certified controller's plan: partition, filter, end-effector certificate). Prints,
+per arm, what it held with and the first reason it refused beyond.
 
     python benchmarks/reach.py [--arms two_link,three_link,panda] [--steps 6]
 
@@ -22,11 +22,13 @@ from smrac.errors import ConfigError
 from smrac.robot.catalog import resolve_arm
 from smrac.system import build
 
-#: Per arm: the fixed fields, the F_max the box search takes, and the search intervals (L [m], F_max [N]).
+#: Per arm: the fixed fields (with the box both searches start from), the F_max the box search takes, and the
+#: search intervals (L [m] upward from the box, F_max [N] at the box). Neither set is an interval in general
+#: (a small box fails the partition, F_max/K2 > L; a large one the torque): each search starts where it holds.
 ARMS: dict[str, tuple[dict[str, object], float, tuple[float, float], tuple[float, float]]] = {
-    "two_link": ({}, 20.0, (0.2, 1.2), (1.0, 60.0)),
-    "three_link": ({}, 5.0, (0.05, 0.45), (0.5, 20.0)),
-    "panda": (dict(accel_limit=3.0, brake_decel=3.0, speed_limit=0.5), 1.5, (0.02, 0.15), (0.2, 6.0)),
+    "two_link": (dict(limit=1.0), 20.0, (1.0, 1.6), (1.0, 60.0)),
+    "three_link": (dict(limit=0.25), 5.0, (0.25, 0.45), (0.5, 20.0)),
+    "panda": (dict(limit=0.1, accel_limit=3.0, brake_decel=3.0, speed_limit=0.5), 1.5, (0.1, 0.15), (0.2, 6.0)),
 }
 
 
@@ -39,8 +41,8 @@ def _holds(config: SimConfig) -> tuple[bool, str]:
 
 
 def _largest(make: Callable[[float], SimConfig], lo: float, hi: float, steps: int) -> tuple[float | None, str]:
-    """The largest value in [lo, hi] (to (hi − lo)/2^steps) whose configuration certifies, assuming it holds
-    below a value where it holds (checked at lo); and the reason just above it."""
+    """The largest value in [lo, hi] (to (hi − lo)/2^steps) whose configuration certifies, by bisection from lo
+    (checked to hold; None if not); and the reason just above it."""
     ok, why = _holds(make(lo))
     if not ok:
         return None, why
@@ -67,8 +69,7 @@ def main() -> None:
     for arm in args.arms.split(","):
         fields, f_box, (l_lo, l_hi), (f_lo, f_hi) = ARMS[arm]
         source = resolve_arm(arm)
-        base = SimConfig(controller="certified", **({} if arm == "two_link" else
-                                                     dict(arm=arm, x_d=source.x_d, limit=source.limit)),
+        base = SimConfig(controller="certified", **({} if arm == "two_link" else dict(arm=arm, x_d=source.x_d)),
                          **fields)  # type: ignore[arg-type]
         start = time.perf_counter()
         L, why_l = _largest(lambda v, b=base, f=f_box: dataclasses.replace(b, limit=v, f_max=f), l_lo, l_hi,
