@@ -199,7 +199,7 @@ PRIVATE_IMPORTS_TO_FIX = {
     ("smrac.step", "smrac.arm", "_fk"), ("smrac.step", "smrac.arm", "_jacobian"),
     ("smrac.step", "smrac.arm", "_plant_forward_dynamics"),
     ("smrac.snapshot", "smrac.arm", "_fk"), ("smrac.snapshot", "smrac.arm", "_jacobian"),
-    ("smrac.realtime_controller", "smrac.arm", "_gravity"),
+    ("smrac._realtime_bound", "smrac.arm", "_gravity"),
     # smrac.step's integrators, which the certificates replay: step.py should name them public.
     ("smrac.tracking", "smrac.step", "_arm_rk4"), ("smrac.chain_tracking", "smrac.step", "_chain_rk4"),
     # the command line's helpers, shared between its private modules: public names in _flags and _commands.
