@@ -115,6 +115,7 @@ class Metrics:
     filter_rms: float  # [m/s²] the filter's intervention u_f − U
     filter_max: float
     effort_rms: float  # [N] RMS |F_ext| while the hand is inside 0.8 L (paths only; NaN for forces)
+    passivity_deficit: float  # [J] the most the arm gave back to the human beyond what it received (0: passive)
     status: RunStatus
 
     def as_dict(self) -> dict[str, object]:
@@ -136,7 +137,7 @@ def metrics(result: RunResult, controller: str, case: Case) -> Metrics:
         max_torque_ratio=figures["max_torque_ratio"], saturated_fraction=figures["saturated_fraction"],
         max_xr_acc=figures["max_xr_acc"],
         filter_rms=figures["filter_rms"], filter_max=figures["filter_max"], effort_rms=figures["effort_rms"],
-        status=result.status,
+        passivity_deficit=figures["passivity_deficit"], status=result.status,
     )
 
 
@@ -168,7 +169,8 @@ def refused(controller: str, case: Case, reason: str) -> Metrics:
     nan = math.nan
     return Metrics(controller=controller, case=case.name, kind=case.kind, xr_beyond_mm=nan, ee_beyond_mm=nan,
                    time_outside_s=nan, max_tau=nan, max_torque_ratio=nan, saturated_fraction=nan, max_xr_acc=nan,
-                   filter_rms=nan, filter_max=nan, effort_rms=nan, status=RunStatus.refused(reason))
+                   filter_rms=nan, filter_max=nan, effort_rms=nan, passivity_deficit=nan,
+                   status=RunStatus.refused(reason))
 
 
 def _why_unsafe(ended: Collection[RunStatus]) -> str:
@@ -190,8 +192,9 @@ def _nanmax(values: Iterable[float]) -> float:
 
 
 def verdicts(rows: Sequence[Metrics]) -> dict[str, dict[str, float | bool | str]]:
-    """Per controller: safe on every force (end-effector within 0.1 mm of the box), and the
-    effort on the circles relative to ``compliant`` (1.0 = as light)."""
+    """Per controller: safe on every force (end-effector within 0.1 mm of the box), the
+    effort on the circles relative to ``compliant`` (1.0 = as light), and the largest passivity deficit [J]
+    over every input (0: the human port was passive on each)."""
     out: dict[str, dict[str, float | bool | str]] = {}
     circles = [r for r in rows if r.case.startswith("circle")]
     base = {r.case: r.effort_rms for r in circles if r.controller == "compliant"}
@@ -205,5 +208,6 @@ def verdicts(rows: Sequence[Metrics]) -> dict[str, dict[str, float | bool | str]
                      "max_torque_ratio": _nanmax(r.max_torque_ratio for r in mine),
                      "saturated_percent": 100.0 * _nanmax(r.saturated_fraction for r in mine),
                      "effort_vs_compliant": max(ratios) if ratios else math.nan,
+                     "passivity_deficit_J": _nanmax(r.passivity_deficit for r in mine),
                      "why_unsafe": "" if safe else _why_unsafe(ended)}
     return out

@@ -21,7 +21,12 @@ The figures (:data:`FIGURES`, lengths in mm, times in s):
 - ``filter_rms``, ``filter_max`` [m/s²]: the braking filter's intervention u_f − U;
 - ``effort_rms`` [N]: RMS |F_ext| over the rows whose hand is inside EFFORT_REGION·L
   (NaN when no row has a hand there: every force-driven run);
-- ``switches``: region changes, summed over the axes.
+- ``switches``: region changes, summed over the axes;
+- ``energy_in`` [J]: the energy the human port has delivered, ``E_in = Σ_k F_kᵀ (x_k+1 − x_k)``, exact for
+  the force held over each step (``x`` the end-effector, where the human pushes);
+- ``passivity_deficit`` [J]: ``max(0, −min_t E_in(t))``, the most the arm has given back to the human beyond
+  what it received, from rest (Hannaford and Ryu's time-domain passivity observer): 0 for a port that is
+  passive on this run.
 """
 
 from __future__ import annotations
@@ -34,14 +39,15 @@ from numpy.typing import NDArray
 from smrac._jit import kernel
 from smrac.layout import K_REGION, axis_col_of, log_offsets
 
-__all__ = ["EFFORT_REGION", "FIGURES", "NUMERICAL", "N_ACC", "figures", "fold_log", "fold_row", "new_accumulator"]
+__all__ = ["EFFORT_REGION", "FIGURES", "NUMERICAL", "N_ACC", "figures", "fold_log", "fold_row", "new_accumulator",
+           "port_energy"]
 
 NUMERICAL = 1e-4  # [m] 0.1 mm beyond the box counts as numerical, not a violation
 EFFORT_REGION = 0.8  # effort is measured while the hand is inside this fraction of L
 
 FIGURES: tuple[str, ...] = ("xr_beyond_mm", "ee_beyond_mm", "ee_max_mm", "time_outside_s", "max_tau",
                             "max_torque_ratio", "saturated_fraction", "max_xr_acc", "filter_rms", "filter_max",
-                            "effort_rms", "switches")
+                            "effort_rms", "switches", "energy_in", "passivity_deficit")
 
 # The accumulator's slots.
 A_ROWS = 0  # rows folded
@@ -60,7 +66,11 @@ A_SATURATED = 12  # rows with the applied torque not the commanded one
 A_PREV = 13  # per axis: x_r − x_d of the previous row, then of the one before
 MAX_AXES = 3
 A_REGION = A_PREV + 2 * MAX_AXES  # per axis: the previous row's region
-N_ACC = A_REGION + MAX_AXES
+A_ENERGY = A_REGION + MAX_AXES  # E_in so far [J]
+A_ENERGY_MIN = A_ENERGY + 1  # its least value so far
+A_PREV_F = A_ENERGY_MIN + 1  # per axis: the previous row's force (held over its step)
+A_PREV_EE = A_PREV_F + MAX_AXES  # per axis: the previous row's end-effector position
+N_ACC = A_PREV_EE + MAX_AXES
 
 
 def new_accumulator() -> NDArray[np.float64]:
@@ -96,6 +106,13 @@ def fold_row(acc: NDArray[np.float64], row: NDArray[np.float64], n_joints: int, 
         acc[A_REGION + a] = region
     if outside:
         acc[A_OUTSIDE] += 1.0
+    work = 0.0  # the human port: the previous step's held force over the step's displacement
+    for a in range(n_axes):
+        if n >= 1:
+            work += acc[A_PREV_F + a] * (row[C_EE + a] - acc[A_PREV_EE + a])
+        acc[A_PREV_F + a], acc[A_PREV_EE + a] = row[C_F + a], row[C_EE + a]
+    acc[A_ENERGY] += work
+    acc[A_ENERGY_MIN] = min(acc[A_ENERGY_MIN], acc[A_ENERGY])
     saturated = False
     for j in range(n_joints):
         acc[A_TAU] = max(acc[A_TAU], abs(row[C_TAU + j]))
@@ -124,6 +141,12 @@ def fold_log(acc: NDArray[np.float64], log: NDArray[np.float64], n_joints: int, 
         fold_row(acc, log[k], n_joints, n_axes, x_d, limit, tau_max)
 
 
+def port_energy(acc: NDArray[np.float64]) -> tuple[float, float]:
+    """(energy_in, passivity_deficit) [J] of an accumulator: what the human port delivered, and the most the
+    arm gave back beyond it."""
+    return float(acc[A_ENERGY]), max(0.0, -float(acc[A_ENERGY_MIN]))
+
+
 def figures(acc: NDArray[np.float64], limit: float, dt: float, n_axes: int = 2) -> dict[str, float]:
     """The :data:`FIGURES` of an accumulator, for a run with box half-width ``limit`` [m] and step ``dt`` [s]."""
     rows = float(acc[A_ROWS])
@@ -141,4 +164,6 @@ def figures(acc: NDArray[np.float64], limit: float, dt: float, n_axes: int = 2) 
         "filter_max": float(acc[A_FILTER_MAX]),
         "effort_rms": math.sqrt(float(acc[A_EFFORT_SQ]) / float(acc[A_EFFORT_N])) if acc[A_EFFORT_N] else math.nan,
         "switches": float(acc[A_SWITCHES]),
+        "energy_in": port_energy(acc)[0],
+        "passivity_deficit": port_energy(acc)[1],
     }

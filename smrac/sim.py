@@ -16,6 +16,7 @@ from smrac.errors import ConfigError, SimulationError
 from smrac.forces import ForceTable
 from smrac.hand import HandWorkspace
 from smrac.layout import PLANAR_TWO_LINK, Layout
+from smrac.metrics import fold_log, new_accumulator, port_energy
 from smrac.status import RunStatus, from_step
 from smrac.step import NOT_FINITE, OK, simulate
 from smrac.system import System, offline_steps
@@ -44,7 +45,9 @@ class Summary:
     "Step order"). ``max_abs_tau`` = per joint max commanded |τ| [N m]; ``max_torque_ratio`` the
     largest commanded |τ_j| / τ_max,j (above 1 the actuator saturated), ``saturated_fraction`` the
     share of steps on which the applied torque was not the commanded one; ``max_sensor_error``
-    = max ‖F_meas − F‖ [N], what the controller measured against the true force. ``status``: how the run
+    = max ‖F_meas − F‖ [N], what the controller measured against the true force. ``energy_in`` [J]: the
+    energy the human port delivered, and ``passivity_deficit`` [J] the most the arm gave back beyond it
+    (0: passive on this run; :mod:`smrac.metrics`). ``status``: how the run
     ended, as text: its :class:`~smrac.status.RunStatus` rendered, offline or live (``RunStatus.parse`` reads
     it back).
     """
@@ -69,6 +72,8 @@ class Summary:
     max_torque_ratio: float
     saturated_fraction: float
     max_sensor_error: float
+    energy_in: float
+    passivity_deficit: float
     switches: tuple[int, ...]
     status: str
 
@@ -107,6 +112,7 @@ class SummaryAccumulator:
         self.max_sensor_error = 0.0
         self.switches = [0] * na
         self._last_region: list[float | None] = [None] * na
+        self._port = new_accumulator()  # the human port's energy, folded as a comparison folds it
 
     def add(self, log: Arr) -> None:
         """Fold log rows (n, len(LOG_COLUMNS)) into the running figures."""
@@ -155,6 +161,10 @@ class SummaryAccumulator:
         self.saturated_steps += int(np.count_nonzero(np.any(applied != commanded, axis=1)))
         error = np.linalg.norm(log[:, self._fm] - log[:, self._f], axis=1)
         self.max_sensor_error = max(self.max_sensor_error, float(error.max()))
+        padded = (*(float(v) for v in self.x_d), 0.0, 0.0)
+        x_d = (padded[0], padded[1], padded[2])
+        fold_log(self._port, np.ascontiguousarray(log), self.layout.n_joints, self.layout.n_axes, x_d,
+                 float(self.limit), tuple(float(v) for v in self.tau_max))
 
     @classmethod
     def for_system(cls, system: System) -> SummaryAccumulator:
@@ -188,6 +198,7 @@ class SummaryAccumulator:
             max_torque_ratio=self.max_torque_ratio,
             saturated_fraction=self.saturated_steps / self.steps if self.steps else 0.0,
             max_sensor_error=self.max_sensor_error,
+            energy_in=port_energy(self._port)[0], passivity_deficit=port_energy(self._port)[1],
             switches=tuple(self.switches), status=str(RunStatus() if status is None else status),
         )
 

@@ -34,7 +34,7 @@ _TOL_SUMMARY = 1e-12
 #: Summary fields that measure the machine, not the run.
 _WALL_CLOCK = {"wall_time", "realtime_factor"}
 _VERDICT_KEYS = {"safe_on_every_force", "worst_ee_beyond_mm", "effort_vs_compliant", "max_torque_ratio",
-                 "saturated_percent", "why_unsafe"}
+                 "saturated_percent", "passivity_deficit_J", "why_unsafe"}
 _Compared = tuple[dict[str, Any], pathlib.Path, str]  # the parsed JSON, the figures' folder, stderr
 
 

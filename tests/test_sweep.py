@@ -63,6 +63,9 @@ def _numpy_figures(result: RunResult) -> dict[str, float]:
     inside = np.abs(hand).max(axis=1) <= EFFORT_REGION * cfg.limit
     force = np.hypot(log[:, COL["f_x"]], log[:, COL["f_y"]])
     regions = log[:, [column("region", a) for a in range(N_AXES)]]
+    ee_abs = log[:, [column("ee", a) for a in range(N_AXES)]]
+    f = log[:, [column("f", a) for a in range(N_AXES)]]
+    energy = np.concatenate([[0.0], np.cumsum(np.sum(f[:-1] * np.diff(ee_abs, axis=0), axis=1))])
     return {
         "xr_beyond_mm": 1e3 * max(0.0, float(np.abs(xr).max()) - cfg.limit),
         "ee_beyond_mm": 1e3 * max(0.0, float(np.abs(ee).max()) - cfg.limit),
@@ -77,6 +80,8 @@ def _numpy_figures(result: RunResult) -> dict[str, float]:
         "filter_rms": float(np.sqrt(np.mean(filt**2))), "filter_max": float(np.abs(filt).max()),
         "effort_rms": float(np.sqrt(np.mean(force[inside] ** 2))) if inside.any() else math.nan,
         "switches": float(np.count_nonzero(np.diff(regions, axis=0))),
+        "energy_in": float(energy[-1]),
+        "passivity_deficit": max(0.0, -float(energy.min())),
     }
 
 
@@ -86,7 +91,7 @@ def _close(a: float, b: float, tol: float = 0.0) -> bool:
     return abs(a - b) <= tol * max(1.0, abs(b))
 
 
-_SUMMED = {"filter_rms", "effort_rms"}
+_SUMMED = {"filter_rms", "effort_rms", "energy_in", "passivity_deficit"}
 
 
 @pytest.mark.parametrize("case", [c for c in BATTERY if c.name in ("paper force", "square 0.25 Hz", "push to 1.3 L")],

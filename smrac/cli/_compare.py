@@ -49,13 +49,15 @@ def format_table(rows: Sequence[Metrics]) -> str:
                      f"{100.0 * r.saturated_fraction:>6.1f} {r.max_xr_acc:>9.4g} {_mm(r.filter_rms):>8} "
                      f"{_mm(r.effort_rms):>8}  {r.status}")
     lines += ["", f"{'controller':<10} {'safe on every force':>20} {'worst ee>box mm':>16} {'max |τ|/τmax':>13} "
-                  f"{'% steps saturated':>18} {'effort on circles vs compliant':>31}  why unsafe"]
+                  f"{'% steps saturated':>18} {'effort on circles vs compliant':>31} {'passivity deficit J':>20}"
+                  "  why unsafe"]
     for name, v in verdicts(rows).items():
         ratio = v["effort_vs_compliant"]
         effort = "—" if math.isnan(float(ratio)) else f"{float(ratio):.3f}×"
         lines.append(f"{name:<10} {'yes' if v['safe_on_every_force'] else 'NO':>20} "
                      f"{_mm(float(v['worst_ee_beyond_mm'])):>16} {float(v['max_torque_ratio']):>13.3f} "
-                     f"{float(v['saturated_percent']):>18.1f} {effort:>31}  {v['why_unsafe']}")
+                     f"{float(v['saturated_percent']):>18.1f} {effort:>31} {float(v['passivity_deficit_J']):>20.3g}"
+                     f"  {v['why_unsafe']}")
     return "\n".join(lines)
 
 

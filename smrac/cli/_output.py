@@ -122,6 +122,8 @@ def format_summary(summary: Any, scenario: str = "", controller: str = "") -> st
         f"  max |τ|: {', '.join(f'{v:.2f}' for v in s.max_abs_tau)} N·m commanded, {s.max_torque_ratio:.3f} of the "
         f"limit at most, saturated on {100.0 * s.saturated_fraction:.1f} % of the steps;  "
         f"max |F_ext|: {s.max_abs_force:.2f} N",
+        f"  the human port: {s.energy_in:.4g} J delivered, passivity deficit {s.passivity_deficit:.3g} J "
+        "(the most the arm gave back beyond what it received; 0: passive on this run)",
         f"  status: {s.status}",
     ]
     return "\n".join(lines)
