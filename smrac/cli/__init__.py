@@ -1,5 +1,5 @@
 """The ``smrac`` command line, one parser for every subcommand: ``run``, ``certify``, ``compare``, ``sweep``,
-``worst``, ``bench``, ``dashboard``.
+``worst``, ``bench``, ``dashboard``, ``franka``.
 
 Both entry points, the ``smrac`` script and ``python -m smrac``, call :func:`main`
 (and ``python -m app`` is ``smrac dashboard``). Bad input never shows a
@@ -22,6 +22,7 @@ from smrac.cli._compare import add_compare_arguments, cmd_compare
 from smrac.cli._dashboard import PROG as DASHBOARD_PROG
 from smrac.cli._dashboard import add_dashboard_arguments, cmd_dashboard
 from smrac.cli._flags import _number, add_config_arguments, add_field_arguments, config_from_args, load_toml
+from smrac.cli._franka import add_franka_arguments, cmd_franka
 from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, fail, format_summary, summary_json
 from smrac.cli._sweep import add_sweep_arguments, cmd_sweep
 from smrac.cli._worst import add_worst_arguments, cmd_worst
@@ -117,6 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Serve the live SMRAC dashboard on http://127.0.0.1:8080, or run its loop headless.")
     add_dashboard_arguments(dash)
     add_config_arguments(dash)
+
+    franka = sub.add_parser("franka", help="any controller on a Franka arm (or franka-sim) through pylibfranka")
+    add_franka_arguments(franka)
     return parser
 
 
@@ -131,7 +135,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "run": cmd_run, "certify": cmd_certify, "compare": cmd_compare, "sweep": cmd_sweep, "worst": cmd_worst,
-    "bench": cmd_bench, "dashboard": cmd_dashboard,
+    "bench": cmd_bench, "dashboard": cmd_dashboard, "franka": cmd_franka,
 }
 
 

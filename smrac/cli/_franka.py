@@ -1,0 +1,213 @@
+"""``smrac franka --robot HOST``: any controller on a Franka arm (or franka-sim) through pylibfranka, at 1 kHz.
+
+The controller is :class:`smrac.realtime_controller.Controller` with a Franka's conventions (gravity left
+to the robot, |τ̇| ≤ 1000 N·m/s from a first command of zero, the torque limits clamped). Each cycle:
+``readOnce`` (the state and the time since the last read, the robot's clock), ``update``, ``writeOnce``.
+
+- **Where:** by default x_d is the end-effector's position where the robot stands, and the posture task's
+  rest its joint angles; the certificate (for ``certified``) is computed for that box before the first torque,
+  and a configuration it refuses is refused (one line, exit 2). ``--move-home`` first brings the arm to the
+  Panda's ready posture by the robot's own joint position control (a cosine ramp), then stops there.
+- **From rest only:** the joint speeds must be below ``--rest-speed`` when torque control starts.
+- **The force:** the robot's estimate ``O_F_ext_hat_K`` (the default), or a recorded human force
+  (``--force-from FILE.csv``, columns t, f_x, f_y[, f_z], held, zero after the last), fed as the F/T sensor's.
+- **Stops:** ``--duration`` by the robot's clock, Ctrl-C or SIGTERM, a stop of the controller (its safety
+  monitor, a clock jump), or any exception (a reflex, a lost connection): the last command carries
+  ``motion_finished``, and one line says why. ``automatic_error_recovery`` runs only with ``--recover``.
+- **The log:** ``--out FILE.csv``, one row per cycle in the ``smrac run`` CSV schema (after missed cycles, the
+  last step's row).
+
+pylibfranka is the optional extra ``franka`` (``pip install -e '.[franka]'``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import signal
+import sys
+from types import FrameType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from smrac.cli._flags import add_config_arguments, config_from_args
+from smrac.errors import ConfigError
+
+__all__ = ["add_franka_arguments", "cmd_franka"]
+
+INSTALL_HINT = "pip install -e '.[franka]'"
+#: Exit status of a run that a stop ended early (a reflex, a safety stop, a lost connection).
+EXIT_STOPPED = 1
+
+
+def add_franka_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", required=True, metavar="HOST", help="the robot's (or franka-sim's) address")
+    p.add_argument("--duration", type=float, default=10.0, help="run time by the robot's clock [s] (10)")
+    p.add_argument("--out", metavar="FILE.csv", help="write every cycle in the smrac run CSV schema")
+    p.add_argument("--force-from", metavar="FILE.csv", help="a recorded human force fed as the F/T sensor's "
+                                                            "(default: the robot's estimate O_F_ext_hat_K)")
+    p.add_argument("--move-home", action="store_true", help="first move to the ready posture (joint position "
+                                                            "control), then start from rest there")
+    p.add_argument("--rest-speed", type=float, default=0.01, help="the largest |q̇| that counts as rest [rad/s]")
+    p.add_argument("--recover", action="store_true", help="run automatic_error_recovery before starting")
+    p.add_argument("--ignore-realtime", action="store_true",
+                   help="connect with RealtimeConfig.kIgnore (a kernel without PREEMPT_RT; franka-sim)")
+    add_config_arguments(p)
+
+
+def _load_pylibfranka() -> Any:
+    try:
+        import pylibfranka
+    except ImportError as exc:
+        raise ConfigError("robot", "pylibfranka", f"needs the pylibfranka package: {INSTALL_HINT}") from exc
+    return pylibfranka
+
+
+class _StopRequest:
+    """SIGINT and SIGTERM set a flag that the loop reads once a cycle (the handlers restored afterwards)."""
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+        self._saved: dict[int, Any] = {}
+
+    def __enter__(self) -> _StopRequest:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._saved[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.reason = f"stopped by {signal.Signals(signum).name}"
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._saved.items():
+            signal.signal(sig, handler)
+
+
+def _move_home(franka: Any, robot: Any, home: NDArray[np.float64], stop: _StopRequest, seconds: float = 4.0,
+               settle: float = 3.0) -> None:
+    """A cosine ramp in joint space from where the robot stands to ``home``, by its joint position control, then
+    ``home`` held until the arm is at rest (|q̇| < 1e-3 rad/s) or ``settle`` s more have passed."""
+    control = robot.start_joint_position_control(franka.ControllerMode.JointImpedance)
+    state, duration = control.readOnce()
+    start, elapsed = np.asarray(state.q, dtype=np.float64), 0.0
+    while True:
+        elapsed += duration.to_sec()
+        s = min(elapsed / seconds, 1.0)
+        command = franka.JointPositions((start + (home - start) * 0.5 * (1.0 - math.cos(math.pi * s))).tolist())
+        at_rest = s >= 1.0 and float(np.abs(np.asarray(state.dq)).max()) < 1e-3
+        if at_rest or elapsed >= seconds + settle or stop.reason is not None:
+            command.motion_finished = True
+            control.writeOnce(command)
+            return
+        control.writeOnce(command)
+        state, duration = control.readOnce()
+
+
+def _configured(args: argparse.Namespace, q: NDArray[np.float64]) -> Any:
+    """The run's SimConfig: x_d where the end-effector stands and the posture's rest at q, unless given."""
+    from smrac.robot.dynamics import forward_kinematics
+    from smrac.system import arm_chain
+
+    config = config_from_args(args, **({} if args.arm else {"arm": "panda"}))
+    chain = arm_chain(config)
+    if chain is None or chain.n != 7:
+        raise ConfigError("arm", config.arm, "a Franka arm has 7 joints: use --arm panda or a 7-joint --urdf")
+    changes: dict[str, Any] = {}
+    if args.x_d is None:
+        p, _ = forward_kinematics(chain, q)
+        changes["x_d"] = tuple(float(v) for v in p)
+    if args.posture is None:
+        changes["posture"] = tuple(float(v) for v in q)
+    return dataclasses.replace(config, **changes)
+
+
+def cmd_franka(args: argparse.Namespace) -> int:
+    franka = _load_pylibfranka()
+    from smrac.realtime_controller import Controller, RobotConventions
+    from smrac.sim import read_force_csv, write_csv
+
+    if not args.duration > 0.0:
+        raise ConfigError("duration", args.duration, "must be > 0 s")
+    realtime = franka.RealtimeConfig.kIgnore if args.ignore_realtime else franka.RealtimeConfig.kEnforce
+    with _StopRequest() as stop:
+        try:
+            robot = franka.Robot(args.robot, realtime)
+        except Exception as exc:
+            raise ConfigError("robot", args.robot, f"cannot connect ({_one_line(exc)})") from exc
+        if args.recover:
+            robot.automatic_error_recovery()
+        if args.move_home:
+            from smrac.robot.catalog import resolve_arm
+
+            home = resolve_arm("panda").home
+            assert home is not None
+            _move_home(franka, robot, np.asarray(home, dtype=np.float64), stop)
+        state = robot.read_once()
+        q = np.ascontiguousarray(state.q, dtype=np.float64)
+        speed = float(np.abs(np.asarray(state.dq)).max())
+        if speed > args.rest_speed:
+            raise ConfigError("rest_speed", args.rest_speed, f"the robot is moving (max |q̇| = {speed:.3g} rad/s): "
+                                                            "torque control starts from rest only")
+        config = _configured(args, q)
+        sensor = read_force_csv(args.force_from) if args.force_from else None
+        controller = Controller(config, RobotConventions.franka("sensor" if sensor else "estimate"))
+        lay, dt = controller.layout, controller.system.model.dt
+        log = np.zeros((int(args.duration / dt) + 16, len(lay.CSV_COLUMNS)))
+        cycles, reason, failed = 0, f"done: {args.duration:g} s", False
+        f, dq = np.zeros(6), np.zeros(7)
+        control = robot.start_torque_control()
+        try:
+            while True:
+                state, duration = control.readOnce()
+                q[:] = state.q
+                dq[:] = state.dq
+                if sensor is None:
+                    f[:] = state.O_F_ext_hat_K
+                else:
+                    _held_force(sensor.t, sensor.f, controller.command.time + duration.to_sec(), f)
+                command = controller.update(q, dq, f, duration.to_sec())
+                if cycles < log.shape[0]:
+                    log[cycles] = command.row[: log.shape[1]]
+                cycles += 1
+                torques = franka.Torques(command.torque.tolist())
+                if not command.ok:
+                    reason, failed = f"stopped: {command.status_text()}", True
+                elif stop.reason is not None:
+                    reason = stop.reason
+                elif command.time >= args.duration:
+                    pass
+                else:
+                    control.writeOnce(torques)
+                    continue
+                torques.motion_finished = True
+                control.writeOnce(torques)
+                break
+        except Exception as exc:  # a reflex, a lost connection: finish the motion if the robot still listens
+            reason, failed = f"stopped: {_one_line(exc)}", True
+            try:
+                finish = franka.Torques([0.0] * 7)
+                finish.motion_finished = True
+                control.writeOnce(finish)
+            except Exception:
+                pass
+    if args.out:
+        write_csv(args.out, log[: min(cycles, log.shape[0])], layout=lay)
+    print(f"smrac franka: {reason} after {cycles} cycles ({controller.command.time:.3f} s by the robot's clock, "
+          f"{controller.command.steps} steps)", file=sys.stderr if failed else sys.stdout)
+    return EXIT_STOPPED if failed else 0
+
+
+def _held_force(t: NDArray[np.float64], f: NDArray[np.float64], now: float, out: NDArray[np.float64]) -> None:
+    """The recorded force at ``now`` [s]: sample k held on [t_k, t_k+1), zero after the last."""
+    k = int(np.searchsorted(t, now, side="right")) - 1
+    out[:] = 0.0
+    if 0 <= k < t.shape[0] - 1:
+        out[: f.shape[1]] = f[k]
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 200 else text[:197] + "..."
