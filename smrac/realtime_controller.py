@@ -11,7 +11,7 @@ After the step, the robot's conventions (:class:`RobotConventions`), each an opt
 
 ====================  ===============================================================================
 ``without_gravity``   τ − g(q), g from the controller's model: for a robot that compensates gravity
-``rate_limit``        |τ̇| ≤ rate_limit [N·m/s] (libfranka's 1000), against the last command sent
+``rate_limit``        |τ̇| ≤ rate_limit [N·m/s] (libfranka's 1000 − 1e-3), against the last command sent
 ``start_at_zero``     the first command is exactly zero, then ramped by the rate limit
 ``clamp``             |τ_j| ≤ torque_limits_j (default: the model's τ_max, the URDF's effort)
 ``force_source``      ``"sensor"``: ``force`` is the human's force on the end-effector, base frame [N];
@@ -96,8 +96,9 @@ __all__ = [
 
 ForceSource = Literal["sensor", "estimate"]
 
-#: libfranka's limit on the commanded torque's rate [N·m/s].
-FRANKA_RATE_LIMIT = 1000.0
+#: [N·m/s] libfranka's limit on the commanded torque's rate, kMaxTorqueRate = 1000, less its kLimitEps = 1e-3, as
+#: franka::limitRate clamps to: a command ramped at 1000 exactly is judged a discontinuity by rounding.
+FRANKA_RATE_LIMIT = 1000.0 - 1e-3
 
 @dataclasses.dataclass(frozen=True)
 class RobotConventions:

@@ -159,7 +159,7 @@ def test_the_first_command_is_zero_then_ramped_at_the_rate_limit(panda: Controll
     limited = 0
     for _ in range(50):
         command = panda.update(q, dq, f, dt)
-        assert np.abs(command.torque - last).max() <= 1000.0 * dt * (1 + 1e-12)
+        assert np.abs(command.torque - last).max() <= (1000.0 - 1e-3) * dt * (1 + 1e-12)  # libfranka's limitRate
         limited += bool(command.events & EVENT_RATE_LIMITED)
         last = command.torque.copy()
     assert limited > 0  # the ramp acted
@@ -245,7 +245,7 @@ def test_a_stop_of_the_step_is_latched_and_the_command_ramps_to_zero(panda: Cont
     for _ in range(200):
         command = panda.update(q, dq, f, 1e-3)
         assert command.status == OVER_LIMIT and command.events & EVENT_STOPPED and command.steps == steps
-        assert np.abs(command.torque).max() <= max(last - 1.0 + 1e-9, 0.0)  # 1000 N·m/s × 1 ms less each call
+        assert np.abs(command.torque).max() <= max(last - 0.999999 + 1e-9, 0.0)  # 999.999 N·m/s × 1 ms less each call
         last = np.abs(command.torque).max()
     assert last == 0.0
 

@@ -8,14 +8,15 @@ to the robot, |τ̇| ≤ 1000 N·m/s from a first command of zero, the torque li
   rest its joint angles; the certificate (for ``certified``) is computed for that box before the first torque,
   and a configuration it refuses is refused (one line, exit 2). ``--move-home`` first brings the arm to the
   Panda's ready posture by the robot's own joint position control (a cosine ramp), then stops there.
-- **From rest only:** the joint speeds must be below ``--rest-speed`` when torque control starts.
+- **From rest only:** the joints must move slower than ``--rest-speed`` over 50 ms before torque control.
 - **The force:** the robot's estimate ``O_F_ext_hat_K`` (the default), or a recorded human force
   (``--force-from FILE.csv``, columns t, f_x, f_y[, f_z], held, zero after the last), fed as the F/T sensor's.
 - **Stops:** ``--duration`` by the robot's clock, Ctrl-C or SIGTERM, a stop of the controller (its safety
   monitor, a clock jump), or any exception (a reflex, a lost connection): the last command carries
   ``motion_finished``, and one line says why. ``automatic_error_recovery`` runs only with ``--recover``.
 - **The log:** ``--out FILE.csv``, one row per cycle in the ``smrac run`` CSV schema (after missed cycles, the
-  last step's row).
+  last step's row); ``tau`` is the controller's command, ``tau_applied`` what the joints get: the torque sent
+  (rate-limited, clamped) plus the g(q) the robot adds.
 
 pylibfranka is the optional extra ``franka`` (``pip install -e '.[franka]'``).
 """
@@ -27,6 +28,7 @@ import dataclasses
 import math
 import signal
 import sys
+import time
 from types import FrameType
 from typing import Any
 
@@ -51,7 +53,8 @@ def add_franka_arguments(p: argparse.ArgumentParser) -> None:
                                                             "(default: the robot's estimate O_F_ext_hat_K)")
     p.add_argument("--move-home", action="store_true", help="first move to the ready posture (joint position "
                                                             "control), then start from rest there")
-    p.add_argument("--rest-speed", type=float, default=0.01, help="the largest |q̇| that counts as rest [rad/s]")
+    p.add_argument("--rest-speed", type=float, default=0.01,
+                   help="the largest joint speed over 50 ms that counts as rest [rad/s] (0.01)")
     p.add_argument("--recover", action="store_true", help="run automatic_error_recovery before starting")
     p.add_argument("--ignore-realtime", action="store_true",
                    help="connect with RealtimeConfig.kIgnore (a kernel without PREEMPT_RT; franka-sim)")
@@ -106,6 +109,21 @@ def _move_home(franka: Any, robot: Any, home: NDArray[np.float64], stop: _StopRe
         state, duration = control.readOnce()
 
 
+def _at_rest(robot: Any, window: float = 0.05) -> tuple[NDArray[np.float64], float]:
+    """The joint angles (7,) [rad] and the largest joint speed [rad/s] over ``window`` s of the robot's clock:
+    the displacement over the window, not the reported q̇, which a simulator's idle hold can make chatter
+    about a still pose (franka-sim's: ±1 rad/s from one state to the next, the angles still to 1e-4 rad)."""
+    first = robot.read_once()
+    start, t0 = np.asarray(first.q, dtype=np.float64), first.time.to_sec()
+    while True:
+        time.sleep(0.005)
+        state = robot.read_once()
+        elapsed = state.time.to_sec() - t0
+        if elapsed >= window:
+            q = np.ascontiguousarray(state.q, dtype=np.float64)
+            return q, float(np.abs(q - start).max()) / elapsed
+
+
 def _configured(args: argparse.Namespace, q: NDArray[np.float64]) -> Any:
     """The run's SimConfig: x_d where the end-effector stands and the posture's rest at q, unless given."""
     from smrac.robot.dynamics import forward_kinematics
@@ -145,16 +163,19 @@ def cmd_franka(args: argparse.Namespace) -> int:
             home = resolve_arm("panda").home
             assert home is not None
             _move_home(franka, robot, np.asarray(home, dtype=np.float64), stop)
-        state = robot.read_once()
-        q = np.ascontiguousarray(state.q, dtype=np.float64)
-        speed = float(np.abs(np.asarray(state.dq)).max())
+        q, speed = _at_rest(robot)
+        for _ in range(60 if args.move_home else 0):  # after the move, up to 3 s for the arm to settle
+            if speed <= args.rest_speed:
+                break
+            q, speed = _at_rest(robot)
         if speed > args.rest_speed:
-            raise ConfigError("rest_speed", args.rest_speed, f"the robot is moving (max |q̇| = {speed:.3g} rad/s): "
-                                                            "torque control starts from rest only")
+            raise ConfigError("rest_speed", args.rest_speed, f"the robot is moving (its joints at up to {speed:.3g} "
+                                                            "rad/s over 50 ms): torque control starts from rest only")
         config = _configured(args, q)
         sensor = read_force_csv(args.force_from) if args.force_from else None
         controller = Controller(config, RobotConventions.franka("sensor" if sensor else "estimate"))
         lay, dt = controller.layout, controller.system.model.dt
+        applied = lay.columns("tau_applied")
         log = np.zeros((int(args.duration / dt) + 16, len(lay.CSV_COLUMNS)))
         cycles, reason, failed = 0, f"done: {args.duration:g} s", False
         f, dq = np.zeros(6), np.zeros(7)
@@ -171,6 +192,7 @@ def cmd_franka(args: argparse.Namespace) -> int:
                 command = controller.update(q, dq, f, duration.to_sec())
                 if cycles < log.shape[0]:
                     log[cycles] = command.row[: log.shape[1]]
+                    log[cycles, applied] = command.torque + command.gravity  # what the joints get: sent, plus g
                 cycles += 1
                 torques = franka.Torques(command.torque.tolist())
                 if not command.ok:
