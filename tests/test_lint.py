@@ -260,7 +260,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("faces", frozenset({"smrac", "smrac.__main__", "smrac.faces", "smrac.cli", "smrac.cli._axes",
                          "smrac.cli._certify_cache", "smrac.cli._commands", "smrac.cli._compare",
                          "smrac.cli._dashboard", "smrac.cli._flags", "smrac.cli._output", "smrac.cli._sweep",
-                         "smrac.cli._worst"})),
+                         "smrac.cli._worst", "smrac.cli._franka"})),
 )
 LAYER_OF = {module: rank for rank, (_, members) in enumerate(LAYERS) for module in members}
 
