@@ -31,9 +31,6 @@ import pytest
 from smrac.cli import main
 from smrac.layout import layout
 
-pytest.importorskip("pylibfranka", reason="pylibfranka is not installed (pip install -e '.[franka]')")
-pytestmark = pytest.mark.slow
-
 #: libfranka connects to the robot's command port 1337 only (it takes no port), so the sim must serve it.
 FCI_PORT = 1337
 _STARTUP_S = 120.0
@@ -101,6 +98,7 @@ def _ready(proc: subprocess.Popen[bytes], log: pathlib.Path) -> bool:
 @pytest.fixture(scope="session")
 def franka_sim() -> Iterator[str]:
     """franka-sim serving the Panda on 127.0.0.1:1337, for the session; the host to connect to."""
+    pytest.importorskip("pylibfranka", reason="pylibfranka is not installed (pip install -e '.[franka]')")
     python = _sim_python()
     if python is None:
         pytest.skip("franka-sim is not installed here (it pins numpy 1.26.4 and mujoco < 3.3): set FRANKA_SIM_PYTHON")
@@ -136,6 +134,15 @@ def _push(path: pathlib.Path) -> None:
     path.write_text("t,f_x,f_y,f_z\n0,0,0,0\n0.5,1.5,0,0\n1.5,0,1.5,0\n2.5,-1.5,0,0\n3.5,0,0,0\n4,0,0,0\n")
 
 
+def test_without_pylibfranka_the_command_says_what_to_install(monkeypatch: pytest.MonkeyPatch,
+                                                               capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "pylibfranka", None)  # import pylibfranka raises ImportError
+    assert main(["franka", "--robot", "127.0.0.1"]) == 2
+    assert capsys.readouterr().err == ("smrac: error: robot = '127.0.0.1': needs the pylibfranka package: "
+                                       "pip install -e '.[franka]'\n")
+
+
+@pytest.mark.slow
 def test_certified_on_franka_sim_holds_the_box_under_a_push(franka_sim: str, tmp_path: pathlib.Path,
                                                             capsys: pytest.CaptureFixture[str]) -> None:
     force, out = tmp_path / "push.csv", tmp_path / "franka.csv"

@@ -61,11 +61,11 @@ def add_franka_arguments(p: argparse.ArgumentParser) -> None:
     add_config_arguments(p)
 
 
-def _load_pylibfranka() -> Any:
+def _load_pylibfranka(host: str) -> Any:
     try:
         import pylibfranka
     except ImportError as exc:
-        raise ConfigError("robot", "pylibfranka", f"needs the pylibfranka package: {INSTALL_HINT}") from exc
+        raise ConfigError("robot", host, f"needs the pylibfranka package: {INSTALL_HINT}") from exc
     return pylibfranka
 
 
@@ -143,7 +143,7 @@ def _configured(args: argparse.Namespace, q: NDArray[np.float64]) -> Any:
 
 
 def cmd_franka(args: argparse.Namespace) -> int:
-    franka = _load_pylibfranka()
+    franka = _load_pylibfranka(args.robot)
     from smrac.realtime_controller import Controller, RobotConventions
     from smrac.sim import read_force_csv, write_csv
 
