@@ -160,3 +160,18 @@ def test_certified_on_franka_sim_holds_the_box_under_a_push(franka_sim: str, tmp
     assert np.abs(xr - x_d).max() > 0.02  # the push moved the admittance ...
     assert np.abs(ee - x_d).max() <= 0.1 + _UNDECLARED  # ... and the end-effector stayed in the box (L = 0.1 m)
     # no torque discontinuity: franka-sim enforces libfranka's 1000 N·m/s on what it was sent (exit 0, no reflex)
+
+
+@pytest.mark.slow
+def test_a_stalled_client_gets_the_reflex_and_stops_in_one_line(franka_sim: str, tmp_path: pathlib.Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "franka.csv"
+    code = main(["franka", "--robot", franka_sim, "--ignore-realtime", "--move-home", *PANDA.split(),
+                 "--duration", "3", "--stall-at", "1", "--out", str(out)])
+    text = capsys.readouterr()
+    assert code == 1, text.out
+    lines = text.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("smrac franka: stopped: "), text.err
+    assert "communication_constraints_violation" in lines[0]
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert 900 <= rows.shape[0] <= 1100  # the log up to the stall

@@ -41,6 +41,8 @@ from smrac.errors import ConfigError
 __all__ = ["add_franka_arguments", "cmd_franka"]
 
 INSTALL_HINT = "pip install -e '.[franka]'"
+#: [s] --stall-at's stall: 60 cycles, beyond the 20 lost in a row after which a Franka aborts the motion.
+_STALL_S = 0.06
 #: Exit status of a run that a stop ended early (a reflex, a safety stop, a lost connection).
 EXIT_STOPPED = 1
 
@@ -56,6 +58,9 @@ def add_franka_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rest-speed", type=float, default=0.01,
                    help="the largest joint speed over 50 ms that counts as rest [rad/s] (0.01)")
     p.add_argument("--recover", action="store_true", help="run automatic_error_recovery before starting")
+    p.add_argument("--stall-at", type=float, default=None, metavar="T",
+                   help="for tests: stall the loop once for 60 ms at T s of the robot's clock (libfranka's "
+                        "communication_constraints_violation reflex follows on a robot that enforces them)")
     p.add_argument("--ignore-realtime", action="store_true",
                    help="connect with RealtimeConfig.kIgnore (a kernel without PREEMPT_RT; franka-sim)")
     add_config_arguments(p)
@@ -190,6 +195,9 @@ def cmd_franka(args: argparse.Namespace) -> int:
                 else:
                     _held_force(sensor.t, sensor.f, controller.command.time + duration.to_sec(), f)
                 command = controller.update(q, dq, f, duration.to_sec())
+                if args.stall_at is not None and command.time >= args.stall_at:
+                    args.stall_at = None
+                    time.sleep(_STALL_S)
                 if cycles < log.shape[0]:
                     log[cycles] = command.row[: log.shape[1]]
                     log[cycles, applied] = command.torque + command.gravity  # what the joints get: sent, plus g
