@@ -16,7 +16,6 @@ from smrac.errors import ConfigError, SimulationError
 from smrac.forces import ForceTable
 from smrac.hand import HandWorkspace
 from smrac.layout import PLANAR_TWO_LINK, Layout
-from smrac.metrics import fold_log, new_accumulator, port_energy
 from smrac.status import RunStatus, from_step
 from smrac.step import NOT_FINITE, OK, simulate
 from smrac.system import System, offline_steps
@@ -112,7 +111,9 @@ class SummaryAccumulator:
         self.max_sensor_error = 0.0
         self.switches = [0] * na
         self._last_region: list[float | None] = [None] * na
-        self._port = new_accumulator()  # the human port's energy, folded as a comparison folds it
+        self.energy_in = 0.0  # the human port (smrac.metrics' energy_in and passivity_deficit, chunk by chunk)
+        self._energy_min = 0.0
+        self._last_port: Arr | None = None  # the previous chunk's last row: its force and end-effector
 
     def add(self, log: Arr) -> None:
         """Fold log rows (n, len(LOG_COLUMNS)) into the running figures."""
@@ -161,10 +162,17 @@ class SummaryAccumulator:
         self.saturated_steps += int(np.count_nonzero(np.any(applied != commanded, axis=1)))
         error = np.linalg.norm(log[:, self._fm] - log[:, self._f], axis=1)
         self.max_sensor_error = max(self.max_sensor_error, float(error.max()))
-        padded = (*(float(v) for v in self.x_d), 0.0, 0.0)
-        x_d = (padded[0], padded[1], padded[2])
-        fold_log(self._port, np.ascontiguousarray(log), self.layout.n_joints, self.layout.n_axes, x_d,
-                 float(self.limit), tuple(float(v) for v in self.tau_max))
+        # in numpy, not through metrics.fold_log: a kernel's first compile would stall a live loop's thread
+        port = np.column_stack([log[:, self._f], ee_rows])
+        if self._last_port is not None:
+            port = np.vstack([self._last_port, port])
+        na = self.layout.n_axes
+        work = np.sum(port[:-1, :na] * np.diff(port[:, na:], axis=0), axis=1)
+        energy = np.cumsum(np.concatenate([[self.energy_in], work]))[1:]  # left to right: any chunking, one sum
+        if energy.size:
+            self.energy_in = float(energy[-1])
+            self._energy_min = min(self._energy_min, float(energy.min()))
+        self._last_port = port[-1:].copy()
 
     @classmethod
     def for_system(cls, system: System) -> SummaryAccumulator:
@@ -198,7 +206,7 @@ class SummaryAccumulator:
             max_torque_ratio=self.max_torque_ratio,
             saturated_fraction=self.saturated_steps / self.steps if self.steps else 0.0,
             max_sensor_error=self.max_sensor_error,
-            energy_in=port_energy(self._port)[0], passivity_deficit=port_energy(self._port)[1],
+            energy_in=self.energy_in, passivity_deficit=max(0.0, -self._energy_min),
             switches=tuple(self.switches), status=str(RunStatus() if status is None else status),
         )
 

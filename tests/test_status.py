@@ -82,7 +82,7 @@ def _row(controller: str, case: str, status: RunStatus) -> Metrics:
     nan = math.nan
     return Metrics(controller=controller, case=case, kind="force", xr_beyond_mm=0.0, ee_beyond_mm=0.0,
                    time_outside_s=0.0, max_tau=nan, max_torque_ratio=nan, saturated_fraction=nan, max_xr_acc=nan,
-                   filter_rms=nan, filter_max=nan, effort_rms=nan, status=status)
+                   filter_rms=nan, filter_max=nan, effort_rms=nan, passivity_deficit=nan, status=status)
 
 
 def test_the_verdicts_say_why_in_the_words_they_always_did() -> None:
