@@ -99,6 +99,8 @@ ForceSource = Literal["sensor", "estimate"]
 #: [N·m/s] libfranka's limit on the commanded torque's rate, kMaxTorqueRate = 1000, less its kLimitEps = 1e-3, as
 #: franka::limitRate clamps to: a command ramped at 1000 exactly is judged a discontinuity by rounding.
 FRANKA_RATE_LIMIT = 1000.0 - 1e-3
+_F64 = np.dtype(np.float64)
+
 
 @dataclasses.dataclass(frozen=True)
 class RobotConventions:
@@ -234,15 +236,27 @@ class Controller:
         self.command = Command(torque=block[BLOCK_TAU], model_torque=block[BLOCK_TAU_MODEL],
                                gravity=block[BLOCK_GRAVITY], state=self._state, row=self._row, _io=self._io)
         self.n_joints, self.n_axes = nj, na
+        self._checked: tuple[object, object, object] = (None, None, None)  # the last inputs that passed the check
         self._bound, self._entry = _bind(self.model, self._table, self._arm, self._state, self._out, self._row,
                                          self._ws, self._io, self._opts, nj)
 
     def update(self, q: NDArray[np.float64], dq: NDArray[np.float64], force: NDArray[np.float64],
                dt: float) -> Command:
         """One control cycle: the robot's q (n,) [rad], q̇ (n,) [rad/s], the force (≥ n_axes,) [N] (or the
-        robot's estimated wrench (6,)) and the time since the last call ``dt`` [s]. Each a float64 array,
-        C-contiguous, as at every call (the compiled entry point checks no types: a wrong one raises or
-        reads garbage). Returns :attr:`command`, overwritten."""
+        robot's estimated wrench (6,)) and the time since the last call ``dt`` [s]; returns :attr:`command`,
+        overwritten.
+
+        Raises:
+            ConfigError: q, q̇ or the force is not a contiguous 1-D float64 array of that length (the compiled
+                entry point checks no types: an int64 array would be read as floats, a 2-D one crash it). Each
+                array is checked when it first arrives (about 1 µs); the same objects again are not (reshape one
+                in place, and the check is yours).
+        """
+        if q is not self._checked[0] or dq is not self._checked[1] or force is not self._checked[2]:
+            n = self.n_joints
+            if not (_vector(q, n) and _vector(dq, n) and _vector(force, self.n_axes)):
+                raise _bad_input(q, dq, force, n, self.n_axes)
+            self._checked = (q, dq, force)
         self._entry(self._bound, q, dq, force, dt)
         return self.command
 
@@ -252,6 +266,19 @@ class Controller:
         self._io[:] = 0.0
         self._row[:] = 0.0
         self._table[1][:] = 0.0
+
+
+def _vector(a: object, n: int) -> bool:
+    """``a`` is a contiguous 1-D float64 ndarray of at least n entries (what the entry point reads)."""
+    return type(a) is np.ndarray and a.dtype is _F64 and a.ndim == 1 and a.shape[0] >= n and a.strides[0] == 8
+
+
+def _bad_input(q: object, dq: object, force: object, n: int, n_axes: int) -> ConfigError:
+    for name, value, length in (("q", q, n), ("dq", dq, n), ("force", force, n_axes)):
+        if not _vector(value, length):
+            described = f"{type(value).__name__} {getattr(value, 'dtype', '')} {getattr(value, 'shape', '')}"
+            return ConfigError(name, described.strip(), f"must be a contiguous 1-D float64 array of {length} or more")
+    raise AssertionError("no bad input")
 
 
 def _bind(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], out: NDArray[np.float64],

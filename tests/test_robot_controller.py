@@ -265,3 +265,20 @@ def test_conventions_refuse_bad_values(kwargs: dict[str, object], message: str) 
 def test_torque_limits_need_one_per_joint() -> None:
     with pytest.raises(ConfigError, match=r"^torque_limits = \(1.0,\): needs one per joint \(2\)$"):
         Controller(SimConfig(), RobotConventions(torque_limits=(1.0,)))
+
+
+@pytest.mark.parametrize(("q", "message"), [
+    (np.zeros(2, dtype=np.int64), "q = 'ndarray int64 (2,)': must be a contiguous 1-D float64 array of 2 or more"),
+    (np.zeros((1, 2)), "q = 'ndarray float64 (1, 2)': must be a contiguous 1-D float64 array of 2 or more"),
+    (np.zeros(4)[::2], "q = 'ndarray float64 (2,)': must be a contiguous 1-D float64 array of 2 or more"),
+    ([0.0, 0.0], "q = 'list': must be a contiguous 1-D float64 array of 2 or more"),
+    (np.zeros(1), "q = 'ndarray float64 (1,)': must be a contiguous 1-D float64 array of 2 or more"),
+], ids=["int64", "2-D", "strided", "list", "short"])
+def test_an_input_the_entry_point_would_misread_is_refused(q: object, message: str) -> None:
+    """The compiled entry point checks no types (an int64 array read as floats, a 2-D one a crash): update does,
+    once per new array object."""
+    c = Controller(SimConfig(), RobotConventions.simulation())
+    with pytest.raises(ConfigError) as caught:
+        c.update(q, np.zeros(2), np.zeros(3), 1e-3)  # type: ignore[arg-type]
+    assert str(caught.value) == message
+    assert c.command.steps == 0  # nothing ran
