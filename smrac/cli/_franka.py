@@ -184,6 +184,9 @@ def cmd_franka(args: argparse.Namespace) -> int:
         log = np.zeros((int(args.duration / dt) + 16, len(lay.CSV_COLUMNS)))
         cycles, reason, failed = 0, f"done: {args.duration:g} s", False
         f, dq = np.zeros(6), np.zeros(7)
+        if stop.reason is not None:  # Ctrl-C or SIGTERM while the controller was built: no torque at all
+            print(f"smrac franka: {stop.reason} before torque control started")
+            return 0
         control = robot.start_torque_control()
         try:
             while True:
