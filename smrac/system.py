@@ -42,6 +42,7 @@ from smrac.model import (
     padded,
     table,
 )
+from smrac.posture import PostureBranch, joint_range, posture_branch, self_motion
 from smrac.reference import Partition, as_matrix
 from smrac.robot.catalog import resolve_arm
 from smrac.robot.chain import Chain, load_chain
@@ -49,18 +50,7 @@ from smrac.robot.dynamics import forward_kinematics
 from smrac.step import MIN_DET_J
 from smrac.text import printable
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
-from smrac.workspace import (
-    BoxCover,
-    PostureBranch,
-    box_reaches_singular,
-    check_box,
-    inverse_kinematics,
-    joint_range,
-    posture_branch,
-    self_motion,
-    singular_band,
-    task_axes,
-)
+from smrac.workspace import BoxCover, box_reaches_singular, check_box, inverse_kinematics, singular_band, task_axes
 
 __all__ = [
     "MAX_STEPS",
@@ -364,8 +354,8 @@ class _ChainSetup:
         return self.chain.n > self.n_axes + (3 if self.orient else 0)
 
     def joint_range(self, config: SimConfig) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The certified controller's joint range (smrac.workspace.joint_range): around the box's rays and,
-        on a redundant arm, the posture task's rests over the box (smrac.workspace.posture_branch).
+        """The certified controller's joint range (smrac.posture.joint_range): around the box's rays and,
+        on a redundant arm, the posture task's rests over the box (smrac.posture.posture_branch).
 
         Raises:
             ConfigError: (field ``limit``) on a redundant arm, a box over which the posture's rest is not one
@@ -471,7 +461,7 @@ def _chain_setup(config: SimConfig, chain: Chain) -> _ChainSetup:
 @functools.lru_cache(maxsize=32)
 def _posture_branch(chain: Chain, x_d: tuple[float, ...], limit: float, posture: tuple[float, ...],
                     R_target: tuple[float, ...] | None, q0: tuple[float, ...], cover: BoxCover) -> PostureBranch:
-    """smrac.workspace.posture_branch, once per arm, box and posture (its rests read-only; the cover is the
+    """smrac.posture.posture_branch, once per arm, box and posture (its rests read-only; the cover is the
     box's, a function of the others)."""
     R = None if R_target is None else np.asarray(R_target).reshape(3, 3)
     branch = posture_branch(chain, np.asarray(x_d), limit, np.asarray(posture), R, np.asarray(q0), cover)
@@ -482,7 +472,7 @@ def _posture_branch(chain: Chain, x_d: tuple[float, ...], limit: float, posture:
 @functools.lru_cache(maxsize=32)
 def _self_motion(chain: Chain, x_d: tuple[float, ...], limit: float, lo: tuple[float, ...], hi: tuple[float, ...],
                  R_target: tuple[float, ...] | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """smrac.workspace.self_motion, once per arm, box and range (read-only arrays)."""
+    """smrac.posture.self_motion, once per arm, box and range (read-only arrays)."""
     out = self_motion(chain, np.asarray(x_d), limit, np.asarray(lo), np.asarray(hi),
                       None if R_target is None else np.asarray(R_target).reshape(3, 3))
     for a in out:

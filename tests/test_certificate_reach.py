@@ -70,12 +70,12 @@ def test_a_box_over_which_the_posture_rest_folds_is_refused() -> None:
 
 
 def test_the_posture_rest_is_where_pinocchio_finds_the_null_space_posture_error_zero() -> None:
-    """smrac.workspace.posture_rest against an independent rigid-body library: at each rest, pinocchio's mass
+    """smrac.posture.posture_rest against an independent rigid-body library: at each rest, pinocchio's mass
     matrix and Jacobian give N (q₀ − q) = 0 with N the dynamically consistent null-space projector, and the
     end-effector is at its target."""
     import pinocchio as pin
 
-    from smrac.workspace import posture_rest
+    from smrac.posture import posture_rest
 
     system = build(_three_link(controller="compliant"))
     chain = system.chain

@@ -246,8 +246,8 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     # The build of a System from a configuration and the checks and certificates it runs: the workspace (the
     # IK, the box's cover and the two-link's singular band against the step's stop MIN_DET_J), the
     # end-effector certificates, the controllers' plans, and the reports on them.
-    ("build", frozenset({"smrac.workspace", "smrac.tracking", "smrac.chain_tracking", "smrac.controllers",
-                         "smrac.system", "smrac.certified", "smrac.safety"})),
+    ("build", frozenset({"smrac.workspace", "smrac.posture", "smrac.tracking", "smrac.chain_tracking",
+                         "smrac.controllers", "smrac.system", "smrac.certified", "smrac.safety"})),
     # The loops that run a System: offline, batched, swept, distributed, searched, compared, in real time
     # (with its commands, snapshots, recorder and pacing), on MuJoCo; and what they write.
     ("loops", frozenset({"smrac.sim", "smrac.batch", "smrac.sweep", "smrac.distributed", "smrac._dask_worker",
