@@ -48,14 +48,42 @@ def posture_rest(chain: Chain, target: Arr, seed: Arr, posture: Arr, R_target: A
                  iterations: int = 60) -> Arr | None:
     """The configuration at ``target`` (and ``R_target``) where a posture task toward ``posture`` comes to
     rest in the law's dynamically consistent null space (:func:`_null_projector`, as
-    smrac.controller.chain_torque), from ``seed``; None when Gauss-Newton does not get there.
+    smrac.controller.chain_torque), from ``seed``; None when neither way below gets there.
 
     At rest the task holds and N(q) (posture − q) = 0. Both are solved together by Gauss-Newton on
-    r(q) = (task error, N(q)(posture − q)), with r's Jacobian by forward differences, each step at most
-    MAX_IK_STEP and halved until |r| falls: the seed's own branch, where the closed loop's self-motion settles."""
+    r(q) = (task error, N(q)(posture − q)) (:func:`_newton`) from IK's configuration. Where that stalls (on
+    the four-link of benchmarks/data its Jacobian has a near-zero singular value and the residual creeps),
+    the posture task's own flow, a step N(q)(posture − q) then IK back onto the target, repeated
+    (:func:`_flow`), brings it close, and Gauss-Newton finishes from there: the seed's own branch either way."""
     q = inverse_kinematics(chain, target, seed, R_target, iterations=100)
     if q is None:
         return None
+    found = _newton(chain, target, q, posture, R_target, iterations)
+    if found is None:
+        near = _flow(chain, target, q, posture, R_target)
+        found = None if near is None else _newton(chain, target, near, posture, R_target, iterations)
+    return found
+
+
+def _flow(chain: Chain, target: Arr, q: Arr, posture: Arr, R_target: Arr | None, rounds: int = 60) -> Arr | None:
+    """The posture task's flow in the null space from q: a step N(q)(posture − q), at most MAX_IK_STEP, then IK
+    back onto the target, until the step is below 1e-6 rad or ``rounds`` have passed; None if IK fails."""
+    for _ in range(rounds):
+        _, rows = task_error(chain, q, target, R_target)
+        step = _null_projector(chain, q, rows) @ (posture - q)
+        step *= min(1.0, MAX_IK_STEP / max(float(np.abs(step).max()), 1e-300))
+        if float(np.abs(step).max()) < 1e-6:
+            break
+        found = inverse_kinematics(chain, target, q + step, R_target, iterations=100)
+        if found is None:
+            return None
+        q = found
+    return q
+
+
+def _newton(chain: Chain, target: Arr, q: Arr, posture: Arr, R_target: Arr | None, iterations: int) -> Arr | None:
+    """Gauss-Newton on r(q) = (task error, N(q)(posture − q)) from q, with r's Jacobian by forward differences,
+    each step at most MAX_IK_STEP and halved until |r| falls; the rest, or None where it stalls."""
     na, n = target.shape[0], chain.n
 
     def residual(q: Arr) -> Arr:
