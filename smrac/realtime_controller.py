@@ -16,7 +16,10 @@ After the step, the robot's conventions (:class:`RobotConventions`), each an opt
 ``clamp``             |τ_j| ≤ torque_limits_j (default: the model's τ_max, the URDF's effort)
 ``force_source``      ``"sensor"``: ``force`` is the human's force on the end-effector, base frame [N];
                       ``"estimate"``: libfranka's ``O_F_ext_hat_K`` (6,), whose force part is the
-                      wrench the robot exerts on its surroundings: the human's is its negative
+                      wrench the robot exerts on its surroundings: the human's is its negative;
+                      ``"observer"``: ``force`` is not read; the momentum observer (smrac.observer, gain
+                      ``observer_gain`` [1/s]) estimates it from q, q̇, the torque applied since the last
+                      call (the command sent, plus g(q) where the robot adds it) and the model
 ====================  ===============================================================================
 
 The defaults are the safe ones for a torque-controlled robot: start at zero torque, ramp at 1000 N·m/s,
@@ -69,12 +72,16 @@ from smrac._realtime_bound import (
     IO_STEPS,
     IO_TIME,
     MAX_CATCH_UP,
+    OBS_FORCE,
+    OBS_STATE,
     STATUS_TEXT,
+    observer_parts,
 )
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.layout import Layout
 from smrac.model import FORCE_TABLE, Arm, Model, Table
+from smrac.observer import ROW_R, check_gain
 from smrac.step import OK, chain_workspace
 from smrac.system import System, build
 
@@ -94,7 +101,9 @@ __all__ = [
     "RobotConventions",
 ]
 
-ForceSource = Literal["sensor", "estimate"]
+ForceSource = Literal["sensor", "estimate", "observer"]
+#: [1/s] the momentum observer's default gain: a time constant of 20 ms (docs/franka.md, "The momentum observer").
+OBSERVER_GAIN = 50.0
 
 #: [N·m/s] libfranka's limit on the commanded torque's rate, kMaxTorqueRate = 1000, less its kLimitEps = 1e-3, as
 #: franka::limitRate clamps to: a command ramped at 1000 exactly is judged a discontinuity by rounding.
@@ -112,8 +121,11 @@ class RobotConventions:
         start_at_zero: the first command is zero (then the rate limit ramps it; it needs a finite one).
         clamp: clip each τ_j to ±torque_limits_j.
         torque_limits: per joint [N·m] (None: the model's τ_max, the URDF's effort).
-        force_source: ``"sensor"`` (the human's force, base frame) or ``"estimate"`` (libfranka's
-            ``O_F_ext_hat_K``: its negative is the human's force).
+        force_source: ``"sensor"`` (the human's force, base frame), ``"estimate"`` (libfranka's
+            ``O_F_ext_hat_K``: its negative is the human's force) or ``"observer"`` (the momentum observer's).
+        observer_gain: K_O [1/s] of the observer (> 0; K_O dt ≤ 1 at the Model's dt, checked by the
+            Controller). The certified controller refuses the observer: its certificate covers
+            |F_meas − F| ≤ sensor_error, and the observer's error is not bounded by it (docs/franka.md).
     """
 
     without_gravity: bool = False
@@ -122,6 +134,7 @@ class RobotConventions:
     clamp: bool = True
     torque_limits: tuple[float, ...] | None = None
     force_source: ForceSource = "sensor"
+    observer_gain: float = OBSERVER_GAIN
 
     def __post_init__(self) -> None:
         if isinstance(self.rate_limit, bool) or not isinstance(self.rate_limit, (int, float)) \
@@ -129,16 +142,17 @@ class RobotConventions:
             raise ConfigError("rate_limit", self.rate_limit, "must be > 0 N·m/s (inf: none)")
         if self.start_at_zero and not math.isfinite(self.rate_limit):
             raise ConfigError("start_at_zero", True, "needs a finite rate_limit to ramp the first zero command up")
-        if self.force_source not in ("sensor", "estimate"):
-            raise ConfigError("force_source", self.force_source, "must be 'sensor' or 'estimate'")
+        if self.force_source not in ("sensor", "estimate", "observer"):
+            raise ConfigError("force_source", self.force_source, "must be 'sensor', 'estimate' or 'observer'")
+        check_gain(self.observer_gain, 0.0)  # > 0; K_O dt <= 1 needs the Model's dt (Controller)
         if self.torque_limits is not None and not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0.0 for v in self.torque_limits):
             raise ConfigError("torque_limits", self.torque_limits, "must be numbers > 0 N·m, one per joint")
 
     @classmethod
-    def franka(cls, force_source: ForceSource = "sensor") -> RobotConventions:
+    def franka(cls, force_source: ForceSource = "sensor", observer_gain: float = OBSERVER_GAIN) -> RobotConventions:
         """A Franka's: gravity left to the robot, 1000 N·m/s, a first command of zero, the limits clamped."""
-        return cls(without_gravity=True, force_source=force_source)
+        return cls(without_gravity=True, force_source=force_source, observer_gain=observer_gain)
 
     @classmethod
     def simulation(cls) -> RobotConventions:
@@ -156,6 +170,9 @@ class Command:
         gravity: (n,) g(q) [N·m] subtracted from it (zeros without ``without_gravity``).
         state: the controller's state vector (smrac.layout), after the call.
         row: the log row of the last step (its prefix is the ``smrac run`` CSV schema).
+        force_estimate: (n_axes,) the momentum observer's F̂ = J_v^{+T} r [N], base frame, before the step's
+            saturation at F_max (zeros unless ``force_source`` is ``"observer"``).
+        residual: (n,) its r ≈ τ_ext [N·m] (zeros likewise).
     """
 
     torque: NDArray[np.float64]
@@ -163,6 +180,8 @@ class Command:
     gravity: NDArray[np.float64]
     state: NDArray[np.float64]
     row: NDArray[np.float64]
+    force_estimate: NDArray[np.float64]
+    residual: NDArray[np.float64]
     _io: NDArray[np.float64] = dataclasses.field(repr=False)
 
     @property
@@ -207,12 +226,14 @@ class Controller:
             1000 N·m/s, clamped at the limits).
 
     Raises:
-        ConfigError: the configuration does not build, or ``torque_limits`` is not one per joint.
+        ConfigError: the configuration does not build, ``torque_limits`` is not one per joint, or the observer
+            (``force_source = "observer"``) has K_O dt > 1 or runs the certified controller.
     """
 
     def __init__(self, config: SimConfig | System, conventions: RobotConventions | None = None) -> None:
-        system = config if isinstance(config, System) else build(config)
         self.conventions = conv = RobotConventions() if conventions is None else conventions
+        gain = _observer_gain(config.config if isinstance(config, System) else config, conv)  # before the build
+        system = config if isinstance(config, System) else build(config)
         self.system = system
         m = system.model
         nj, na = m.n_joints, m.n_axes
@@ -230,15 +251,19 @@ class Controller:
         self._ws = chain_workspace(self.model)
         self._io = np.zeros(IO_FIXED + 3 * nj)
         self._opts = np.array([float(conv.without_gravity), float(conv.rate_limit), float(conv.start_at_zero),
-                               float(conv.clamp), -1.0 if conv.force_source == "estimate" else 1.0, *limits])
+                               float(conv.clamp), -1.0 if conv.force_source == "estimate" else 1.0, gain,
+                               *limits])
+        self._obs = observer_parts(nj, na)
         self._initial = self._state.copy()
         block = [self._io[IO_FIXED + k * nj:IO_FIXED + (k + 1) * nj] for k in range(3)]
         self.command = Command(torque=block[BLOCK_TAU], model_torque=block[BLOCK_TAU_MODEL],
-                               gravity=block[BLOCK_GRAVITY], state=self._state, row=self._row, _io=self._io)
+                               gravity=block[BLOCK_GRAVITY], state=self._state, row=self._row,
+                               force_estimate=self._obs[OBS_FORCE][:na], residual=self._obs[OBS_STATE][ROW_R],
+                               _io=self._io)
         self.n_joints, self.n_axes = nj, na
         self._checked: tuple[object, object, object] = (None, None, None)  # the last inputs that passed the check
         self._bound, self._entry = _bind(self.model, self._table, self._arm, self._state, self._out, self._row,
-                                         self._ws, self._io, self._opts, nj)
+                                         self._ws, self._obs, self._io, self._opts, nj)
 
     def update(self, q: NDArray[np.float64], dq: NDArray[np.float64], force: NDArray[np.float64],
                dt: float) -> Command:
@@ -266,6 +291,20 @@ class Controller:
         self._io[:] = 0.0
         self._row[:] = 0.0
         self._table[1][:] = 0.0
+        for part in self._obs:  # the observer starts again at the next call (r = 0 at its first sample)
+            part[...] = 0.0
+
+
+def _observer_gain(config: SimConfig, conv: RobotConventions) -> float:
+    """K_O [1/s] for opts[OPT_OBSERVER]: 0 unless ``force_source`` is ``"observer"``; ConfigError when K_O dt > 1 at
+    the configuration's dt, or for the certified controller, whose certificate does not bound the observer's error."""
+    if conv.force_source != "observer":
+        return 0.0
+    if config.controller == "certified":
+        raise ConfigError("force_source", "observer", "the certified controller's certificate covers |F_meas − F| <= "
+                                                      "sensor_error, and the observer's error (its lag, the model's "
+                                                      "error in full) is bounded by nothing it checks")
+    return check_gain(conv.observer_gain, float(config.dt))
 
 
 def _vector(a: object, n: int) -> bool:
@@ -282,17 +321,17 @@ def _bad_input(q: object, dq: object, force: object, n: int, n_axes: int) -> Con
 
 
 def _bind(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], out: NDArray[np.float64],
-          row: NDArray[np.float64], ws: tuple, io: NDArray[np.float64], opts: NDArray[np.float64],
+          row: NDArray[np.float64], ws: tuple, obs: tuple, io: NDArray[np.float64], opts: NDArray[np.float64],
           n: int) -> tuple[Any, Any]:
     """The parts bound in one numba struct (smrac._realtime_bound), and the compiled entry point of its update,
     compiled or loaded here by a call on a copy (the controller's own arrays stay untouched). Calling the entry
     point unboxes the struct and three arrays and runs, without the dispatcher's type resolution."""
     load_numba()
     trial = _realtime_bound.bind(m, (table[0].copy(), table[1].copy()), arm, s.copy(), out.copy(), row.copy(),
-                                 chain_workspace(m), io.copy(), opts)
+                                 chain_workspace(m), tuple(part.copy() for part in obs), io.copy(), opts)
     args = (np.zeros(n), np.zeros(n), np.zeros(6), 0.0)
     _realtime_bound.update(trial, *args)
-    bound = _realtime_bound.bind(m, table, arm, s, out, row, ws, io, opts)
+    bound = _realtime_bound.bind(m, table, arm, s, out, row, ws, obs, io, opts)
     dispatcher = _realtime_bound.update
     sig = tuple(dispatcher.typeof_pyval(a) for a in (bound, *args))
     return bound, dispatcher.overloads[sig].entry_point  # type: ignore[attr-defined]

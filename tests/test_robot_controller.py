@@ -253,7 +253,7 @@ def test_a_stop_of_the_step_is_latched_and_the_command_ramps_to_zero(panda: Cont
 @pytest.mark.parametrize(("kwargs", "message"), [
     ({"rate_limit": 0.0}, "rate_limit = 0.0: must be > 0 N·m/s (inf: none)"),
     ({"rate_limit": math.inf}, "start_at_zero = True: needs a finite rate_limit to ramp the first zero command up"),
-    ({"force_source": "hand"}, "force_source = 'hand': must be 'sensor' or 'estimate'"),
+    ({"force_source": "hand"}, "force_source = 'hand': must be 'sensor', 'estimate' or 'observer'"),
     ({"torque_limits": (1.0, -1.0)}, "torque_limits = (1.0, -1.0): must be numbers > 0 N·m, one per joint"),
 ])
 def test_conventions_refuse_bad_values(kwargs: dict[str, object], message: str) -> None:
