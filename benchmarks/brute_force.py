@@ -165,7 +165,9 @@ def bang_bang(seed: int, duration: float, f_max: float, axes: int) -> forces.For
     while t[-1] < duration:
         t.append(t[-1] + float(rng.uniform(0.05, 1.0)))
     d = rng.normal(size=(len(t), axes))
-    return forces.ForceTable(np.array(t), f_max * d / np.linalg.norm(d, axis=1)[:, None], f"bang-bang seed {seed}")
+    f = f_max * d / np.linalg.norm(d, axis=1)[:, None]
+    f[-1] = 0.0  # the closing row (t >= duration): a table ends with a zero row
+    return forces.ForceTable(np.array(t), f, f"bang-bang seed {seed}")
 
 
 def base_wall(x_d: Sequence[float]) -> NDArray[np.float64]:
@@ -201,6 +203,7 @@ def wall_slide(seed: int, duration: float, f_max: float, x_d: Sequence[float]) -
         psi = start + omega * t
         u = np.cos(psi)[:, None] * others[0] + np.sin(psi)[:, None] * others[1]
     f = f_max * (np.cos(phi)[:, None] * n + np.sin(phi)[:, None] * u)
+    f[-1] = 0.0  # the closing row (t ≈ duration): a table ends with a zero row
     return forces.ForceTable(t, f, f"wall slide seed {seed}")
 
 
@@ -215,6 +218,7 @@ def rotation(seed: int, duration: float, f_max: float, axes: int) -> forces.Forc
     if axes == 3:  # an orthonormal pair spanning a random plane
         e1, e2 = np.linalg.qr(rng.normal(size=(3, 2)))[0].T
     f = f_max * (np.cos(angle)[:, None] * e1 + np.sin(angle)[:, None] * e2)
+    f[-1] = 0.0  # the closing row (t ≈ duration): a table ends with a zero row
     return forces.ForceTable(t, f, f"rotation seed {seed}")
 
 

@@ -28,7 +28,9 @@ def bang_bang(seed: int, duration: float, f_max: float, axes: int) -> forces.For
     while t[-1] < duration:
         t.append(t[-1] + float(rng.uniform(0.05, 1.0)))
     d = rng.normal(size=(len(t), axes))
-    return forces.ForceTable(np.array(t), f_max * d / np.linalg.norm(d, axis=1)[:, None], "bang-bang")
+    f = f_max * d / np.linalg.norm(d, axis=1)[:, None]
+    f[-1] = 0.0  # the closing row (t >= duration): a table ends with a zero row
+    return forces.ForceTable(np.array(t), f, "bang-bang")
 
 
 def main() -> None:

@@ -1,7 +1,15 @@
 """Human forces as tables: a recorded ``t,f_x,f_y[,f_z]`` CSV, and the battery ``smrac compare`` runs.
 
-A :class:`ForceTable` is a zero-order hold: sample k holds on [t_k, t_{k+1}); after
-the last sample the force is zero (write a last row at the time the force should end).
+A :class:`ForceTable` is a zero-order hold: sample k holds on [t_k, t_{k+1}), and the force is zero
+after the last sample. So **the last row must be zero**, at the time the push ends: a table whose
+last row pushes is refused (ConfigError naming the row and its force), because that row would never
+be applied (a push written as the one row ``0, 5, 0`` did nothing), and holding it for ever instead is
+not a safe default either (a hand that lets go stops pushing). A push of 5 N along x for 2 s is::
+
+    t,f_x,f_y
+    0,5,0
+    2,0,0
+
 Like every force source it is saturated in norm at F_max by the step.
 """
 
@@ -26,7 +34,7 @@ class ForceTable:
     Attributes:
         t: (n,) sample times [s], from 0, strictly increasing.
         f: (n, 2) (f_x, f_y) or (n, 3) (f_x, f_y, f_z) [N] held from each time to the next (f_z acts on a
-            spatial arm only).
+            spatial arm only); the last row is zero (the force after the table's end).
         source: where it came from (a path, or the battery's name), for messages.
     """
 
@@ -50,6 +58,12 @@ class ForceTable:
             raise ConfigError("force-from", self.source,
                               f"row {k + 1} (t = {t[k]:g} s) has force ({', '.join(f'{v:g}' for v in f[k])}): "
                               "must be finite")
+        if np.any(f[-1] != 0.0):
+            k = f.shape[0]
+            raise ConfigError("force-from", self.source,
+                              f"row {k} (t = {t[-1]:g} s), the last, has force ({', '.join(f'{v:g}' for v in f[-1])}) "
+                              "N, which is never applied (the force is zero after the last row): end the table "
+                              "with a zero row at the time the push ends")
         object.__setattr__(self, "t", np.ascontiguousarray(t))
         object.__setattr__(self, "f", np.ascontiguousarray(f))
 
@@ -67,7 +81,7 @@ class ForceTable:
 
     @property
     def end(self) -> float:
-        """The time [s] after which the force is zero."""
+        """The time [s] of the last (zero) row: the force is zero from then on."""
         return float(self.t[-1])
 
     @classmethod

@@ -34,7 +34,9 @@ def _bang_bang(seed: int, duration: float, f_max: float) -> forces.ForceTable:
     while t[-1] < duration:
         t.append(t[-1] + float(rng.uniform(0.05, 1.0)))
     angle = rng.uniform(0.0, 2.0 * np.pi, len(t))
-    return forces.ForceTable(np.array(t), f_max * np.column_stack([np.cos(angle), np.sin(angle)]), "bang-bang")
+    f = f_max * np.column_stack([np.cos(angle), np.sin(angle)])
+    f[-1] = 0.0  # the last row (at t >= duration) closes the table
+    return forces.ForceTable(np.array(t), f, "bang-bang")
 
 
 @pytest.mark.slow

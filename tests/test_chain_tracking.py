@@ -64,7 +64,8 @@ def _table3(rng: np.random.Generator, duration: float, f_max: float, kind: int) 
     while times[-1] < duration:
         times.append(times[-1] + float(rng.exponential(float(rng.uniform(0.05, 0.5)))))
     d = rng.normal(size=(len(times) - 1, 3))
-    return forces.ForceTable(np.array(times[:-1]), f_max * d / np.linalg.norm(d, axis=1)[:, None], "bang-bang 3-D")
+    f = np.vstack([f_max * d / np.linalg.norm(d, axis=1)[:, None], np.zeros(3)])  # closed at times[-1] >= duration
+    return forces.ForceTable(np.array(times), f, "bang-bang 3-D")
 
 
 def _random(arm: str, rng: np.random.Generator) -> SimConfig | None:

@@ -133,6 +133,7 @@ def test_the_command_line_run_is_the_library_run(controller: ControllerName, tmp
     rng = np.random.default_rng(_SEED)
     t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.01, 0.3, size=12))])
     f = rng.uniform(-1.5 * _F_MAX, 1.5 * _F_MAX, size=(t.shape[0], 2))
+    f[-1] = 0.0  # a table ends with a zero row (a pushing last row is refused)
     path = _table_csv(tmp_path / "force.csv", t, f)
     out = tmp_path / "cli.csv"
     assert _main(["run", "--force-from", path, "--controller", controller, "--out", str(out)]) == 0
@@ -191,31 +192,24 @@ def test_the_default_duration_is_the_last_rows_time(tmp_path: pathlib.Path) -> N
     np.testing.assert_array_equal(f[~first], np.broadcast_to([0.0, 5.0], (500, 2)))
 
 
-def test_a_single_row_is_a_force_that_has_already_ended(tmp_path: pathlib.Path) -> None:
-    """The last sample is never held (zero after the last row): one row means no force at all."""
-    path = _write(tmp_path / "force.csv", "t,f_x,f_y\n0,5,0\n")
-    assert read_force_csv(path).end == 0.0
-    out = tmp_path / "run.csv"
-    assert _main(["run", "--force-from", path, "--duration", "0.1", "--out", str(out), "--json"]) == 0
-    t, f = _forces(out)
-    assert t.shape[0] == 100
-    np.testing.assert_array_equal(f, 0.0)
-
-
-def test_a_runs_own_csv_replays_its_force(tmp_path: pathlib.Path) -> None:
-    """A run's CSV has t, f_x, f_y: replayed as a force it gives the same run, bit for bit, but for
-    the last row, whose force is zero (nothing follows its sample) and so its torque differs."""
+def test_a_runs_own_csv_replays_its_force(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A run's CSV has t, f_x, f_y, but its last row pushes: refused as it is (that row would never be held).
+    With a closing zero row at the run's end it replays the same run, bit for bit, every row."""
     first, second = tmp_path / "first.csv", tmp_path / "second.csv"
     assert _main(["run", "--scenario", "paper", "--duration", "2", "--out", str(first), "--json"]) == 0
+    capsys.readouterr()
+    assert _main(["run", "--force-from", str(first), "--duration", "2", "--json"]) == 2
+    assert "row 2000 (t = 1.999 s), the last, has force (" in capsys.readouterr().err
+    last = first.read_text(encoding="ascii").splitlines()[-1].split(",")
+    last[COL["t"]], last[COL["f_x"]], last[COL["f_y"]] = "2", "0", "0"
+    with open(first, "a", encoding="ascii") as fh:
+        fh.write(",".join(last) + "\n")
     assert _main(["run", "--force-from", str(first), "--duration", "2", "--out", str(second), "--json"]) == 0
     a, b = (np.loadtxt(p, delimiter=",", skiprows=1) for p in (first, second))
-    assert a.shape == b.shape == (2000, len(CSV_COLUMNS))
+    assert a.shape[0] == 2001 and b.shape == (2000, len(CSV_COLUMNS))
     finite = [COL[c] for c in CSV_COLUMNS if not c.startswith("hand")]
     assert np.all(np.isfinite(a[:, finite])) and np.all(np.isfinite(b[:, finite]))
-    np.testing.assert_array_equal(a[:-1], b[:-1])
-    np.testing.assert_array_equal(b[-1, [COL["f_x"], COL["f_y"]]], 0.0)
-    state = [COL[c] for c in CSV_COLUMNS if c not in ("f_x", "f_y", "tau1", "tau2", "tau_applied1", "tau_applied2")]
-    np.testing.assert_array_equal(a[-1, state], b[-1, state])
+    np.testing.assert_array_equal(a[:-1], b)
 
 
 # --- the paper run's CSV is the core's, bit for bit ---------------------------------------------

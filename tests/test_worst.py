@@ -335,7 +335,7 @@ def test_writing_the_force_csv_replaces_the_file_whole(tmp_path: pathlib.Path,
 
     csv = tmp_path / "worst.csv"
     csv.write_text("earlier\n")
-    table = ForceTable(np.array([0.0, 1.0]), np.array([[1.0, 2.0], [3.0, 4.0]]))
+    table = ForceTable(np.array([0.0, 1.0]), np.array([[1.0, 2.0], [0.0, 0.0]]))
 
     def fails(fh: object, *args: object, **kwargs: object) -> None:
         fh.write("t,f_x")  # type: ignore[attr-defined]

@@ -71,8 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--hand-from", metavar="FILE.csv", help="recorded hand (scenario replay)")
     run.add_argument("--force-from", metavar="FILE.csv",
                      help="a human force: columns t, f_x, f_y [s, N], t from 0 strictly increasing, each "
-                          "sample held until the next, zero after the last, saturated at F_max "
-                          "(with the default scenario; duration: the file's last t)")
+                          "sample held until the next, saturated at F_max; the force is zero after the last "
+                          "row, so the last row must be zero, at the time the push ends (with the default "
+                          "scenario; duration: the file's last t)")
     run.add_argument("--out", metavar="FILE.csv", help="write every step as CSV")
     run.add_argument("--figures", metavar="DIR", help="write the paper's four figures as PNG")
     run.add_argument("--json", action="store_true", help="print the summary as one JSON object")
