@@ -19,9 +19,10 @@ from smrac.controller_names import CONTROLLERS, ControllerName
 from smrac.errors import ConfigError
 from smrac.forces import ForceTable
 from smrac.reference import Partition, as_matrix
+from smrac.robot.catalog import arm_box
 from smrac.stability import check_pd_step
 
-__all__ = ["PAPER_MODELS", "PAPER_P", "ForceKind", "Plane", "PlantKind", "SimConfig"]
+__all__ = ["DEFAULT_LIMIT", "DEFAULT_X_D", "PAPER_MODELS", "PAPER_P", "ForceKind", "Plane", "PlantKind", "SimConfig"]
 
 Matrix2 = tuple[tuple[float, float], tuple[float, float]]
 Plane = Literal["horizontal", "vertical"]
@@ -34,6 +35,9 @@ PAPER_MODELS: tuple[Matrix2, ...] = (((0.0, 1.0), (-5.0, -9.0)), ((0.0, 1.0), (-
 #: The paper's common Lyapunov matrix for Q = I.
 PAPER_P: Matrix2 = ((8.16, 2.22), (2.22, 3.90))
 _IDENTITY: Matrix2 = ((1.0, 0.0), (0.0, 1.0))
+#: x_d [m] and L [m] of an arm the catalogue gives none for (the two-link, a URDF of one's own): docs/decisions.md.
+DEFAULT_X_D: tuple[float, ...] = (0.0, 0.3)
+DEFAULT_LIMIT = 1.0
 
 MAX_DT = 0.01  # [s] the loop's RK4 and zero-order holds are made for dt <= 10 ms
 #: The plant's mass scale: a plant 1000 times lighter or heavier than its model is another arm, and 1e-300
@@ -62,7 +66,8 @@ class SimConfig:
     Attributes:
         urdf: path of the arm's URDF (l1, l2, m1, m2 come from it).
         plane: "horizontal" (G = 0, the paper's case) or "vertical" (g = 9.81 along −y).
-        x_d: desired end-effector location [m] in the base frame.
+        x_d: desired end-effector location [m] in the base frame (None: the named arm's, else
+            :data:`DEFAULT_X_D`; set at construction, so that the field always holds numbers).
         kp, kd: PD gains K_p [1/s²], K_d [1/s] of the Cartesian controller.
         dt: step [s] in (0, 0.01].
         duration: simulated time [s] of an offline run.
@@ -73,7 +78,8 @@ class SimConfig:
             else solved with cvxpy).
         gamma1, gamma2: adaptation gains, Γ_i = γ_i I (used when ``gammas`` is None).
         gammas: full Γ_i per model (symmetric positive definite), overriding gamma1/2.
-        limit: safety limit L [m] per axis around x_d.
+        limit: safety limit L [m] per axis around x_d (None: the named arm's, else :data:`DEFAULT_LIMIT`).
+            ``dataclasses.replace(config, arm=...)`` keeps ``config``'s x_d and L: name them too (or None).
         phi: switching margin φ; the threshold is (1−φ)L.
         velocity_gain: c of the switching surface |Δ_m1 + c Δ_m2| = (1−φ)L [s].
         partition: a custom partition (None: the symmetric one from phi, limit, velocity_gain).
@@ -81,7 +87,8 @@ class SimConfig:
             "constant" (``constant_force`` from ``step_time`` on), or "off".
             A coupled hand (spring) adds to it.
         force_amplitude [N], force_omega [rad/s]: of the paper force.
-        constant_force [N], step_time [s]: of the constant/step force.
+        constant_force [N], step_time [s]: of the constant/step force, (f_x, f_y) or (f_x, f_y, f_z);
+            f_z only on a spatial arm (3 task axes).
         spring_k [N/m], spring_d [N s/m]: the hand's coupling spring and damper.
         f_max: saturation of the total external force [N] (Assumption 2).
         elbow: +1 starts with q2 in (0, π), −1 with q2 in (−π, 0).
@@ -92,8 +99,8 @@ class SimConfig:
                              default_text="two_link")
     ee_frame: str | None = _param(None, "the URDF link taken as the end-effector", default_text="the chain's tip")
     plane: Plane = _param("horizontal", "gravity: horizontal (G = 0) or vertical (g along −y)")
-    x_d: tuple[float, ...] = _param((0.0, 0.3), "desired end-effector location x_d (x y, or x y z for a spatial "
-                                    "arm)", "m", nargs="+")
+    x_d: tuple[float, ...] = _param(None, "desired end-effector location x_d (x y, or x y z for a spatial "
+                                    "arm)", "m", nargs="+", default_text="0 0.3, or the named arm's")
     kp: float = _param(400.0, "K_p of the Cartesian PD", "1/s²")
     kd: float = _param(40.0, "K_d of the Cartesian PD", "1/s")
     dt: float = _param(0.001, "step", "s")
@@ -105,14 +112,15 @@ class SimConfig:
     gamma1: float = _param(200.0, "Γ1 = γ1·I, compliant region")
     gamma2: float = _param(1000.0, "Γ2 = γ2·I, stiff region")
     gammas: tuple[Matrix2, ...] | None = _param(None, "full Γ_i per model", flag=False)
-    limit: float = _param(1.0, "safety limit L per axis around x_d", "m")
+    limit: float = _param(None, "safety limit L per axis around x_d", "m", default_text="1, or the named arm's")
     phi: float = _param(0.002, "switching margin φ; the threshold is (1−φ)L")
     velocity_gain: float = _param(0.0, "c of the surface |Δ_m1 + c Δ_m2| = (1−φ)L", "s")
     partition: Partition | None = _param(None, "custom partition", flag=False)
     force: ForceKind = _param("paper", "external force source", flag=False)
     force_amplitude: float = _param(7.5, "amplitude of the paper force", "N")
     force_omega: float = _param(0.5, "angular frequency of the paper force", "rad/s")
-    constant_force: tuple[float, float] = _param((0.0, 0.0), "constant force", "N", flag=False)
+    constant_force: tuple[float, ...] = _param((0.0, 0.0), "constant force (f_x f_y, or f_x f_y f_z)", "N",
+                                               flag=False)
     step_time: float = _param(0.0, "when the constant force starts", "s", flag=False)
     spring_k: float = _param(40.0, "hand spring k_s", "N/m")
     spring_d: float = _param(2.0, "hand damper d_s", "N s/m")
@@ -174,6 +182,7 @@ class SimConfig:
                                       "checks that the arm can follow it within its torque limits", "m/s²")
 
     def __post_init__(self) -> None:
+        _arm_defaults(self)
         _finite(self, "kp", "kd", "dt", "duration", "gamma1", "gamma2", "limit", "phi",
                 "velocity_gain", "force_amplitude", "force_omega", "step_time", "spring_k",
                 "spring_d", "f_max", "elbow", "brake_decel", "inner_margin", "payload", "plant_mass_scale",
@@ -232,8 +241,12 @@ class SimConfig:
         _numbers(self.x_d, "x_d", (2, 3))
         if isinstance(self.force_table, ForceTable):  # a push along an axis the task has not: refused, not dropped
             self.force_table.check_axes(len(self.x_d))
-        force = _vector(self.constant_force, "constant_force")
-        if math.hypot(float(force[0]), float(force[1])) > self.f_max:  # math: no overflow warning near 1.8e308
+        force = _numbers(self.constant_force, "constant_force", (2, 3))
+        if force.shape[0] > len(self.x_d) and force[2] != 0.0:  # refused, not dropped (as a table's f_z)
+            raise ConfigError("constant_force", self.constant_force,
+                              f"has f_z = {force[2]:g} N, and this arm's task has no z axis ({len(self.x_d)} task "
+                              "axes): give (f_x, f_y) or make f_z 0")
+        if math.hypot(*(float(v) for v in force)) > self.f_max:  # math: no overflow warning near 1.8e308
             raise ConfigError("constant_force", self.constant_force,
                               f"exceeds f_max = {self.f_max} N (Assumption 2)")
         if len(self.models) < 1:
@@ -298,6 +311,19 @@ class SimConfig:
             return False
         same_models = np.allclose(np.asarray(self.models, dtype=float), np.asarray(PAPER_MODELS))
         return same_models and all(np.allclose(Q, np.eye(2)) for Q in self.Q_matrices())
+
+
+def _arm_defaults(cfg: SimConfig) -> None:
+    """x_d and L that the caller left None: the named arm's (smrac.robot.catalog.arm_box), else the defaults.
+
+    Here, once, for every face: the command line and the dashboard build their SimConfig through it too.
+    An unknown ``arm`` is refused here (ConfigError naming it), before anything reads its box.
+    """
+    x_d, limit = arm_box(cfg.arm) if isinstance(cfg.arm, str) else (DEFAULT_X_D, None)
+    if cfg.x_d is None:
+        object.__setattr__(cfg, "x_d", x_d)
+    if cfg.limit is None:
+        object.__setattr__(cfg, "limit", DEFAULT_LIMIT if limit is None else limit)
 
 
 def _check_plant(cfg: SimConfig) -> None:
@@ -374,17 +400,6 @@ def _numbers(value: object, field: str, sizes: tuple[int, ...] | None = None) ->
         raise ConfigError(field, value, f"must be {wanted} numbers")
     if not np.all(np.isfinite(v)):
         raise ConfigError(field, value, "must be finite numbers")
-    return v
-
-
-def _vector(value: object, field: str) -> np.ndarray:
-    _no_booleans(value, field)
-    try:
-        v = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(field, value, "must be two numbers") from exc
-    if v.shape != (2,) or not np.all(np.isfinite(v)):
-        raise ConfigError(field, value, "must be two finite numbers")
     return v
 
 

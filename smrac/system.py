@@ -223,6 +223,13 @@ def _admittance(config: SimConfig, plan: controllers.ControllerPlan
     force_table = NO_TABLE
     if config.force == "paper":
         kind, fa, fb = FORCE_PAPER, config.force_amplitude, config.force_omega
+    elif config.force == "constant" and len(config.constant_force) == 3 and config.constant_force[2] != 0.0:
+        # F = (f_x, f_y, f_z) from t0 on, as a table the step holds: (0, t0, ∞) → (0, F, 0) [N] (the Model's
+        # constant holds f_x and f_y only; config refuses an f_z on a planar arm)
+        kind, fa, fb, t0 = FORCE_TABLE, 0.0, 0.0, float(config.step_time)
+        rows = [(0.0, 0.0, 0.0), tuple(float(v) for v in config.constant_force), (0.0, 0.0, 0.0)]
+        times = [0.0, t0, math.inf] if t0 > 0.0 else [0.0, math.inf]
+        force_table = table(np.array(times), np.array(rows[-len(times):]))
     elif config.force == "constant":
         kind, fa, fb = FORCE_CONSTANT, config.constant_force[0], config.constant_force[1]
     elif config.force == "table" and config.force_table is not None:

@@ -79,7 +79,7 @@ def add_field_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup, na
 
 
 def config_from_args(args: argparse.Namespace, **extra: Any) -> SimConfig:
-    """A SimConfig from --config TOML, then the flags, then ``extra``."""
+    """A SimConfig from --config TOML, then the flags, then ``extra`` (x_d and L not given: the arm's own)."""
     values: dict[str, Any] = {}
     if getattr(args, "config", None):
         values.update(load_toml(args.config))
@@ -87,15 +87,7 @@ def config_from_args(args: argparse.Namespace, **extra: Any) -> SimConfig:
         value = getattr(args, field.name, None)
         if value is not None:
             values[field.name] = tuple(value) if isinstance(value, list) else value
-    values.update(extra)
-    if values.get("arm") is not None:  # a named arm's own x_d and box, not the two-link's
-        from smrac.robot.catalog import resolve_arm
-
-        source = resolve_arm(str(values["arm"]))
-        if "x_d" not in values and source.x_d is not None:
-            values["x_d"] = source.x_d
-        if "limit" not in values and source.limit is not None:
-            values["limit"] = source.limit
+    values.update(extra)  # x_d and L left out: SimConfig brings the named arm's (smrac.config._arm_defaults)
     try:
         return SimConfig(**values)
     except TypeError as exc:  # a wrongly typed TOML value deep in a field

@@ -26,7 +26,7 @@ import pathlib
 
 from smrac.errors import ConfigError
 
-__all__ = ["ARMS", "INSTALL_HINT", "ArmSource", "resolve_arm"]
+__all__ = ["ARMS", "INSTALL_HINT", "ArmSource", "arm_box", "resolve_arm"]
 
 INSTALL_HINT = "pip install 'smrac[robots]'"
 ARMS = ("two_link", "three_link", "panda")
@@ -55,26 +55,43 @@ class ArmSource:
     limit: float | None = None  # [m] a safety box L around x_d that it covers
 
 
+#: Each arm's desired location x_d [m] and safety box L [m] (None: SimConfig's default, the paper's L = 1 m).
+#: Read without the arm's files (:func:`arm_box`), so that SimConfig can bring them whatever is installed.
+_BOXES: dict[str, tuple[tuple[float, ...], float | None]] = {
+    "two_link": ((0.0, 0.3), None),
+    # L = 0.25 m: over a larger box the posture task's rest folds (at L = 0.4 m its rests at (−0.4, 0.5) m
+    # lie 3.2 rad apart by the path taken there), which the certified controller refuses (issue 24)
+    "three_link": ((0.0, 0.9), 0.25),
+    # in front of Franka's own "ready" posture (the home below), and a box of ±0.15 m that it covers
+    "panda": ((0.45, 0.0, 0.45), 0.15),
+}
+
+
+def arm_box(name: str) -> tuple[tuple[float, ...], float | None]:
+    """The catalogued x_d [m] and L [m] (None: the default L) of the arm called ``name``, without its files.
+
+    Raises:
+        ConfigError: (field ``arm``) an unknown name.
+    """
+    if name not in _BOXES:
+        raise ConfigError("arm", name, f"is not a known arm (known: {', '.join(ARMS)})")
+    return _BOXES[name]
+
+
 def resolve_arm(name: str) -> ArmSource:
     """The :class:`ArmSource` of the arm called ``name`` (one of :data:`ARMS`).
 
     Raises:
         ConfigError: (field ``arm``) an unknown name, or ``panda`` without example-robot-data installed.
     """
-    if name == "two_link":
-        return ArmSource(_URDF_DIR / f"{name}.urdf", "ee_link", x_d=(0.0, 0.3))
-    if name == "three_link":
-        # L = 0.25 m: over a larger box the posture task's rest folds (at L = 0.4 m its rests at (−0.4, 0.5) m
-        # lie 3.2 rad apart by the path taken there), which the certified controller refuses (issue 24)
-        return ArmSource(_URDF_DIR / f"{name}.urdf", "ee_link", home=(1.2, -1.4, -1.0), x_d=(0.0, 0.9),
-                         limit=0.25)
+    x_d, limit = arm_box(name)
     if name == "panda":
         share = _robot_data_share()
-        # home: Franka's own "ready" posture; x_d in front of it and a box of ±0.15 m that it covers
+        # home: Franka's own "ready" posture
         return ArmSource(share / _PANDA, "panda_hand_tcp", (share,),
-                         home=(0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398), x_d=(0.45, 0.0, 0.45),
-                         limit=0.15)
-    raise ConfigError("arm", name, f"is not a known arm (known: {', '.join(ARMS)})")
+                         home=(0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398), x_d=x_d, limit=limit)
+    home = (1.2, -1.4, -1.0) if name == "three_link" else None
+    return ArmSource(_URDF_DIR / f"{name}.urdf", "ee_link", home=home, x_d=x_d, limit=limit)
 
 
 def _robot_data_share() -> pathlib.Path:
