@@ -199,7 +199,8 @@ PRIVATE_IMPORTS_TO_FIX = {
     ("smrac.step", "smrac.arm", "_fk"), ("smrac.step", "smrac.arm", "_jacobian"),
     ("smrac.step", "smrac.arm", "_plant_forward_dynamics"),
     ("smrac.snapshot", "smrac.arm", "_fk"), ("smrac.snapshot", "smrac.arm", "_jacobian"),
-    ("smrac._realtime_bound", "smrac.arm", "_gravity"),
+    ("smrac._realtime_bound", "smrac.arm", "_gravity"), ("smrac._realtime_bound", "smrac.arm", "_coriolis"),
+    ("smrac._realtime_bound", "smrac.arm", "_jacobian"), ("smrac._realtime_bound", "smrac.arm", "_mass"),
     # smrac.step's integrators, which the certificates replay: step.py should name them public.
     ("smrac.tracking", "smrac.step", "_arm_rk4"), ("smrac.chain_tracking", "smrac.step", "_chain_rk4"),
     # the command line's helpers, shared between its private modules: public names in _flags and _commands.
@@ -240,7 +241,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("math", frozenset({"smrac.urdf", "smrac.arm", "smrac.robot", "smrac.robot.catalog", "smrac.robot.chain",
                         "smrac.robot.dynamics", "smrac.robot.meshes", "smrac._arrangement", "smrac.reference",
                         "smrac.cqlf", "smrac.stability", "smrac.mrac", "smrac.controller", "smrac.brake",
-                        "smrac.certificate", "smrac.hand", "smrac.forces"})),
+                        "smrac.certificate", "smrac.hand", "smrac.forces", "smrac.observer"})),
     # The configuration, the step and its status, the plant model, and the figures of a log row.
     ("state and step", frozenset({"smrac.config", "smrac.step", "smrac.status", "smrac.plant", "smrac.metrics"})),
     # The build of a System from a configuration and the checks and certificates it runs: the workspace (the
@@ -254,13 +255,14 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
                          "smrac.memory", "smrac.results", "smrac.maps", "smrac.compare", "smrac.worst",
                          "smrac.figures", "smrac.bench", "smrac.mujoco_plant", "smrac.realtime",
                          "smrac.realtime_controller", "smrac._realtime_bound", "smrac.commands", "smrac.snapshot",
-                         "smrac.recorder", "smrac.ringlog", "smrac.pacing", "smrac.warmup"})),
+                         "smrac.recorder", "smrac.ringlog", "smrac.pacing", "smrac.warmup",
+                         "smrac._franka_sim_server"})),
     # The faces: the command line, what it shares with the dashboard (app/, above all of smrac/), and the
     # package's front door, smrac/__init__.py, which re-exports from every layer.
     ("faces", frozenset({"smrac", "smrac.__main__", "smrac.faces", "smrac.cli", "smrac.cli._axes",
                          "smrac.cli._certify_cache", "smrac.cli._commands", "smrac.cli._compare",
                          "smrac.cli._dashboard", "smrac.cli._flags", "smrac.cli._output", "smrac.cli._sweep",
-                         "smrac.cli._worst", "smrac.cli._franka"})),
+                         "smrac.cli._worst", "smrac.cli._franka", "smrac.cli._franka_sim"})),
 )
 LAYER_OF = {module: rank for rank, (_, members) in enumerate(LAYERS) for module in members}
 

@@ -1,5 +1,5 @@
 """The ``smrac`` command line, one parser for every subcommand: ``run``, ``certify``, ``compare``, ``sweep``,
-``worst``, ``bench``, ``dashboard``, ``franka``.
+``worst``, ``bench``, ``dashboard``, ``franka``, ``franka-sim``.
 
 Both entry points, the ``smrac`` script and ``python -m smrac``, call :func:`main`
 (and ``python -m app`` is ``smrac dashboard``). Bad input never shows a
@@ -23,6 +23,7 @@ from smrac.cli._dashboard import PROG as DASHBOARD_PROG
 from smrac.cli._dashboard import add_dashboard_arguments, cmd_dashboard
 from smrac.cli._flags import _number, add_config_arguments, add_field_arguments, config_from_args, load_toml
 from smrac.cli._franka import add_franka_arguments, cmd_franka
+from smrac.cli._franka_sim import add_franka_sim_arguments, cmd_franka_sim
 from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, fail, format_summary, summary_json
 from smrac.cli._sweep import add_sweep_arguments, cmd_sweep
 from smrac.cli._worst import add_worst_arguments, cmd_worst
@@ -122,6 +123,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     franka = sub.add_parser("franka", help="any controller on a Franka arm (or franka-sim) through pylibfranka")
     add_franka_arguments(franka)
+    franka_sim = sub.add_parser("franka-sim", help="a simulated Franka you can push, on 127.0.0.1 (franka-sim)",
+                                description="franka-sim serving the arm made from its URDF on 127.0.0.1:1337, "
+                                            "pushed by --force-from, optionally not the controller's model; "
+                                            "then: smrac franka --robot 127.0.0.1 --ignore-realtime")
+    add_franka_sim_arguments(franka_sim)
     return parser
 
 
@@ -137,6 +143,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "run": cmd_run, "certify": cmd_certify, "compare": cmd_compare, "sweep": cmd_sweep, "worst": cmd_worst,
     "bench": cmd_bench, "dashboard": cmd_dashboard, "franka": cmd_franka,
+    "franka-sim": cmd_franka_sim,
 }
 
 
