@@ -9,14 +9,18 @@ to the robot, |τ̇| ≤ 1000 N·m/s from a first command of zero, the torque li
   and a configuration it refuses is refused (one line, exit 2). ``--move-home`` first brings the arm to the
   Panda's ready posture by the robot's own joint position control (a cosine ramp), then stops there.
 - **From rest only:** the joints must move slower than ``--rest-speed`` over 50 ms before torque control.
-- **The force:** the robot's estimate ``O_F_ext_hat_K`` (the default), or a recorded human force
-  (``--force-from FILE.csv``, columns t, f_x, f_y[, f_z], held, zero after the last), fed as the F/T sensor's.
+- **The force:** the robot's estimate ``O_F_ext_hat_K`` (the default, ``--force-source estimate``), our
+  momentum observer's (``--force-source observer``, gain ``--observer-gain``: from q, q̇, the torque sent plus
+  the g(q) the robot adds, and the controller's model; the certified controller refuses it), or a recorded
+  human force (``--force-from FILE.csv``, columns t, f_x, f_y[, f_z], held, zero after the last), fed as the
+  F/T sensor's.
 - **Stops:** ``--duration`` by the robot's clock, Ctrl-C or SIGTERM, a stop of the controller (its safety
   monitor, a clock jump), or any exception (a reflex, a lost connection): the last command carries
   ``motion_finished``, and one line says why. ``automatic_error_recovery`` runs only with ``--recover``.
 - **The log:** ``--out FILE.csv``, one row per cycle in the ``smrac run`` CSV schema (after missed cycles, the
   last step's row); ``tau`` is the controller's command, ``tau_applied`` what the joints get: the torque sent
-  (rate-limited, clamped) plus the g(q) the robot adds.
+  (rate-limited, clamped) plus the g(q) the robot adds; with the observer, ``f`` is its F̂ (saturated at F_max, as
+  the controller reads it).
 
 pylibfranka is the optional extra ``franka`` (``pip install -e '.[franka]'``).
 """
@@ -30,13 +34,17 @@ import signal
 import sys
 import time
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from smrac.cli._flags import add_config_arguments, config_from_args
 from smrac.errors import ConfigError
+from smrac.observer import OBSERVER_GAIN
+
+if TYPE_CHECKING:
+    from smrac.realtime_controller import ForceSource
 
 __all__ = ["add_franka_arguments", "cmd_franka"]
 
@@ -45,6 +53,8 @@ INSTALL_HINT = "pip install -e '.[franka]'"
 _STALL_S = 0.06
 #: Exit status of a run that a stop ended early (a reflex, a safety stop, a lost connection).
 EXIT_STOPPED = 1
+#: --force-source's choices (--force-from makes the force the sensor's).
+FORCE_SOURCES = ("estimate", "observer")
 
 
 def add_franka_arguments(p: argparse.ArgumentParser) -> None:
@@ -52,7 +62,13 @@ def add_franka_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=10.0, help="run time by the robot's clock [s] (10)")
     p.add_argument("--out", metavar="FILE.csv", help="write every cycle in the smrac run CSV schema")
     p.add_argument("--force-from", metavar="FILE.csv", help="a recorded human force fed as the F/T sensor's "
-                                                            "(default: the robot's estimate O_F_ext_hat_K)")
+                                                            "(default: --force-source)")
+    p.add_argument("--force-source", choices=FORCE_SOURCES, default=None,
+                   help="the human force without --force-from: the robot's estimate O_F_ext_hat_K (estimate, "
+                        "the default) or the momentum observer's from the joints (observer; not with certified)")
+    p.add_argument("--observer-gain", type=float, default=OBSERVER_GAIN, metavar="K_O",
+                   help=f"the momentum observer's gain [1/s] ({OBSERVER_GAIN:g}: a time constant of "
+                        f"{1e3 / OBSERVER_GAIN:g} ms; K_O dt <= 1)")
     p.add_argument("--move-home", action="store_true", help="first move to the ready posture (joint position "
                                                             "control), then start from rest there")
     p.add_argument("--rest-speed", type=float, default=0.01,
@@ -154,6 +170,8 @@ def cmd_franka(args: argparse.Namespace) -> int:
 
     if not args.duration > 0.0:
         raise ConfigError("duration", args.duration, "must be > 0 s")
+    source = _force_source(args)
+    conventions = RobotConventions.franka(source, observer_gain=args.observer_gain)  # a bad gain: before connecting
     realtime = franka.RealtimeConfig.kIgnore if args.ignore_realtime else franka.RealtimeConfig.kEnforce
     with _StopRequest() as stop:
         try:
@@ -178,7 +196,7 @@ def cmd_franka(args: argparse.Namespace) -> int:
                                                             "rad/s over 50 ms): torque control starts from rest only")
         config = _configured(args, q)
         sensor = read_force_csv(args.force_from) if args.force_from else None
-        controller = Controller(config, RobotConventions.franka("sensor" if sensor else "estimate"))
+        controller = Controller(config, conventions)
         lay, dt = controller.layout, controller.system.model.dt
         applied = lay.columns("tau_applied")
         log = np.zeros((int(args.duration / dt) + 16, len(lay.CSV_COLUMNS)))
@@ -193,10 +211,10 @@ def cmd_franka(args: argparse.Namespace) -> int:
                 state, duration = control.readOnce()
                 q[:] = state.q
                 dq[:] = state.dq
-                if sensor is None:
-                    f[:] = state.O_F_ext_hat_K
-                else:
+                if sensor is not None:
                     _held_force(sensor.t, sensor.f, controller.command.time + duration.to_sec(), f)
+                elif source == "estimate":
+                    f[:] = state.O_F_ext_hat_K  # the observer reads none
                 command = controller.update(q, dq, f, duration.to_sec())
                 if args.stall_at is not None and command.time >= args.stall_at:
                     args.stall_at = None
@@ -231,6 +249,16 @@ def cmd_franka(args: argparse.Namespace) -> int:
     print(f"smrac franka: {reason} after {cycles} cycles ({controller.command.time:.3f} s by the robot's clock, "
           f"{controller.command.steps} steps)", file=sys.stderr if failed else sys.stdout)
     return EXIT_STOPPED if failed else 0
+
+
+def _force_source(args: argparse.Namespace) -> ForceSource:
+    """What the controller reads as the human force: "sensor" (--force-from), else --force-source ("estimate")."""
+    if args.force_from and args.force_source is not None:
+        raise ConfigError("force_source", args.force_source, "--force-from feeds a recorded force as the F/T "
+                                                             "sensor's: give one of the two")
+    if args.force_from:
+        return "sensor"
+    return "observer" if args.force_source == "observer" else "estimate"
 
 
 def _held_force(t: NDArray[np.float64], f: NDArray[np.float64], now: float, out: NDArray[np.float64]) -> None:
