@@ -44,6 +44,15 @@ ARMATURE = float(os.environ.get("SMRAC_FRANKA_SIM_ARMATURE", "0.1"))
 #: model's plant, and this robot has the undeclared rotor inertia above and franka-sim's clock (0.10-0.59 mm out
 #: measured in four runs on a loaded 2-core machine). A robot the certificate covers holds the box itself.
 _UNDECLARED = 1e-3
+#: [N] |F̂| of the momentum observer on the sim with no push, and [m] the end-effector's distance from x_d then, at
+#: K_O = _SIM_GAIN: measured 2.5e-4 N and 0.6 µm over 3 s.
+_STILL_FORCE = 1e-2
+_STILL_EE = 1e-5
+#: [1/s] the observer's gain on franka-sim. At the default 50 1/s the loop (F̂, the admittance, the arm) diverges
+#: there: F̂ grows e-fold every 22 ms from 1e-6 N until joint_velocity_violation at 0.3-0.5 s (stiff and compliant
+#: alike); the cause is not found (on MuJoCo's Panda with the sim's rotor inertia and its command delay of 1-2
+#: cycles, tau_J behind what was sent, 50 1/s holds). At 10 1/s it holds.
+_SIM_GAIN = 10.0
 #: The MJCF made by the sim's interpreter (its MuJoCo reads what it writes).
 _MJCF_SCRIPT = """
 import sys, xml.etree.ElementTree as ET, mujoco
@@ -175,3 +184,24 @@ def test_a_stalled_client_gets_the_reflex_and_stops_in_one_line(franka_sim: str,
     assert "communication_constraints_violation" in lines[0]
     rows = np.loadtxt(out, delimiter=",", skiprows=1)
     assert 900 <= rows.shape[0] <= 1100  # the log up to the stall
+
+
+@pytest.mark.slow
+def test_the_observer_on_franka_sim_reads_no_push_while_the_arm_holds_still(franka_sim: str, tmp_path: pathlib.Path,
+                                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """franka-sim cannot push its arm: with the force from the momentum observer alone (q, q̇, the torque sent and
+    the g(q) the sim adds, the controller's model), F̂ stays near zero and the end-effector near x_d (at _SIM_GAIN:
+    see there why not at the default gain)."""
+    out = tmp_path / "franka.csv"
+    code = main(["franka", "--robot", franka_sim, "--ignore-realtime", "--move-home", "--arm", "panda",
+                 "--controller", "stiff", "--force-source", "observer", "--observer-gain", str(_SIM_GAIN),
+                 "--duration", "3", "--out", str(out)])
+    text = capsys.readouterr()
+    assert code == 0, text.err
+    lay = layout(7, 3)
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    f, ee = rows[:, lay.columns("f")], rows[:, lay.columns("ee")]
+    x_d = rows[0, lay.columns("xr")]
+    assert rows.shape[0] >= 2900 and np.all(np.isfinite(f))
+    assert np.abs(f).max() <= _STILL_FORCE
+    assert np.abs(ee - x_d).max() <= _STILL_EE
