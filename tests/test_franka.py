@@ -49,9 +49,9 @@ _UNDECLARED = 1e-3
 _STILL_FORCE = 1e-2
 _STILL_EE = 1e-5
 #: [1/s] the observer's gain on franka-sim. At the default 50 1/s the loop (F̂, the admittance, the arm) diverges
-#: there: F̂ grows e-fold every 22 ms from 1e-6 N until joint_velocity_violation at 0.3-0.5 s (stiff and compliant
-#: alike); the cause is not found (on MuJoCo's Panda with the sim's rotor inertia and its command delay of 1-2
-#: cycles, tau_J behind what was sent, 50 1/s holds). At 10 1/s it holds.
+#: there (joint_velocity_violation at 0.3-0.5 s): the sim's physics often advances two 1 ms steps between the states
+#: it publishes while libfranka's duration says 1 ms, and the observer reads the net torque itself as a force
+#: along the motion (docs/franka.md, "The momentum observer"). At 10 1/s it holds.
 _SIM_GAIN = 10.0
 #: The MJCF made by the sim's interpreter (its MuJoCo reads what it writes).
 _MJCF_SCRIPT = """
