@@ -81,7 +81,7 @@ from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.layout import Layout
 from smrac.model import FORCE_TABLE, Arm, Model, Table
-from smrac.observer import ROW_R, check_gain
+from smrac.observer import OBSERVER_GAIN, ROW_R, check_gain
 from smrac.step import OK, chain_workspace
 from smrac.system import System, build
 
@@ -99,11 +99,10 @@ __all__ = [
     "Controller",
     "ForceSource",
     "RobotConventions",
+    "observer_gain",
 ]
 
 ForceSource = Literal["sensor", "estimate", "observer"]
-#: [1/s] the momentum observer's default gain: a time constant of 20 ms (docs/franka.md, "The momentum observer").
-OBSERVER_GAIN = 50.0
 
 #: [N·m/s] libfranka's limit on the commanded torque's rate, kMaxTorqueRate = 1000, less its kLimitEps = 1e-3, as
 #: franka::limitRate clamps to: a command ramped at 1000 exactly is judged a discontinuity by rounding.
@@ -232,7 +231,7 @@ class Controller:
 
     def __init__(self, config: SimConfig | System, conventions: RobotConventions | None = None) -> None:
         self.conventions = conv = RobotConventions() if conventions is None else conventions
-        gain = _observer_gain(config.config if isinstance(config, System) else config, conv)  # before the build
+        gain = observer_gain(config.config if isinstance(config, System) else config, conv)  # before the build
         system = config if isinstance(config, System) else build(config)
         self.system = system
         m = system.model
@@ -295,9 +294,10 @@ class Controller:
             part[...] = 0.0
 
 
-def _observer_gain(config: SimConfig, conv: RobotConventions) -> float:
-    """K_O [1/s] for opts[OPT_OBSERVER]: 0 unless ``force_source`` is ``"observer"``; ConfigError when K_O dt > 1 at
-    the configuration's dt, or for the certified controller, whose certificate does not bound the observer's error."""
+def observer_gain(config: SimConfig, conv: RobotConventions) -> float:
+    """The momentum observer's K_O [1/s] that a Controller of ``config`` under ``conv`` runs: 0 unless
+    ``force_source`` is ``"observer"``. ConfigError when K_O dt > 1 at the configuration's dt, or for the certified
+    controller, whose certificate does not bound the observer's error (a face checks it before it moves a robot)."""
     if conv.force_source != "observer":
         return 0.0
     if config.controller == "certified":
