@@ -145,12 +145,17 @@ def _at_rest(robot: Any, window: float = 0.05) -> tuple[NDArray[np.float64], flo
             return q, float(np.abs(q - start).max()) / elapsed
 
 
+def _given_config(args: argparse.Namespace) -> Any:
+    """The SimConfig of the flags and --config, on the Panda unless an arm is given."""
+    return config_from_args(args, **({} if args.arm else {"arm": "panda"}))
+
+
 def _configured(args: argparse.Namespace, q: NDArray[np.float64]) -> Any:
     """The run's SimConfig: x_d where the end-effector stands and the posture's rest at q, unless given."""
     from smrac.robot.dynamics import forward_kinematics
     from smrac.system import arm_chain
 
-    config = config_from_args(args, **({} if args.arm else {"arm": "panda"}))
+    config = _given_config(args)
     chain = arm_chain(config)
     if chain is None or chain.n != 7:
         raise ConfigError("arm", config.arm, "a Franka arm has 7 joints: use --arm panda or a 7-joint --urdf")
@@ -165,13 +170,14 @@ def _configured(args: argparse.Namespace, q: NDArray[np.float64]) -> Any:
 
 def cmd_franka(args: argparse.Namespace) -> int:
     franka = _load_pylibfranka(args.robot)
-    from smrac.realtime_controller import Controller, RobotConventions
+    from smrac.realtime_controller import Controller, RobotConventions, observer_gain
     from smrac.sim import read_force_csv, write_csv
 
     if not args.duration > 0.0:
         raise ConfigError("duration", args.duration, "must be > 0 s")
     source = _force_source(args)
-    conventions = RobotConventions.franka(source, observer_gain=args.observer_gain)  # a bad gain: before connecting
+    conventions = RobotConventions.franka(source, observer_gain=args.observer_gain)
+    observer_gain(_given_config(args), conventions)  # before connecting: a bad gain, or certified with the observer
     realtime = franka.RealtimeConfig.kIgnore if args.ignore_realtime else franka.RealtimeConfig.kEnforce
     with _StopRequest() as stop:
         try:
