@@ -56,11 +56,13 @@ from smrac._jit import kernel
 from smrac.errors import ConfigError
 from smrac.robot.dynamics import cholesky_factor, cholesky_solve, smallest_eigenvalue_pd
 
-__all__ = ["MAX_GAIN_STEP", "OBSERVER_SIGMA", "ROW_H", "ROW_M", "ROW_QD", "ROW_R", "check_gain", "discrete_factor",
-           "force_work", "observer_start", "observer_state", "observer_update", "task_force"]
+__all__ = ["MAX_GAIN_STEP", "OBSERVER_GAIN", "OBSERVER_SIGMA", "ROW_H", "ROW_M", "ROW_QD", "ROW_R", "check_gain",
+           "discrete_factor", "force_work", "observer_start", "observer_state", "observer_update", "task_force"]
 
 Arr = NDArray[np.float64]
 
+#: [1/s] the default gain K_O: a time constant of 20 ms (docs/franka.md, "The momentum observer").
+OBSERVER_GAIN = 50.0
 #: The largest K_O dt: the observer's bandwidth at most the sampling rate (module docstring).
 MAX_GAIN_STEP = 1.0
 #: [m] σ_min of the task rows of J below which the force's solve is damped (the step stops at 1e-2 m).
