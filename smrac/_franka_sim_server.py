@@ -127,8 +127,17 @@ class Push:
             data.xfrc_applied[self.body, 3:] = np.cross(data.xpos[self.body] - data.xipos[self.body], force)
 
 
+def _interrupted(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def serve(args: argparse.Namespace) -> None:
     import logging
+    import signal
+
+    # SIGINT and SIGTERM both stop the server cleanly (a background job starts with SIGINT ignored)
+    signal.signal(signal.SIGINT, _interrupted)
+    signal.signal(signal.SIGTERM, _interrupted)
 
     import mujoco
     from franka_sim import FrankaSimServer, mujoco_franka_sim

@@ -1,10 +1,12 @@
 """``smrac franka`` against franka-sim: libfranka's own protocol, a simulated robot, no internet.
 
-A session fixture starts franka-sim (``python -m franka_sim.run_server``) with the Panda of example-robot-data
-as its MJCF (made from the URDF by the sim's own MuJoCo: meshes dropped, the fingers welded, a rotor inertia added: see
-ARMATURE; franka-sim compensates its gravity), with communication constraints and motion limits enforced.
-The command moves the arm to the ready posture, then runs the certified controller for 4 s
-by the robot's clock under a recorded push at F_max, fed as the F/T sensor's (franka-sim cannot push its arm).
+A session fixture starts ``smrac franka-sim``: franka-sim with the Panda of example-robot-data as its MJCF (made
+from the URDF by the sim's own MuJoCo: meshes dropped, the fingers welded, a rotor inertia added: see ARMATURE;
+franka-sim compensates its gravity), on 127.0.0.1, with communication constraints and motion limits enforced,
+and a push file that the server reads at each start of torque control (zero but where a test writes one: the
+``push`` fixture). The command moves the arm to the ready posture, then runs a controller by the robot's clock:
+the certified one under a recorded push at F_max fed as the F/T sensor's, and the observer's under a real push of
+the sim's arm, which reaches the controller only through the joints (the sim's own estimate is zero).
 
 franka-sim pins numpy 1.26.4 and mujoco < 3.3, which this project's mujoco >= 4.1 excludes: it runs from an
 interpreter of its own, ``FRANKA_SIM_PYTHON`` (a venv with ``pip install franka-sim==1.1.7``), or this one if
@@ -53,29 +55,6 @@ _STILL_EE = 1e-5
 #: it publishes while libfranka's duration says 1 ms, and the observer reads the net torque itself as a force
 #: along the motion (docs/franka.md, "The momentum observer"). At 10 1/s it holds.
 _SIM_GAIN = 10.0
-#: The MJCF made by the sim's interpreter (its MuJoCo reads what it writes).
-_MJCF_SCRIPT = """
-import sys, xml.etree.ElementTree as ET, mujoco
-urdf, out = sys.argv[1], sys.argv[2]
-root = ET.parse(urdf).getroot()
-for link in root.findall("link"):
-    for e in link.findall("visual") + link.findall("collision"):
-        link.remove(e)
-keep = {f"panda_joint{i}" for i in range(1, 8)}
-for joint in root.findall("joint"):
-    if joint.get("type") != "fixed" and joint.get("name") not in keep:
-        joint.set("type", "fixed")
-        for e in joint.findall("mimic") + joint.findall("limit") + joint.findall("axis"):
-            joint.remove(e)
-spec = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
-spec.compiler.fusestatic = False
-for j in spec.joints:
-    j.armature = float(sys.argv[3])
-spec.compile()
-open(out, "w").write(spec.to_xml())
-"""
-
-
 def _sim_python() -> str | None:
     given = os.environ.get("FRANKA_SIM_PYTHON")
     if given:
@@ -104,26 +83,27 @@ def _ready(proc: subprocess.Popen[bytes], log: pathlib.Path) -> bool:
     return False
 
 
+#: The push file the sim reads at each start of torque control (the session's; zero unless a test writes it).
+_PUSH: list[pathlib.Path] = []
+_NO_PUSH = "t,f_x,f_y,f_z\n0,0,0,0\n"
+
+
 @pytest.fixture(scope="session")
 def franka_sim() -> Iterator[str]:
-    """franka-sim serving the Panda on 127.0.0.1:1337, for the session; the host to connect to."""
+    """``smrac franka-sim`` serving the Panda on 127.0.0.1:1337, for the session; the host to connect to."""
     pytest.importorskip("pylibfranka", reason="pylibfranka is not installed (pip install -e '.[franka]')")
     python = _sim_python()
     if python is None:
         pytest.skip("franka-sim is not installed here (it pins numpy 1.26.4 and mujoco < 3.3): set FRANKA_SIM_PYTHON")
     if not _port_free(FCI_PORT):
         pytest.skip(f"port {FCI_PORT} (libfranka's fixed command port) is taken")
-    from smrac.robot.catalog import resolve_arm
-
     work = pathlib.Path(tempfile.mkdtemp(prefix="smrac-franka-sim-"))
-    mjcf, log = work / "panda.xml", work / "server.log"
-    made = subprocess.run([python, "-c", _MJCF_SCRIPT, str(resolve_arm("panda").urdf), str(mjcf), str(ARMATURE)],
-                          capture_output=True, text=True, timeout=120)
-    assert made.returncode == 0, made.stderr
-    env = {**os.environ, "FR3_MJCF": str(mjcf)}
+    push, log = work / "push.csv", work / "server.log"
+    push.write_text(_NO_PUSH)
+    _PUSH.append(push)
     with open(log, "wb") as out:
-        proc = subprocess.Popen([python, "-m", "franka_sim.run_server", "--no-gripper", "--enforce-comm-constraints",
-                                 "--enforce-motion-limits"], stdout=out, stderr=subprocess.STDOUT, env=env,
+        proc = subprocess.Popen([sys.executable, "-m", "smrac", "franka-sim", "--python", python, "--armature",
+                                 str(ARMATURE), "--force-from", str(push)], stdout=out, stderr=subprocess.STDOUT,
                                 start_new_session=True)
     try:
         assert _ready(proc, log), log.read_text(errors="replace")[-2000:]
@@ -135,7 +115,18 @@ def franka_sim() -> Iterator[str]:
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+        _PUSH.clear()
         shutil.rmtree(work, ignore_errors=True)
+
+
+@pytest.fixture
+def push(franka_sim: str) -> Iterator[pathlib.Path]:
+    """The sim's push file, for a test to write before it starts torque control; zero again after it."""
+    path = _PUSH[0]
+    try:
+        yield path
+    finally:
+        path.write_text(_NO_PUSH)
 
 
 def _push(path: pathlib.Path) -> None:
@@ -205,3 +196,38 @@ def test_the_observer_on_franka_sim_reads_no_push_while_the_arm_holds_still(fran
     assert rows.shape[0] >= 2900 and np.all(np.isfinite(f))
     assert np.abs(f).max() <= _STILL_FORCE
     assert np.abs(ee - x_d).max() <= _STILL_EE
+
+
+#: [N] the push on the sim's end-effector (x, y, z), from the start of torque control for 2.5 s of the sim's clock.
+_SIM_PUSH = (2.0, 0.0, -1.5)
+#: [N] F̂ against the push on the plateau: measured up to 0.09 N of the 2.5 N (one run, load 4), while the arm gives
+#: way at 3–5 cm/s; the sim's rotor inertia, which the model lacks, reads as a force while the arm accelerates.
+_PUSH_FORCE = 0.15
+
+
+@pytest.mark.slow
+def test_the_observer_reads_the_push_of_the_sims_arm_through_the_joints(franka_sim: str, push: pathlib.Path,
+                                                                       tmp_path: pathlib.Path,
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """smrac franka-sim pushes its arm (MuJoCo's xfrc_applied on the end-effector); the sim's own estimate stays
+    zero, so the controller feels the push only through the momentum observer: F̂ reads the push on its plateau,
+    the stiff admittance gives way along it, and once the push ends F̂ returns to zero. The sim's clock runs ahead
+    of libfranka's (docs/franka.md, up to 1.85×), so the plateau is judged on [0.8, 1.3] s of the controller's
+    clock, inside the push either way, and the release after 2.5 s of it."""
+    push.write_text("t,f_x,f_y,f_z\n0,{},{},{}\n2.5,0,0,0\n".format(*_SIM_PUSH))
+    out = tmp_path / "franka.csv"
+    code = main(["franka", "--robot", franka_sim, "--ignore-realtime", "--move-home", "--arm", "panda",
+                 "--controller", "stiff", "--force-source", "observer", "--observer-gain", str(_SIM_GAIN),
+                 "--duration", "3.5", "--out", str(out)])
+    text = capsys.readouterr()
+    assert code == 0, text.err
+    lay = layout(7, 3)
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    t, f, ee = rows[:, 0], rows[:, lay.columns("f")], rows[:, lay.columns("ee")]
+    x_d = rows[0, lay.columns("xr")]
+    assert rows.shape[0] >= 3400 and np.all(np.isfinite(f))
+    plateau = (t >= 0.8) & (t <= 1.3)
+    assert np.abs(f[plateau] - np.array(_SIM_PUSH)).max() <= _PUSH_FORCE
+    moved = ee[plateau][-1] - x_d
+    assert moved[0] > 5e-3 and moved[2] < -3e-3  # the admittance gave way along the push, as F̂ told it
+    assert np.abs(f[t >= 3.3]).max() <= _PUSH_FORCE  # released: F̂ back to zero

@@ -14,6 +14,8 @@ to the robot, |τ̇| ≤ 1000 N·m/s from a first command of zero, the torque li
   the g(q) the robot adds, and the controller's model; the certified controller refuses it), or a recorded
   human force (``--force-from FILE.csv``, columns t, f_x, f_y[, f_z], held, zero after the last), fed as the
   F/T sensor's.
+- **The collision reflex:** its thresholds (``--collision-torque``, ``--collision-force``; libfranka's examples'
+  by default) are set before control: a contact the robot estimates above them is a reflex, and a stop.
 - **Stops:** ``--duration`` by the robot's clock, Ctrl-C or SIGTERM, a stop of the controller (its safety
   monitor, a clock jump), or any exception (a reflex, a lost connection): the last command carries
   ``motion_finished``, and one line says why. ``automatic_error_recovery`` runs only with ``--recover``.
@@ -55,6 +57,11 @@ _STALL_S = 0.06
 EXIT_STOPPED = 1
 #: --force-source's choices (--force-from makes the force the sensor's).
 FORCE_SOURCES = ("estimate", "observer")
+#: [N·m] the collision reflex's thresholds per joint, and [N, N, N, N·m, N·m, N·m] its Cartesian ones, that
+#: ``setCollisionBehavior`` is given before torque control (lower = upper): libfranka's examples' values. A contact
+#: the robot estimates above them stops the motion (a reflex: ``smrac franka`` then stops, in one line).
+COLLISION_TORQUE = (20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0)
+COLLISION_FORCE = (20.0, 20.0, 20.0, 25.0, 25.0, 25.0)
 
 
 def add_franka_arguments(p: argparse.ArgumentParser) -> None:
@@ -79,6 +86,12 @@ def add_franka_arguments(p: argparse.ArgumentParser) -> None:
                         "communication_constraints_violation reflex follows on a robot that enforces them)")
     p.add_argument("--ignore-realtime", action="store_true",
                    help="connect with RealtimeConfig.kIgnore (a kernel without PREEMPT_RT; franka-sim)")
+    p.add_argument("--collision-torque", type=float, nargs=7, default=COLLISION_TORQUE, metavar="N·m",
+                   help="the robot's collision reflex thresholds per joint, set before control "
+                        f"({' '.join(f'{v:g}' for v in COLLISION_TORQUE)}: libfranka's examples')")
+    p.add_argument("--collision-force", type=float, nargs=6, default=COLLISION_FORCE, metavar="N|N·m",
+                   help="its Cartesian thresholds, force then moment "
+                        f"({' '.join(f'{v:g}' for v in COLLISION_FORCE)})")
     add_config_arguments(p)
 
 
@@ -178,6 +191,7 @@ def cmd_franka(args: argparse.Namespace) -> int:
     source = _force_source(args)
     conventions = RobotConventions.franka(source, observer_gain=args.observer_gain)
     observer_gain(_given_config(args), conventions)  # before connecting: a bad gain, or certified with the observer
+    torque_limits, force_limits = _collision_thresholds(args)
     realtime = franka.RealtimeConfig.kIgnore if args.ignore_realtime else franka.RealtimeConfig.kEnforce
     with _StopRequest() as stop:
         try:
@@ -186,6 +200,7 @@ def cmd_franka(args: argparse.Namespace) -> int:
             raise ConfigError("robot", args.robot, f"cannot connect ({_one_line(exc)})") from exc
         if args.recover:
             robot.automatic_error_recovery()
+        robot.set_collision_behavior(torque_limits, torque_limits, force_limits, force_limits)
         if args.move_home:
             from smrac.robot.catalog import resolve_arm
 
@@ -203,6 +218,10 @@ def cmd_franka(args: argparse.Namespace) -> int:
         config = _configured(args, q)
         sensor = read_force_csv(args.force_from) if args.force_from else None
         controller = Controller(config, conventions)
+        if sensor is None and config.controller == "certified":  # an assumption nothing here can check: say so
+            print(f"smrac franka: note: the certificate assumes the force read is within sensor_error = "
+                  f"{config.sensor_error:g} N of the human's; the robot's estimate O_F_ext_hat_K is not checked "
+                  "against that")
         lay, dt = controller.layout, controller.system.model.dt
         applied = lay.columns("tau_applied")
         log = np.zeros((int(args.duration / dt) + 16, len(lay.CSV_COLUMNS)))
@@ -255,6 +274,14 @@ def cmd_franka(args: argparse.Namespace) -> int:
     print(f"smrac franka: {reason} after {cycles} cycles ({controller.command.time:.3f} s by the robot's clock, "
           f"{controller.command.steps} steps)", file=sys.stderr if failed else sys.stdout)
     return EXIT_STOPPED if failed else 0
+
+
+def _collision_thresholds(args: argparse.Namespace) -> tuple[list[float], list[float]]:
+    """The collision thresholds given, checked: each finite and > 0 (ConfigError naming the flag otherwise)."""
+    for name, values in (("collision_torque", args.collision_torque), ("collision_force", args.collision_force)):
+        if not all(math.isfinite(v) and v > 0.0 for v in values):
+            raise ConfigError(name, tuple(values), "must be finite and > 0, each")
+    return [float(v) for v in args.collision_torque], [float(v) for v in args.collision_force]
 
 
 def _force_source(args: argparse.Namespace) -> ForceSource:

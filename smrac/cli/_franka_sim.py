@@ -112,19 +112,22 @@ def cmd_franka_sim(args: argparse.Namespace) -> int:
     command = [sim_python(args.python), str(SERVER), *arguments]
     proc = subprocess.Popen(command)  # in this process group: a terminal's Ctrl-C reaches both
 
-    def forward(signum: int, frame: object) -> None:  # SIGTERM to this process: the server stops too
-        proc.send_signal(signal.SIGINT)
+    def forward(signum: int, frame: object) -> None:  # SIGTERM (or SIGINT, in the background) to this process:
+        proc.send_signal(signal.SIGTERM)               # the server stops too, cleanly
 
     saved = signal.signal(signal.SIGTERM, forward)
+    saved_int = signal.signal(signal.SIGINT, forward) if signal.getsignal(signal.SIGINT) == signal.SIG_IGN else None
     try:
         while True:
             try:
                 code = proc.wait()
                 break
-            except KeyboardInterrupt:  # the server got its own SIGINT: let it shut down
+            except KeyboardInterrupt:  # a terminal's Ctrl-C: the server got its own and shuts down
                 continue
     finally:
         signal.signal(signal.SIGTERM, saved)
+        if saved_int is not None:
+            signal.signal(signal.SIGINT, saved_int)
         if proc.poll() is None:
             proc.kill()
             proc.wait()
