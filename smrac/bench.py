@@ -29,7 +29,8 @@ from smrac.step import LOG_COLUMNS, simulate
 from smrac.sweep import Axis, Sweep, iter_chunks, run_chunk
 from smrac.system import System, build
 
-__all__ = ["ArmBenchResult", "BenchResult", "SweepBenchResult", "bench", "bench_arm", "bench_sweep"]
+__all__ = ["CONTROLLER_ARMS", "ArmBenchResult", "BenchResult", "SweepBenchResult", "bench", "bench_arm",
+           "bench_controller_object", "bench_sweep", "latency_figures", "robot_controller", "time_calls"]
 
 TARGET_US = 15.0  # the core's speed target: at most 15 µs per step
 BASELINE = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "numpy_loop.py"
@@ -316,3 +317,136 @@ def _dask_overhead(sweep: Sweep, repeats: int) -> dict[str, Any]:
     d, p = statistics.median(on_dask), statistics.median(in_process)
     return {"dask_overhead_pct": (d / p - 1) * 100, "dask_s": d, "in_process_s": p, "dask_runs_s": tuple(on_dask),
             "in_process_runs_s": tuple(in_process), "dask_start_s": started, "dask_first_load_s": first}
+
+
+# --- the controller object's latency (smrac bench --controller-object) ----------------------------------------
+
+#: The arms timed, each in a configuration that builds (the Panda's certifies: the README's caps).
+CONTROLLER_ARMS: dict[str, dict[str, Any]] = {
+    "two_link": {},
+    "three_link": {"arm": "three_link"},
+    "panda": {"arm": "panda", "controller": "certified", "f_max": 1.5, "limit": 0.1, "accel_limit": 3.0,
+              "brake_decel": 3.0, "speed_limit": 0.5},
+}
+#: [µs] the Panda's p99.9 per call: required (issue 26), and the goal.
+CONTROLLER_REQUIRED_US, CONTROLLER_GOAL_US = 100.0, 20.0
+#: Under SCHED_FIFO, a rest of _REST_S after every _REST_EVERY calls (untimed): a FIFO task that runs for
+#: 0.95 s of a second is throttled for the rest of it by the kernel (sched_rt_runtime_us), a 50 ms stall
+#: that is the kernel's, not the controller's. A robot's loop waits for each packet anyway.
+_REST_EVERY, _REST_S = 2000, 0.02
+
+
+def _spin() -> None:  # pragma: no cover - a burner process
+    while True:
+        pass
+
+
+def robot_controller(arm: str) -> Any:
+    """The controller object of ``arm`` (a key of CONTROLLER_ARMS) with a Franka's conventions, built and compiled."""
+    from smrac.realtime_controller import Controller, RobotConventions
+
+    if arm not in CONTROLLER_ARMS:
+        raise ConfigError("arm", arm, f"must be one of {', '.join(CONTROLLER_ARMS)}")
+    return Controller(SimConfig(**CONTROLLER_ARMS[arm]), RobotConventions.franka())
+
+
+def time_calls(c: Any, calls: int, rest: bool = False) -> np.ndarray:
+    """ns per ``update`` (int64, (calls,)): ``calls`` of them against our plant (the step's RK4, advanced between
+    the calls, untimed) under the paper's force, the garbage collector off, as a robot's loop would run it;
+    ``rest``: a pause of _REST_S every _REST_EVERY calls (under SCHED_FIFO)."""
+    import gc
+
+    from smrac.robot.dynamics import ABA_COLUMNS
+    from smrac.step import _arm_rk4, _chain_rk4, plant_joints
+
+    m, lay = c.system.model, c.layout
+    c.reset()
+    q, qd = c.command.state[lay.Q].copy(), c.command.state[lay.QD].copy()
+    f, f_true = np.zeros(6), np.zeros(3)
+    f_cols = lay.columns("f")
+    chain = c.system.robot
+    if chain is not None:
+        _, plant, gravity = chain
+        joints = plant_joints(m)
+        q_next, qd_next = np.empty_like(q), np.empty_like(qd)
+        work, stages = np.empty((lay.n_joints, ABA_COLUMNS)), np.empty((9, lay.n_joints))
+    ns = np.empty(calls, dtype=np.int64)
+    clock, update, dt = time.perf_counter_ns, c.update, m.dt
+    a, w = m.force_a, m.force_b
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for k in range(calls):
+            if rest and k % _REST_EVERY == _REST_EVERY - 1:
+                time.sleep(_REST_S)
+            t = k * dt
+            f[0], f[1] = a * math.sin(w * t), a * math.cos(w * t)
+            start = clock()
+            command = update(q, qd, f, dt)
+            ns[k] = clock() - start
+            if not command.ok:
+                raise RuntimeError(f"{command.status_text()} at call {k}")
+            applied = command.torque + command.gravity  # the robot adds g(q) to what it is sent
+            if chain is None:
+                q[0], q[1], qd[0], qd[1] = _arm_rk4(m, applied[0], applied[1], command.row[f_cols[0]],
+                                                     command.row[f_cols[1]], q[0], q[1], qd[0], qd[1])
+            else:
+                f_true[: len(f_cols)] = command.row[f_cols]
+                _chain_rk4(dt, joints, plant, gravity, applied, f_true, q, qd, q_next, qd_next, work, stages)
+                q[:], qd[:] = q_next, qd_next
+    finally:
+        if gc_was:
+            gc.enable()
+    return ns
+
+
+def latency_figures(ns: np.ndarray) -> dict[str, float]:
+    """Median, p99, p99.9 and the worst [µs] of per-call times [ns], and the number of calls."""
+    us = ns / 1e3
+    p50, p99, p999 = np.percentile(us, [50.0, 99.0, 99.9])
+    return {"median_us": float(p50), "p99_us": float(p99), "p999_us": float(p999), "max_us": float(us.max()),
+            "calls": int(ns.size)}
+
+
+def bench_controller_object(arms: tuple[str, ...] = tuple(CONTROLLER_ARMS), calls: int = 1_000_000,
+                            burners: int = 1, fifo: bool = False,
+                            progress: Any = None) -> dict[str, Any]:
+    """The controller object's latency per call, per arm, beside ``burners`` spinning processes (so that it shares
+    its core as on a loaded robot PC); ``fifo``: the timed loop under SCHED_FIFO (root). Every controller is built
+    and warmed before the burners start. Returns the figures per arm, the 1-minute load before and after, and the
+    Panda's verdict against CONTROLLER_REQUIRED_US and CONTROLLER_GOAL_US. ``progress(arm)`` is called before
+    each arm's timing."""
+    import multiprocessing
+
+    if calls < 1:
+        raise ConfigError("calls", calls, "must be >= 1")
+    if burners < 0:
+        raise ConfigError("burners", burners, "must be >= 0")
+    controllers = {arm: robot_controller(arm) for arm in arms}
+    for c in controllers.values():
+        time_calls(c, 2000)  # warm: the entry points and the plant's kernels loaded
+    spinning = [multiprocessing.get_context("spawn").Process(target=_spin, daemon=True) for _ in range(burners)]
+    for b in spinning:
+        b.start()
+    results: dict[str, Any] = {"load_before": os.getloadavg()[0], "burners": burners, "fifo": fifo,
+                               "cpus": os.cpu_count()}
+    try:
+        if fifo:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        time.sleep(1.0)  # the burners spinning
+        for arm, c in controllers.items():
+            if progress is not None:
+                progress(arm)
+            results[arm] = latency_figures(time_calls(c, calls, rest=fifo))
+    finally:
+        if fifo:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        for b in spinning:
+            b.terminate()
+            b.join()
+    results["load_after"] = os.getloadavg()[0]
+    if "panda" in results:
+        p999 = results["panda"]["p999_us"]
+        results["required_ok"] = p999 <= CONTROLLER_REQUIRED_US
+        results["goal_ok"] = p999 <= CONTROLLER_GOAL_US
+    return results

@@ -203,6 +203,7 @@ PRIVATE_IMPORTS_TO_FIX = {
     ("smrac._realtime_bound", "smrac.arm", "_jacobian"), ("smrac._realtime_bound", "smrac.arm", "_mass"),
     # smrac.step's integrators, which the certificates replay: step.py should name them public.
     ("smrac.tracking", "smrac.step", "_arm_rk4"), ("smrac.chain_tracking", "smrac.step", "_chain_rk4"),
+    ("smrac.bench", "smrac.step", "_arm_rk4"), ("smrac.bench", "smrac.step", "_chain_rk4"),
     # the command line's helpers, shared between its private modules: public names in _flags and _commands.
     ("smrac.cli", "smrac.cli._flags", "_number"),
     ("smrac.cli._worst", "smrac.cli._flags", "_flag"), ("smrac.cli._worst", "smrac.cli._flags", "_number"),

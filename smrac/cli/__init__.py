@@ -114,6 +114,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="scenarios of the sweep the Dask comparison runs, with --sweep (200)")
     bench.add_argument("--dask-duration", type=_number, default=20.0,
                        help="simulated time of each of its scenarios [s], with --sweep (20)")
+    bench.add_argument("--controller-object", action="store_true",
+                       help="instead: the latency of the controller object's update per arm beside a CPU burner "
+                            "(median, p99, p99.9, max), the Panda's p99.9 against 100 µs required, 20 µs goal")
+    bench.add_argument("--calls", type=int, default=1_000_000, help="calls per arm, with --controller-object (10⁶)")
+    bench.add_argument("--burners", type=int, default=1, help="spinning processes beside it (1)")
+    bench.add_argument("--arms", default="two_link,three_link,panda", help="the arms, a comma list")
+    bench.add_argument("--fifo", action="store_true", help="time under SCHED_FIFO (root), as a robot's loop runs")
 
     dash = sub.add_parser(
         "dashboard", help="live browser dashboard (--headless: the same loop without a server)",

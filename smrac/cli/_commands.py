@@ -308,6 +308,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise ConfigError("repeats", args.repeats, "must be >= 1")
     if args.sweep:
         return _bench_sweep(args)
+    if args.controller_object:
+        return _bench_controller_object(args)
     if args.arm is not None or args.urdf is not None:
         return _bench_arm(args)
     r = bench(repeats=args.repeats)
@@ -323,6 +325,36 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if math.isfinite(r.mujoco_us):
             print(f"plant, through smrac run: ours {r.run_us:.2f} µs/step, MuJoCo {r.mujoco_us:.1f} µs/step "
                   f"({r.mujoco_us / r.run_us:.0f}x; MuJoCo is stepped from Python, one mj_step a step)")
+    return 0
+
+
+def _bench_controller_object(args: argparse.Namespace) -> int:
+    from smrac.bench import CONTROLLER_ARMS, CONTROLLER_GOAL_US, CONTROLLER_REQUIRED_US, bench_controller_object
+
+    arms = tuple(name.strip() for name in args.arms.split(",") if name.strip())
+    unknown = [name for name in arms if name not in CONTROLLER_ARMS]
+    if unknown or not arms:
+        raise ConfigError("arms", args.arms, f"must be a comma list of {', '.join(CONTROLLER_ARMS)}")
+
+    def progress(arm: str) -> None:
+        if not args.json:
+            print(f"timing {arm}: {args.calls} calls ...", file=sys.stderr, flush=True)
+
+    r = bench_controller_object(arms, calls=args.calls, burners=args.burners, fifo=args.fifo, progress=progress)
+    if args.json:
+        print(json.dumps(r))
+        return 0
+    print(f"controller.update, {args.calls} calls per arm beside {args.burners} burner(s)"
+          f"{' under SCHED_FIFO' if args.fifo else ''}; load {r['load_before']:.2f} before, "
+          f"{r['load_after']:.2f} after ({r['cpus']} CPUs)")
+    print(f"  {'arm':<11} {'median µs':>10} {'p99 µs':>8} {'p99.9 µs':>9} {'max µs':>9}")
+    for arm in arms:
+        f = r[arm]
+        print(f"  {arm:<11} {f['median_us']:>10.2f} {f['p99_us']:>8.2f} {f['p999_us']:>9.2f} {f['max_us']:>9.1f}")
+    if "panda" in r:
+        print(f"  the Panda's p99.9: {r['panda']['p999_us']:.2f} µs; required ≤ {CONTROLLER_REQUIRED_US:g} µs: "
+              f"{'yes' if r['required_ok'] else 'NO'}; goal ≤ {CONTROLLER_GOAL_US:g} µs: "
+              f"{'yes' if r['goal_ok'] else 'no'}")
     return 0
 
 
