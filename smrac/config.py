@@ -139,6 +139,10 @@ class SimConfig:
     # default is the exact plant the controller models, so every figure of the paper's run stays as it is)
     plant: PlantKind = _param("smrac", "the plant that the controller drives: smrac (our RK4 of the arm's "
                                        "equations) or mujoco (MuJoCo's own integrator, from the URDF)")
+    tool_mass: float = _param(0.0, "a known tool, a point mass at the end-effector, in the controller's model "
+                                   "and the plant alike (smrac identify measures it; a chain)", "kg")
+    tool_com: tuple[float, ...] = _param((0.0, 0.0, 0.0), "the tool's centre of mass in the end-effector frame "
+                                         "(x y z)", "m", nargs="+")
     payload: float = _param(0.0, "an unknown point mass at the end-effector (plant only)", "kg")
     payload_com: tuple[float, ...] = _param((0.0, 0.0, 0.0), "the payload's centre of mass in the end-effector "
                                             "frame (x y, or x y z; plant only)", "m", nargs="+")
@@ -185,7 +189,7 @@ class SimConfig:
         _arm_defaults(self)
         _finite(self, "kp", "kd", "dt", "duration", "gamma1", "gamma2", "limit", "phi",
                 "velocity_gain", "force_amplitude", "force_omega", "step_time", "spring_k",
-                "spring_d", "f_max", "elbow", "brake_decel", "inner_margin", "payload", "plant_mass_scale",
+                "spring_d", "f_max", "elbow", "brake_decel", "inner_margin", "payload", "tool_mass", "plant_mass_scale",
                 "joint_damping", "joint_friction", "armature", "sensor_noise", "sensor_cutoff", "sensor_deadband",
                 "sensor_seed", "payload_max", "payload_com_max", "mass_tolerance", "sensor_error", "accel_limit",
                 "speed_limit",
@@ -330,7 +334,7 @@ def _check_plant(cfg: SimConfig) -> None:
     """The plant, actuator, sensor and declared-uncertainty fields (each a ConfigError naming it)."""
     if cfg.plant not in ("smrac", "mujoco"):
         raise ConfigError("plant", cfg.plant, "must be 'smrac' or 'mujoco'")
-    for name in ("payload", "joint_damping", "joint_friction", "armature", "sensor_noise", "sensor_cutoff",
+    for name in ("payload", "tool_mass", "joint_damping", "joint_friction", "armature", "sensor_noise", "sensor_cutoff",
                  "sensor_deadband", "payload_max", "sensor_error"):
         if getattr(cfg, name) < 0.0:
             raise ConfigError(name, getattr(cfg, name), "must be >= 0")
@@ -363,6 +367,10 @@ def _check_plant(cfg: SimConfig) -> None:
     if offset > MAX_PAYLOAD_COM:
         raise ConfigError("payload_com", cfg.payload_com, f"lies {offset:.4g} m from the end-effector, beyond "
                                                           f"{MAX_PAYLOAD_COM:g} m: that is another arm, not a tool")
+    tool = float(np.linalg.norm(_numbers(cfg.tool_com, "tool_com", (2, 3))))
+    if tool > MAX_PAYLOAD_COM:
+        raise ConfigError("tool_com", cfg.tool_com, f"lies {tool:.4g} m from the end-effector, beyond "
+                                                    f"{MAX_PAYLOAD_COM:g} m: that is another arm, not a tool")
     if not 0.0 <= cfg.payload_com_max <= MAX_PAYLOAD_COM:
         raise ConfigError("payload_com_max", cfg.payload_com_max, f"must lie in [0, {MAX_PAYLOAD_COM:g}] m")
 

@@ -142,6 +142,10 @@ def _chain_model(mujoco: Any, system: System) -> tuple[Any, str, list[str]]:
     for equality in list(spec.equalities):
         spec.delete(equality)
     _joints_and_motors(mujoco, spec, names, system)
+    if float(cfg.tool_mass) > 0.0:  # the known tool, a point mass in the ee frame: part of the arm, scaled with it
+        tool = [float(v) for v in cfg.tool_com] + [0.0] * (3 - len(cfg.tool_com))
+        spec.body(chain.ee_frame).add_body(name="tool", pos=tool, ipos=[0.0, 0.0, 0.0], mass=float(cfg.tool_mass),
+                                           inertia=[_POINT_INERTIA] * 3, explicitinertial=True)
     scale = float(cfg.plant_mass_scale)
     for body in spec.bodies:  # the mass and the inertia tensor, given in full or about principal axes
         if body.mass > 0.0:

@@ -284,7 +284,7 @@ def arm_chain(config: SimConfig) -> Chain | None:
             return None
     else:
         path, ee_frame = str(config.urdf), config.ee_frame
-    chain = _chain_cached(path, ee_frame)
+    chain = with_tool(_chain_cached(path, ee_frame), config)
     if chain.n == 2 and float(np.abs(chain.inertia).max()) <= 1e-9:
         try:
             arm = _arm(path)
@@ -300,25 +300,47 @@ def _chain_cached(path: str, ee_frame: str | None) -> Chain:
     return load_chain(path, ee_frame)
 
 
+def with_tool(chain: Chain, config: SimConfig) -> Chain:
+    """The chain with the known tool (``tool_mass`` at ``tool_com`` in the end-effector frame) lumped into its
+    last body: the controller's model, the plant and the certificate all carry it."""
+    if not float(config.tool_mass) > 0.0:
+        return chain
+    mass, com, inertia = lump_point_mass(chain, chain.mass, chain.com, chain.inertia, float(config.tool_mass),
+                                         config.tool_com)
+    return dataclasses.replace(chain, mass=mass, com=com, inertia=inertia)
+
+
+def lump_point_mass(chain: Chain, mass: NDArray[np.float64], com: NDArray[np.float64], inertia: NDArray[np.float64],
+                    point: float, offset: Sequence[float]) -> tuple[NDArray[np.float64], ...]:
+    """(mass, com, inertia), new read-only arrays, with a point mass ``point`` [kg] at ``offset`` [m] (2 or 3
+    values) in the end-effector frame lumped into the last body (parallel-axis theorem)."""
+    mass, com, inertia = (np.array(a, dtype=np.float64) for a in (mass, com, inertia))
+    k = chain.n - 1
+    where = np.zeros(3)
+    where[: len(offset)] = offset
+    load = chain.ee_p + chain.ee_R @ where  # the point in the last joint's frame [m]
+    total = mass[k] + point
+    c = (mass[k] * com[k] + point * load) / total
+    d_body, d_load = com[k] - c, load - c
+    inertia[k] = (inertia[k] + mass[k] * (d_body @ d_body * np.eye(3) - np.outer(d_body, d_body))
+                  + point * (d_load @ d_load * np.eye(3) - np.outer(d_load, d_load)))
+    mass[k], com[k] = total, c
+    for a in (mass, com, inertia):
+        a.setflags(write=False)  # as the chain's own: one type for numba, one compiled step
+    return mass, com, inertia
+
+
 def plant_chain(config: SimConfig, chain: Chain) -> ChainArrays:
     """The plant's arrays: the chain's masses and inertias × ``plant_mass_scale``, and the payload as a point
     mass at ``payload_com`` in the end-effector frame, lumped into the last body (parallel-axis theorem)."""
     scale = float(config.plant_mass_scale)
-    mass, com, inertia = (np.array(a, dtype=np.float64) for a in (chain.mass * scale, chain.com, chain.inertia * scale))
-    payload = float(config.payload)
-    if payload > 0.0:
-        k = chain.n - 1
-        offset = np.zeros(3)
-        offset[: len(config.payload_com)] = config.payload_com
-        load = chain.ee_p + chain.ee_R @ offset  # the payload in the last joint's frame [m]
-        total = mass[k] + payload
-        c = (mass[k] * com[k] + payload * load) / total
-        d_body, d_load = com[k] - c, load - c
-        inertia[k] = (inertia[k] + mass[k] * (d_body @ d_body * np.eye(3) - np.outer(d_body, d_body))
-                      + payload * (d_load @ d_load * np.eye(3) - np.outer(d_load, d_load)))
-        mass[k], com[k] = total, c
-    for a in (mass, com, inertia):
-        a.setflags(write=False)  # as the chain's own: one type for numba, one compiled step
+    mass, com, inertia = chain.mass * scale, chain.com, chain.inertia * scale
+    if float(config.payload) > 0.0:
+        mass, com, inertia = lump_point_mass(chain, mass, com, inertia, float(config.payload), config.payload_com)
+    else:
+        mass, com, inertia = (np.array(a, dtype=np.float64) for a in (mass, com, inertia))
+        for a in (mass, com, inertia):
+            a.setflags(write=False)  # as the chain's own: one type for numba, one compiled step
     arrays = list(chain.arrays)
     arrays[4], arrays[5], arrays[6] = mass, com, inertia
     return cast(ChainArrays, tuple(arrays))

@@ -257,13 +257,14 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
                          "smrac.figures", "smrac.bench", "smrac.mujoco_plant", "smrac.realtime",
                          "smrac.realtime_controller", "smrac._realtime_bound", "smrac.commands", "smrac.snapshot",
                          "smrac.recorder", "smrac.ringlog", "smrac.pacing", "smrac.warmup",
-                         "smrac._franka_sim_server"})),
+                         "smrac._franka_sim_server", "smrac.identify"})),
     # The faces: the command line, what it shares with the dashboard (app/, above all of smrac/), and the
     # package's front door, smrac/__init__.py, which re-exports from every layer.
     ("faces", frozenset({"smrac", "smrac.__main__", "smrac.faces", "smrac.cli", "smrac.cli._axes",
                          "smrac.cli._certify_cache", "smrac.cli._commands", "smrac.cli._compare",
                          "smrac.cli._dashboard", "smrac.cli._flags", "smrac.cli._output", "smrac.cli._sweep",
-                         "smrac.cli._worst", "smrac.cli._franka", "smrac.cli._franka_sim"})),
+                         "smrac.cli._worst", "smrac.cli._franka", "smrac.cli._franka_sim",
+                         "smrac.cli._identify"})),
 )
 LAYER_OF = {module: rank for rank, (_, members) in enumerate(LAYERS) for module in members}
 

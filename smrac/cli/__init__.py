@@ -1,5 +1,5 @@
 """The ``smrac`` command line, one parser for every subcommand: ``run``, ``certify``, ``compare``, ``sweep``,
-``worst``, ``bench``, ``dashboard``, ``franka``, ``franka-sim``.
+``worst``, ``bench``, ``dashboard``, ``franka``, ``franka-sim``, ``identify``.
 
 Both entry points, the ``smrac`` script and ``python -m smrac``, call :func:`main`
 (and ``python -m app`` is ``smrac dashboard``). Bad input never shows a
@@ -24,6 +24,7 @@ from smrac.cli._dashboard import add_dashboard_arguments, cmd_dashboard
 from smrac.cli._flags import _number, add_config_arguments, add_field_arguments, config_from_args, load_toml
 from smrac.cli._franka import add_franka_arguments, cmd_franka
 from smrac.cli._franka_sim import add_franka_sim_arguments, cmd_franka_sim
+from smrac.cli._identify import add_identify_arguments, cmd_identify
 from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, fail, format_summary, summary_json
 from smrac.cli._sweep import add_sweep_arguments, cmd_sweep
 from smrac.cli._worst import add_worst_arguments, cmd_worst
@@ -135,6 +136,10 @@ def build_parser() -> argparse.ArgumentParser:
                                             "pushed by --force-from, optionally not the controller's model; "
                                             "then: smrac franka --robot 127.0.0.1 --ignore-realtime")
     add_franka_sim_arguments(franka_sim)
+    identify = sub.add_parser("identify", help="the payload a run's log shows (mass, centre of mass), as tool flags",
+                              description="Least squares of the payload's mass and centre of mass over a run's "
+                                          "log, against the model the PARAMETERS describe.")
+    add_identify_arguments(identify)
     return parser
 
 
@@ -150,7 +155,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "run": cmd_run, "certify": cmd_certify, "compare": cmd_compare, "sweep": cmd_sweep, "worst": cmd_worst,
     "bench": cmd_bench, "dashboard": cmd_dashboard, "franka": cmd_franka,
-    "franka-sim": cmd_franka_sim,
+    "franka-sim": cmd_franka_sim, "identify": cmd_identify,
 }
 
 
