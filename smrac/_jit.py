@@ -51,7 +51,6 @@ _OPTIONS: dict[str, Any] = {"cache": True, "nogil": True}
 
 _numba: Any = None  # the numba module, once a kernel has been called
 _pending: list[LazyKernel] = []  # kernels defined before that, not yet handed to numba
-_pending_switches: list[tuple[Callable[..., Any], Callable[..., Any]]] = []  # type_switch's, likewise
 _lock = threading.RLock()
 
 
@@ -88,9 +87,6 @@ def load_numba() -> Any:
             for lazy in _pending:
                 lazy._dispatcher = numba.njit(**lazy._options)(lazy.py_func)
             _pending.clear()
-            for stub, choose in _pending_switches:
-                _register_switch(stub, choose)
-            _pending_switches.clear()
             _swap_in_modules()
             _numba = numba  # last: a thread that sees it set finds every dispatcher in place
     return _numba
@@ -292,31 +288,6 @@ def inline_kernel(fn: F) -> F:
     (:func:`smrac.mrac.rk4`), which LLVM inlines as it sees fit.
     """
     return cast(F, _decorate(fn, {**_OPTIONS, "inline": "always"}))
-
-
-def type_switch(stub: Callable[..., Any]) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """Make the decorated ``choose(*numba_types)`` pick, at compile time, the implementation of ``stub``
-    (a plain function that compiled code calls) for the types of its arguments: numba's ``overload``,
-    registered when numba loads. ``choose`` returns a plain function of the same arguments, which numba
-    compiles into the caller (kernels it calls, inlined ones included, are used as usual).
-
-    For a choice that an ``is None`` test cannot make: numba prunes ``if x is None`` before it types a
-    function only where ``x`` is None, so the other arms type, and inline, both branches.
-    """
-    def decorate(choose: Callable[..., Any]) -> Callable[..., Any]:
-        with _lock:
-            if _numba is not None:
-                _register_switch(stub, choose)
-            else:
-                _pending_switches.append((stub, choose))
-        return choose
-    return decorate
-
-
-def _register_switch(stub: Callable[..., Any], choose: Callable[..., Any]) -> None:
-    from numba.extending import overload
-
-    overload(stub, jit_options={"nogil": True})(choose)
 
 
 def load_cached(fn: Any, *args: Any) -> bool:

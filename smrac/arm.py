@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from smrac._jit import inline_kernel, kernel
+from smrac._jit import kernel
 from smrac.urdf import ArmGeometry
 
 __all__ = [
@@ -119,7 +119,7 @@ def _forward_dynamics(
 FRICTION_SPEED = 0.01
 
 
-@inline_kernel
+@kernel
 def _plant_forward_dynamics(
     l1: float, l2: float, m1: float, m2: float, g: float, armature: float, damping: float, friction: float,
     q1: float, q2: float, qd1: float, qd2: float,
@@ -128,9 +128,7 @@ def _plant_forward_dynamics(
     """q̈ of the plant: ``(M + I_a) q̈ = τ + Jᵀ F_ext − C q̇ − G − b q̇ − f_c tanh(q̇ / FRICTION_SPEED)``.
 
     With ``armature = damping = friction = 0`` it is :func:`_forward_dynamics`, bit for bit
-    (each extra term adds an exact zero). Inlined into the step's RK4: called, its four stages cost a call
-    each and recomputed the sines and cosines of q that the step's first stage shares with the controller
-    (700 of the two-link step's 5 500 instructions, docs/benchmarks.md, "The two-link's step").
+    (each extra term adds an exact zero).
     """
     M11, M12, M22 = _mass(l1, l2, m1, m2, q2)
     M11, M22 = M11 + armature, M22 + armature

@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from smrac._jit import inline_kernel, kernel, type_switch
+from smrac._jit import inline_kernel, kernel
 from smrac.arm import FRICTION_SPEED, _fk, _jacobian, _plant_forward_dynamics
 from smrac.brake import filter_acceleration, stopping_point
 from smrac.controller import chain_control_work, chain_gains, chain_null_speed, chain_torque, control_torque
@@ -260,20 +260,11 @@ def chain_workspace(m: Model) -> tuple:
     allocates nothing. In order: p (3,), R (3, 3), J (6, n), J̇q̇ (6,), M (n, n), h (n,) of the controller's
     terms; the per-joint scratch of chain_terms and chain_aba (n, ABA_COLUMNS); the plant's RK4 stages
     (9, n); the controller's scratch (:func:`smrac.controller.chain_control_work`); τ and the applied τ
-    (2, n); the measured and the true force (2, 3); the Gram matrix of :func:`_singular` (n_a, n_a); and,
-    last, x_r after the step (3, 3), which the two-link's step reads too (:func:`two_link_workspace`)."""
+    (2, n); the measured and the true force (2, 3); and the Gram matrix of :func:`_singular` (n_a, n_a)."""
     n = m.n_joints
     return (np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n),
             np.empty((n, max(ABA_COLUMNS, TERMS_COLUMNS))), np.empty((9, n)), chain_control_work(m, n),
-            np.empty((2, n)), np.empty((2, 3)), np.empty((m.n_axes, m.n_axes)), np.empty((3, 3)))
-
-
-@inline_kernel
-def two_link_workspace() -> tuple:
-    """The two-link step's one work array, x_r after the step (3, 3): what :func:`chain_workspace` ends with.
-    Passing a chain's twelve arrays instead cost the two-link a twelfth of its step (their fields copied
-    at every call)."""
-    return (np.empty((3, 3)),)
+            np.empty((2, n)), np.empty((2, 3)), np.empty((m.n_axes, m.n_axes)))
 
 
 @inline_kernel
@@ -299,15 +290,11 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     ``arm``: None for the two-link closed form (numba compiles that case as its own step), else the
     chain's arrays (:data:`smrac.model.Arm`). ``hand_x, hand_y, hand_z`` [m]: the hand point coupled by
     the spring, NaN for none (``hand_z`` is read with 3 axes only). ``s`` and ``out`` may not alias.
-    ``ws``: the work arrays, overwritten: a chain's (:func:`chain_workspace`), or for the two-link
-    :func:`two_link_workspace`'s (or a chain's: it reads the last); None: allocated in the step.
+    ``ws``: a chain's work arrays (:func:`chain_workspace`), overwritten; None: allocated in the step.
     Status: OK, NO_REGION, NOT_FINITE, SINGULAR, LEFT_RANGE, OVER_LIMIT or NULL_SPEED.
     """
     n = len(m.A_m)
-    if arm is None:  # the two-link's sizes (its Model's) as constants: LLVM unrolls its axes, folds its offsets
-        nj, na = 2, 2
-    else:
-        nj, na = m.n_joints, m.n_axes
+    nj, na = m.n_joints, m.n_axes
     qd0, act0, sense0, _, n_fixed = state_offsets(nj, na)
     (c_f, _, c_xr, c_ee, c_q, c_tau, c_hand, c_tau_applied, c_lyap, c_filter,
      c_fm) = log_offsets(nj, na)
@@ -324,7 +311,7 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
         ctrl, plant, gravity = arm
         q, qd = s[Q0:Q0 + nj], s[qd0:qd0 + nj]
         w = chain_workspace(m) if ws is None else ws
-        p, R, J, jdqd, M, h, W, V, cw, taus, forces, G, _ = w  # and x_r's, read below
+        p, R, J, jdqd, M, h, W, V, cw, taus, forces, G = w
         chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, h, W)
         if _singular(J, na, G):
             return SINGULAR
@@ -343,9 +330,7 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     for k in range(n_fixed, out.shape[0]):
         out[k] = s[k]  # gains of inactive models stay as they are
     # 2. the admittance, per axis, region held over the step
-    # per axis: position, velocity, acceleration of x_r after the step (the last work array: an allocation
-    # per step was 4 % of the two-link's)
-    xr_next = np.empty((3, 3)) if ws is None else ws[-1]
+    xr_next = np.empty((3, 3))  # per axis: position, velocity, acceleration of x_r after the step
     for a in range(na):
         r = fmx if a == 0 else (fmy if a == 1 else fmz)
         x_d = m.xd_x if a == 0 else (m.xd_y if a == 1 else m.xd_z)
@@ -451,12 +436,6 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     return OK
 
 
-#: :func:`step`'s own function, inlined where it is called (the two-link's loop, :func:`_two_link_steps`): one
-#: body, two ways to compile it. The kernel compiles it directly, as a chain's first compile needs: behind a
-#: wrapper that inlined it, that compile took half as long again.
-_step = inline_kernel(step.py_func)  # type: ignore[attr-defined]
-
-
 @kernel
 def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[np.float64],
              log: NDArray[np.float64], arm: Arm = None) -> tuple[int, int]:
@@ -465,52 +444,9 @@ def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[
     ``hands``: (n, n_axes) hand points [m] (NaN: no hand) or (1, n_axes) for one point held
     throughout (2 columns are enough for 2 axes); ``log``: (n, len(LOG_COLUMNS)); ``arm``: a chain's
     arrays, None for the two-link arm. Returns (steps done, status); on a failure ``state`` is left at
-    the last good state. The work arrays are allocated once here, not per step.
-
-    The two-link's step is inlined into the loop (:func:`_steps`): called, it copied the whole Model (about
-    150 numbers) at every step and kept LLVM from hoisting its checks out of the loop, 800 of its step's
-    5 400 instructions (docs/benchmarks.md, "The two-link's step"). A chain's loop calls the :func:`step`
-    kernel: its step is large, and inlined its first compile took half as long again.
+    the last good state. A chain's work arrays are allocated once here, not per step (for the two-link
+    arm too, unused: one call of :func:`step`, where a branch on ``arm`` here had numba compile two).
     """
-    return _steps(m, table, arm, state, hands, log)
-
-
-def _steps(m: Model, table: Table, arm: Arm, state: NDArray[np.float64], hands: NDArray[np.float64],
-           log: NDArray[np.float64]) -> tuple[int, int]:
-    """:func:`simulate`'s loop, chosen by the arm's type when numba compiles it (:func:`_choose_steps`)."""
-    raise NotImplementedError("compiled code only")
-
-
-@type_switch(_steps)
-def _choose_steps(m: Model, table: Table, arm: Arm, state: NDArray[np.float64], hands: NDArray[np.float64],
-                  log: NDArray[np.float64]) -> object:
-    """The two-link's loop (``arm`` None: the step inlined) or a chain's (the step called). numba calls it
-    with the arguments' numba types; its annotations are the loops', as numba requires."""
-    import numba
-
-    return _two_link_steps if isinstance(arm, (numba.types.NoneType, numba.types.Omitted)) else _chain_steps
-
-
-def _two_link_steps(m: Model, table: Table, arm: Arm, state: NDArray[np.float64], hands: NDArray[np.float64],
-                    log: NDArray[np.float64]) -> tuple[int, int]:
-    """:func:`simulate`'s loop for the two-link: its one work array, the step inlined."""
-    n = log.shape[0]
-    buf = np.empty_like(state)
-    ws = two_link_workspace()
-    held = hands.shape[0] == 1
-    for k in range(n):
-        h = 0 if held else k
-        status = _step(m, table, arm, state, hands[h, 0], hands[h, 1], math.nan, buf, log[k], ws)
-        if status != OK:
-            return k, status
-        for i in range(buf.shape[0]):  # not state[:] = buf: its shape check's message compiled for seconds
-            state[i] = buf[i]
-    return n, OK
-
-
-def _chain_steps(m: Model, table: Table, arm: Arm, state: NDArray[np.float64], hands: NDArray[np.float64],
-                 log: NDArray[np.float64]) -> tuple[int, int]:
-    """:func:`simulate`'s loop for a chain: its work arrays, the :func:`step` kernel called."""
     n = log.shape[0]
     buf = np.empty_like(state)
     ws = chain_workspace(m)
@@ -522,6 +458,6 @@ def _chain_steps(m: Model, table: Table, arm: Arm, state: NDArray[np.float64], h
                       buf, log[k], ws)
         if status != OK:
             return k, status
-        for i in range(buf.shape[0]):
+        for i in range(buf.shape[0]):  # not state[:] = buf: its shape check's message compiled for seconds
             state[i] = buf[i]
     return n, OK
