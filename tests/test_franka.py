@@ -200,9 +200,11 @@ def test_the_observer_on_franka_sim_reads_no_push_while_the_arm_holds_still(fran
 
 #: [N] the push on the sim's end-effector (x, y, z), from the start of torque control for 2.5 s of the sim's clock.
 _SIM_PUSH = (2.0, 0.0, -1.5)
-#: [N] F̂ against the push on the plateau: measured up to 0.09 N of the 2.5 N (one run, load 4), while the arm gives
-#: way at 3–5 cm/s; the sim's rotor inertia, which the model lacks, reads as a force while the arm accelerates.
-_PUSH_FORCE = 0.15
+#: [N] F̂ against the push on the plateau, a fifth of it: measured up to 0.09 N of the 2.5 N alone (load 4), 0.27 N
+#: beside the whole suite. The sim's rotor inertia, which the model lacks, reads as a force while the arm
+#: accelerates, and under load franka-sim's clock takes two physics steps between more of its states
+#: (docs/franka.md), which the observer reads as torque.
+_PUSH_FORCE = 0.5
 
 
 @pytest.mark.slow
