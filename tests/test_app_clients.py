@@ -272,8 +272,10 @@ def test_a_release_is_not_held_up_by_a_burst_of_slow_rebuilds() -> None:
         poll(lambda: dash.controls.changes.idle(0.0) and dash.controls.accepted["phi"] > 0.0489, 120.0)
         poll(lambda: dash.loop.snapshot().config.phi == dash.controls.accepted["phi"], TIMEOUT)
         assert dash.loop.snapshot().config.phi == pytest.approx(0.01 + 0.001 * (burst - 1))
-        # every value went through the one worker, and most of them were skipped for a newer one
-        assert dash.controls.changes.applied < burst / 2
+        # every value went through the one worker, and values were skipped for a newer one: alone 4-8 of the 40
+        # are applied (beside two CPU burners, 4), but 24 beside the whole suite, where the sends come slower than
+        # the rebuilds; what the release needs is that the burst coalesces at all, and that it is not waited on
+        assert dash.controls.changes.applied < burst
         assert dash.controls.changes.errors == 0
         # the same with a disconnect in place of the release
         client.drag_start()
