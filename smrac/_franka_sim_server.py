@@ -12,6 +12,7 @@ franka_sim. It changes three things of franka-sim's and nothing else of its prot
   ``--damping`` and Coulomb friction ``--friction``, and a payload, a point mass ``--payload`` kg at
   ``--payload-com`` (m, in the end-effector's frame) on the end-effector, whose weight nothing compensates
   (a tool not declared to the robot).
+- **Where it starts:** ``--initial-q`` (seven angles; franka-sim's own otherwise), held by its idle hold.
 - **A human force** ``--force-from FILE.csv`` (t, f_x, f_y[, f_z] [s, N], each row held until the next, zero
   after the last) pushes the end-effector's origin, base frame, through MuJoCo's ``xfrc_applied``. The file is
   read at each start of torque control (so the push can change between two runs of a client), its clock starts
@@ -151,6 +152,8 @@ def serve(args: argparse.Namespace) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     logging.getLogger("numba").setLevel(logging.WARNING)
     push = Push(args.force_from, args.ee_frame) if args.force_from else None
+    if args.initial_q is not None:  # where the arm starts: franka-sim's ARM_INITIAL_Q, set in place before it is read
+        mujoco_franka_sim.ARM_INITIAL_Q[:] = args.initial_q
     sim_class = mujoco_franka_sim.MujocoFrankaSim
     initialize, apply_control = sim_class.initialize_simulation, sim_class._apply_control
 
@@ -194,6 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--payload", type=float, default=0.0)
     p.add_argument("--payload-com", type=float, nargs=3, default=[0.0, 0.0, 0.0])
     p.add_argument("--force-from")
+    p.add_argument("--initial-q", type=float, nargs=7, default=None, help="the joint angles it starts at [rad]")
     return p
 
 

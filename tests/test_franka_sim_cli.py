@@ -18,6 +18,7 @@ from smrac.cli import main
     (["--payload-com", "0", "inf", "0"], "payload_com = (0.0, inf, 0.0): must be finite [m]"),
     (["--arm", "three_link"], "has 3 joints up to ee_link: a Franka arm has 7"),
     (["--urdf", "urdf/two_link.urdf"], "ee_frame = None: a --urdf arm needs --ee-frame, its end-effector link"),
+    (["--urdf", "urdf/two_link.urdf", "--ee-frame", "ee_link"], "start_at = 'home': a --urdf arm has no catalogued"),
     (["--python", "/nonexistent/python"], "python = '/nonexistent/python': cannot run it (No such file or directory)"),
     (["--python", "/bin/false"], "python = '/bin/false': cannot import franka_sim and mujoco"),
 ])

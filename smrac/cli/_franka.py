@@ -126,7 +126,10 @@ class _StopRequest:
 def _move_home(franka: Any, robot: Any, home: NDArray[np.float64], stop: _StopRequest, seconds: float = 4.0,
                settle: float = 3.0) -> None:
     """A cosine ramp in joint space from where the robot stands to ``home``, by its joint position control, then
-    ``home`` held until the arm is at rest (|q̇| < 1e-3 rad/s) or ``settle`` s more have passed."""
+    ``home`` held until the arm is at rest (|q̇| < 1e-3 rad/s) or ``settle`` s more have passed. An arm already
+    within 1e-3 rad of ``home`` is not moved (no motion is started)."""
+    if float(np.abs(np.asarray(robot.read_once().q) - home).max()) < 1e-3:
+        return
     control = robot.start_joint_position_control(franka.ControllerMode.JointImpedance)
     state, duration = control.readOnce()
     start, elapsed = np.asarray(state.q, dtype=np.float64), 0.0
@@ -206,9 +209,13 @@ def cmd_franka(args: argparse.Namespace) -> int:
 
             home = resolve_arm("panda").home
             assert home is not None
-            _move_home(franka, robot, np.asarray(home, dtype=np.float64), stop)
+            try:
+                _move_home(franka, robot, np.asarray(home, dtype=np.float64), stop)
+            except Exception as exc:  # a reflex (20 lost cycles of a loaded machine), a lost connection: one line
+                print(f"smrac franka: stopped during the move home: {_one_line(exc)}", file=sys.stderr)
+                return EXIT_STOPPED
         q, speed = _at_rest(robot)
-        for _ in range(60 if args.move_home else 0):  # after the move, up to 3 s for the arm to settle
+        for _ in range(60 if args.move_home else 20):  # up to 3 s for the arm to settle after the move, else 1 s
             if speed <= args.rest_speed:
                 break
             q, speed = _at_rest(robot)

@@ -10,6 +10,9 @@ limits enforced, until Ctrl-C. ``smrac franka --robot 127.0.0.1 --ignore-realtim
 - ``--mass-scale``, ``--damping``, ``--friction``, ``--payload`` (with ``--payload-com``) make the robot differ
   from the controller's model: heavier links (their weight compensated by the robot, as a Franka's own model
   does), joint damping and Coulomb friction, and a tool whose weight nothing compensates.
+- ``--start-at home`` (the default): the arm starts at the catalogued ready posture, so that ``smrac franka``
+  needs no ``--move-home`` (a 1 kHz joint-position loop in Python, which a loaded machine can make miss the 20
+  cycles after which the robot aborts); ``--start-at sim``: franka-sim's own start.
 - ``--armature`` [kg m²]: the rotor inertia of each joint (0.1, MuJoCo Menagerie's Panda's; franka-sim's idle
   hold is unstable on the bare links).
 
@@ -52,6 +55,9 @@ def add_franka_sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--damping", type=float, default=0.0, help="viscous damping of each joint [N·m·s/rad] (0)")
     p.add_argument("--friction", type=float, default=0.0, help="Coulomb friction of each joint [N·m] (0)")
     p.add_argument("--armature", type=float, default=0.1, help="rotor inertia of each joint [kg·m²] (0.1)")
+    p.add_argument("--start-at", choices=("home", "sim"), default="home",
+                   help="where the arm starts: the catalogued arm's ready posture (home, the default) or "
+                        "franka-sim's own (sim), from which smrac franka needs --move-home")
     p.add_argument("--python", help="franka-sim's interpreter (default: $FRANKA_SIM_PYTHON, or this one)")
 
 
@@ -86,20 +92,24 @@ def server_arguments(args: argparse.Namespace) -> list[str]:
             raise ConfigError(name, value, "must be a finite number > 0" if low == 0.0 else "must be finite, >= 0")
     if not all(math.isfinite(v) for v in args.payload_com):
         raise ConfigError("payload_com", tuple(args.payload_com), "must be finite [m]")
+    home = None
     if args.urdf:
         if not args.ee_frame:
             raise ConfigError("ee_frame", None, "a --urdf arm needs --ee-frame, its end-effector link")
         urdf, ee = pathlib.Path(args.urdf), args.ee_frame
+        if args.start_at == "home":
+            raise ConfigError("start_at", "home", "a --urdf arm has no catalogued ready posture: give --start-at sim")
     else:
         source = resolve_arm(args.arm)
-        urdf, ee = source.urdf, source.ee_frame
+        urdf, ee, home = source.urdf, source.ee_frame, source.home
     chain = load_chain(urdf, ee)
     if chain.n != 7:
         raise ConfigError("arm", str(urdf), f"has {chain.n} joints up to {ee}: a Franka arm has 7")
     return ["--urdf", str(urdf), "--ee-frame", ee, "--joints", *chain.joint_names,
                "--port", str(FCI_PORT), "--armature", repr(args.armature), "--mass-scale", repr(args.mass_scale),
                "--damping", repr(args.damping), "--friction", repr(args.friction), "--payload", repr(args.payload),
-               "--payload-com", *(repr(float(v)) for v in args.payload_com)]
+               "--payload-com", *(repr(float(v)) for v in args.payload_com),
+               *(["--initial-q", *(repr(float(v)) for v in home)] if args.start_at == "home" and home else [])]
 
 
 def cmd_franka_sim(args: argparse.Namespace) -> int:
