@@ -13,9 +13,14 @@ import argparse
 import json
 import math
 import sys
+from typing import TYPE_CHECKING
 
 from smrac.cli._flags import add_config_arguments, config_from_args
 from smrac.cli._output import finite_json
+
+if TYPE_CHECKING:
+    from smrac.config import SimConfig
+    from smrac.identify import PayloadEstimate
 
 __all__ = ["add_identify_arguments", "cmd_identify"]
 
@@ -56,11 +61,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-def _flags(est: object, config: object) -> str:
+def _flags(est: PayloadEstimate, config: SimConfig) -> str:
     """The tool flags of a model that carries the estimate, added to the tool the model already had."""
-    m0 = float(config.tool_mass)  # type: ignore[attr-defined]
-    c0 = [float(v) for v in config.tool_com] + [0.0] * (3 - len(config.tool_com))  # type: ignore[attr-defined]
-    m, c = est.mass, est.com  # type: ignore[attr-defined]
+    m0 = float(config.tool_mass)
+    c0 = [float(v) for v in config.tool_com] + [0.0] * (3 - len(config.tool_com))
+    m, c = est.mass, est.com
     total = m0 + m
     com = [(m0 * a + m * b) / total if total != 0.0 else 0.0 for a, b in zip(c0, c, strict=True)]
     return f"--tool-mass {total:.4g} --tool-com " + " ".join(f"{v:.4g}" for v in com)
