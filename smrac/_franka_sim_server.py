@@ -3,7 +3,7 @@ the controller's model: ``smrac franka-sim`` runs this file with franka-sim's ow
 
 franka-sim (1.1.7) pins numpy 1.26.4 and mujoco < 3.3, which this project's mujoco >= 4.1 excludes, so this file
 runs in an interpreter of its own and imports nothing of smrac: only the standard library, numpy, mujoco and
-franka_sim. It changes three things of franka-sim's and nothing else of its protocol, its limits or its clock:
+franka_sim. It changes four things of franka-sim's and nothing else of its protocol or its limits:
 
 - **The arm** is the URDF's (its MJCF made here: visuals and collisions dropped, joints other than
   ``--joints`` welded, a rotor inertia ``--armature`` on each joint), bodies named as in the URDF.
@@ -13,6 +13,12 @@ franka_sim. It changes three things of franka-sim's and nothing else of its prot
   ``--payload-com`` (m, in the end-effector's frame) on the end-effector, whose weight nothing compensates
   (a tool not declared to the robot).
 - **Where it starts:** ``--initial-q`` (seven angles; franka-sim's own otherwise), held by its idle hold.
+- **Its clock** (``--clock lockstep``, the default): the physics takes one 1 ms step per state published, just
+  before the state goes out (after franka-sim's own account of the cycle, which may extrapolate a missed one),
+  so that a state's ``message_id`` is its physics' time, as on a robot. franka-sim's own (``--clock wall``) paces
+  the physics to the wall clock in a thread of its own; on a loaded machine its states then go out slower than
+  its physics, and two or more steps pass between states that libfranka reports 1 ms apart. With lockstep the
+  sim runs slower than real time where the machine cannot keep up, and no client is told a wrong duration.
 - **A human force** ``--force-from FILE.csv`` (t, f_x, f_y[, f_z] [s, N], each row held until the next, zero
   after the last) pushes the end-effector's origin, base frame, through MuJoCo's ``xfrc_applied``. The file is
   read at each start of torque control (so the push can change between two runs of a client), its clock starts
@@ -30,7 +36,9 @@ import csv
 import os
 import sys
 import tempfile
+import time
 import xml.etree.ElementTree as ET
+from typing import Any
 
 import numpy as np
 
@@ -128,6 +136,26 @@ class Push:
             data.xfrc_applied[self.body, 3:] = np.cross(data.xpos[self.body] - data.xipos[self.body], force)
 
 
+def _lockstep(sim_class: Any, server_class: Any) -> None:
+    """The physics stepped once per published state, on the thread that publishes it (the module docstring)."""
+    account = server_class._account_for_communication_cycle
+
+    def run_simulation(self: object) -> None:  # the main thread only waits; mjData stays with one thread
+        while self.running:  # type: ignore[attr-defined]
+            time.sleep(0.05)
+
+    def _account_for_communication_cycle(self: object) -> None:
+        account(self)  # the cycle closed: a missed command's extrapolation is already at the physics
+        sim = self.physics_sim  # type: ignore[attr-defined]
+        sim.step(1)
+        owned = self._server_owned_state_fields  # type: ignore[attr-defined]
+        self.robot_state.state.update({k: v for k, v in sim.get_robot_state().items()  # type: ignore[attr-defined]
+                                       if k not in owned})
+
+    sim_class.run_simulation = run_simulation
+    server_class._account_for_communication_cycle = _account_for_communication_cycle
+
+
 def _interrupted(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
@@ -172,6 +200,8 @@ def serve(args: argparse.Namespace) -> None:
 
     sim_class.initialize_simulation = initialize_simulation
     sim_class._apply_control = _apply_control
+    if args.clock == "lockstep":
+        _lockstep(sim_class, FrankaSimServer)
     print(f"smrac franka-sim: {args.urdf} on {HOST}:{args.port}" + (f", pushed by {args.force_from}" if push else ""),
           flush=True)
     server = FrankaSimServer(host=HOST, port=args.port, enable_vis=False, enable_gripper=False, physics="mujoco",
@@ -197,6 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--payload", type=float, default=0.0)
     p.add_argument("--payload-com", type=float, nargs=3, default=[0.0, 0.0, 0.0])
     p.add_argument("--force-from")
+    p.add_argument("--clock", choices=("lockstep", "wall"), default="lockstep")
     p.add_argument("--initial-q", type=float, nargs=7, default=None, help="the joint angles it starts at [rad]")
     return p
 

@@ -15,6 +15,9 @@ limits enforced, until Ctrl-C. ``smrac franka --robot 127.0.0.1 --ignore-realtim
   cycles after which the robot aborts); ``--start-at sim``: franka-sim's own start.
 - ``--armature`` [kg m²]: the rotor inertia of each joint (0.1, MuJoCo Menagerie's Panda's; franka-sim's idle
   hold is unstable on the bare links).
+- ``--clock lockstep`` (the default): one physics step per state sent, so a state's time is its physics', as on
+  a robot; ``--clock wall``: franka-sim's own, physics paced to the wall clock in a thread of its own, which a
+  loaded machine makes take two steps or more between states reported 1 ms apart (docs/franka.md).
 
 franka-sim pins numpy 1.26.4 and mujoco < 3.3 (this project needs mujoco >= 4.1): it runs in an interpreter of
 its own, ``--python`` or ``$FRANKA_SIM_PYTHON`` (a venv with ``pip install franka-sim==1.1.7``), or this one if
@@ -58,6 +61,9 @@ def add_franka_sim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start-at", choices=("home", "sim"), default="home",
                    help="where the arm starts: the catalogued arm's ready posture (home, the default) or "
                         "franka-sim's own (sim), from which smrac franka needs --move-home")
+    p.add_argument("--clock", choices=("lockstep", "wall"), default="lockstep",
+                   help="one physics step per state sent (lockstep, the default: a state's time is its physics', as "
+                        "on a robot) or franka-sim's own physics paced to the wall clock (wall)")
     p.add_argument("--python", help="franka-sim's interpreter (default: $FRANKA_SIM_PYTHON, or this one)")
 
 
@@ -108,7 +114,7 @@ def server_arguments(args: argparse.Namespace) -> list[str]:
     return ["--urdf", str(urdf), "--ee-frame", ee, "--joints", *chain.joint_names,
                "--port", str(FCI_PORT), "--armature", repr(args.armature), "--mass-scale", repr(args.mass_scale),
                "--damping", repr(args.damping), "--friction", repr(args.friction), "--payload", repr(args.payload),
-               "--payload-com", *(repr(float(v)) for v in args.payload_com),
+               "--payload-com", *(repr(float(v)) for v in args.payload_com), "--clock", args.clock,
                *(["--initial-q", *(repr(float(v)) for v in home)] if args.start_at == "home" and home else [])]
 
 
