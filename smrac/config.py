@@ -143,6 +143,8 @@ class SimConfig:
                                    "and the plant alike (smrac identify measures it; a chain)", "kg")
     tool_com: tuple[float, ...] = _param((0.0, 0.0, 0.0), "the tool's centre of mass in the end-effector frame "
                                          "(x y z)", "m", nargs="+")
+    rotor_inertia: float = _param(0.0, "each joint's rotor inertia, known: in the controller's model and the plant "
+                                       "alike (a chain; armature: the part the model lacks)", "kg·m²")
     payload: float = _param(0.0, "an unknown point mass at the end-effector (plant only)", "kg")
     payload_com: tuple[float, ...] = _param((0.0, 0.0, 0.0), "the payload's centre of mass in the end-effector "
                                             "frame (x y, or x y z; plant only)", "m", nargs="+")
@@ -189,7 +191,8 @@ class SimConfig:
         _arm_defaults(self)
         _finite(self, "kp", "kd", "dt", "duration", "gamma1", "gamma2", "limit", "phi",
                 "velocity_gain", "force_amplitude", "force_omega", "step_time", "spring_k",
-                "spring_d", "f_max", "elbow", "brake_decel", "inner_margin", "payload", "tool_mass", "plant_mass_scale",
+                "spring_d", "f_max", "elbow", "brake_decel", "inner_margin", "payload", "tool_mass", "rotor_inertia",
+                "plant_mass_scale",
                 "joint_damping", "joint_friction", "armature", "sensor_noise", "sensor_cutoff", "sensor_deadband",
                 "sensor_seed", "payload_max", "payload_com_max", "mass_tolerance", "sensor_error", "accel_limit",
                 "speed_limit",
@@ -334,8 +337,8 @@ def _check_plant(cfg: SimConfig) -> None:
     """The plant, actuator, sensor and declared-uncertainty fields (each a ConfigError naming it)."""
     if cfg.plant not in ("smrac", "mujoco"):
         raise ConfigError("plant", cfg.plant, "must be 'smrac' or 'mujoco'")
-    for name in ("payload", "tool_mass", "joint_damping", "joint_friction", "armature", "sensor_noise", "sensor_cutoff",
-                 "sensor_deadband", "payload_max", "sensor_error"):
+    for name in ("payload", "tool_mass", "rotor_inertia", "joint_damping", "joint_friction", "armature",
+                 "sensor_noise", "sensor_cutoff", "sensor_deadband", "payload_max", "sensor_error"):
         if getattr(cfg, name) < 0.0:
             raise ConfigError(name, getattr(cfg, name), "must be >= 0")
     if not cfg.plant_mass_scale > 0.0:

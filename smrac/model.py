@@ -58,10 +58,10 @@ Table = tuple[NDArray[np.float64], NDArray[np.float64]]
 NO_TABLE: Table = (np.zeros(0), np.zeros((0, 2)))
 
 #: A chain's arrays as the compiled step reads them (smrac.robot.chain.Chain.arrays):
-#: (jtype, axis, origin_R, origin_p, mass, com, inertia, ee_R, ee_p).
+#: (jtype, axis, origin_R, origin_p, mass, com, inertia, ee_R, ee_p, rotor).
 ChainArrays = tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
                     NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64],
-                    NDArray[np.float64]]
+                    NDArray[np.float64], NDArray[np.float64]]
 #: What the step needs of a chain beside the Model: (the controller's model, the plant, gravity (3,) [m/s²]).
 #: None for the two-link closed form, which numba compiles as its own, unchanged step.
 Arm = tuple[ChainArrays, ChainArrays, NDArray[np.float64]] | None

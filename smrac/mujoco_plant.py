@@ -97,7 +97,7 @@ def _two_link_model(mujoco: Any, system: System) -> tuple[Any, str, list[str]]:
     spec.option.gravity = (0.0, -float(m.g), 0.0)  # the paper's vertical plane: g along −y
     assert system.arm is not None, "build() runs MuJoCo for the two-link arm only"
     names = list(system.arm.joint_names)
-    _joints_and_motors(mujoco, spec, names, system)
+    _joints_and_motors(mujoco, spec, names, system, np.zeros(len(names)))
     scale = float(cfg.plant_mass_scale)
     for body in spec.bodies:
         if body.mass > 0.0:
@@ -141,7 +141,7 @@ def _chain_model(mujoco: Any, system: System) -> tuple[Any, str, list[str]]:
             spec.delete(joint)
     for equality in list(spec.equalities):
         spec.delete(equality)
-    _joints_and_motors(mujoco, spec, names, system)
+    _joints_and_motors(mujoco, spec, names, system, chain.rotor)
     if float(cfg.tool_mass) > 0.0:  # the known tool, a point mass in the ee frame: part of the arm, scaled with it
         tool = [float(v) for v in cfg.tool_com] + [0.0] * (3 - len(cfg.tool_com))
         spec.body(chain.ee_frame).add_body(name="tool", pos=tool, ipos=[0.0, 0.0, 0.0], mass=float(cfg.tool_mass),
@@ -175,14 +175,15 @@ def _offset(cfg: SimConfig) -> list[float]:
     return offset + [0.0] * (3 - len(offset))
 
 
-def _joints_and_motors(mujoco: Any, spec: Any, names: list[str], system: System) -> None:
-    """The plant's armature, damping and friction on each of ``names``, no joint stops, and a motor on each
-    whose ctrlrange is the torque limit (none where it is inf)."""
+def _joints_and_motors(mujoco: Any, spec: Any, names: list[str], system: System, rotor: Any) -> None:
+    """The plant's armature (the chain's known ``rotor`` inertias plus the unknown ``armature``), damping and
+    friction on each of ``names``, no joint stops, and a motor on each whose ctrlrange is the torque limit (none
+    where it is inf)."""
     m = system.model
     joints = {j.name: j for j in spec.joints}
-    for name, limit in zip(names, m.joint_limits, strict=True):
+    for name, limit, known in zip(names, m.joint_limits, rotor, strict=True):
         joint = joints[name]
-        joint.armature = float(m.armature)
+        joint.armature = float(m.armature) + float(known)
         joint.damping = np.array([float(m.damping), 0.0, 0.0])  # linear damping only
         joint.frictionloss = float(m.friction)
         joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE  # the model has no joint stops either

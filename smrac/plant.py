@@ -47,9 +47,10 @@ def fields(config: SimConfig, arm: ArmGeometry | None, limits: tuple[float, ...]
         limits = torque_limits(config, arm.effort if arm is not None else ())
     if arm is not None:
         _point_payload_only(config)
-        if config.tool_mass > 0.0:
-            raise ConfigError("tool_mass", config.tool_mass, "the built-in two-link's closed forms carry no tool: "
-                                                             f"give it on a chain {_CHAINS}")
+        for name in ("tool_mass", "rotor_inertia"):
+            if getattr(config, name) > 0.0:
+                raise ConfigError(name, getattr(config, name), "the built-in two-link's closed forms carry no "
+                                                               f"{name.split('_')[0]}: give it on a chain {_CHAINS}")
     return {
         "pm1": arm.m1 * scale if arm is not None else math.nan,
         "pm2": arm.m2 * scale + float(config.payload) if arm is not None else math.nan,

@@ -30,10 +30,10 @@ FILTER_ASSUMPTIONS = (
     "per axis; both caps always meet the braking filter's interval (eq. T1)",
     "the human force is |F| ≤ F_max and held over each step; the controller measures F_meas with "
     "|F_meas − F| ≤ sensor_error and saturates it at F_max",
-    "the plant is the arm's URDF with every link's mass (on a chain, and inertia) scaled by one common factor "
-    "within 1 ± mass_tolerance, a payload of at most payload_max kg with its centre of mass within "
-    "payload_com_max m of the end-effector, and rotor inertia, viscous damping and Coulomb friction each between 0 "
-    "and the configured value",
+    "the plant is the arm's URDF (with the known tool and rotor_inertia) with every link's mass (on a chain, and "
+    "inertia) scaled by one common factor within 1 ± mass_tolerance, a payload of at most payload_max kg with its "
+    "centre of mass within payload_com_max m of the end-effector, and an unknown rotor inertia (armature), "
+    "viscous damping and Coulomb friction each between 0 and the configured value",
     "every step starts from the state the loop left (the run starts at rest at x_d): a live change of a "
     "setting restarts the argument",
     "the plant's one-step residual ρ̄ is bounded by seeded sampling of the envelope (eq. T5), times "

@@ -301,8 +301,11 @@ def _chain_cached(path: str, ee_frame: str | None) -> Chain:
 
 
 def with_tool(chain: Chain, config: SimConfig) -> Chain:
-    """The chain with the known tool (``tool_mass`` at ``tool_com`` in the end-effector frame) lumped into its
-    last body: the controller's model, the plant and the certificate all carry it."""
+    """The chain with what is known beyond its URDF: the tool (``tool_mass`` at ``tool_com`` in the end-effector
+    frame) lumped into its last body, and each joint's ``rotor_inertia``. The controller's model, the plant and
+    the certificate all carry them."""
+    if float(config.rotor_inertia) > 0.0:
+        chain = dataclasses.replace(chain, rotor=np.full(chain.n, float(config.rotor_inertia)))
     if not float(config.tool_mass) > 0.0:
         return chain
     mass, com, inertia = lump_point_mass(chain, chain.mass, chain.com, chain.inertia, float(config.tool_mass),

@@ -120,6 +120,8 @@ def test_a_tool_and_a_payload_are_lumped_by_one_rule() -> None:
 @pytest.mark.parametrize(("argv", "line"), [
     (["run", "--tool-mass", "0.5"], "tool_mass = 0.5: the built-in two-link's closed forms carry no tool"),
     (["run", "--arm", "panda", "--tool-mass", "-1"], "tool_mass = -1.0: must be >= 0"),
+    (["run", "--rotor-inertia", "0.1"], "rotor_inertia = 0.1: the built-in two-link's closed forms carry no rotor"),
+    (["run", "--arm", "panda", "--rotor-inertia", "-0.1"], "rotor_inertia = -0.1: must be >= 0"),
     (["run", "--arm", "panda", "--tool-mass", "1", "--tool-com", "0", "0", "3"],
      "tool_com = (0.0, 0.0, 3.0): lies 3 m from the end-effector"),
     (["identify", "--from", "nope.csv", "--arm", "panda"], "from = 'nope.csv': cannot be read as a run's CSV"),

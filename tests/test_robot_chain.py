@@ -79,8 +79,10 @@ def test_arrays_are_the_kernels_tuple_contiguous_and_read_only() -> None:
     chain = load_chain(DATA / "twisted_chain.urdf", "tool")
     arrays = chain.arrays
     assert all(a is b for a, b in zip(arrays, (chain.jtype, chain.axis, chain.origin_R, chain.origin_p, chain.mass,
-                                            chain.com, chain.inertia, chain.ee_R, chain.ee_p), strict=True))
-    shapes = [(4,), (4, 3), (4, 3, 3), (4, 3), (4,), (4, 3), (4, 3, 3), (3, 3), (3,)]
+                                            chain.com, chain.inertia, chain.ee_R, chain.ee_p, chain.rotor),
+                                      strict=True))
+    shapes = [(4,), (4, 3), (4, 3, 3), (4, 3), (4,), (4, 3), (4, 3, 3), (3, 3), (3,), (4,)]
+    assert not np.any(chain.rotor)  # a URDF has no rotor inertia: rotor_inertia declares it
     assert [a.shape for a in arrays] == shapes
     assert arrays[0].dtype == np.int64 and all(a.dtype == np.float64 for a in arrays[1:])
     assert all(a.flags.c_contiguous and not a.flags.writeable for a in arrays)

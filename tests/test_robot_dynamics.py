@@ -240,6 +240,28 @@ def test_articulated_body_algorithm_matches_pinocchio_aba(oracles: Oracles, arma
         model.armature = np.zeros(model.nv)
 
 
+def test_the_chains_own_rotor_inertia_matches_pinocchios_armature(oracles: Oracles) -> None:
+    """A chain's rotor inertias (``Chain.rotor``, one per joint, here all different) are pinocchio's
+    model.armature: on M (crba), and on the ABA's q̈ with a plant's unknown armature added on top."""
+    model, data, base = oracles.pin_model, oracles.pin_data, oracles.chain
+    rotor = np.linspace(0.05, 0.3, base.n)
+    chain = dataclasses.replace(base, rotor=rotor)
+    try:
+        for q, qd, tau, f, g in _states(chain, seed=11):
+            qp = _pin_q(model, q)
+            model.armature = rotor.copy()
+            M = pin.crba(model, data, qp)  # its upper triangle
+            _close(_ours(chain, q, qd, g)["M"], np.triu(M) + np.triu(M, 1).T)
+            model.armature = rotor + 0.125
+            model.gravity = pin.Motion(g, np.zeros(3))
+            J = pin.computeFrameJacobian(model, data, qp, oracles.frame, pin.LOCAL_WORLD_ALIGNED)
+            qdd = np.empty(chain.n)
+            chain_aba(chain.arrays, q, qd, tau, g, f, 0.125, qdd)
+            _close(qdd, pin.aba(model, data, qp, qd, tau + J[:3].T @ f))
+    finally:
+        model.armature = np.zeros(model.nv)
+
+
 def test_articulated_body_algorithm_is_the_mass_matrix_solve_on_the_plants_arrays(oracles: Oracles) -> None:
     """On a plant's arrays (masses scaled, a payload lumped into the last body: smrac.system.plant_chain), the
     ABA's q̈ solves (M + I_a) q̈ = τ + J_vᵀ f − h with M, h, J of chain_terms on the same arrays; and a

@@ -211,11 +211,11 @@ def test_the_chain_step_reports_a_singular_model_or_plant_as_non_finite(write: W
 
 def _massless(arrays: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
     """The chain's arrays with no mass or inertia anywhere."""
-    jtype, axis, origin_R, origin_p, mass, com, inertia, ee_R, ee_p = arrays
+    jtype, axis, origin_R, origin_p, mass, com, inertia, ee_R, ee_p, rotor = arrays
     zero_mass, zero_inertia = np.zeros_like(mass), np.zeros_like(inertia)
     for new, old in ((zero_mass, mass), (zero_inertia, inertia)):  # the same array types: no new compile
         new.setflags(write=old.flags.writeable)
-    return (jtype, axis, origin_R, origin_p, zero_mass, com, zero_inertia, ee_R, ee_p)
+    return (jtype, axis, origin_R, origin_p, zero_mass, com, zero_inertia, ee_R, ee_p, rotor)
 
 
 # --- 4. physical validity, as MuJoCo checks it ----------------------------------------------------------

@@ -44,9 +44,10 @@ PRISMATIC = 1  #: ``Chain.jtype`` of a prismatic joint
 
 FloatArray: TypeAlias = NDArray[np.float64]
 IntArray: TypeAlias = NDArray[np.int64]
-#: What the kernels take: (jtype, axis, origin_R, origin_p, mass, com, inertia, ee_R, ee_p).
+#: What the kernels take: (jtype, axis, origin_R, origin_p, mass, com, inertia, ee_R, ee_p, rotor).
 ChainArrays: TypeAlias = tuple[
-    IntArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray
+    IntArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+    FloatArray,
 ]
 
 _MOVING = {"revolute": REVOLUTE, "continuous": REVOLUTE, "prismatic": PRISMATIC}
@@ -80,6 +81,8 @@ class Chain:
         name: the robot's name; joint_names: the n moving joints; ee_frame, base_frame: link names.
         path: the URDF read.
         notes: what the file holds that is read and not used, one line each, for a run to print.
+        rotor: (n,) each joint's rotor inertia I_a [kg m²], reflected through its gear: M(q) + diag(I_a) is the
+            arm's inertia. A URDF has none (zeros); ``rotor_inertia`` declares it (:func:`smrac.system.with_tool`).
     """
 
     jtype: IntArray
@@ -103,6 +106,12 @@ class Chain:
     base_frame: str
     path: pathlib.Path
     notes: tuple[str, ...] = ()
+    rotor: FloatArray | None = None  # None: zeros (__post_init__)
+
+    def __post_init__(self) -> None:
+        rotor = np.zeros(len(self.joint_names)) if self.rotor is None else np.array(self.rotor, dtype=np.float64)
+        rotor.setflags(write=False)  # as every array here: one type for numba, one compiled step
+        object.__setattr__(self, "rotor", rotor)
 
     @property
     def n(self) -> int:
@@ -112,8 +121,9 @@ class Chain:
     @property
     def arrays(self) -> ChainArrays:
         """The tuple the kernels of :mod:`smrac.robot.dynamics` take, in their order."""
+        assert self.rotor is not None  # __post_init__
         return (self.jtype, self.axis, self.origin_R, self.origin_p, self.mass, self.com, self.inertia,
-                self.ee_R, self.ee_p)
+                self.ee_R, self.ee_p, self.rotor)
 
 
 # --- reading numbers and transforms --------------------------------------------------------------------

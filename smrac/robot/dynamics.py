@@ -165,7 +165,8 @@ def chain_fk(c: ChainArrays, q: Arr, p: Arr, R: Arr) -> None:
 @kernel
 def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J: Arr, jdqd: Arr, M: Arr,
                 h: Arr, work: Arr | None = None) -> None:
-    """One pass filling p (3,), R (3, 3), J (6, n), jdqd = J̇q̇ (6,), M (n, n) and h = C q̇ + G (n,).
+    """One pass filling p (3,), R (3, 3), J (6, n), jdqd = J̇q̇ (6,), M (n, n) and h = C q̇ + G (n,), M with the
+    chain's rotor inertias on its diagonal (``c[9]``; zeros for a URDF's own arm).
     ``work``: (n, ≥ TERMS_COLUMNS) scratch, overwritten (None: allocated here).
 
     The forward sweep (q̈ = 0, no gravity), for joint i with axis z_i through o_i, r = o_i − o_{i−1}:
@@ -181,7 +182,7 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
         (revolute) or (0, z_j) (prismatic), is n_O = I_O ω + η × v_O, F = m v_O − η × ω, and
         M_ij = z_i · n_O + (o_i × z_i) · F (revolute i) or z_i · F (prismatic i), for i ≤ j.
     """
-    jtype, mass, com, inertia = c[0], c[4], c[5], c[6]
+    jtype, mass, com, inertia, rotor = c[0], c[4], c[5], c[6], c[9]
     n = jtype.shape[0]
     P = np.empty((n, TERMS_COLUMNS)) if work is None else work
     _poses(c, q, P)
@@ -301,6 +302,7 @@ def chain_terms(c: ChainArrays, q: Arr, qd: Arr, gravity: Arr, p: Arr, R: Arr, J
                 Mki = zk0 * Fx0 + zk1 * Fx1 + zk2 * Fx2
             M[k, i] = Mki
             M[i, k] = Mki
+        M[i, i] += rotor[i]
 
 
 @kernel
@@ -308,8 +310,8 @@ def chain_aba(c: ChainArrays, q: Arr, qd: Arr, tau: Arr, gravity: Arr, f_ee: Arr
               work: Arr | None = None) -> None:
     """Forward dynamics by the articulated-body algorithm: fills q̈ (n,) of ``(M + I_a) q̈ = τ + J_linᵀ f_ee − h``
     in O(n), without forming M (Featherstone 2008, table 7.1), for torques τ (n,), a force f_ee (3,) [N] at
-    the ee point and a rotor inertia ``armature`` [kg m²] on every joint. ``work``: (n, ≥ ABA_COLUMNS)
-    scratch, overwritten (None: allocated here).
+    the ee point and a rotor inertia I_a = ``armature`` + the chain's own (``c[9]``) [kg m²] on each joint.
+    ``work``: (n, ≥ ABA_COLUMNS) scratch, overwritten (None: allocated here).
 
     Spatial vectors in the base frame about its origin, motion (ω, v_O) and force (n_O, F), so that no
     transform is needed between bodies; joint i's motion S_i = (z_i, o_i × z_i) (revolute) or (0, z_i)
@@ -323,7 +325,7 @@ def chain_aba(c: ChainArrays, q: Arr, qd: Arr, tau: Arr, gravity: Arr, f_ee: Arr
     with f_ext = (p × f_ee, f_ee) on the last body. Per joint i, ``work[i]`` holds its pose (0:15,
     :func:`_poses`), S_i (15:21), c_i (21:27), I_iᴬ (27:63, row-major), p_iᴬ (63:69), U_i (69:75), D_i and u_i.
     """
-    jtype, mass, com, inertia, ee_p = c[0], c[4], c[5], c[6], c[8]
+    jtype, mass, com, inertia, ee_p, rotor = c[0], c[4], c[5], c[6], c[8], c[9]
     n = jtype.shape[0]
     W = np.empty((n, ABA_COLUMNS)) if work is None else work
     _poses(c, q, W)
@@ -394,7 +396,7 @@ def chain_aba(c: ChainArrays, q: Arr, qd: Arr, tau: Arr, gravity: Arr, f_ee: Arr
     W[k, 68] -= f_ee[2]
     # backward: the articulated inertias and bias forces, folded into the parent
     for i in range(n - 1, -1, -1):
-        D, u = armature, tau[i]
+        D, u = armature + rotor[i], tau[i]
         for r in range(6):
             t = 0.0
             for s in range(6):
