@@ -100,6 +100,7 @@ __all__ = [
     "ForceSource",
     "RobotConventions",
     "observer_gain",
+    "uncovered",
 ]
 
 ForceSource = Literal["sensor", "estimate", "observer"]
@@ -234,6 +235,7 @@ class Controller:
         gain = observer_gain(config.config if isinstance(config, System) else config, conv)  # before the build
         system = config if isinstance(config, System) else build(config)
         self.system = system
+        self.notes: tuple[str, ...] = uncovered(system, conv)
         m = system.model
         nj, na = m.n_joints, m.n_axes
         limits = m.joint_limits if conv.torque_limits is None else tuple(float(v) for v in conv.torque_limits)
@@ -292,6 +294,20 @@ class Controller:
         self._table[1][:] = 0.0
         for part in self._obs:  # the observer starts again at the next call (r = 0 at its first sample)
             part[...] = 0.0
+
+
+def uncovered(system: System, conv: RobotConventions) -> tuple[str, ...]:
+    """What the robot's conventions do that the certificate of ``system`` does not cover, one line each (none for
+    the other controllers, which claim nothing): a rate limit below the commands' own rate bound. The
+    certificate's tracking bound (eq. T4) takes the law's torque as applied; a rate limiter applies another one
+    wherever the law jumps faster (a step of the force or of ẍ_r in one dt), and nothing bounds the tracking
+    error that adds."""
+    tracking = system.plan.tracking if system.plan is not None else None
+    if tracking is None or not tracking.holds or not conv.rate_limit < tracking.rate_bound:
+        return ()
+    return (f"not covered: the certified commands may change by up to {tracking.rate_bound:.3g} N·m/s and the "
+            f"robot's rate limit of {conv.rate_limit:.4g} N·m/s changes them where they do; the end-effector's "
+            f"margin ({tracking.margin * 1e3:.3g} mm) is derived for the law's own torque",)
 
 
 def observer_gain(config: SimConfig, conv: RobotConventions) -> float:

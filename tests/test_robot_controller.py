@@ -34,6 +34,7 @@ from smrac.realtime_controller import (
     Command,
     Controller,
     RobotConventions,
+    uncovered,
 )
 from smrac.step import OK, OVER_LIMIT, _arm_rk4, _chain_rk4, plant_joints
 
@@ -163,6 +164,21 @@ def test_the_first_command_is_zero_then_ramped_at_the_rate_limit(panda: Controll
         limited += bool(command.events & EVENT_RATE_LIMITED)
         last = command.torque.copy()
     assert limited > 0  # the ramp acted
+
+
+def test_a_rate_limit_below_the_certificates_rate_bound_is_named_as_not_covered(panda: Controller) -> None:
+    """The certificate bounds the law's own torque; a robot's rate limiter applies another wherever the law jumps
+    faster, so a certified controller under a Franka's 1000 N·m/s says so, with both figures; without a rate
+    limit, or for a controller that certifies nothing, there is nothing to say."""
+    tracking = panda.system.plan.tracking
+    assert tracking is not None and tracking.holds and tracking.rate_bound > 1000.0
+    assert panda.notes == (f"not covered: the certified commands may change by up to {tracking.rate_bound:.3g} "
+                           "N·m/s and the robot's rate limit of 1000 N·m/s changes them where they do; the "
+                           f"end-effector's margin ({tracking.margin * 1e3:.3g} mm) is derived for the law's own "
+                           "torque",)
+    assert uncovered(panda.system, RobotConventions.simulation()) == ()
+    assert uncovered(panda.system, RobotConventions(rate_limit=2.0 * tracking.rate_bound)) == ()
+    assert Controller(_config("--arm panda --controller compliant"), RobotConventions.franka()).notes == ()
 
 
 def test_the_torque_without_gravity_is_the_model_torque_less_mujocos_gravity(panda: Controller) -> None:

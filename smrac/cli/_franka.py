@@ -225,6 +225,8 @@ def cmd_franka(args: argparse.Namespace) -> int:
         config = _configured(args, q)
         sensor = read_force_csv(args.force_from) if args.force_from else None
         controller = Controller(config, conventions)
+        for note in controller.notes:
+            print(f"smrac franka: note: {note}")
         if sensor is None and config.controller == "certified":  # an assumption nothing here can check: say so
             print(f"smrac franka: note: the certificate assumes the force read is within sensor_error = "
                   f"{config.sensor_error:g} N of the human's; the robot's estimate O_F_ext_hat_K is not checked "
