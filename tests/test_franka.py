@@ -1,12 +1,14 @@
 """``smrac franka`` against franka-sim: libfranka's own protocol, a simulated robot, no internet.
 
 A session fixture starts ``smrac franka-sim``: franka-sim with the Panda of example-robot-data as its MJCF (made
-from the URDF by the sim's own MuJoCo: meshes dropped, the fingers welded, a rotor inertia added: see ARMATURE;
-franka-sim compensates its gravity), on 127.0.0.1, with communication constraints and motion limits enforced,
-and a push file that the server reads at each start of torque control (zero but where a test writes one: the
-``push`` fixture). The command moves the arm to the ready posture, then runs a controller by the robot's clock:
-the certified one under a recorded push at F_max fed as the F/T sensor's, and the observer's under a real push of
-the sim's arm, which reaches the controller only through the joints (the sim's own estimate is zero).
+from the URDF by the sim's own MuJoCo: meshes dropped, the fingers welded, a rotor inertia added, which the
+controller's model is told: see ARMATURE; franka-sim compensates its gravity), on 127.0.0.1, with communication
+constraints and motion limits enforced, its physics one step per state sent (``--clock lockstep``), and a push
+file that the server reads at each start of torque control (zero but where a test writes one: the ``push``
+fixture). The command moves the arm to the ready posture, then runs a controller by the robot's clock: the
+certified one with the sim's arm pushed at F_max and the same force fed as the F/T sensor's, and the observer's
+under a push of the sim's arm, which reaches the controller only through the joints (the sim's own estimate is
+zero).
 
 franka-sim pins numpy 1.26.4 and mujoco < 3.3, which this project's mujoco >= 4.1 excludes: it runs from an
 interpreter of its own, ``FRANKA_SIM_PYTHON`` (a venv with ``pip install franka-sim==1.1.7``), or this one if
@@ -36,25 +38,27 @@ from smrac.layout import layout
 #: libfranka connects to the robot's command port 1337 only (it takes no port), so the sim must serve it.
 FCI_PORT = 1337
 _STARTUP_S = 120.0
-PANDA = ("--arm panda --controller certified --f-max 1.5 --limit 0.1 --accel-limit 3 --brake-decel 3 "
-         "--speed-limit 0.5")
-#: [kg m²] the rotor inertia the sim's joints get (MuJoCo Menagerie's Panda's), which the controller's model lacks:
-#: franka-sim's idle hold (a 4.5 kN·m/rad servo) is unstable on the bare links (at 0 and at 0.02 it drifts the arm
-#: at its start, q1 and q3 at ±2 rad/s, and the move home trips joint_velocity_violation).
+#: [kg m²] the rotor inertia of the sim's joints (MuJoCo Menagerie's Panda's), which the controller's model is
+#: told (``--rotor-inertia``): franka-sim's idle hold (a 4.5 kN·m/rad servo) is unstable on the bare links (at 0
+#: and at 0.02 it drifts the arm at its start, q1 and q3 at ±2 rad/s, and the move home trips
+#: joint_velocity_violation).
 ARMATURE = float(os.environ.get("SMRAC_FRANKA_SIM_ARMATURE", "0.1"))
-#: [m] how far beyond the box the end-effector may go here: the certificate's margin (0.16 mm) is derived for the
-#: model's plant, and this robot has the undeclared rotor inertia above and franka-sim's clock (0.10-0.59 mm out
-#: measured in four runs on a loaded 2-core machine). A robot the certificate covers holds the box itself.
-_UNDECLARED = 1e-3
-#: [N] |F̂| of the momentum observer on the sim with no push, and [m] the end-effector's distance from x_d then, at
-#: K_O = _SIM_GAIN: measured 2.5e-4 N and 0.6 µm over 3 s.
-_STILL_FORCE = 1e-2
+#: The certified Panda of the README, with the sim's rotor inertia in its model: joint 2 then needs 90.8 of its
+#: 87 N·m at ā = 3 m/s², so ā = 2 (82.9 N·m, the tracking margin ē = 0.130 mm).
+PANDA = (f"--arm panda --controller certified --f-max 1.5 --limit 0.1 --accel-limit 2 --brake-decel 2 "
+         f"--speed-limit 0.5 --rotor-inertia {ARMATURE}")
+#: [m] how far beyond the box the end-effector may go on the sim: the certificate does not cover the robot's
+#: rate limit (the run says so), which changes the law's torque wherever it jumps faster than 1000 N·m/s (a
+#: force step: 8.7·10³ N·m/s here, by up to 8.2 N·m). Measured with the sim's clock in lockstep: |x − x_r| up to
+#: 0.38 mm against the certified 0.130, the end-effector 99.862 mm from x_d at most, the same alone and beside two
+#: CPU burners (docs/franka.md).
+_UNCOVERED = 5e-4
+#: [N] |F̂| of the momentum observer on the sim with no push, and [m] the end-effector's distance from x_d then:
+#: measured 3.4e-5 N and 0.1 µm over 3 s (the default gain, the sim's clock in lockstep, its rotor inertia told).
+_STILL_FORCE = 1e-3
 _STILL_EE = 1e-5
-#: [1/s] the observer's gain on franka-sim. At the default 50 1/s the loop (F̂, the admittance, the arm) diverges
-#: there (joint_velocity_violation at 0.3-0.5 s): the sim's physics often advances two 1 ms steps between the states
-#: it publishes while libfranka's duration says 1 ms, and the observer reads the net torque itself as a force
-#: along the motion (docs/franka.md, "The momentum observer"). At 10 1/s it holds.
-_SIM_GAIN = 10.0
+
+
 def _sim_python() -> str | None:
     given = os.environ.get("FRANKA_SIM_PYTHON")
     if given:
@@ -143,22 +147,29 @@ def test_without_pylibfranka_the_command_says_what_to_install(monkeypatch: pytes
 
 
 @pytest.mark.slow
-def test_certified_on_franka_sim_holds_the_box_under_a_push(franka_sim: str, tmp_path: pathlib.Path,
+def test_certified_on_franka_sim_holds_the_box_under_a_push(franka_sim: str, push: pathlib.Path,
+                                                            tmp_path: pathlib.Path,
                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """The sim's arm pushed at F_max (x, then y, then −x) and the controller's F/T sensor reading the same force,
+    both by the sim's clock from the start of torque control: the plant is the model (the rotor inertia told)
+    but for MuJoCo's integrator and the robot's rate limit, which the run names as not covered."""
     force, out = tmp_path / "push.csv", tmp_path / "franka.csv"
     _push(force)
+    _push(push)
     code = main(["franka", "--robot", franka_sim, "--ignore-realtime", "--move-home",
                  *PANDA.split(), "--duration", "4", "--force-from", str(force), "--out", str(out)])
     text = capsys.readouterr()
     assert code == 0, text.err
-    assert text.out.startswith("smrac franka: done: 4 s after "), text.out
+    lines = text.out.splitlines()
+    assert lines[-1].startswith("smrac franka: done: 4 s after "), text.out
+    assert [line for line in lines if "not covered: " in line and "rate limit of 1000 N·m/s" in line], text.out
     lay = layout(7, 3)
     rows = np.loadtxt(out, delimiter=",", skiprows=1)
     assert rows.shape[0] >= 3900 and np.all(np.isfinite(rows[:, lay.columns("tau")]))
     x_d = rows[0, lay.columns("xr")]  # x_r(0) = x_d: where the robot stood
     ee, xr = rows[:, lay.columns("ee")], rows[:, lay.columns("xr")]
     assert np.abs(xr - x_d).max() > 0.02  # the push moved the admittance ...
-    assert np.abs(ee - x_d).max() <= 0.1 + _UNDECLARED  # ... and the end-effector stayed in the box (L = 0.1 m)
+    assert np.abs(ee - x_d).max() <= 0.1 + _UNCOVERED  # ... and the end-effector stayed in the box (L = 0.1 m)
     # no torque discontinuity: franka-sim enforces libfranka's 1000 N·m/s on what it was sent (exit 0, no reflex)
 
 
@@ -181,11 +192,11 @@ def test_a_stalled_client_gets_the_reflex_and_stops_in_one_line(franka_sim: str,
 def test_the_observer_on_franka_sim_reads_no_push_while_the_arm_holds_still(franka_sim: str, tmp_path: pathlib.Path,
                                                                            capsys: pytest.CaptureFixture[str]) -> None:
     """franka-sim cannot push its arm: with the force from the momentum observer alone (q, q̇, the torque sent and
-    the g(q) the sim adds, the controller's model), F̂ stays near zero and the end-effector near x_d (at _SIM_GAIN:
-    see there why not at the default gain)."""
+    the g(q) the sim adds, the controller's model, at the default gain), F̂ stays near zero and the end-effector
+    near x_d."""
     out = tmp_path / "franka.csv"
     code = main(["franka", "--robot", franka_sim, "--ignore-realtime", "--move-home", "--arm", "panda",
-                 "--controller", "stiff", "--force-source", "observer", "--observer-gain", str(_SIM_GAIN),
+                 "--controller", "stiff", "--force-source", "observer", "--rotor-inertia", str(ARMATURE),
                  "--duration", "3", "--out", str(out)])
     text = capsys.readouterr()
     assert code == 0, text.err
@@ -200,11 +211,8 @@ def test_the_observer_on_franka_sim_reads_no_push_while_the_arm_holds_still(fran
 
 #: [N] the push on the sim's end-effector (x, y, z), from the start of torque control for 2.5 s of the sim's clock.
 _SIM_PUSH = (2.0, 0.0, -1.5)
-#: [N] F̂ against the push on the plateau, a fifth of it: measured up to 0.09 N of the 2.5 N alone (load 4), 0.27 N
-#: beside the whole suite. The sim's rotor inertia, which the model lacks, reads as a force while the arm
-#: accelerates, and under load franka-sim's clock takes two physics steps between more of its states
-#: (docs/franka.md), which the observer reads as torque.
-_PUSH_FORCE = 0.5
+#: [N] F̂ against the push on the plateau and after the release: measured 2.4e-3 N and 4.9e-5 N (two runs).
+_PUSH_FORCE = 0.05
 
 
 @pytest.mark.slow
@@ -213,13 +221,12 @@ def test_the_observer_reads_the_push_of_the_sims_arm_through_the_joints(franka_s
                                                                        capsys: pytest.CaptureFixture[str]) -> None:
     """smrac franka-sim pushes its arm (MuJoCo's xfrc_applied on the end-effector); the sim's own estimate stays
     zero, so the controller feels the push only through the momentum observer: F̂ reads the push on its plateau,
-    the stiff admittance gives way along it, and once the push ends F̂ returns to zero. The sim's clock runs ahead
-    of libfranka's (docs/franka.md, up to 1.85×), so the plateau is judged on [0.8, 1.3] s of the controller's
-    clock, inside the push either way, and the release after 2.5 s of it."""
+    the stiff admittance gives way along it, and once the push ends F̂ returns to zero: the plateau is judged on
+    [0.8, 1.3] s, and the release 0.8 s after the push."""
     push.write_text("t,f_x,f_y,f_z\n0,{},{},{}\n2.5,0,0,0\n".format(*_SIM_PUSH))
     out = tmp_path / "franka.csv"
     code = main(["franka", "--robot", franka_sim, "--ignore-realtime", "--move-home", "--arm", "panda",
-                 "--controller", "stiff", "--force-source", "observer", "--observer-gain", str(_SIM_GAIN),
+                 "--controller", "stiff", "--force-source", "observer", "--rotor-inertia", str(ARMATURE),
                  "--duration", "3.5", "--out", str(out)])
     text = capsys.readouterr()
     assert code == 0, text.err
