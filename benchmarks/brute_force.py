@@ -4,10 +4,12 @@ and on each certified one long runs at F_max on plants at the corners of its dec
 For each arm (the built-in two-link, ``three_link``, ``panda`` and the planar four-link of
 ``benchmarks/data/four_link.urdf``) a configuration is drawn (x_d within reach, L, F_max, the caps ā, a_b and
 v̄_c, the PD gains, dt, Γ, the stiff model, the declared plant set: mass_tolerance, payload_max,
-sensor_error, rotor inertia, damping and friction) and built with ``controller="certified"``: a refusal is
-counted, not run. A certified one is run ``--per-config`` times (30–60 s each, or ``--duration``), one run
-per corner of its plant set (``plant_mass_scale`` 1 ± mass_tolerance, ``payload`` 0 or payload_max, a sensor
-bias of exactly sensor_error in a random direction), under either
+sensor_error, rotor inertia, damping and friction; with ``--tools``, on the chains, also a known tool and a
+known rotor inertia, both in the model, from a stream of their own so that a seed's other draws stay as they
+were) and built with ``controller="certified"``: a refusal is counted, not run. A certified one is run
+``--per-config`` times (30–60 s each, or ``--duration``), one run per corner of its plant set
+(``plant_mass_scale`` 1 ± mass_tolerance, ``payload`` 0 or payload_max, a sensor bias of exactly sensor_error in
+a random direction), under either
 
 - **bang-bang**: F_max in a random direction, held 0.05–1 s, switched (as benchmarks/long_pushes.py),
 - **a wall slide**: F_max pushing out through the box's wall that faces the base, its direction swept back
@@ -25,8 +27,8 @@ derived margin ē (``System.plan.tracking.margin``), and no stop but the safety 
 at once with a line that reproduces it.
 
     python benchmarks/brute_force.py [--runs 1000] [--arms two_link,three_link,panda,four_link]
-        [--duration S] [--seed 0] [--workers 1] [--per-config 4] [--plant smrac|mujoco] [--time-limit S]
-    python benchmarks/brute_force.py --replay ARM:CONFIG:RUN [--seed 0] [--duration S]
+        [--duration S] [--seed 0] [--workers 1] [--per-config 4] [--plant smrac|mujoco] [--time-limit S] [--tools]
+    python benchmarks/brute_force.py --replay ARM:CONFIG:RUN [--seed 0] [--duration S] [--tools]
 """
 
 from __future__ import annotations
@@ -94,8 +96,10 @@ def _choose(rng: np.random.Generator, p_zero: float, low: float, high: float) ->
     return 0.0 if rng.uniform() < p_zero else float(rng.uniform(low, high))
 
 
-def draw(arm: str, rng: np.random.Generator) -> SimConfig:
-    """A random certified-controller configuration of ``arm`` (one of :data:`ARMS`).
+def draw(arm: str, rng: np.random.Generator, tools: np.random.Generator | None = None) -> SimConfig:
+    """A random certified-controller configuration of ``arm`` (one of :data:`ARMS`); with ``tools`` (a generator
+    of its own), on a chain also a known tool (``tool_mass``, ``tool_com``) and ``rotor_inertia``, each present
+    with probability 0.6.
 
     Raises:
         ConfigError: the draw is not a valid SimConfig (e.g. a PD loop unstable at its dt).
@@ -152,6 +156,13 @@ def draw(arm: str, rng: np.random.Generator) -> SimConfig:
                   gamma1=float(rng.uniform(10.0, 2000.0)), gamma2=float(rng.uniform(50.0, 5000.0)),
                   armature=_choose(rng, 0.6, 0.0, 0.05), joint_damping=_choose(rng, 0.6, 0.0, 0.5),
                   joint_friction=_choose(rng, 0.6, 0.0, 0.3))
+    if tools is not None and arm != "two_link":  # the two-link's closed forms carry neither
+        heavy = arm == "panda"
+        direction = tools.normal(size=3)
+        fields.update(tool_mass=_choose(tools, 0.4, 0.0, 1.0 if heavy else 0.5),
+                      tool_com=tuple(float(v) for v in direction / np.linalg.norm(direction)
+                                     * tools.uniform(0.0, 0.1)),
+                      rotor_inertia=_choose(tools, 0.4, 0.0, 0.15 if heavy else 0.05))
     return SimConfig(**fields)  # type: ignore[arg-type]
 
 
@@ -348,7 +359,8 @@ def reproduction(cfg: SimConfig, arm: str, seed: int, config: int, index: int, d
         fields.append(f"{f.name}={value!r}")
     table = cfg.force_table
     force = "" if table is None else f"; force: {table.source}, {cfg.duration!r} s, F_max {cfg.f_max!r} N"
-    return (f"python benchmarks/brute_force.py --replay {arm}:{config}:{index} --seed {seed}"
+    tools = " --tools" if cfg.tool_mass > 0.0 or cfg.rotor_inertia > 0.0 else ""
+    return (f"python benchmarks/brute_force.py --replay {arm}:{config}:{index} --seed {seed}{tools}"
             f"{'' if duration is None else f' --duration {duration!r}'}"
             f"{'' if cfg.plant == 'smrac' else f' --plant {cfg.plant}'}  # SimConfig({', '.join(fields)})"
             f"{force}")
@@ -403,11 +415,12 @@ def _verdict(base: SimConfig, exc: ConfigError) -> str:
     return "refused"
 
 
-def certify(arm: str, seed: int, config: int) -> tuple[SimConfig | None, str, str, float]:
+def certify(arm: str, seed: int, config: int, tools: bool = False) -> tuple[SimConfig | None, str, str, float]:
     """(the drawn configuration, its verdict, the reason, the build's seconds) of configuration ``config``."""
     start = time.perf_counter()
+    extras = np.random.default_rng([seed, ARMS.index(arm), config, 0, 7]) if tools else None
     try:
-        base = draw(arm, config_rng(seed, arm, config))
+        base = draw(arm, config_rng(seed, arm, config), extras)
     except ConfigError as exc:
         return None, "not set up", str(exc), time.perf_counter() - start
     try:
@@ -418,9 +431,9 @@ def certify(arm: str, seed: int, config: int) -> tuple[SimConfig | None, str, st
 
 
 def evaluate(arm: str, seed: int, config: int, per_config: int, duration: float | None,
-             plant: str = "smrac") -> ConfigOutcome:
+             plant: str = "smrac", tools: bool = False) -> ConfigOutcome:
     """Draw configuration ``config`` of ``arm``, certify it, and run it ``per_config`` times if it is certified."""
-    base, verdict, reason, seconds = certify(arm, seed, config)
+    base, verdict, reason, seconds = certify(arm, seed, config, tools)
     if base is None or verdict != "certified":
         return ConfigOutcome(arm, config, verdict, reason, seconds)
     runs = tuple(run_one(base, arm, seed, config, k, duration, plant) for k in range(per_config))
@@ -507,7 +520,8 @@ class _Inline:
 
 
 def sweep(arms: Sequence[str], total_runs: int, seed: int, per_config: int, duration: float | None, plant: str,
-          workers: int, time_limit: float, max_draws: int, emit: Callable[[str], None]) -> dict[str, Tally]:
+          workers: int, time_limit: float, max_draws: int, emit: Callable[[str], None],
+          tools: bool = False) -> dict[str, Tally]:
     """Configurations of each arm in turn (the arm with the fewest runs so far, of its share of
     ``total_runs``, next) until every arm has its share, ``max_draws`` draws, or ``time_limit`` seconds."""
     tallies = {arm: Tally() for arm in arms}
@@ -531,7 +545,7 @@ def sweep(arms: Sequence[str], total_runs: int, seed: int, per_config: int, dura
                 arm = wanted()
                 if arm is None:
                     break
-                future = executor.submit(evaluate, arm, seed, next_config[arm], per_config, duration, plant)
+                future = executor.submit(evaluate, arm, seed, next_config[arm], per_config, duration, plant, tools)
                 next_config[arm] += 1
                 in_flight[arm] += 1
                 pending.add(future)
@@ -573,11 +587,11 @@ def _report(outcome: ConfigOutcome, tallies: dict[str, Tally], total: int, elaps
             emit(f"  monitor {r.arm} #{r.config} run {r.index} ({r.force}): {r.status}")
 
 
-def replay(spec: str, seed: int, duration: float | None, plant: str) -> RunRecord:
+def replay(spec: str, seed: int, duration: float | None, plant: str, tools: bool = False) -> RunRecord:
     """The run ``ARM:CONFIG:RUN`` again, with its record."""
     try:
         arm, config, index = spec.split(":")
-        base, verdict, reason, _ = certify(arm, seed, int(config))
+        base, verdict, reason, _ = certify(arm, seed, int(config), tools)
     except ValueError:
         raise SystemExit(f"--replay {spec!r}: expected ARM:CONFIG:RUN") from None
     if base is None or verdict != "certified":
@@ -598,13 +612,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--time-limit", type=float, default=math.inf, help="[s] draw no more after this")
     parser.add_argument("--max-draws", type=int, default=2000, help="per arm: stop drawing after this many")
     parser.add_argument("--replay", metavar="ARM:CONFIG:RUN", help="run one run again and print its record")
+    parser.add_argument("--tools", action="store_true", help="on the chains, draw a known tool and rotor inertia too")
     args = parser.parse_args(argv)
     if args.plant == "mujoco":
         from smrac.mujoco_plant import load_mujoco
 
         load_mujoco()  # ConfigError naming the extra when it is not installed
     if args.replay:
-        record = replay(args.replay, args.seed, args.duration, args.plant)
+        record = replay(args.replay, args.seed, args.duration, args.plant, args.tools)
         for name, value in dataclasses.asdict(record).items():
             print(f"{name}: {value}")
         return 1 if record.breaks else 0
@@ -614,7 +629,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--arms: {arm!r} is not one of {', '.join(ARMS)}")
     start = time.perf_counter()
     tallies = sweep(arms, args.runs, args.seed, args.per_config, args.duration, args.plant, args.workers,
-                    args.time_limit, args.max_draws, lambda line: print(line, flush=True))
+                    args.time_limit, args.max_draws, lambda line: print(line, flush=True), args.tools)
     print(f"\n{sum(t.runs for t in tallies.values())} runs in {time.perf_counter() - start:.0f} s (seed {args.seed}, "
           f"plant {args.plant}, {args.workers} worker{'s' if args.workers > 1 else ''})")
     print(table(tallies))

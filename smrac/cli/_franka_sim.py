@@ -14,7 +14,7 @@ limits enforced, until Ctrl-C. ``smrac franka --robot 127.0.0.1 --ignore-realtim
   needs no ``--move-home`` (a 1 kHz joint-position loop in Python, which a loaded machine can make miss the 20
   cycles after which the robot aborts); ``--start-at sim``: franka-sim's own start.
 - ``--armature`` [kg m²]: the rotor inertia of each joint (0.1, MuJoCo Menagerie's Panda's; franka-sim's idle
-  hold is unstable on the bare links).
+  hold is unstable on the bare links), which ``smrac franka --rotor-inertia`` tells the controller's model.
 - ``--clock lockstep`` (the default): one physics step per state sent, so a state's time is its physics', as on
   a robot; ``--clock wall``: franka-sim's own, physics paced to the wall clock in a thread of its own, which a
   loaded machine makes take two steps or more between states reported 1 ms apart (docs/franka.md).
