@@ -38,6 +38,10 @@ def _gizmo_messages(client: StandInClient) -> list[dict[str, object]]:
     return [m for m in client.messages("TransformControlsMessage") if m.get("name") == GIZMO_NAME]
 
 
+def _meshes(client: StandInClient) -> list[dict[str, object]]:
+    return [m for m in client.received if m.get("type") in ("MeshMessage", "GlbMessage", "SkinnedMeshMessage")]
+
+
 def test_the_panda_is_drawn_with_its_meshes_and_a_cube(dash: Dashboard) -> None:
     assert isinstance(dash.scene.arm, ArmVisual) and dash.scene.arm.geometry == "visual"
     assert dash.n_axes == 3 and dash.scene.n_axes == 3
@@ -47,8 +51,9 @@ def test_the_panda_is_drawn_with_its_meshes_and_a_cube(dash: Dashboard) -> None:
         poll(lambda: _gizmo_messages(client), EFFECT_TIMEOUT)
         props = _gizmo_messages(client)[-1]["props"]
         assert props["active_axes"] == (True, True, True) or list(props["active_axes"]) == [True, True, True]
-        meshes = [m for m in client.received if m.get("type") in ("MeshMessage", "GlbMessage", "SkinnedMeshMessage")]
-        assert len(meshes) >= 10  # the Panda's link meshes, not primitives
+        # the Panda's link meshes, not primitives: they may arrive after the gizmo (a fresh clone's suite at load 10
+        # once saw none yet when the gizmo came)
+        poll(lambda: len(_meshes(client)) >= 10, EFFECT_TIMEOUT)
     finally:
         client.close()
 
