@@ -284,7 +284,7 @@ def arm_chain(config: SimConfig) -> Chain | None:
             return None
     else:
         path, ee_frame = str(config.urdf), config.ee_frame
-    chain = with_tool(_chain_cached(path, ee_frame), config)
+    chain = with_known(_chain_cached(path, ee_frame), config)
     if chain.n == 2 and float(np.abs(chain.inertia).max()) <= 1e-9:
         try:
             arm = _arm(path)
@@ -300,7 +300,7 @@ def _chain_cached(path: str, ee_frame: str | None) -> Chain:
     return load_chain(path, ee_frame)
 
 
-def with_tool(chain: Chain, config: SimConfig) -> Chain:
+def with_known(chain: Chain, config: SimConfig) -> Chain:
     """The chain with what is known beyond its URDF: the tool (``tool_mass`` at ``tool_com`` in the end-effector
     frame) lumped into its last body, and each joint's ``rotor_inertia``. The controller's model, the plant and
     the certificate all carry them."""
