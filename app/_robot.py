@@ -145,13 +145,10 @@ def dashboard_arm(system: Any) -> ArmVisual:
     """What the scene draws for a ``smrac.system.System``: its URDF loaded for display, the two-link's
     (primitives) as a chain's, a named arm's meshes found in its package folders."""
     from smrac.robot.catalog import resolve_arm
-    from smrac.urdf import DEFAULT_URDF
 
-    config = system.config
-    if system.chain is None:
-        return load_arm_visual(pathlib.Path(config.urdf) if config.urdf else DEFAULT_URDF)
+    config, arm = system.config, system.arm
     package_dirs = resolve_arm(config.arm).package_dirs if config.arm else ()
-    return load_arm_visual(system.chain.path, package_dirs, system.chain.joint_names)
+    return load_arm_visual(arm.urdf, package_dirs, arm.joint_names)
 
 
 _MOVING = ("revolute", "continuous", "prismatic")

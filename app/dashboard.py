@@ -34,8 +34,7 @@ from app._robot import ArmVisual
 from app._scene import SceneView
 from app._server import ShareRefusal, make_server
 from app._torque import TorqueBars
-from smrac.hand import HAND_REACH_MARGIN, chain_reach  # the hand point is clamped this far inside the arm's reach
-from smrac.robot.chain import PRISMATIC
+from smrac.hand import HAND_REACH_MARGIN  # the hand point is clamped this far inside the arm's reach
 
 DISPLAY_HZ = 30.0  # scene pose rate; ViserUrdf.update_cfg costs ~1.5 ms, never call it at physics rate
 DRAG_DISPLAY_HZ = 60.0  # while a hand is held: halves the wait from motion to scene (~10 % of a core)
@@ -85,12 +84,7 @@ def camera_pose(x_d: Any, n_axes: int) -> tuple[tuple[float, float, float], tupl
 
 def arm_reach(system: Any) -> float:
     """The arm's outer reach [m]: the two-link's from its URDF, a chain's bounded by its offsets."""
-    if system.arm is not None:
-        return float(system.arm.reach)
-    chain = system.chain
-    travel = [max(abs(lo), abs(hi)) for kind, lo, hi in zip(chain.jtype, chain.lower, chain.upper, strict=True)
-              if kind == PRISMATIC]
-    return chain_reach(chain.origin_p, chain.ee_p, travel)
+    return float(system.arm.reach)
 
 
 def compile_estimate(loop: Any) -> str:

@@ -50,7 +50,7 @@ def main() -> None:
     base = SimConfig(**fields)  # type: ignore[arg-type]
     start = time.perf_counter()
     system = build(base)
-    n = system.chain.n if system.chain is not None else 2
+    n = system.arm.n_joints
     print(f"{args.arm}: certified in {time.perf_counter() - start:.1f} s; joint range "
           f"{np.round(system.model.joint_lo[:n], 3)} .. {np.round(system.model.joint_hi[:n], 3)} rad")
     ends: collections.Counter[str] = collections.Counter()

@@ -24,7 +24,7 @@ from numba.experimental import structref
 from numpy.typing import NDArray
 
 from smrac._jit import kernel
-from smrac.arm import _coriolis, _gravity, _jacobian, _mass
+from smrac.arm import coriolis_terms, gravity_terms, jacobian_terms, mass_terms
 from smrac.layout import Q0, state_offsets
 from smrac.model import Arm, Model, Table
 from smrac.observer import ROW_R, force_work, observer_start, observer_state, observer_update, task_force
@@ -157,7 +157,7 @@ def _model_gravity(m: Model, arm: Arm, q: NDArray[np.float64], zero: NDArray[np.
     """g(q) (n,) of the controller's model into ``g`` (a chain's pass of its terms at q̇ = 0 in ``ws``, which the
     step overwrites)."""
     if arm is None:
-        g[0], g[1] = _gravity(m.l1, m.l2, m.m1, m.m2, m.g, q[0], q[1])
+        g[0], g[1] = gravity_terms(m.l1, m.l2, m.m1, m.m2, m.g, q[0], q[1])
     else:
         p, R, J, jdqd, M, h, W = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6]
         chain_terms(arm[0], q, zero, arm[2], p, R, J, jdqd, M, h, W)
@@ -177,10 +177,10 @@ def _observe(m: Model, arm: Arm, q: NDArray[np.float64], qd: NDArray[np.float64]
     O, tau, g_now = obs[OBS_STATE], obs[OBS_TAU], obs[OBS_GRAVITY]
     if arm is None:
         M, h, J = obs[OBS_M], obs[OBS_H], obs[OBS_J]
-        M11, M12, M22 = _mass(m.l1, m.l2, m.m1, m.m2, q[1])
-        C11, C12, C21, C22 = _coriolis(m.l1, m.l2, m.m2, q[1], qd[0], qd[1])
-        G1, G2 = _gravity(m.l1, m.l2, m.m1, m.m2, m.g, q[0], q[1])
-        J11, J12, J21, J22 = _jacobian(m.l1, m.l2, q[0], q[1])
+        M11, M12, M22 = mass_terms(m.l1, m.l2, m.m1, m.m2, q[1])
+        C11, C12, C21, C22 = coriolis_terms(m.l1, m.l2, m.m2, q[1], qd[0], qd[1])
+        G1, G2 = gravity_terms(m.l1, m.l2, m.m1, m.m2, m.g, q[0], q[1])
+        J11, J12, J21, J22 = jacobian_terms(m.l1, m.l2, q[0], q[1])
         M[0, 0], M[0, 1], M[1, 0], M[1, 1] = M11, M12, M12, M22
         h[0], h[1] = C11 * qd[0] + C12 * qd[1] + G1, C21 * qd[0] + C22 * qd[1] + G2
         J[0, 0], J[0, 1], J[1, 0], J[1, 1] = J11, J12, J21, J22

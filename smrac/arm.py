@@ -13,7 +13,7 @@ Conventions:
       ``Ṁ − 2C`` is skew-symmetric only in the Christoffel form. Both give the same
       ``C q̇``, so the motion is the same.
 
-The ``_``-prefixed kernels take and return plain floats (tuples for matrices,
+The ``*_terms`` kernels take and return plain floats (tuples for matrices,
 row-major) so that the compiled closed loop allocates nothing; the public
 functions wrap them in numpy arrays for everyone else.
 """
@@ -31,13 +31,21 @@ from smrac.urdf import ArmGeometry
 __all__ = [
     "GRAVITY",
     "coriolis_matrix",
+    "coriolis_terms",
+    "fk_terms",
     "forward_dynamics",
+    "forward_dynamics_terms",
     "forward_kinematics",
+    "gravity_terms",
     "gravity_vector",
     "inverse_kinematics",
     "jacobian",
     "jacobian_dot",
+    "jacobian_dot_terms",
+    "jacobian_terms",
     "mass_matrix",
+    "mass_terms",
+    "plant_forward_dynamics_terms",
 ]
 
 GRAVITY = 9.81  # [m/s²], the paper's value, used in the vertical-plane option
@@ -46,14 +54,14 @@ Arr = NDArray[np.float64]
 
 
 @kernel
-def _fk(l1: float, l2: float, q1: float, q2: float) -> tuple[float, float]:
+def fk_terms(l1: float, l2: float, q1: float, q2: float) -> tuple[float, float]:
     """x = φ(q): end-effector position [m]."""
     q12 = q1 + q2
     return l1 * math.cos(q1) + l2 * math.cos(q12), l1 * math.sin(q1) + l2 * math.sin(q12)
 
 
 @kernel
-def _jacobian(l1: float, l2: float, q1: float, q2: float) -> tuple[float, float, float, float]:
+def jacobian_terms(l1: float, l2: float, q1: float, q2: float) -> tuple[float, float, float, float]:
     """J(q) of eq. `jac`, row-major (J11, J12, J21, J22)."""
     s1, c1 = math.sin(q1), math.cos(q1)
     s12, c12 = math.sin(q1 + q2), math.cos(q1 + q2)
@@ -61,7 +69,7 @@ def _jacobian(l1: float, l2: float, q1: float, q2: float) -> tuple[float, float,
 
 
 @kernel
-def _jacobian_dot(
+def jacobian_dot_terms(
     l1: float, l2: float, q1: float, q2: float, qd1: float, qd2: float
 ) -> tuple[float, float, float, float]:
     """J̇(q, q̇) = d/dt J(q), row-major."""
@@ -77,7 +85,7 @@ def _jacobian_dot(
 
 
 @kernel
-def _mass(l1: float, l2: float, m1: float, m2: float, q2: float) -> tuple[float, float, float]:
+def mass_terms(l1: float, l2: float, m1: float, m2: float, q2: float) -> tuple[float, float, float]:
     """M(q) as (M11, M12, M22): p1 = m2 l2², p2 = m2 l1 l2 cos q2."""
     p1 = m2 * l2 * l2
     p2 = m2 * l1 * l2 * math.cos(q2)
@@ -85,7 +93,7 @@ def _mass(l1: float, l2: float, m1: float, m2: float, q2: float) -> tuple[float,
 
 
 @kernel
-def _coriolis(
+def coriolis_terms(
     l1: float, l2: float, m2: float, q2: float, qd1: float, qd2: float
 ) -> tuple[float, float, float, float]:
     """C(q, q̇) in Christoffel form, row-major (see the module docstring)."""
@@ -94,7 +102,7 @@ def _coriolis(
 
 
 @kernel
-def _gravity(
+def gravity_terms(
     l1: float, l2: float, m1: float, m2: float, g: float, q1: float, q2: float
 ) -> tuple[float, float]:
     """G(q) as printed in the paper, gravity along −y; zero for g = 0."""
@@ -104,13 +112,13 @@ def _gravity(
 
 
 @kernel
-def _forward_dynamics(
+def forward_dynamics_terms(
     l1: float, l2: float, m1: float, m2: float, g: float,
     q1: float, q2: float, qd1: float, qd2: float,
     tau1: float, tau2: float, fx: float, fy: float,
 ) -> tuple[float, float]:
     """q̈ = M⁻¹ (τ + Jᵀ F_ext − C q̇ − G)  (eq. `eq1`): the plant with nothing the model lacks."""
-    return _plant_forward_dynamics(l1, l2, m1, m2, g, 0.0, 0.0, 0.0, q1, q2, qd1, qd2, tau1, tau2, fx, fy)
+    return plant_forward_dynamics_terms(l1, l2, m1, m2, g, 0.0, 0.0, 0.0, q1, q2, qd1, qd2, tau1, tau2, fx, fy)
 
 
 #: [rad/s] Coulomb friction is regularised as f_c·tanh(q̇ / FRICTION_SPEED): a plain sign would make
@@ -120,21 +128,21 @@ FRICTION_SPEED = 0.01
 
 
 @kernel
-def _plant_forward_dynamics(
+def plant_forward_dynamics_terms(
     l1: float, l2: float, m1: float, m2: float, g: float, armature: float, damping: float, friction: float,
     q1: float, q2: float, qd1: float, qd2: float,
     tau1: float, tau2: float, fx: float, fy: float,
 ) -> tuple[float, float]:
     """q̈ of the plant: ``(M + I_a) q̈ = τ + Jᵀ F_ext − C q̇ − G − b q̇ − f_c tanh(q̇ / FRICTION_SPEED)``.
 
-    With ``armature = damping = friction = 0`` it is :func:`_forward_dynamics`, bit for bit
+    With ``armature = damping = friction = 0`` it is :func:`forward_dynamics_terms`, bit for bit
     (each extra term adds an exact zero).
     """
-    M11, M12, M22 = _mass(l1, l2, m1, m2, q2)
+    M11, M12, M22 = mass_terms(l1, l2, m1, m2, q2)
     M11, M22 = M11 + armature, M22 + armature
-    C11, C12, C21, C22 = _coriolis(l1, l2, m2, q2, qd1, qd2)
-    G1, G2 = _gravity(l1, l2, m1, m2, g, q1, q2)
-    J11, J12, J21, J22 = _jacobian(l1, l2, q1, q2)
+    C11, C12, C21, C22 = coriolis_terms(l1, l2, m2, q2, qd1, qd2)
+    G1, G2 = gravity_terms(l1, l2, m1, m2, g, q1, q2)
+    J11, J12, J21, J22 = jacobian_terms(l1, l2, q1, q2)
     b1 = tau1 + J11 * fx + J21 * fy - C11 * qd1 - C12 * qd2 - G1
     b2 = tau2 + J12 * fx + J22 * fy - C21 * qd1 - C22 * qd2 - G2
     if damping != 0.0 or friction != 0.0:
@@ -155,37 +163,37 @@ def _g(arm: ArmGeometry, g: float | None) -> float:
 
 def forward_kinematics(arm: ArmGeometry, q: Arr) -> Arr:
     """End-effector position x = φ(q). q: (2,) [rad] -> (2,) [m]."""
-    return np.array(_fk(arm.l1, arm.l2, float(q[0]), float(q[1])))
+    return np.array(fk_terms(arm.l1, arm.l2, float(q[0]), float(q[1])))
 
 
 def jacobian(arm: ArmGeometry, q: Arr) -> Arr:
     """J(q) = ∂φ/∂q (eq. `jac`). q: (2,) -> (2, 2) [m/rad]."""
-    return np.array(_jacobian(arm.l1, arm.l2, float(q[0]), float(q[1]))).reshape(2, 2)
+    return np.array(jacobian_terms(arm.l1, arm.l2, float(q[0]), float(q[1]))).reshape(2, 2)
 
 
 def jacobian_dot(arm: ArmGeometry, q: Arr, qd: Arr) -> Arr:
     """J̇(q, q̇). q, qd: (2,) -> (2, 2)."""
     return np.array(
-        _jacobian_dot(arm.l1, arm.l2, float(q[0]), float(q[1]), float(qd[0]), float(qd[1]))
+        jacobian_dot_terms(arm.l1, arm.l2, float(q[0]), float(q[1]), float(qd[0]), float(qd[1]))
     ).reshape(2, 2)
 
 
 def mass_matrix(arm: ArmGeometry, q: Arr) -> Arr:
     """M(q) [kg m²]. q: (2,) -> (2, 2), symmetric positive definite."""
-    M11, M12, M22 = _mass(arm.l1, arm.l2, arm.m1, arm.m2, float(q[1]))
+    M11, M12, M22 = mass_terms(arm.l1, arm.l2, arm.m1, arm.m2, float(q[1]))
     return np.array([[M11, M12], [M12, M22]])
 
 
 def coriolis_matrix(arm: ArmGeometry, q: Arr, qd: Arr) -> Arr:
     """C(q, q̇) in Christoffel form, so that Ṁ − 2C is skew-symmetric. -> (2, 2)."""
     return np.array(
-        _coriolis(arm.l1, arm.l2, arm.m2, float(q[1]), float(qd[0]), float(qd[1]))
+        coriolis_terms(arm.l1, arm.l2, arm.m2, float(q[1]), float(qd[0]), float(qd[1]))
     ).reshape(2, 2)
 
 
 def gravity_vector(arm: ArmGeometry, q: Arr, g: float | None = None) -> Arr:
     """G(q) [N m] for gravity g [m/s²] along −y (None or 0: horizontal plane). -> (2,)."""
-    return np.array(_gravity(arm.l1, arm.l2, arm.m1, arm.m2, _g(arm, g), float(q[0]), float(q[1])))
+    return np.array(gravity_terms(arm.l1, arm.l2, arm.m1, arm.m2, _g(arm, g), float(q[0]), float(q[1])))
 
 
 def forward_dynamics(
@@ -194,7 +202,7 @@ def forward_dynamics(
     """Joint accelerations q̈ [rad/s²] under torque τ (2,) and tip force F_ext (2,) [N]."""
     f = np.zeros(2) if f_ext is None else f_ext
     return np.array(
-        _forward_dynamics(
+        forward_dynamics_terms(
             arm.l1, arm.l2, arm.m1, arm.m2, _g(arm, g), float(q[0]), float(q[1]),
             float(qd[0]), float(qd[1]), float(tau[0]), float(tau[1]), float(f[0]), float(f[1]),
         )

@@ -94,10 +94,7 @@ def simulate_batch(models: numba.typed.List, limits: Arr, tables_t: Arr, tables_
 def _arm_key(system: System) -> bytes:
     """What identifies the arrays of a system's arm (its model's and plant's masses, gravity); empty for the
     two-link arm."""
-    if system.robot is None:
-        return b""
-    ctrl, plant, gravity = system.robot
-    return b"".join(np.ascontiguousarray(a).tobytes() for a in (*ctrl, *plant, gravity))
+    return system.arm.key()
 
 
 def model_family(system: System) -> tuple[int, int, int]:
@@ -167,7 +164,7 @@ def run_batch(systems: Sequence[System], threads: int | None = None,
     acc = np.zeros((B, N_ACC))
     status, done = np.zeros(B, np.int64), np.zeros(B, np.int64)
     arrays = (models, limits, tables_t, tables_f, table_start, table_of, states, n_steps, acc, status, done,
-              systems[0].robot)
+              systems[0].arm.arrays)
     workers = max(1, min(threads or default_threads(), B))
     size = max(1, B // (SLICES_PER_THREAD * workers))
     slices = queue.SimpleQueue[tuple[int, int]]()

@@ -143,21 +143,20 @@ def bench_arm(config: SimConfig, repeats: int = 5, steps: int = 5_000) -> ArmBen
     lay = system.layout
     hands = np.full((1, lay.n_axes), np.nan)
     log = np.empty((steps, len(lay.LOG_COLUMNS)))
-    simulate(system.model, system.table, system.initial_state(), hands, log[:10], system.robot)  # load or compile
+    simulate(system.model, system.table, system.initial_state(), hands, log[:10], system.arm.arrays)  # load or compile
     ours, theirs = [], []
     q = qd = np.zeros((0, lay.n_joints))
     for _ in range(repeats):
         state = system.initial_state()
         t0 = time.perf_counter()
-        done, _ = simulate(system.model, system.table, state, hands, log, system.robot)
+        done, _ = simulate(system.model, system.table, state, hands, log, system.arm.arrays)
         ours.append((time.perf_counter() - t0) / max(done, 1) * 1e6)
         q = log[:done, lay.columns("q")]
         qd = np.asarray(np.gradient(q, float(config.dt), axis=0)) if done > 1 else np.zeros_like(q)
         theirs.append(_time_pinocchio(system, q, qd))
     step_us, pin_us = statistics.median(ours), statistics.median(theirs)
-    name = system.chain.name if system.chain is not None else "two_link (closed forms)"
-    return ArmBenchResult(name, lay.n_joints, lay.n_axes, step_us, tuple(ours), pin_us, step_us / pin_us, steps,
-                          repeats)
+    return ArmBenchResult(system.arm.name, lay.n_joints, lay.n_axes, step_us, tuple(ours), pin_us, step_us / pin_us,
+                          steps, repeats)
 
 
 def _time_pinocchio(system: System, q: np.ndarray, qd: np.ndarray) -> float:
@@ -166,16 +165,12 @@ def _time_pinocchio(system: System, q: np.ndarray, qd: np.ndarray) -> float:
         import pinocchio as pin
     except ImportError:
         return math.nan
-    from smrac.urdf import DEFAULT_URDF
-
-    path = str(system.chain.path) if system.chain is not None else str(system.config.urdf or DEFAULT_URDF)
-    ee = system.chain.ee_frame if system.chain is not None else (system.arm.ee_link if system.arm else "ee_link")
-    model = pin.buildModelFromUrdf(path)
-    joints = system.chain.joint_names if system.chain is not None else None
-    if joints is not None:
-        off = [model.getJointId(n) for n in model.names[1:] if n not in joints]
-        if off:
-            model = pin.buildReducedModel(model, off, pin.neutral(model))
+    arm = system.arm
+    model = pin.buildModelFromUrdf(str(arm.urdf))
+    off = [model.getJointId(n) for n in model.names[1:] if n not in arm.joint_names]
+    if off:
+        model = pin.buildReducedModel(model, off, pin.neutral(model))
+    ee = arm.ee_frame
     data, frame, world = model.createData(), model.getFrameId(ee), pin.LOCAL_WORLD_ALIGNED
     rows = [np.ascontiguousarray(v) for v in q[::max(1, q.shape[0] // 2000)]]
     rates = [np.ascontiguousarray(v) for v in qd[::max(1, q.shape[0] // 2000)]]
@@ -357,14 +352,14 @@ def time_calls(c: Any, calls: int, rest: bool = False) -> np.ndarray:
     import gc
 
     from smrac.robot.dynamics import ABA_COLUMNS
-    from smrac.step import _arm_rk4, _chain_rk4, plant_joints
+    from smrac.step import arm_rk4, chain_rk4, plant_joints
 
     m, lay = c.system.model, c.layout
     c.reset()
     q, qd = c.command.state[lay.Q].copy(), c.command.state[lay.QD].copy()
     f, f_true = np.zeros(6), np.zeros(3)
     f_cols = lay.columns("f")
-    chain = c.system.robot
+    chain = c.system.arm.arrays
     if chain is not None:
         _, plant, gravity = chain
         joints = plant_joints(m)
@@ -388,11 +383,11 @@ def time_calls(c: Any, calls: int, rest: bool = False) -> np.ndarray:
                 raise RuntimeError(f"{command.status_text()} at call {k}")
             applied = command.torque + command.gravity  # the robot adds g(q) to what it is sent
             if chain is None:
-                q[0], q[1], qd[0], qd[1] = _arm_rk4(m, applied[0], applied[1], command.row[f_cols[0]],
+                q[0], q[1], qd[0], qd[1] = arm_rk4(m, applied[0], applied[1], command.row[f_cols[0]],
                                                      command.row[f_cols[1]], q[0], q[1], qd[0], qd[1])
             else:
                 f_true[: len(f_cols)] = command.row[f_cols]
-                _chain_rk4(dt, joints, plant, gravity, applied, f_true, q, qd, q_next, qd_next, work, stages)
+                chain_rk4(dt, joints, plant, gravity, applied, f_true, q, qd, q_next, qd_next, work, stages)
                 q[:], qd[:] = q_next, qd_next
     finally:
         if gc_was:

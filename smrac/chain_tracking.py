@@ -34,7 +34,7 @@ from smrac.controller import chain_control_work, chain_gains, chain_torque
 from smrac.model import Model
 from smrac.robot.chain import Chain, ChainArrays
 from smrac.robot.dynamics import ABA_COLUMNS, TERMS_COLUMNS, chain_terms
-from smrac.step import _chain_rk4
+from smrac.step import chain_rk4
 from smrac.text import printable
 from smrac.tracking import SAMPLES, TrackingCertificate, box_radii, fixed_point
 
@@ -56,7 +56,7 @@ class ChainProbe:
         model: the controller's fields (gains, posture, orientation, damping of Λ, dt) and the plant's
             rotor inertia, damping and friction at their configured values.
         ctrl: the controller's arrays (the URDF's).
-        vertices: the plant set's corners: (arrays, mass scale, payload) per corner (smrac.system.plant_chain).
+        vertices: the plant set's corners: (arrays, mass scale, payload) per corner (smrac.arm_setup.plant_chain).
         gravity: (3,) [m/s²].
         x_d: (n_axes,) [m].
         configurations, positions: (rays, points, n) and (rays, points, n_axes): the box's rays from x_d.
@@ -315,7 +315,7 @@ def _chain_residuals(m: Model, rotors: Arr, ctrl: tuple, plant: tuple, gravity: 
         chain_torque(gains, q, qd, p, R, J, jdqd, M, hv, xr, fm, control_work, tau)
         for r in range(rotors.shape[0]):
             joints = (rotors[r, 0], rotors[r, 1], rotors[r, 2])
-            _chain_rk4(h, joints, plant, gravity, tau, f, q, qd, qn, qdn, rk4_work, stages)
+            chain_rk4(h, joints, plant, gravity, tau, f, q, qd, qn, qdn, rk4_work, stages)
             chain_terms(ctrl, qn, qdn, gravity, p, R, J, jdqd, M, hv, terms_work)
             for a in range(na):
                 v = 0.0

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import inline_kernel, kernel
-from smrac.arm import _coriolis, _fk, _gravity, _jacobian, _jacobian_dot, _mass
+from smrac.arm import coriolis_terms, fk_terms, gravity_terms, jacobian_dot_terms, jacobian_terms, mass_terms
 from smrac.model import Model
 from smrac.robot.dynamics import cholesky_factor, cholesky_solve, smallest_eigenvalue_pd
 
@@ -35,9 +35,9 @@ def control_torque(
 ) -> tuple[float, float]:
     """Joint torque τ [N m] tracking x_r, ẋ_r, ẍ_r under the measured external force F_ext."""
     l1, l2 = m.l1, m.l2
-    J11, J12, J21, J22 = _jacobian(l1, l2, q1, q2)
-    Jd11, Jd12, Jd21, Jd22 = _jacobian_dot(l1, l2, q1, q2, qd1, qd2)
-    x, y = _fk(l1, l2, q1, q2)
+    J11, J12, J21, J22 = jacobian_terms(l1, l2, q1, q2)
+    Jd11, Jd12, Jd21, Jd22 = jacobian_dot_terms(l1, l2, q1, q2, qd1, qd2)
+    x, y = fk_terms(l1, l2, q1, q2)
     vx, vy = J11 * qd1 + J12 * qd2, J21 * qd1 + J22 * qd2
     # a = ẍ_r + K_d (ẋ_r − ẋ) + K_p (x_r − x)
     ax = axr + m.kd * (vxr - vx) + m.kp * (xr - x)
@@ -48,9 +48,9 @@ def control_torque(
     det = J11 * J22 - J12 * J21
     v1 = (J22 * bx - J12 * by) / det
     v2 = (J11 * by - J21 * bx) / det
-    M11, M12, M22 = _mass(l1, l2, m.m1, m.m2, q2)
-    C11, C12, C21, C22 = _coriolis(l1, l2, m.m2, q2, qd1, qd2)
-    G1, G2 = _gravity(l1, l2, m.m1, m.m2, m.g, q1, q2)
+    M11, M12, M22 = mass_terms(l1, l2, m.m1, m.m2, q2)
+    C11, C12, C21, C22 = coriolis_terms(l1, l2, m.m2, q2, qd1, qd2)
+    G1, G2 = gravity_terms(l1, l2, m.m1, m.m2, m.g, q1, q2)
     tau1 = M11 * v1 + M12 * v2 + C11 * qd1 + C12 * qd2 + G1 - (J11 * fx + J21 * fy)
     tau2 = M12 * v1 + M22 * v2 + C21 * qd1 + C22 * qd2 + G2 - (J12 * fx + J22 * fy)
     return tau1, tau2

@@ -203,11 +203,11 @@ def identify_payload(system: System, t: Arr, q: Arr, tau: Arr, force: Arr) -> Pa
 
 def _require_chain(system: System) -> tuple:
     """The System's chain arrays (model, plant, gravity), or ConfigError: the two-link runs closed forms."""
-    if system.robot is None:
+    if system.arm.arrays is None:
         raise ConfigError("arm", system.config.arm, "identify needs the arm as a chain: the built-in two-link's "
                                                     "closed forms lump a payload into m2 (--arm three_link, "
                                                     "--arm panda, or a URDF)")
-    return system.robot
+    return system.arm.arrays
 
 
 def _skew(v: Arr) -> Arr:

@@ -4,10 +4,9 @@ MuJoCo compiles the same URDF with its own parser, and steps it with its own RK4
 rotor inertia (``armature``), viscous ``damping``, dry friction (``frictionloss``, a constraint, where our
 plant regularises Coulomb friction) and motor actuators whose ``ctrlrange`` is the torque limits. The
 payload is a point-mass body at ``payload_com`` in the end-effector frame; ``plant_mass_scale`` scales every
-link's mass and inertia. On the two-link arm the human force acts at link 2's centre of mass, its tip, through
-``xfrc_applied``; on any other chain (:mod:`smrac.robot.chain`: its joints, the rest welded) at the
-end-effector point, through ``xfrc_applied`` on a body whose centre of mass is that point, and gravity is
-the chain's (``System.robot[2]``).
+link's mass and inertia. One builder serves every arm, the two-link's URDF too (:mod:`smrac.robot.arms`: its
+joints, the rest welded): the human force acts at the end-effector point, through ``xfrc_applied`` on a body
+whose centre of mass is that point, and gravity is the arm's (``System.arm.gravity``).
 
 Each step the compiled step (:func:`smrac.step.step`, with ``Model.plant_external``) computes the
 admittance and the torque the actuators apply and leaves the arm where it is; :meth:`MujocoPlant.advance`
@@ -58,10 +57,7 @@ class MujocoPlant:
     def __init__(self, system: System) -> None:
         mujoco = load_mujoco()
         self._mj = mujoco
-        if system.chain is None:
-            self.model, tip, names = _two_link_model(mujoco, system)
-        else:
-            self.model, tip, names = _chain_model(mujoco, system)
+        self.model, tip, names = _arm_model(mujoco, system)
         self.data = mujoco.MjData(self.model)
         self._tip = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, tip)
         ids = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
@@ -82,47 +78,15 @@ class MujocoPlant:
         return d.qpos[self._qpos].copy(), d.qvel[self._qvel].copy()
 
 
-def _two_link_model(mujoco: Any, system: System) -> tuple[Any, str, list[str]]:
-    """The paper's two-link arm as MuJoCo compiles its URDF: (model, the body the force acts on, joints)."""
-    cfg, m = system.config, system.model
-    from smrac.urdf import DEFAULT_URDF
-
-    path = pathlib.Path(cfg.urdf) if cfg.urdf else DEFAULT_URDF
-    try:
-        spec = mujoco.MjSpec.from_file(str(path))
-    except Exception as exc:  # mujoco raises ValueError with its parser's message
-        raise ConfigError("urdf", str(path), f"MuJoCo cannot compile it ({exc})") from exc
-    spec.option.timestep = float(m.dt)
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    spec.option.gravity = (0.0, -float(m.g), 0.0)  # the paper's vertical plane: g along −y
-    assert system.arm is not None, "build() runs MuJoCo for the two-link arm only"
-    names = list(system.arm.joint_names)
-    _joints_and_motors(mujoco, spec, names, system, np.zeros(len(names)))
-    scale = float(cfg.plant_mass_scale)
-    for body in spec.bodies:
-        if body.mass > 0.0:
-            body.mass = body.mass * scale
-            body.inertia = np.asarray(body.inertia) * scale
-    if cfg.payload > 0.0:  # a point mass at payload_com in the end-effector frame
-        offset = _offset(cfg)
-        if any(offset):  # kept a body of its own: fused into link2, it would move the point the force acts at
-            spec.compiler.fusestatic = False
-        spec.body(system.arm.ee_link).add_body(name="payload", pos=offset, ipos=[0.0, 0.0, 0.0],
-                                               mass=float(cfg.payload), inertia=[_POINT_INERTIA] * 3,
-                                               explicitinertial=True)
-    return _compiled(spec, path), "link2", names
-
-
-def _chain_model(mujoco: Any, system: System) -> tuple[Any, str, list[str]]:
-    """Any chain (smrac.robot.chain) as MuJoCo compiles its URDF: (model, the body the force acts on, joints).
+def _arm_model(mujoco: Any, system: System) -> tuple[Any, str, list[str]]:
+    """The arm (the two-link's URDF too) as MuJoCo compiles its URDF: (model, the body the force acts on, joints).
 
     The URDF loses its visual and collision elements (no mesh is loaded, no contact can arise) and keeps
     its static bodies apart (``fusestatic`` off), so that the end-effector frame stays a body. Every joint
     off the base→ee path (the Panda's fingers) is deleted, which welds its bodies where the joint is at
     zero, as the chain lumps them; so are the equalities that couple such joints (a finger mimic).
     """
-    chain, cfg = system.chain, system.config
-    assert chain is not None and system.robot is not None
+    chain, cfg = system.arm.chain, system.config
     root = ElementTree.parse(chain.path).getroot()
     for link in root.findall("link"):
         for e in link.findall("visual") + link.findall("collision"):
@@ -134,7 +98,7 @@ def _chain_model(mujoco: Any, system: System) -> tuple[Any, str, list[str]]:
     spec.compiler.fusestatic = False
     spec.option.timestep = float(system.model.dt)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    spec.option.gravity = tuple(float(v) for v in system.robot[2])  # the chain's own, as our plant's
+    spec.option.gravity = tuple(float(v) for v in system.arm.gravity)  # the arm's own, as our plant's
     names = list(chain.joint_names)
     for joint in list(spec.joints):
         if joint.name not in names:

@@ -552,7 +552,7 @@ class RealtimeLoop:
         hands = np.array([hand if hand is not None else (math.nan,) * self._system.model.n_axes])
         state = self._state.copy()
         try:
-            done, status = simulate(self._system.model, self._system.table, state, hands, rows, self._system.robot)
+            done, status = simulate(self._system.model, self._system.table, state, hands, rows, self._system.arm.arrays)
         except Exception as exc:  # a bug or a bad model must not kill the thread
             done, status = 0, -1
             state = self._state  # nothing of the failed call is kept

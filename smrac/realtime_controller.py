@@ -244,7 +244,7 @@ class Controller:
         # the step's own Model, reading the measured force from a one-row table and leaving the arm to the robot
         self.model: Model = m._replace(plant_external=True, force_kind=FORCE_TABLE, force_a=0.0, force_b=0.0)
         self._table: Table = (np.array([0.0, math.inf]), np.zeros((2, na)))
-        self._arm: Arm = system.robot
+        self._arm: Arm = system.arm.arrays
         self._state = system.initial_state()
         self._out = self._state.copy()
         self.layout: Layout = system.layout

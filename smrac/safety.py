@@ -14,10 +14,10 @@ from collections.abc import Callable
 from typing import Any
 
 from smrac import brake
+from smrac.arm_setup import arm_chain, arm_geometry, chain_probe
 from smrac.config import SimConfig
 from smrac.controllers import certified_partition, certified_walls, sensor_failure, uncovered
 from smrac.errors import ConfigError
-from smrac.system import arm_chain, arm_geometry, chain_probe
 from smrac.text import printable
 
 __all__ = ["CHAIN_ASSUMPTIONS", "FILTER_ASSUMPTIONS", "SafetyReport", "safety_report"]
@@ -173,7 +173,7 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
 
 
 def _payload_sampled(config: SimConfig) -> tuple[str, ...]:
-    """How a chain's certificate covers the payload's centre of mass (smrac.system.payload_ball)."""
+    """How a chain's certificate covers the payload's centre of mass (smrac.arm_setup.payload_ball)."""
     if not (config.payload_max > 0.0 and config.payload_com_max > 0.0):
         return ()
     return (f"the payload's centre of mass is sampled at the end-effector and at 14 points of the sphere of radius "

@@ -251,7 +251,7 @@ def run(
     state = system.initial_state()
     log = np.empty((n, len(lay.LOG_COLUMNS)))
     if n:  # load or compile before timing (no steps, no kernel: numba is not even imported)
-        simulate(system.model, system.table, state.copy(), hands[:1], log[:1], system.robot)
+        simulate(system.model, system.table, state.copy(), hands[:1], log[:1], system.arm.arrays)
     cfg = system.config
     acc = SummaryAccumulator.for_system(system)
     status, done = OK, 0
@@ -261,7 +261,7 @@ def run(
     while done < n and status == OK:
         stop = min(n, done + _CHUNK)
         chunk_hands = hands if hands.shape[0] == 1 else np.ascontiguousarray(hands[done:stop])
-        k, status = simulate(system.model, system.table, state, chunk_hands, log[done:stop], system.robot)
+        k, status = simulate(system.model, system.table, state, chunk_hands, log[done:stop], system.arm.arrays)
         done += k
         if progress is not None:
             progress(done, n)
@@ -287,7 +287,7 @@ def _run_mujoco(system: System, state: Arr, hands: Arr, log: Arr,
     arm = np.r_[lay.Q, lay.QD]
     for k in range(n):
         h = 0 if hands.shape[0] == 1 else k
-        _, status = simulate(m, table, state, hands[h:h + 1], log[k:k + 1], system.robot)
+        _, status = simulate(m, table, state, hands[h:h + 1], log[k:k + 1], system.arm.arrays)
         if status != OK:
             return k, status
         q, qd = plant_.advance(state[lay.Q], state[lay.QD], log[k, applied], log[k, force])

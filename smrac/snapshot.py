@@ -12,11 +12,9 @@ from typing import Any, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from smrac.arm import _fk, _jacobian
 from smrac.config import SimConfig
 from smrac.layout import D1, DM1, DM2, T
 from smrac.reference import region_of
-from smrac.robot.dynamics import forward_kinematics, jacobian
 from smrac.system import System
 
 __all__ = ["LoopStatus", "Snapshot", "take_snapshot"]
@@ -97,15 +95,8 @@ def take_snapshot(system: System, state: Arr, last_row: Arr, status: LoopStatus,
     lay = system.layout
     na, nj = lay.n_axes, lay.n_joints
     q, qd = state[lay.Q], state[lay.QD]
-    if system.chain is None:
-        kernels: tuple[Any, ...] = (_fk, _jacobian, region_of)
-        fk, jac, region = kernels if compiled else tuple(k.py_func for k in kernels)
-        x = np.array(fk(m.l1, m.l2, q[0], q[1]))
-        J = np.array(jac(m.l1, m.l2, q[0], q[1])).reshape(2, 2)
-    else:  # a chain's build loaded numba already (its IK); the task rows of p and J
-        region = region_of if compiled else cast(Any, region_of).py_func
-        x = forward_kinematics(system.chain, q)[0][:na]
-        J = jacobian(system.chain, q)[:na]
+    region = region_of if compiled else cast(Any, region_of).py_func
+    x, J = system.arm.kinematics(q, na, compiled)
     regions: list[int] = []
     kx = np.zeros((na, 2))
     dm = np.zeros((na, 2))

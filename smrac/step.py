@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import inline_kernel, kernel
-from smrac.arm import FRICTION_SPEED, _fk, _jacobian, _plant_forward_dynamics
+from smrac.arm import FRICTION_SPEED, fk_terms, jacobian_terms, plant_forward_dynamics_terms
 from smrac.brake import filter_acceleration, stopping_point
 from smrac.controller import chain_control_work, chain_gains, chain_null_speed, chain_torque, control_torque
 from smrac.layout import (
@@ -112,7 +112,7 @@ def external_force(m: Model, table: Table, t: float, x: float, y: float, z: floa
 def _arm_rhs(m: Model, tau1: float, tau2: float, fx: float, fy: float,
              q1: float, q2: float, qd1: float, qd2: float) -> tuple[float, float, float, float]:
     """The plant (not the controller's model): its own masses, rotor inertia and joint friction."""
-    qdd1, qdd2 = _plant_forward_dynamics(m.l1, m.l2, m.pm1, m.pm2, m.g, m.armature, m.damping, m.friction,
+    qdd1, qdd2 = plant_forward_dynamics_terms(m.l1, m.l2, m.pm1, m.pm2, m.g, m.armature, m.damping, m.friction,
                                          q1, q2, qd1, qd2, tau1, tau2, fx, fy)
     return qd1, qd2, qdd1, qdd2
 
@@ -180,7 +180,7 @@ def actuate(m: Model, last: float, j: int, tau: float) -> float:
 
 
 @inline_kernel
-def _arm_rk4(m: Model, tau1: float, tau2: float, fx: float, fy: float,
+def arm_rk4(m: Model, tau1: float, tau2: float, fx: float, fy: float,
              q1: float, q2: float, qd1: float, qd2: float) -> tuple[float, float, float, float]:
     """Classic RK4 over dt with τ and F_ext held; τ_ext = Jᵀ(q) F_ext at each stage."""
     h = m.dt
@@ -201,7 +201,7 @@ def chain_accel(joints: tuple[float, float, float], plant: tuple, gravity: NDArr
                 q: NDArray[np.float64], qd: NDArray[np.float64], tau: NDArray[np.float64], f: NDArray[np.float64],
                 qdd: NDArray[np.float64], tau_net: NDArray[np.float64], W: NDArray[np.float64]) -> None:
     """q̈ of a chain plant into ``qdd``: ``(M + I_a) q̈ = τ + J_vᵀ F_ext − h − b q̇ − f_c tanh(q̇ / FRICTION_SPEED)``
-    (the two-link's :func:`smrac.arm._plant_forward_dynamics`, for any chain), by the articulated-body
+    (the two-link's :func:`smrac.arm.plant_forward_dynamics_terms`, for any chain), by the articulated-body
     algorithm (:func:`smrac.robot.dynamics.chain_aba`). ``tau_net`` (n,), ``W`` (n, ≥ ABA_COLUMNS): work
     arrays, overwritten. ``joints``: the plant's (damping b, friction f_c, armature I_a), :func:`plant_joints`."""
     damping, friction, armature = joints
@@ -220,11 +220,11 @@ def plant_joints(m: Model) -> tuple[float, float, float]:
 
 
 @kernel
-def _chain_rk4(dt: float, joints: tuple[float, float, float], plant: tuple, gravity: NDArray[np.float64],
+def chain_rk4(dt: float, joints: tuple[float, float, float], plant: tuple, gravity: NDArray[np.float64],
                tau: NDArray[np.float64], f: NDArray[np.float64], q: NDArray[np.float64], qd: NDArray[np.float64],
                q_out: NDArray[np.float64], qd_out: NDArray[np.float64], work: NDArray[np.float64] | None = None,
                stages: NDArray[np.float64] | None = None) -> None:
-    """Classic RK4 over dt of a chain plant with τ and F_ext held (:func:`_arm_rk4` for any chain). A kernel
+    """Classic RK4 over dt of a chain plant with τ and F_ext held (:func:`arm_rk4` for any chain). A kernel
     of its own, compiled once for every caller, every model family and every chain: it takes the step ``dt``
     and the joints' numbers (:func:`plant_joints`), not the Model, whose type differs between them. ``work``
     (n, ≥ ABA_COLUMNS) and ``stages`` (≥ 9, n): scratch, overwritten (None: allocated here; the step passes
@@ -302,8 +302,8 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     z, vz = 0.0, 0.0
     if arm is None:  # the two-link arm's closed forms
         q1, q2, qd1, qd2 = s[Q0], s[Q0 + 1], s[qd0], s[qd0 + 1]
-        x, y = _fk(m.l1, m.l2, q1, q2)
-        J11, J12, J21, J22 = _jacobian(m.l1, m.l2, q1, q2)
+        x, y = fk_terms(m.l1, m.l2, q1, q2)
+        J11, J12, J21, J22 = jacobian_terms(m.l1, m.l2, q1, q2)
         if abs(J11 * J22 - J12 * J21) < MIN_DET_J:
             return SINGULAR
         vx, vy = J11 * qd1 + J12 * qd2, J21 * qd1 + J22 * qd2
@@ -391,7 +391,7 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
         if m.plant_external:
             out[Q0], out[Q0 + 1], out[qd0], out[qd0 + 1] = q1, q2, qd1, qd2
         else:
-            out[Q0], out[Q0 + 1], out[qd0], out[qd0 + 1] = _arm_rk4(m, ta1, ta2, fx, fy, q1, q2, qd1, qd2)
+            out[Q0], out[Q0 + 1], out[qd0], out[qd0 + 1] = arm_rk4(m, ta1, ta2, fx, fy, q1, q2, qd1, qd2)
         row[c_q], row[c_q + 1] = q1, q2
         row[c_tau], row[c_tau + 1] = tau1, tau2
         row[c_tau_applied], row[c_tau_applied + 1] = ta1, ta2
@@ -416,7 +416,7 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
                 out[Q0 + j], out[qd0 + j] = q[j], qd[j]
         else:
             f[0], f[1], f[2] = fx, fy, fz
-            _chain_rk4(m.dt, plant_joints(m), plant, gravity, applied, f, q, qd, out[Q0:Q0 + nj],
+            chain_rk4(m.dt, plant_joints(m), plant, gravity, applied, f, q, qd, out[Q0:Q0 + nj],
                        out[qd0:qd0 + nj], W, V)
     out[T] = (round(t / m.dt) + 1.0) * m.dt  # k dt exactly, no drift from summing dt
     row[T], row[c_f], row[c_f + 1] = t, fx, fy

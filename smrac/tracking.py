@@ -41,7 +41,7 @@ from smrac import plant
 from smrac._jit import inline_kernel, kernel
 from smrac.controller import control_torque
 from smrac.model import Model
-from smrac.step import _arm_rk4
+from smrac.step import arm_rk4
 from smrac.urdf import ArmGeometry
 
 if TYPE_CHECKING:
@@ -195,7 +195,7 @@ def _residuals(m: Model, samples: NDArray[np.float64], out: NDArray[np.float64])
         x, y = l1 * c1 + l2 * c12, l1 * s1 + l2 * s12
         # x_r = x, ẋ_r = ẋ: the PD terms vanish and the command is a itself
         tau1, tau2 = control_torque(m, q1, q2, qd1, qd2, x, y, vx, vy, ax, ay, fmx, fmy)
-        n1, n2, nd1, nd2 = _arm_rk4(m, tau1, tau2, fx, fy, q1, q2, qd1, qd2)
+        n1, n2, nd1, nd2 = arm_rk4(m, tau1, tau2, fx, fy, q1, q2, qd1, qd2)
         nx, ny = l1 * math.cos(n1) + l2 * math.cos(n1 + n2), l1 * math.sin(n1) + l2 * math.sin(n1 + n2)
         m1_, m12 = math.sin(n1), math.sin(n1 + n2)
         k1, k12 = math.cos(n1), math.cos(n1 + n2)

@@ -35,7 +35,7 @@ def _one_step(system: System) -> tuple[Any, ...]:
     """The arguments of one :func:`simulate` step of ``system`` (from rest, no hand)."""
     width = len(system.layout.LOG_COLUMNS)
     hands = np.full((1, system.model.n_axes), np.nan)
-    return (system.model, system.table, system.initial_state(), hands, np.empty((1, width)), system.robot)
+    return (system.model, system.table, system.initial_state(), hands, np.empty((1, width)), system.arm.arrays)
 
 
 def is_compiled(system: System) -> bool:

@@ -181,8 +181,8 @@ def test_chain_reach_bounds_the_end_effector() -> None:
     from smrac.robot.dynamics import forward_kinematics
 
     rng = np.random.default_rng(14)
-    for q in rng.uniform(-math.pi, math.pi, size=(200, system.chain.n)):
-        assert np.linalg.norm(forward_kinematics(system.chain, q)[0]) <= reach + 1e-12
+    for q in rng.uniform(-math.pi, math.pi, size=(200, system.arm.chain.n)):
+        assert np.linalg.norm(forward_kinematics(system.arm.chain, q)[0]) <= reach + 1e-12
 
 
 # --- meshes -----------------------------------------------------------------------------------

@@ -22,11 +22,12 @@ import numpy as np
 import pytest
 
 from smrac import forces, sim
+from smrac.arm_setup import arm_geometry
 from smrac.batch import run_batch
 from smrac.config import SimConfig
 from smrac.controllers import FILTER_SINGULAR_CLEARANCE, certified_walls
 from smrac.errors import ConfigError
-from smrac.system import arm_geometry, build
+from smrac.system import build
 from smrac.tracking import TrackingCertificate
 from smrac.workspace import singular_band
 

@@ -80,7 +80,7 @@ def test_the_posture_rest_is_where_pinocchio_finds_the_null_space_posture_error_
     from smrac.posture import posture_rest
 
     system = build(_three_link(controller="compliant"))
-    chain = system.chain
+    chain = system.arm.chain
     assert chain is not None
     model = pin.buildModelFromUrdf(str(resolve_arm("three_link").urdf))
     data = model.createData()
@@ -110,7 +110,7 @@ def test_the_safety_stop_fires_before_a_torque_is_commanded_outside_the_range() 
     from smrac.step import simulate
 
     log = np.zeros((10, len(system.layout.LOG_COLUMNS)))
-    done, status = simulate(system.model, system.table, state, np.full((1, 2), np.nan), log, system.robot)
+    done, status = simulate(system.model, system.table, state, np.full((1, 2), np.nan), log, system.arm.arrays)
     assert (done, status) == (0, LEFT_RANGE)
 
 
@@ -179,7 +179,7 @@ def test_the_step_reads_the_self_motions_speed_as_numpy_does_and_stops_past_its_
     from smrac.step import NULL_SPEED, simulate
 
     system = build(_three_link(force="off", duration=0.01))
-    chain = system.chain
+    chain = system.arm.chain
     assert chain is not None and system.model.null_speed_max == 1.0
     gains = chain_gains(system.model)
     rng = np.random.default_rng(5)
@@ -203,7 +203,8 @@ def test_the_step_reads_the_self_motions_speed_as_numpy_does_and_stops_past_its_
     for speed, expected in ((1.01, (0, NULL_SPEED)), (0.99, None)):
         state[1 + n:1 + 2 * n] = speed * vt[2]  # a pure self-motion: N q̇ = q̇, |q̇| = speed
         log = np.zeros((10, len(system.layout.LOG_COLUMNS)))
-        done, status = simulate(system.model, system.table, state.copy(), np.full((1, 2), np.nan), log, system.robot)
+        done, status = simulate(system.model, system.table, state.copy(), np.full((1, 2), np.nan), log,
+                                system.arm.arrays)
         if expected is None:
             assert status != NULL_SPEED and done > 0
         else:
@@ -218,10 +219,10 @@ def test_the_torque_bound_holds_at_every_sampled_state_with_a_self_motion() -> N
     from smrac.chain_tracking import ChainBounds, _command
 
     system = build(_three_link(force="off", duration=0.01))
-    assert system.chain is not None
-    from smrac.system import _chain_setup
+    assert system.arm.arrays is not None
+    from smrac.arm_setup import chain_setup
 
-    setup = _chain_setup(system.config, system.chain)
+    setup = chain_setup(system.config, system.arm.chain)
     probe = setup.probe(system.config)
     bounds = ChainBounds(probe)
     coef, P, B = bounds._coef, bounds._P, bounds._B

@@ -77,15 +77,15 @@ def test_the_torque_realises_the_task_and_the_posture_in_pinocchio(orient: bool)
     else:
         source, config = THREE_LINK, SimConfig(arm="three_link", x_d=(0.0, 0.9), limit=0.4)
     system = build(config)
-    m, chain = system.model, system.chain
+    m, chain = system.model, system.arm.chain
     assert chain is not None and m.orient_on is orient
     na = m.n_axes
-    gravity = system.robot[2]  # type: ignore[index]
+    gravity = system.arm.arrays[2]  # type: ignore[index]
     model, data, frame = _pin_model(source.urdf, source.ee_frame, gravity, chain.joint_names)
     rng = np.random.default_rng(_SEED)
-    assert system.q0 is not None
+    assert system.arm.q0 is not None
     for _ in range(10):
-        q = system.q0 + rng.uniform(-0.3, 0.3, chain.n)
+        q = system.arm.q0 + rng.uniform(-0.3, 0.3, chain.n)
         qd = rng.uniform(-1.0, 1.0, chain.n)
         xr = rng.uniform(-1.0, 1.0, (3, 3))
         fm = np.r_[rng.uniform(-10.0, 10.0, na), np.zeros(3 - na)]
@@ -126,7 +126,7 @@ def test_for_a_square_jacobian_the_law_is_the_two_links() -> None:
         qd, xr, f = rng.uniform(-1, 1, 2), rng.uniform(-1, 1, (3, 3)), rng.uniform(-10, 10, 2)
         p, R, J = np.empty(3), np.empty((3, 3)), np.empty((6, 2))
         jdqd, M, h = np.empty(6), np.empty((2, 2)), np.empty(2)
-        chain_terms(chain.arrays, q, qd, as_chain.robot[2], p, R, J, jdqd, M, h)  # type: ignore[index]
+        chain_terms(chain.arrays, q, qd, as_chain.arm.arrays[2], p, R, J, jdqd, M, h)  # type: ignore[index]
         ours = chain_torque(chain_gains(m), q, qd, p, R, J, jdqd, M, h, xr, np.r_[f, 0.0])
         expected = control_torque(closed.model, q[0], q[1], qd[0], qd[1], xr[0, 0], xr[1, 0], xr[0, 1],
                                   xr[1, 1], xr[0, 2], xr[1, 2], f[0], f[1])

@@ -20,12 +20,13 @@ import numpy as np
 import pytest
 
 from smrac import forces
+from smrac.arm_setup import chain_probe
 from smrac.chain_tracking import ChainBounds
 from smrac.cli import main
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.robot.catalog import resolve_arm
-from smrac.system import build, chain_probe
+from smrac.system import build
 from tests.support.brute_force import certified_bases, plant_corner, worst_of
 
 

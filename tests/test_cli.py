@@ -113,7 +113,7 @@ def test_a_directory_for_a_file_is_called_a_directory(flag: str, tmp_path: pathl
 
 def test_argparse_errors_are_one_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert _main(["run", "--phi", "abc"]) == 2
-    assert capsys.readouterr().err == "smrac run: error: argument --phi: invalid _number value: 'abc'\n"
+    assert capsys.readouterr().err == "smrac run: error: argument --phi: invalid number value: 'abc'\n"
 
 
 def test_no_traceback_in_a_real_process() -> None:

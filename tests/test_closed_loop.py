@@ -66,7 +66,7 @@ def _random_arm_states(n: int, rng: np.random.Generator) -> list[tuple[np.ndarra
 def _cartesian_torque(system: System, q: np.ndarray, qd: np.ndarray, x_r: np.ndarray,
                       xd_r: np.ndarray, xdd_r: np.ndarray, f: np.ndarray) -> np.ndarray:
     """τ = Jᵀ(M_x a + C_x ẋ + G_x − F_ext), a = ẍ_r + K_d(ẋ_r − ẋ) + K_p(x_r − x) (eq. `controleff`)."""
-    arm, cfg = system.arm, system.config
+    arm, cfg = system.arm.geometry, system.config
     g = dyn.GRAVITY if cfg.plane == "vertical" else None
     J = dyn.jacobian(arm, q)
     x, xd = dyn.forward_kinematics(arm, q), J @ qd
@@ -82,7 +82,7 @@ def test_the_torque_is_the_cartesian_feedback_linearisation(vertical: System) ->
     m = vertical.model
     rng = np.random.default_rng(_SEED)
     for q, qd in _random_arm_states(50, rng):
-        x_r = dyn.forward_kinematics(vertical.arm, q) + rng.normal(scale=0.05, size=2)
+        x_r = dyn.forward_kinematics(vertical.arm.geometry, q) + rng.normal(scale=0.05, size=2)
         xd_r, xdd_r, f = rng.normal(size=2), rng.normal(scale=3.0, size=2), rng.normal(scale=7.0, size=2)
         ours = np.array(control_torque(m, *q, *qd, x_r[0], x_r[1], xd_r[0], xd_r[1],
                                        xdd_r[0], xdd_r[1], f[0], f[1]))
@@ -96,7 +96,7 @@ def test_the_controller_makes_the_arm_accelerate_as_commanded(vertical: System) 
     model = pin.buildModelFromUrdf(str(DEFAULT_URDF))
     model.gravity.linear = np.array([0.0, -dyn.GRAVITY, 0.0])
     data = model.createData()
-    arm, cfg, m = vertical.arm, vertical.config, vertical.model
+    arm, cfg, m = vertical.arm.geometry, vertical.config, vertical.model
     rng = np.random.default_rng(_SEED + 1)
     for q, qd in _random_arm_states(30, rng):
         x_r = dyn.forward_kinematics(arm, q) + rng.normal(scale=0.05, size=2)
@@ -130,7 +130,7 @@ def _one_step(system: System, s: np.ndarray, hand: tuple[float, float] = (math.n
     :func:`simulate`, the kernel the product runs (a direct call of ``step`` is a specialisation of its own,
     seconds of compile for this test alone)."""
     out, log = s.copy(), np.empty((1, len(LOG_COLUMNS)))
-    assert simulate(system.model, system.table, out, np.array([hand], dtype=float), log, system.robot) == (1, OK)
+    assert simulate(system.model, system.table, out, np.array([hand], dtype=float), log, system.arm.arrays) == (1, OK)
     assert np.all(np.isfinite(out))
     return out, log[0]
 
@@ -163,14 +163,14 @@ def test_a_step_integrates_the_arm_like_solve_ivp_of_pinocchio(vertical: System)
     model = pin.buildModelFromUrdf(str(DEFAULT_URDF))
     model.gravity.linear = np.array([0.0, -dyn.GRAVITY, 0.0])
     data = model.createData()
-    m, arm = vertical.model, vertical.arm
+    m, arm = vertical.model, vertical.arm.geometry
     rng = np.random.default_rng(_SEED + 3)
     for _ in range(10):
         s = _random_loop_state(vertical, rng)
         out, row = _one_step(vertical, s)
         # the plant gets the command saturated at the URDF's effort (random states ask for more)
         tau = np.array([row[COL["tau_applied1"]], row[COL["tau_applied2"]]])
-        effort = np.array(vertical.arm.effort)
+        effort = np.array(vertical.arm.geometry.effort)
         np.testing.assert_array_equal(tau, np.clip([row[COL["tau1"]], row[COL["tau2"]]], -effort, effort))
         f = np.array([row[COL["f_x"]], row[COL["f_y"]]])
 
@@ -398,7 +398,7 @@ def test_an_edited_arm_kernel_reaches_the_cached_controller(tmp_path: pathlib.Pa
     after = probe()
 
     system = build(SimConfig())
-    arm, cfg = system.arm, system.config
+    arm, cfg = system.arm.geometry, system.config
     q, qd = np.array([0.3, 1.2]), np.array([0.1, -0.2])
     J = dyn.jacobian(arm, q)
     a = cfg.kp * (np.array([0.5, 0.6]) - dyn.forward_kinematics(arm, q)) - cfg.kd * (J @ qd)
@@ -419,5 +419,5 @@ def test_a_hand_through_the_base_stops_the_run_as_singular() -> None:
     assert result.summary.status.startswith(STATUS[SINGULAR])
     assert result.log.shape[0] < system.n_steps
     q2 = result.state[Q2]
-    assert abs(system.arm.l1 * system.arm.l2 * np.sin(q2)) < 2 * MIN_DET_J  # stopped near it
+    assert abs(system.arm.geometry.l1 * system.arm.geometry.l2 * np.sin(q2)) < 2 * MIN_DET_J  # stopped near it
     assert np.all(np.isfinite(result.log[:, : CSV_COLUMNS.index("hand_x")]))

@@ -59,7 +59,7 @@ def test_every_chain_and_controller_is_one_type_of_model() -> None:
         source = resolve_arm(arm)
         system = build(SimConfig(arm=arm, x_d=source.x_d, controller=controller,
                                  **{"limit": source.limit, **fields[arm]}))  # type: ignore[arg-type]
-        types.add((numba.typeof(system.model), numba.typeof(system.robot)))
+        types.add((numba.typeof(system.model), numba.typeof(system.arm.arrays)))
     assert len(types) == 1
 
 

@@ -96,16 +96,16 @@ def test_a_tool_and_a_payload_are_lumped_by_one_rule() -> None:
     plain = build(SimConfig(arm="panda", controller="compliant", duration=0.01))
     tool = build(SimConfig(arm="panda", controller="compliant", tool_mass=MASS, tool_com=COM, duration=0.01))
     payload = build(SimConfig(arm="panda", controller="compliant", payload=MASS, payload_com=COM, duration=0.01))
-    assert tool.robot is not None and payload.robot is not None and plain.robot is not None
+    assert tool.arm.arrays is not None and payload.arm.arrays is not None and plain.arm.arrays is not None
     for k in (4, 5, 6):
-        np.testing.assert_array_equal(tool.robot[1][k], payload.robot[1][k])
-        np.testing.assert_array_equal(tool.robot[0][k], payload.robot[1][k])
-        np.testing.assert_array_equal(plain.robot[0][k], payload.robot[0][k])
-    chain = plain.chain
+        np.testing.assert_array_equal(tool.arm.arrays[1][k], payload.arm.arrays[1][k])
+        np.testing.assert_array_equal(tool.arm.arrays[0][k], payload.arm.arrays[1][k])
+        np.testing.assert_array_equal(plain.arm.arrays[0][k], payload.arm.arrays[0][k])
+    chain = plain.arm.chain
     assert chain is not None
     point = chain.ee_p + chain.ee_R @ np.array(COM)
     m0, c0, i0 = chain.mass[-1], chain.com[-1], chain.inertia[-1]
-    m1, c1, i1 = tool.robot[0][4][-1], tool.robot[0][5][-1], tool.robot[0][6][-1]
+    m1, c1, i1 = tool.arm.arrays[0][4][-1], tool.arm.arrays[0][5][-1], tool.arm.arrays[0][6][-1]
     assert m1 == pytest.approx(m0 + MASS)
     np.testing.assert_allclose(m1 * c1, m0 * c0 + MASS * point, atol=1e-14)
 

@@ -189,33 +189,6 @@ def test_no_import_cycle_in_the_library() -> None:
     assert cycles == [], detail
 
 
-#: Private names imported across modules today, each in a file this change does not own; the owner of the
-#: module named first should make the name public (or move it) and delete the entry. No new entry.
-PRIVATE_IMPORTS_TO_FIX = {
-    # smrac.arm's compiled two-link kernels: arm.py should name them public (fk, jacobian, ...).
-    ("smrac.controller", "smrac.arm", "_coriolis"), ("smrac.controller", "smrac.arm", "_fk"),
-    ("smrac.controller", "smrac.arm", "_gravity"), ("smrac.controller", "smrac.arm", "_jacobian"),
-    ("smrac.controller", "smrac.arm", "_jacobian_dot"), ("smrac.controller", "smrac.arm", "_mass"),
-    ("smrac.step", "smrac.arm", "_fk"), ("smrac.step", "smrac.arm", "_jacobian"),
-    ("smrac.step", "smrac.arm", "_plant_forward_dynamics"),
-    ("smrac.snapshot", "smrac.arm", "_fk"), ("smrac.snapshot", "smrac.arm", "_jacobian"),
-    ("smrac._realtime_bound", "smrac.arm", "_gravity"), ("smrac._realtime_bound", "smrac.arm", "_coriolis"),
-    ("smrac._realtime_bound", "smrac.arm", "_jacobian"), ("smrac._realtime_bound", "smrac.arm", "_mass"),
-    # smrac.step's integrators, which the certificates replay: step.py should name them public.
-    ("smrac.tracking", "smrac.step", "_arm_rk4"), ("smrac.chain_tracking", "smrac.step", "_chain_rk4"),
-    ("smrac.bench", "smrac.step", "_arm_rk4"), ("smrac.bench", "smrac.step", "_chain_rk4"),
-    # the command line's helpers, shared between its private modules: public names in _flags and _commands.
-    ("smrac.cli", "smrac.cli._flags", "_number"),
-    ("smrac.cli._worst", "smrac.cli._flags", "_flag"), ("smrac.cli._worst", "smrac.cli._flags", "_number"),
-    ("smrac.cli._worst", "smrac.cli._commands", "_check_output_paths"),
-    ("smrac.cli._worst", "smrac.cli._commands", "_probe_directory"),
-    ("smrac.cli._worst", "smrac.cli._commands", "_probe_out"),
-    ("smrac.cli._sweep", "smrac.cli._commands", "_probe_directory"),
-    ("smrac.cli._sweep", "smrac.cli._commands", "_probe_out"),
-    ("smrac.cli._sweep", "smrac.cli._flags", "_number"),
-}
-
-
 def _private(name: str) -> bool:
     return name.startswith("_") and not name.startswith("__")
 
@@ -225,7 +198,7 @@ def test_no_module_imports_a_private_name_of_another() -> None:
     (private modules such as smrac._jit are the package's own, and importing them is fine)."""
     found = {(name, target, taken) for name, edges in IMPORTS.items() for target, taken, _ in edges
              if taken is not None and _private(taken)}
-    assert sorted(found - PRIVATE_IMPORTS_TO_FIX) == []
+    assert sorted(found) == []
 
 
 #: The layers of smrac/, lowest first. A module may import its own layer (the cycle check keeps that one
@@ -239,7 +212,8 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     # Pure math: the arm and its URDF, a chain's dynamics, the reference models and partition, the CQLF, the
     # stability checks, the adaptation law, the torque law, the braking filter, the partition's certificate,
     # where the hand may be, the recorded forces.
-    ("math", frozenset({"smrac.urdf", "smrac.arm", "smrac.robot", "smrac.robot.catalog", "smrac.robot.chain",
+    ("math", frozenset({"smrac.urdf", "smrac.arm", "smrac.robot", "smrac.robot.arms", "smrac.robot.catalog",
+                        "smrac.robot.chain",
                         "smrac.robot.dynamics", "smrac.robot.meshes", "smrac._arrangement", "smrac.reference",
                         "smrac.cqlf", "smrac.stability", "smrac.mrac", "smrac.controller", "smrac.brake",
                         "smrac.certificate", "smrac.hand", "smrac.forces", "smrac.observer"})),
@@ -249,7 +223,8 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     # IK, the box's cover and the two-link's singular band against the step's stop MIN_DET_J), the
     # end-effector certificates, the controllers' plans, and the reports on them.
     ("build", frozenset({"smrac.workspace", "smrac.posture", "smrac.tracking", "smrac.chain_tracking",
-                         "smrac.controllers", "smrac.system", "smrac.certified", "smrac.safety"})),
+                         "smrac.controllers", "smrac.lyapunov", "smrac.admittance_model", "smrac.arm_setup",
+                         "smrac.system", "smrac.certified", "smrac.safety"})),
     # The loops that run a System: offline, batched, swept, distributed, searched, compared, in real time
     # (with its commands, snapshots, recorder and pacing), on MuJoCo; and what they write.
     ("loops", frozenset({"smrac.sim", "smrac.batch", "smrac.sweep", "smrac.distributed", "smrac._dask_worker",

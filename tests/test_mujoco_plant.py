@@ -148,20 +148,20 @@ def test_the_mujoco_model_is_the_chain(arm: str) -> None:
 
     cfg = dataclasses.replace(_chain_config(arm, True), plant="mujoco")
     system = build(cfg)
-    assert system.chain is not None and system.robot is not None
+    assert system.arm.arrays is not None
     plant = MujocoPlant(system)
     model, data = plant.model, plant.data
-    assert model.nv == model.nu == system.chain.n
-    np.testing.assert_array_equal(model.actuator_ctrlrange[:, 1], system.chain.effort)
-    np.testing.assert_array_equal(model.actuator_ctrlrange[:, 0], -system.chain.effort)
-    np.testing.assert_array_equal(model.opt.gravity, system.robot[2])
+    assert model.nv == model.nu == system.arm.chain.n
+    np.testing.assert_array_equal(model.actuator_ctrlrange[:, 1], system.arm.chain.effort)
+    np.testing.assert_array_equal(model.actuator_ctrlrange[:, 0], -system.arm.chain.effort)
+    np.testing.assert_array_equal(model.opt.gravity, system.arm.arrays[2])
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 and model.opt.timestep == cfg.dt
     moving = model.body_mass[model.body_weldid != 0].sum()  # everything not welded to the world
-    assert moving == pytest.approx(1.3 * system.chain.mass.sum() + 0.5, rel=1e-12)
+    assert moving == pytest.approx(1.3 * system.arm.chain.mass.sum() + 0.5, rel=1e-12)
     q = system.initial_state()[system.layout.Q]
     data.qpos[:] = q
     mujoco.mj_forward(model, data)
-    p, _ = forward_kinematics(system.chain, q)
+    p, _ = forward_kinematics(system.arm.chain, q)
     np.testing.assert_allclose(data.xipos[plant._tip], p, rtol=0, atol=1e-12)
 
 

@@ -34,7 +34,7 @@ from smrac.observer import (
     task_force,
 )
 from smrac.realtime_controller import Controller, RobotConventions
-from smrac.step import _arm_rk4
+from smrac.step import arm_rk4
 
 Arr = NDArray[np.float64]
 
@@ -62,10 +62,10 @@ def _two_link(plane: str = "vertical", **kwargs: object) -> SimConfig:
 
 def _terms(m: object, q: Arr, qd: Arr) -> tuple[Arr, Arr, Arr, Arr]:
     """The two-link's M (2, 2), h = C q̇ + G (2,), G (2,) and J (2, 2) of the model's masses (smrac.arm)."""
-    M11, M12, M22 = arm._mass(m.l1, m.l2, m.m1, m.m2, q[1])  # type: ignore[attr-defined]
-    C11, C12, C21, C22 = arm._coriolis(m.l1, m.l2, m.m2, q[1], qd[0], qd[1])  # type: ignore[attr-defined]
-    G = np.array(arm._gravity(m.l1, m.l2, m.m1, m.m2, m.g, q[0], q[1]))  # type: ignore[attr-defined]
-    J = np.array(arm._jacobian(m.l1, m.l2, q[0], q[1])).reshape(2, 2)  # type: ignore[attr-defined]
+    M11, M12, M22 = arm.mass_terms(m.l1, m.l2, m.m1, m.m2, q[1])  # type: ignore[attr-defined]
+    C11, C12, C21, C22 = arm.coriolis_terms(m.l1, m.l2, m.m2, q[1], qd[0], qd[1])  # type: ignore[attr-defined]
+    G = np.array(arm.gravity_terms(m.l1, m.l2, m.m1, m.m2, m.g, q[0], q[1]))  # type: ignore[attr-defined]
+    J = np.array(arm.jacobian_terms(m.l1, m.l2, q[0], q[1])).reshape(2, 2)  # type: ignore[attr-defined]
     M = np.array([[M11, M12], [M12, M22]])
     return M, np.array([C11 * qd[0] + C12 * qd[1], C21 * qd[0] + C22 * qd[1]]) + G, G, J
 
@@ -146,7 +146,7 @@ def _push(c: Controller, force: object, seconds: float, gravity_added: bool = Fa
         out["estimate"][k], out["residual"][k] = command.force_estimate, command.residual
         out["applied"][k], out["now"][k], out["joints"][k] = last, F, (*q, *qd)
         tau = command.torque + (command.gravity if gravity_added else 0.0)
-        q[0], q[1], qd[0], qd[1] = _arm_rk4(m, tau[0], tau[1], F[0], F[1], q[0], q[1], qd[0], qd[1])
+        q[0], q[1], qd[0], qd[1] = arm_rk4(m, tau[0], tau[1], F[0], F[1], q[0], q[1], qd[0], qd[1])
         last = F
     assert all(np.all(np.isfinite(a)) for a in out.values())
     return out
@@ -221,7 +221,7 @@ def test_a_heavier_plant_is_seen_as_a_push_of_its_extra_weight(conventions: Robo
     estimate, q, qd = run["estimate"], run["joints"][-1, :2], run["joints"][-1, 2:]
     assert np.abs(qd).max() < 1e-3  # the arm has (nearly) settled
     _, _, g_model, J = _terms(m, q, qd)
-    g_plant = np.array(arm._gravity(m.l1, m.l2, m.pm1, m.pm2, m.g, q[0], q[1]))
+    g_plant = np.array(arm.gravity_terms(m.l1, m.l2, m.pm1, m.pm2, m.g, q[0], q[1]))
     closed = np.linalg.solve(J.T, g_model - g_plant)
     assert closed[1] < -4.9  # the payload's 4.9 N, and the links' extra weight on top
     assert np.abs(estimate[-1] - F0 - closed).max() <= _SETTLED

@@ -22,6 +22,7 @@ import pytest
 from numpy.typing import NDArray
 
 from smrac import _result_cache, forces
+from smrac.arm_setup import chain_probe, payload_ball, plant_chain
 from smrac.cli import main
 from smrac.config import SimConfig
 from smrac.controllers import ControllerPlan, uncovered
@@ -29,7 +30,7 @@ from smrac.errors import ConfigError
 from smrac.robot import load_chain, resolve_arm
 from smrac.robot.chain import Chain, mass_matrix
 from smrac.sim import run
-from smrac.system import System, _build_chain, build, chain_probe, payload_ball, plant_chain
+from smrac.system import System, _build_chain, build
 from smrac.urdf import DEFAULT_URDF
 from tests.support.brute_force import worst_of
 
@@ -67,7 +68,7 @@ def _rotated_three_link(tmp_path: pathlib.Path) -> pathlib.Path:
 
 
 def _with_plant(chain: Chain, config: SimConfig) -> Chain:
-    """``chain`` with the plant's masses (smrac.system.plant_chain): what mass_matrix reads."""
+    """``chain`` with the plant's masses (smrac.arm_setup.plant_chain): what mass_matrix reads."""
     arrays = plant_chain(config, chain)
     return dataclasses.replace(chain, mass=arrays[4], com=arrays[5], inertia=arrays[6])
 
@@ -133,12 +134,12 @@ def test_mujocos_payload_is_the_plants_on_the_panda() -> None:
     config = SimConfig(arm="panda", x_d=(0.45, 0.0, 0.45), limit=0.15, controller="compliant", plant="mujoco",
                        payload=0.7, payload_com=OFFSET, duration=0.1)
     system = build(config)
-    assert system.chain is not None and system.robot is not None
+    assert system.arm.arrays is not None
     plant = MujocoPlant(system)
-    ours = dataclasses.replace(system.chain, mass=system.robot[1][4], com=system.robot[1][5],
-                               inertia=system.robot[1][6])
+    ours = dataclasses.replace(system.arm.chain, mass=system.arm.arrays[1][4], com=system.arm.arrays[1][5],
+                               inertia=system.arm.arrays[1][6])
     rng = np.random.default_rng(_SEED)
-    for q in rng.uniform(-1.5, 1.5, (4, system.chain.n)):
+    for q in rng.uniform(-1.5, 1.5, (4, system.arm.chain.n)):
         plant.data.qpos[:] = q
         mujoco.mj_forward(plant.model, plant.data)
         M = np.zeros((plant.model.nv, plant.model.nv))
@@ -167,7 +168,7 @@ def test_mujoco_carries_the_offset_on_the_built_in_two_link() -> None:
     the two-link run as a chain on our plant (the same law, smrac.robot's plant with the payload lumped)."""
     base = SimConfig(duration=1.0, controller="compliant", plane="vertical", payload=0.3, payload_com=(0.6, 0.0))
     theirs = run(build(dataclasses.replace(base, plant="mujoco")), hands=_hand(base))
-    assert theirs.system.chain is None  # the closed forms, with MuJoCo as the plant
+    assert theirs.system.arm.arrays is None  # the closed forms, with MuJoCo as the plant
     ours = run(_build_chain(base, load_chain(DEFAULT_URDF)), hands=_hand(base))
     at_point = run(_build_chain(dataclasses.replace(base, payload_com=(0.0, 0.0)), load_chain(DEFAULT_URDF)),
                    hands=_hand(base))

@@ -50,7 +50,7 @@ def test_a_step_of_the_mismatched_plant_is_pinocchios_aba() -> None:
     system = build(cfg)
     model, data = _pinocchio_plant(1.3, 0.4, 0.05)
     rng = np.random.default_rng(17)
-    arm = system.arm
+    arm = system.arm.geometry
     for _ in range(12):
         s = system.initial_state()
         s[ARM] = [rng.uniform(-math.pi, math.pi), rng.uniform(0.4, 2.6), rng.normal(0, 1.5), rng.normal(0, 1.5)]

@@ -165,10 +165,10 @@ def _at_key(cache: pathlib.Path, kind: str, inputs: object) -> list[pathlib.Path
 
 
 def _solve(models: tuple[tuple[float, ...], ...]) -> object:
-    from smrac import system
+    from smrac import lyapunov
 
-    system._solve_cached.cache_clear()  # the in-process cache in front of the disk's
-    return system._solve_cached(tuple(x for A in models for x in A), _Q, len(models))
+    lyapunov._solve_cached.cache_clear()  # the in-process cache in front of the disk's
+    return lyapunov._solve_cached(tuple(x for A in models for x in A), _Q, len(models))
 
 
 def test_an_entry_copied_under_another_key_is_computed_again(

@@ -16,10 +16,11 @@ import numpy as np
 import pytest
 
 from smrac import forces, plant, tracking
+from smrac.arm_setup import arm_geometry
 from smrac.cli import main
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
-from smrac.system import arm_geometry, build
+from smrac.system import build
 from tests.support.brute_force import certified_bases, plant_corner, worst_of
 
 ARM = arm_geometry(None)

@@ -13,9 +13,10 @@ import pinocchio as pin
 import pytest
 
 from smrac import arm as dyn
+from smrac.arm_setup import arm_chain
 from smrac.config import SimConfig
 from smrac.errors import UrdfError
-from smrac.system import arm_chain, build
+from smrac.system import build
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
 from tests.support.oracles import load_arm_yourdfpy
 

@@ -18,6 +18,7 @@ import pytest
 from smrac.config import SimConfig
 from smrac.errors import ConfigError, UrdfError
 from smrac.robot import load_chain
+from smrac.robot.arms import ChainArm
 from smrac.sim import run
 from smrac.system import build
 from smrac.urdf import DEFAULT_URDF, load_arm
@@ -201,10 +202,12 @@ def test_the_two_link_step_reports_a_singular_plant_as_non_finite() -> None:
 
 def test_the_chain_step_reports_a_singular_model_or_plant_as_non_finite(write: Write) -> None:
     system = build(SimConfig(urdf=str(write(_arm())), x_d=(1.1, 0.2), limit=0.05, duration=0.01))
-    assert system.robot is not None
-    ctrl, plant, gravity = system.robot
-    for arrays in ((_massless(ctrl), plant), (ctrl, _massless(plant))):
-        broken = dataclasses.replace(system, robot=(*arrays, gravity))
+    arm = system.arm
+    assert isinstance(arm, ChainArm)
+    mass, inertia = _massless(arm.chain.arrays)[4:7:2]
+    for broken_arm in (dataclasses.replace(arm, chain=dataclasses.replace(arm.chain, mass=mass, inertia=inertia)),
+                       dataclasses.replace(arm, plant=_massless(arm.plant))):
+        broken = dataclasses.replace(system, arm=broken_arm)
         result = run(broken, raise_on_failure=False)
         assert result.status.detail == "the state became non-finite", result.status
 

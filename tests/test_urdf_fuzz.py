@@ -21,12 +21,13 @@ from xml.etree import ElementTree
 import numpy as np
 import pytest
 
+from smrac.arm_setup import home_posture
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.robot import load_chain
 from smrac.robot.dynamics import forward_kinematics
 from smrac.sim import run
-from smrac.system import build, home_posture
+from smrac.system import build
 
 _SEED = 25
 _HANG = 10.0  # [s] a file the library has not answered by then hangs (a loop was walked forever)

@@ -21,7 +21,7 @@ from smrac.cli._commands import EXIT_FAILED, cmd_bench, cmd_certify, cmd_run
 from smrac.cli._compare import add_compare_arguments, cmd_compare
 from smrac.cli._dashboard import PROG as DASHBOARD_PROG
 from smrac.cli._dashboard import add_dashboard_arguments, cmd_dashboard
-from smrac.cli._flags import _number, add_config_arguments, add_field_arguments, config_from_args, load_toml
+from smrac.cli._flags import add_config_arguments, add_field_arguments, config_from_args, load_toml, number
 from smrac.cli._franka import add_franka_arguments, cmd_franka
 from smrac.cli._franka_sim import add_franka_sim_arguments, cmd_franka_sim
 from smrac.cli._identify import add_identify_arguments, cmd_identify
@@ -65,11 +65,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--scenario", choices=("paper", "constant", "replay", "off"), default="paper",
                      help="paper: F = (7.5 sin 0.5t, 7.5 cos 0.5t) N; constant: --force from "
                           "--step-time on; replay: the hand of --hand-from through the spring")
-    run.add_argument("--duration", type=_number,
+    run.add_argument("--duration", type=number,
                      help="simulated time [s] (60; replay: the recording's length)")
-    run.add_argument("--force", type=_number, nargs=2, metavar=("FX", "FY"),
+    run.add_argument("--force", type=number, nargs=2, metavar=("FX", "FY"),
                      help="constant force [N] (scenario constant)")
-    run.add_argument("--step-time", type=_number, help="when the constant force starts [s]")
+    run.add_argument("--step-time", type=number, help="when the constant force starts [s]")
     run.add_argument("--hand-from", metavar="FILE.csv", help="recorded hand (scenario replay)")
     run.add_argument("--force-from", metavar="FILE.csv",
                      help="a human force: columns t, f_x, f_y [s, N], t from 0 strictly increasing, each "
@@ -109,11 +109,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="instead: µs per scenario-step per core of a batch on 1 and 2 threads, the scaling, "
                             "and a local Dask cluster's overhead (with Dask installed)")
     bench.add_argument("--scenarios", type=int, default=1000, help="scenarios of the batch, with --sweep (1000)")
-    bench.add_argument("--duration", type=_number, default=2.0,
+    bench.add_argument("--duration", type=number, default=2.0,
                        help="simulated time of each scenario [s], with --sweep (2)")
     bench.add_argument("--dask-scenarios", type=int, default=200,
                        help="scenarios of the sweep the Dask comparison runs, with --sweep (200)")
-    bench.add_argument("--dask-duration", type=_number, default=20.0,
+    bench.add_argument("--dask-duration", type=number, default=20.0,
                        help="simulated time of each of its scenarios [s], with --sweep (20)")
     bench.add_argument("--controller-object", action="store_true",
                        help="instead: the latency of the controller object's update per arm beside a CPU burner "

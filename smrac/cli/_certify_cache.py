@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 
 from smrac.config import PAPER_P, SimConfig
+from smrac.lyapunov import cqlf_report_from_dict, cqlf_report_mismatch
 from smrac.reference import as_matrix
 from smrac.safety import SafetyReport
-from smrac.system import cqlf_report_from_dict, cqlf_report_mismatch
 
 Figures = tuple[Any, ...]
 

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from smrac.recorder import CsvRecorder
     from smrac.sim import RunResult
 
-__all__ = ["EXIT_FAILED", "cmd_bench", "cmd_certify", "cmd_run"]
+__all__ = ["EXIT_FAILED", "check_output_paths", "cmd_bench", "cmd_certify", "cmd_run", "probe_directory", "probe_out"]
 
 EXIT_FAILED = 1
 #: smrac certify: the common Lyapunov matrix and the partition are valid, but the certified controller's
@@ -59,7 +59,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError("hand-from", None, "scenario replay needs --hand-from FILE.csv")
     if scenario != "replay" and args.hand_from:
         raise ConfigError("hand-from", args.hand_from, "is only used with --scenario replay")
-    _check_output_paths(args.out, args.figures)
+    check_output_paths(args.out, args.figures)
     config = config_from_args(args, **extra)
     hands = None
     if scenario == "replay":
@@ -73,7 +73,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     # full disk, /dev/full or a read-only place fails here rather than after minutes of running.
     out = CsvRecorder(args.out, field="out", layout=system.layout) if args.out else None
     if args.figures:
-        _probe_directory(args.figures)
+        probe_directory(args.figures)
     if out is not None:
         out.open()
     try:
@@ -122,7 +122,7 @@ def _write_outputs(result: RunResult, out: CsvRecorder | None, figures: str | No
     return None
 
 
-def _check_output_paths(out: str | None, figures: str | None) -> None:
+def check_output_paths(out: str | None, figures: str | None) -> None:
     """Refuse unwritable outputs before a long run, not after it."""
     if out is not None:
         path = pathlib.Path(out)
@@ -134,7 +134,7 @@ def _check_output_paths(out: str | None, figures: str | None) -> None:
         raise ConfigError("figures", figures, "exists and is not a directory")
 
 
-def _probe_out(out: str, probe: pathlib.Path | None = None) -> None:
+def probe_out(out: str, probe: pathlib.Path | None = None) -> None:
     """Open ``out`` as ``run --out`` opens it (:func:`smrac.recorder.open_csv`: a header written and
     flushed), so that a read-only or missing place, /dev/full or a full disk is a ConfigError naming
     ``out`` now rather than a traceback after the run. A file the probe created is removed again;
@@ -158,7 +158,7 @@ def _probe_out(out: str, probe: pathlib.Path | None = None) -> None:
             target.unlink()
 
 
-def _probe_directory(directory: str) -> None:
+def probe_directory(directory: str) -> None:
     """Create ``directory`` and write, flush and remove a file in it: ConfigError if either fails."""
     path = pathlib.Path(directory)
     try:
@@ -232,9 +232,10 @@ def _certify_figures(config: Any, progress: Any) -> tuple[Any, ...]:
     the code."""
     import numpy as np
 
+    from smrac.lyapunov import check_partition, lyapunov_matrix, solve_lmi
     from smrac.reference import as_matrix
     from smrac.safety import safety_report
-    from smrac.system import check_partition, lyapunov_matrix, solve_lmi, workspace_warnings
+    from smrac.system import workspace_warnings
 
     warnings = tuple(workspace_warnings(config))
     safety = safety_report(config, progress=progress)

@@ -19,11 +19,11 @@ from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.reference import Cell, Partition
 
-__all__ = ["add_config_arguments", "config_fields", "config_from_args", "load_toml"]
+__all__ = ["add_config_arguments", "config_fields", "config_from_args", "flag_of", "load_toml", "number"]
 
 
-def _number(text: str) -> float:
-    """argparse type: a finite float (argparse names it in errors: "invalid _number value")."""
+def number(text: str) -> float:
+    """argparse type: a finite float (argparse names it in errors: "invalid number value")."""
     value = float(text)
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r} is not finite")
@@ -35,7 +35,7 @@ def config_fields() -> list[dataclasses.Field[Any]]:
     return [f for f in dataclasses.fields(SimConfig) if f.metadata.get("flag")]
 
 
-def _flag(field: dataclasses.Field[Any]) -> str:
+def flag_of(field: dataclasses.Field[Any]) -> str:
     return "--" + field.name.replace("_", "-")
 
 
@@ -65,17 +65,17 @@ def add_field_arguments(p: argparse.ArgumentParser | argparse._ArgumentGroup, na
         kind = hints[field.name]
         options: dict[str, Any] = {"help": _help(field), "dest": field.name}
         if field.metadata.get("nargs"):
-            options.update(type=_number, nargs=field.metadata["nargs"], metavar="N")
+            options.update(type=number, nargs=field.metadata["nargs"], metavar="N")
         elif typing.get_origin(kind) is typing.Literal:
             options["choices"] = typing.get_args(kind)
         elif kind is float:
-            options["type"] = _number
+            options["type"] = number
         elif typing.get_origin(kind) is tuple:
-            options.update(type=_number, nargs=len(typing.get_args(kind)),
+            options.update(type=number, nargs=len(typing.get_args(kind)),
                            metavar=tuple(n.upper() for n in "xyz"[: len(typing.get_args(kind))]))
         else:  # str | None: a path
             options["type"] = str
-        p.add_argument(_flag(field), **options)
+        p.add_argument(flag_of(field), **options)
 
 
 def config_from_args(args: argparse.Namespace, **extra: Any) -> SimConfig:

@@ -168,8 +168,8 @@ def _given_config(args: argparse.Namespace) -> Any:
 
 def _configured(args: argparse.Namespace, q: NDArray[np.float64]) -> Any:
     """The run's SimConfig: x_d where the end-effector stands and the posture's rest at q, unless given."""
+    from smrac.arm_setup import arm_chain
     from smrac.robot.dynamics import forward_kinematics
-    from smrac.system import arm_chain
 
     config = _given_config(args)
     chain = arm_chain(config)

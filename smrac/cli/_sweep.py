@@ -13,8 +13,8 @@ import time
 from typing import Any
 
 from smrac.cli._axes import parse_grid, parse_random
-from smrac.cli._commands import _probe_directory, _probe_out
-from smrac.cli._flags import _number, config_from_args
+from smrac.cli._commands import probe_directory, probe_out
+from smrac.cli._flags import config_from_args, number
 from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, finite_json
 from smrac.controller_names import CONTROLLER_NAMES
 from smrac.errors import ConfigError
@@ -70,7 +70,7 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, default=0, help="random points (with --random)")
     p.add_argument("--sampler", choices=SAMPLERS, default="sobol", help="scrambled Sobol or Latin hypercube (sobol)")
     p.add_argument("--seed", type=int, default=0, help="the sampler's seed (0)")
-    p.add_argument("--duration", type=_number, default=20.0, help="simulated time of each scenario [s] (20)")
+    p.add_argument("--duration", type=number, default=20.0, help="simulated time of each scenario [s] (20)")
     p.add_argument("--chunk", type=int, default=1000, help="scenarios per compiled batch and per part on disk (1000)")
     p.add_argument("--out", default="sweep.parquet", metavar="FILE",
                    help="the table: .parquet, or .csv (sweep.parquet); its parts go to FILE.parts/ while it runs")
@@ -172,9 +172,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     check_out(args.out)
     out = pathlib.Path(args.out)
-    _probe_out(args.out, probe=out.with_name(f".{out.name}.probe-{os.getpid()}"))
+    probe_out(args.out, probe=out.with_name(f".{out.name}.probe-{os.getpid()}"))
     if args.figures:
-        _probe_directory(args.figures)
+        probe_directory(args.figures)
     runner = make_runner(args)
     parts = pathlib.Path(args.out).with_name(pathlib.Path(args.out).name + ".parts")
     if args.resume and not parts.exists() and not args.json:

@@ -17,8 +17,8 @@ import shlex
 import sys
 from typing import TYPE_CHECKING, Any
 
-from smrac.cli._commands import EXIT_FAILED, _check_output_paths, _probe_directory, _probe_out
-from smrac.cli._flags import _flag, _number, config_fields, config_from_args
+from smrac.cli._commands import EXIT_FAILED, check_output_paths, probe_directory, probe_out
+from smrac.cli._flags import config_fields, config_from_args, flag_of, number
 from smrac.cli._output import ProgressBar, finite_json, json_default
 from smrac.errors import ConfigError
 
@@ -36,7 +36,7 @@ def add_worst_arguments(p: argparse.ArgumentParser) -> None:
     """The search's own flags (``--controller`` and the other parameters come from add_config_arguments)."""
     p.add_argument("--segments", type=int, default=8,
                    help="held segments of the force: free switching times, directions, magnitudes (8)")
-    p.add_argument("--duration", type=_number, default=10.0, help="the horizon of every run [s] (10)")
+    p.add_argument("--duration", type=number, default=10.0, help="the horizon of every run [s] (10)")
     p.add_argument("--popsize", type=int, default=60,
                    help="candidates per generation: the population itself, not scipy's multiplier (60)")
     p.add_argument("--maxiter", type=int, default=50, help="generations after the first (50)")
@@ -68,13 +68,13 @@ def cmd_worst(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     space = PiecewiseConstant(args.segments, float(args.duration), float(config.f_max), axes=len(config.x_d))
     budget = Budget(args.popsize, args.maxiter)
-    _check_output_paths(args.out, args.figures)
+    check_output_paths(args.out, args.figures)
     system = base_system(config, space.horizon)
     offline_steps(space.horizon, config.dt)  # ConfigError now, not after the search, if the replay would not fit
     if args.out:  # beside it, as the sweep's: an earlier file stays whole until the new one replaces it
-        _probe_out(args.out, probe=_probe_beside(args.out))
+        probe_out(args.out, probe=_probe_beside(args.out))
     if args.figures:
-        _probe_directory(args.figures)
+        probe_directory(args.figures)
     progress = None if args.json or not sys.stderr.isatty() else ProgressBar(budget.evaluations, unit="runs", rate=True)
     try:
         result = search(system, space, budget, seed=args.seed, threads=args.threads, compass=args.compass,
@@ -204,5 +204,5 @@ def _replay_command(args: argparse.Namespace, controller: str) -> str:
         if value is None or field.name == "controller":
             continue
         values = value if isinstance(value, list) else [value]
-        parts += [_flag(field), *(shlex.quote(repr(v) if isinstance(v, float) else str(v)) for v in values)]
+        parts += [flag_of(field), *(shlex.quote(repr(v) if isinstance(v, float) else str(v)) for v in values)]
     return " ".join(parts)
