@@ -1,360 +1,131 @@
-"""An arm as :func:`smrac.system.build` sets it up before the controller: which kind it is (the two-link's closed
-forms or a chain, :func:`arm_chain`), what is known beyond its URDF (a tool, the rotor inertia), the plant's arrays,
-and for a chain the initial configuration by IK, the box's cover, the certified joint range and what the certified
-controller's certificate needs (:class:`ChainSetup`).
+"""An arm as :func:`smrac.system.build` sets it up before the controller, behind one interface
+(:func:`arm_setup`): the two-link's (:class:`TwoLinkSetup`: its reach and singular band checked in closed form)
+or a chain's (:class:`smrac.chain_setup.ChainSetup`: by IK and sampling). Each gives the warnings a build
+attaches, what the controller's plan needs of the arm, the arm's part of the Model, and the built arm
+(:mod:`smrac.robot.arms`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import pathlib
-from collections.abc import Sequence
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from smrac import controllers, plant
-from smrac.admittance_model import admittance_fields
+from smrac import plant
 from smrac.arm import GRAVITY
-from smrac.chain_tracking import ChainProbe
+from smrac.arm import inverse_kinematics as arm_inverse_kinematics
+from smrac.arm_models import arm_chain, arm_geometry, urdf_path
+from smrac.chain_setup import ChainSetup, chain_setup
 from smrac.config import SimConfig
-from smrac.errors import ConfigError, UrdfError
-from smrac.model import PAD_JOINTS, ChainArrays, Model, padded
-from smrac.posture import PostureBranch, joint_range, posture_branch, self_motion
-from smrac.robot.catalog import resolve_arm
-from smrac.robot.chain import Chain, load_chain
-from smrac.robot.dynamics import forward_kinematics
-from smrac.text import printable
-from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
-from smrac.workspace import BoxCover, check_box, inverse_kinematics, task_axes
+from smrac.errors import ConfigError
+from smrac.model import Model
+from smrac.robot.arms import TwoLinkArm
+from smrac.step import MIN_DET_J
+from smrac.urdf import ArmGeometry
+from smrac.workspace import box_reaches_singular, singular_band
 
-__all__ = [
-    "DLS_MAX",
-    "DLS_THRESHOLD",
-    "ChainSetup",
-    "arm_chain",
-    "arm_geometry",
-    "chain_probe",
-    "chain_setup",
-    "home_posture",
-    "lump_point_mass",
-    "payload_ball",
-    "plant_chain",
-    "urdf_path",
-    "with_known",
-]
+__all__ = ["XD_SINGULAR_CLEARANCE", "TwoLinkSetup", "arm_setup"]
 
 
-#: [m²/kg] the controller damps Λ below this eigenvalue of J M⁻¹ Jᵀ (smrac.controller.dls_damping), up to
-#: DLS_MAX at the singular point: about 1/25 of its value at the two-link's x_d, where λ = 0.
-DLS_THRESHOLD = 0.02
+#: x_d must keep this distance [m] from the singular set (|x| = |l1 − l2| or l1 + l2).
+XD_SINGULAR_CLEARANCE = 0.1
 
 
-DLS_MAX = 0.01
+def _check_workspace(config: SimConfig, arm: ArmGeometry) -> None:
+    x_d = np.asarray(config.x_d, dtype=float)
+    radius = math.hypot(float(x_d[0]), float(x_d[1]))  # math: inf for huge x_d, without numpy's overflow warning
+    inner, outer = abs(arm.l1 - arm.l2), arm.l1 + arm.l2
+    if not inner <= radius <= outer:
+        raise ConfigError("x_d", tuple(config.x_d),
+                          f"is out of reach (|x_d| = {radius:.4g} m, reach {inner:.4g}..{outer:.4g} m)")
+    clearance = min(radius - inner, outer - radius)
+    if clearance < XD_SINGULAR_CLEARANCE:
+        raise ConfigError("x_d", tuple(config.x_d),
+                          f"is {clearance:.3g} m from a singular configuration "
+                          f"(needs >= {XD_SINGULAR_CLEARANCE} m)")
+    L = config.limit
+    corners = [(x_d[0] + sx * L, x_d[1] + sy * L) for sx in (-1, 1) for sy in (-1, 1)]
+    far = max(corners, key=lambda c: math.hypot(*c))
+    if math.hypot(*far) > outer:
+        raise ConfigError("limit", L, f"puts the safety box corner ({far[0]:.3g}, {far[1]:.3g}) m "
+                                      f"beyond the arm's reach {outer:.4g} m")
 
 
-def arm_chain(config: SimConfig) -> Chain | None:
-    """The chain of ``config``'s arm, or None for the paper's two-link arm, which runs its closed forms.
-
-    The closed forms serve a URDF that :func:`smrac.urdf.load_arm` accepts as the paper's point-mass
-    arm, with negligible rotational inertia (≤ 1e-9 kg m²): anything else, a two-joint arm with
-    distributed inertia too, is a chain.
-    """
-    if config.arm is None and config.urdf is None:
-        return None
-    ee_frame: str | None
-    if config.arm is not None:
-        source = resolve_arm(config.arm)
-        path, ee_frame = str(source.urdf), config.ee_frame or source.ee_frame
-        if config.arm == "two_link" and config.ee_frame in (None, source.ee_frame):
-            return None
-    else:
-        path, ee_frame = str(config.urdf), config.ee_frame
-    chain = with_known(_chain_cached(path, ee_frame), config)
-    if chain.n == 2 and float(np.abs(chain.inertia).max()) <= 1e-9:
-        try:
-            arm = arm_geometry(path)
-        except UrdfError:
-            return chain
-        if ee_frame in (None, arm.ee_link):
-            return None
-    return chain
-
-
-@functools.lru_cache(maxsize=8)
-def _chain_cached(path: str, ee_frame: str | None) -> Chain:
-    return load_chain(path, ee_frame)
-
-
-def with_known(chain: Chain, config: SimConfig) -> Chain:
-    """The chain with what is known beyond its URDF: the tool (``tool_mass`` at ``tool_com`` in the end-effector
-    frame) lumped into its last body, and each joint's ``rotor_inertia``. The controller's model, the plant and
-    the certificate all carry them."""
-    if float(config.rotor_inertia) > 0.0:
-        chain = dataclasses.replace(chain, rotor=np.full(chain.n, float(config.rotor_inertia)))
-    if not float(config.tool_mass) > 0.0:
-        return chain
-    mass, com, inertia = lump_point_mass(chain, chain.mass, chain.com, chain.inertia, float(config.tool_mass),
-                                         config.tool_com)
-    return dataclasses.replace(chain, mass=mass, com=com, inertia=inertia)
-
-
-def lump_point_mass(chain: Chain, mass: NDArray[np.float64], com: NDArray[np.float64], inertia: NDArray[np.float64],
-                    point: float, offset: Sequence[float]) -> tuple[NDArray[np.float64], ...]:
-    """(mass, com, inertia), new read-only arrays, with a point mass ``point`` [kg] at ``offset`` [m] (2 or 3
-    values) in the end-effector frame lumped into the last body (parallel-axis theorem)."""
-    mass, com, inertia = (np.array(a, dtype=np.float64) for a in (mass, com, inertia))
-    k = chain.n - 1
-    where = np.zeros(3)
-    where[: len(offset)] = offset
-    load = chain.ee_p + chain.ee_R @ where  # the point in the last joint's frame [m]
-    total = mass[k] + point
-    c = (mass[k] * com[k] + point * load) / total
-    d_body, d_load = com[k] - c, load - c
-    inertia[k] = (inertia[k] + mass[k] * (d_body @ d_body * np.eye(3) - np.outer(d_body, d_body))
-                  + point * (d_load @ d_load * np.eye(3) - np.outer(d_load, d_load)))
-    mass[k], com[k] = total, c
-    for a in (mass, com, inertia):
-        a.setflags(write=False)  # as the chain's own: one type for numba, one compiled step
-    return mass, com, inertia
-
-
-def plant_chain(config: SimConfig, chain: Chain) -> ChainArrays:
-    """The plant's arrays: the chain's masses and inertias × ``plant_mass_scale``, and the payload as a point
-    mass at ``payload_com`` in the end-effector frame, lumped into the last body (parallel-axis theorem)."""
-    scale = float(config.plant_mass_scale)
-    mass, com, inertia = chain.mass * scale, chain.com, chain.inertia * scale
-    if float(config.payload) > 0.0:
-        mass, com, inertia = lump_point_mass(chain, mass, com, inertia, float(config.payload), config.payload_com)
-    else:
-        mass, com, inertia = (np.array(a, dtype=np.float64) for a in (mass, com, inertia))
-        for a in (mass, com, inertia):
-            a.setflags(write=False)  # as the chain's own: one type for numba, one compiled step
-    arrays = list(chain.arrays)
-    arrays[4], arrays[5], arrays[6] = mass, com, inertia
-    return cast(ChainArrays, tuple(arrays))
-
-
-def payload_ball(radius: float) -> tuple[tuple[float, float, float], ...]:
-    """The payload's centres of mass the chain certificate samples for ``payload_com_max`` = ``radius`` [m], in the
-    end-effector frame: the end-effector itself, and for a radius > 0 the sphere's points ±radius along each axis
-    and its 8 diagonal points at radius/√3. The plant is affine in the payload's mass m, first moment m r and
-    second moment m r rᵀ, but r ↦ (r, r rᵀ) is curved: every r of the ball gives an extreme plant, so no finite
-    set of points is the set's corners, and these 15 are sampled, not proven."""
-    centre = ((0.0, 0.0, 0.0),)
-    if not radius > 0.0:
-        return centre
-    d = radius / math.sqrt(3.0)
-    axes = tuple(tuple(sign * radius * float(i == a) for i in range(3)) for a in range(3) for sign in (1.0, -1.0))
-    diagonals = tuple((sx * d, sy * d, sz * d) for sx in (1.0, -1.0) for sy in (1.0, -1.0) for sz in (1.0, -1.0))
-    return cast(tuple[tuple[float, float, float], ...], centre + axes + diagonals)
+def _singular_box_warnings(config: SimConfig, arm: ArmGeometry) -> tuple[str, ...]:
+    """Refuse (singular_box = "refuse") or warn about a safety box that reaches the singular set."""
+    if not box_reaches_singular(config.x_d, config.limit, arm):
+        return ()
+    low, high = singular_band(arm)
+    where = "the base" if low == 0.0 else f"|x| = {low:.3g} m"
+    reason = (f"puts the arm's singular point ({where}; |det J| < {MIN_DET_J} m² within "
+              f"{(high - low) * 1e3:.0f} mm of it) inside the safety box around x_d = "
+              f"({config.x_d[0]:g}, {config.x_d[1]:g}) m: only the runtime stop guards it there")
+    if config.singular_box == "refuse":
+        raise ConfigError("limit", config.limit, reason)
+    return (f"limit = {config.limit:g} m {reason} (--singular-box refuse rejects such a box)",)
 
 
 @dataclasses.dataclass(frozen=True)
-class ChainSetup:
-    """A chain's arm as :func:`build` sets it up before the controller: the initial configuration, the box's
-    cover and the Model built for a plan (the certified controller's needs this Model first: its certificate
-    runs the controller's law, smrac.chain_tracking)."""
+class TwoLinkSetup:
+    """The paper's two-link arm as :func:`smrac.system.build` sets it up: x_d and the box checked against its
+    reach and its singular set in closed form, and its lengths and masses in the Model."""
 
-    chain: Chain
-    n_axes: int
-    q0: NDArray[np.float64]
-    cover: BoxCover
-    orient: bool
-    R_home: NDArray[np.float64]
-    posture: NDArray[np.float64]
-    limits: tuple[float, ...]
-    gravity: NDArray[np.float64]
+    geometry: ArmGeometry
+    urdf: pathlib.Path
+    warnings: tuple[str, ...]
 
-    @property
-    def redundant(self) -> bool:
-        """More joints than task rows: a self-motion the task does not fix."""
-        return self.chain.n > self.n_axes + (3 if self.orient else 0)
+    n_axes = 2
 
-    def joint_range(self, config: SimConfig) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The certified controller's joint range (smrac.posture.joint_range): around the box's rays and,
-        on a redundant arm, the posture task's rests over the box (smrac.posture.posture_branch).
+    def plan_arm(self, config: SimConfig) -> ArmGeometry:
+        """What the controller's plan reads of the arm (smrac.controllers.plan): its geometry."""
+        return self.geometry
 
-        Raises:
-            ConfigError: (field ``limit``) on a redundant arm, a box over which the posture's rest is not one
-                branch (sampled), or comes near a singular configuration."""
-        rests = None
-        if self.redundant:
-            branch = _posture_branch(self.chain, tuple(float(v) for v in config.x_d), float(config.limit),
-                                     tuple(float(v) for v in self.posture),
-                                     tuple(self.R_home.reshape(-1)) if self.orient else None,
-                                     tuple(float(v) for v in self.q0), self.cover)
-            failure = branch.failure()
-            if failure is not None:
-                raise ConfigError("limit", config.limit, failure)
-            rests = branch.rests
-        return joint_range(self.chain, self.cover, float(config.joint_allowance), rests)
-
-    def range_fields(self, config: SimConfig, certified: bool) -> dict[str, Any]:
-        """The certified controller's joint-range monitor (docs/safety.md, section 9); none for the others."""
-        if not certified:
-            return {}
-        lo, hi = self.joint_range(config)
-        n = max(PAD_JOINTS, self.chain.n)
-        return dict(joint_lo=padded([float(v) for v in lo], n, -math.inf),
-                    joint_hi=padded([float(v) for v in hi], n, math.inf),
-                    null_speed_max=float(config.null_speed_limit) if self.redundant else math.inf)
-
-    def model(self, config: SimConfig, fields: dict[str, Any], certified: bool | None = None) -> Model:
-        """The Model of ``config`` with the plan's ``fields``; ``certified`` (default: the configured
-        controller is): with the certified controller's joint range."""
-        x_d = config.x_d
-        if certified is None:
-            certified = config.controller == "certified"
+    def model(self, config: SimConfig, fields: dict[str, Any]) -> Model:
+        """The Model of ``config`` with the plan's ``fields``: the closed forms' lengths and masses."""
+        arm = self.geometry
         return Model(
-            l1=math.nan, l2=math.nan, m1=math.nan, m2=math.nan, g=0.0,
-            xd_x=float(x_d[0]), xd_y=float(x_d[1]), xd_z=float(x_d[2]) if self.n_axes == 3 else 0.0,
-            **fields, **plant.fields(config, None, self.limits), plant_external=config.plant == "mujoco",
-            n_joints=self.chain.n, n_axes=self.n_axes,
-            posture=padded(list(self.posture), max(PAD_JOINTS, self.chain.n), 0.0),
-            posture_kp=float(config.posture_kp), posture_kd=float(config.posture_kd),
-            orient_on=self.orient, orient_target=tuple(float(v) for v in self.R_home.reshape(-1)),
-            orient_kp=float(config.orient_kp), orient_kd=float(config.orient_kd),
-            dls_threshold=DLS_THRESHOLD, dls_max=DLS_MAX, **self.range_fields(config, certified),
+            l1=arm.l1, l2=arm.l2, m1=arm.m1, m2=arm.m2,
+            g=GRAVITY if config.plane == "vertical" else 0.0,
+            xd_x=float(config.x_d[0]), xd_y=float(config.x_d[1]),
+            **fields, **plant.fields(config, arm), plant_external=config.plant == "mujoco",
         )
 
-    def probe(self, config: SimConfig) -> ChainProbe:
-        """What the certified controller's certificate needs (smrac.chain_tracking): the Model of the
-        ``velocity`` plan (the same law; the filter's fields do not enter the certificate's samples)."""
-        runs = dataclasses.replace(config, controller="velocity")
-        try:
-            fields = admittance_fields(runs, controllers.plan(runs, None))[0]
-        except ConfigError as exc:
-            if exc.field != "controller":
-                raise
-            raise ConfigError("controller", config.controller, exc.reason) from None
-        if self.redundant and not (config.posture_kp > 0.0 and config.posture_kd > 0.0):
-            field = "posture_kp" if not config.posture_kp > 0.0 else "posture_kd"
-            raise ConfigError(field, getattr(config, field), f"leaves {printable(self.chain.name)}'s self-motion "
-                                                             "free: the certified controller needs a posture task "
-                                                             "(> 0) to keep it within the range its certificate covers")
-        tolerance = max(float(config.mass_tolerance), 0.0)
-        vertices = tuple((plant_chain(dataclasses.replace(config, payload=p, payload_com=r, plant_mass_scale=s),
-                                      self.chain), s, p)
-                         for s in sorted({1.0 - tolerance, 1.0 + tolerance})
-                         for p in sorted({0.0, max(float(config.payload_max), 0.0)})
-                         for r in (payload_ball(float(config.payload_com_max)) if p > 0.0 else ((0.0, 0.0, 0.0),)))
-        configurations, positions = self.cover.configurations, self.cover.positions
-        if self.redundant:  # the self-motion over the certified joint range, beside the box's rays
-            lo, hi = self.joint_range(config)
-            more, where = _self_motion(self.chain, tuple(float(v) for v in config.x_d), float(config.limit),
-                                       tuple(lo), tuple(hi), tuple(self.R_home.reshape(-1)) if self.orient else None)
-            configurations = np.concatenate([configurations, more])
-            positions = np.concatenate([positions, where])
-        return ChainProbe(chain=self.chain, model=self.model(config, fields, certified=True), ctrl=self.chain.arrays,
-                          vertices=vertices, gravity=self.gravity, x_d=np.asarray(config.x_d, dtype=np.float64),
-                          configurations=configurations, positions=positions, limits=self.limits)
+    def arm(self, config: SimConfig, model: Model) -> TwoLinkArm:
+        """The built arm: q0 by the closed-form IK on the configured elbow branch."""
+        q0 = arm_inverse_kinematics(self.geometry, np.asarray(config.x_d), config.elbow)
+        gravity = np.array([0.0, -model.g, 0.0])
+        for a in (q0, gravity):
+            a.setflags(write=False)
+        return TwoLinkArm(self.geometry, self.urdf, gravity, q0)
 
 
-def chain_setup(config: SimConfig, chain: Chain) -> ChainSetup:
-    """The task axes, an initial configuration by IK, the box checked by sampling (ConfigError otherwise)."""
-    n_axes = task_axes(chain)
-    if len(config.x_d) != n_axes:
-        kind = "a spatial" if n_axes == 3 else "a planar"
-        raise ConfigError("x_d", tuple(config.x_d),
-                          f"needs {n_axes} numbers for {kind} arm ({printable(chain.name)})")
-    if len(config.sensor_bias) not in (2, n_axes):
-        raise ConfigError("sensor_bias", tuple(config.sensor_bias),
-                          f"needs {n_axes} numbers for {printable(chain.name)}")
-    seed = home_posture(config, chain)
-    orient = n_axes == 3 and chain.n >= 6  # the orientation is held where the arm has joints enough for it
-    q0, R_home, cover = _reach(chain, tuple(float(v) for v in config.x_d), float(config.limit),
-                               tuple(float(v) for v in seed), orient)
-    q0, R_home = q0.copy(), R_home.copy()
-    if cover.near_singular and config.singular_box == "refuse":
-        raise ConfigError("limit", config.limit, cover.singular_text())
-    posture = q0 if config.posture is None else np.asarray(config.posture, dtype=np.float64)
-    if posture.shape != (chain.n,):
-        raise ConfigError("posture", config.posture, f"needs one value per joint ({chain.n})")
-    limits = plant.torque_limits(config, tuple(float(v) for v in chain.effort))
-    gravity = np.array([0.0, -GRAVITY, 0.0] if config.plane == "vertical" else [0.0, 0.0, -GRAVITY])
-    return ChainSetup(chain, n_axes, q0, cover, orient, R_home, posture, limits, gravity)
+def two_link_setup(config: SimConfig) -> TwoLinkSetup:
+    """The two-link arm of ``config`` checked: x_d and the box in reach, clear of the singular set (a box that
+    reaches it is refused or warned about, ``singular_box``)."""
+    arm = arm_geometry(config.urdf)
+    if len(config.x_d) != 2:
+        raise ConfigError("x_d", tuple(config.x_d), "needs 2 numbers for the planar two-link arm")
+    if len(config.sensor_bias) != 2:
+        raise ConfigError("sensor_bias", tuple(config.sensor_bias), "needs 2 numbers for the planar two-link arm")
+    if config.posture is not None:  # refused, not ignored
+        raise ConfigError("posture", tuple(config.posture), "is a redundant chain's null-space task, and the "
+                                                            "two-link arm has none (its closed form fixes q by x): "
+                                                            "drop --posture")
+    _check_workspace(config, arm)
+    return TwoLinkSetup(arm, urdf_path(config.urdf), _singular_box_warnings(config, arm))
 
 
-@functools.lru_cache(maxsize=32)
-def _posture_branch(chain: Chain, x_d: tuple[float, ...], limit: float, posture: tuple[float, ...],
-                    R_target: tuple[float, ...] | None, q0: tuple[float, ...], cover: BoxCover) -> PostureBranch:
-    """smrac.posture.posture_branch, once per arm, box and posture (its rests read-only; the cover is the
-    box's, a function of the others)."""
-    R = None if R_target is None else np.asarray(R_target).reshape(3, 3)
-    branch = posture_branch(chain, np.asarray(x_d), limit, np.asarray(posture), R, np.asarray(q0), cover)
-    branch.rests.setflags(write=False)
-    return branch
-
-
-@functools.lru_cache(maxsize=32)
-def _self_motion(chain: Chain, x_d: tuple[float, ...], limit: float, lo: tuple[float, ...], hi: tuple[float, ...],
-                 R_target: tuple[float, ...] | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """smrac.posture.self_motion, once per arm, box and range (read-only arrays)."""
-    out = self_motion(chain, np.asarray(x_d), limit, np.asarray(lo), np.asarray(hi),
-                      None if R_target is None else np.asarray(R_target).reshape(3, 3))
-    for a in out:
-        a.setflags(write=False)
-    return out
-
-
-@functools.lru_cache(maxsize=32)
-def _reach(chain: Chain, x_d: tuple[float, ...], limit: float, seed: tuple[float, ...], orient: bool
-           ) -> tuple[NDArray[np.float64], NDArray[np.float64], BoxCover]:
-    """(q0, the orientation held, the box's cover): x_d by IK from ``seed``, the box by continuation from q0.
-    Once per arm and box (a Panda's takes seconds; a batch of runs on one box reaches it once)."""
-    target = np.asarray(x_d, dtype=np.float64)
-    _, R_home = forward_kinematics(chain, np.asarray(seed))
-    R_target = R_home if orient else None
-    q0 = inverse_kinematics(chain, target, np.asarray(seed), R_target)
-    if q0 is None:
-        home = ", ".join(f"{v:.3g}" for v in forward_kinematics(chain, np.asarray(seed))[0][:len(x_d)])
-        hint = f"its end-effector is at ({home}) m there: try --x-d {home.replace(',', '')}"
-        raise ConfigError("x_d", x_d, f"is out of {printable(chain.name)}'s reach from its home posture ({hint})")
-    try:
-        cover = check_box(chain, q0, target, limit, R_target)
-    except ConfigError as exc:
-        raise ConfigError("limit", limit, f"{str(exc).split(': ', 1)[1]}; a smaller --limit may fit") from None
-    for a in (q0, R_home):
-        a.setflags(write=False)  # shared by every run on this box
-    return q0, R_home, cover
-
-
-def chain_probe(config: SimConfig) -> ChainProbe | None:
-    """The certified controller's probe of ``config``'s chain (smrac.chain_tracking); None for the two-link arm.
+def arm_setup(config: SimConfig) -> TwoLinkSetup | ChainSetup:
+    """The arm of ``config`` set up and checked: the two-link's closed forms, or a chain (smrac.arm_models.arm_chain
+    says which).
 
     Raises:
-        ConfigError: the chain cannot be set up as configured (x_d out of reach, the box not covered, ...).
+        ConfigError: x_d or the box out of reach or too near a singular configuration, the wrong number of
+            values for the arm's axes.
+        UrdfError: the URDF is missing or malformed.
     """
     chain = arm_chain(config)
-    return None if chain is None else chain_setup(config, chain).probe(config)
-
-
-def home_posture(config: SimConfig, chain: Chain) -> NDArray[np.float64]:
-    """The seed of the initial configuration's IK: the arm's catalogued home, else the middle of each finite
-    joint range with the elbows bent (``elbow``), so that a planar arm does not start stretched out."""
-    if config.arm is not None:
-        home = resolve_arm(config.arm).home
-        if home is not None and len(home) == chain.n:
-            return np.asarray(home, dtype=np.float64)
-    finite = np.isfinite(chain.lower) & np.isfinite(chain.upper)
-    mid = np.where(finite, 0.5 * (np.where(finite, chain.lower, 0.0) + np.where(finite, chain.upper, 0.0)), 0.0)
-    bend = np.where(np.arange(chain.n) > 0, 0.6 * float(config.elbow), 0.0)
-    return np.clip(mid + bend, chain.lower, chain.upper)
-
-
-@functools.lru_cache(maxsize=8)
-def _arm_cached(path: str) -> ArmGeometry:
-    return load_arm(path)
-
-
-def arm_geometry(urdf: str | None) -> ArmGeometry:
-    """The two-link arm of a URDF path (None: the project's), read once (a chain: :func:`arm_chain`)."""
-    return _arm_cached(str(urdf_path(urdf)))
-
-
-def urdf_path(urdf: str | None) -> pathlib.Path:
-    return pathlib.Path(urdf) if urdf else DEFAULT_URDF
+    return two_link_setup(config) if chain is None else chain_setup(config, chain)

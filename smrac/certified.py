@@ -8,7 +8,8 @@ so asking it of every scenario of a sweep costs little more than asking it once.
 
 from __future__ import annotations
 
-from smrac.arm_setup import arm_geometry, chain_probe
+from smrac.arm_models import arm_geometry
+from smrac.chain_setup import chain_probe
 from smrac.config import SimConfig
 from smrac.controllers import certified_partition, certified_walls
 from smrac.errors import SmracError

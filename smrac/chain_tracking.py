@@ -56,7 +56,7 @@ class ChainProbe:
         model: the controller's fields (gains, posture, orientation, damping of Λ, dt) and the plant's
             rotor inertia, damping and friction at their configured values.
         ctrl: the controller's arrays (the URDF's).
-        vertices: the plant set's corners: (arrays, mass scale, payload) per corner (smrac.arm_setup.plant_chain).
+        vertices: the plant set's corners: (arrays, mass scale, payload) per corner (smrac.arm_models.plant_chain).
         gravity: (3,) [m/s²].
         x_d: (n_axes,) [m].
         configurations, positions: (rays, points, n) and (rays, points, n_axes): the box's rays from x_d.

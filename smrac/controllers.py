@@ -156,7 +156,7 @@ def plan(config: SimConfig, arm: ArmGeometry | ChainProbe | None) -> ControllerP
             return ControllerPlan(name, models, partition, certificate=cert, notes=tuple(notes))
         if arm is None:
             raise ConfigError("controller", name, "needs the arm's probe for its end-effector certificate "
-                                                  "(smrac.arm_setup.chain_probe)")
+                                                  "(smrac.chain_setup.chain_probe)")
         sensor = sensor_failure(config)
         if sensor is not None:  # a measurement the certificate does not bound is refused, not run uncovered
             raise ConfigError("sensor_error", config.sensor_error, f"controller {name}: {sensor}")

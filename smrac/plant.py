@@ -36,7 +36,7 @@ def torque_limits(config: SimConfig, effort: tuple[float, ...]) -> tuple[float, 
 
 def fields(config: SimConfig, arm: ArmGeometry | None, limits: tuple[float, ...] | None = None) -> dict[str, Any]:
     """The Model's plant, actuator and sensor fields for ``config`` (the defaults: the exact model's plant).
-    ``arm``: the two-link arm, None for a chain (whose plant masses are its arrays: smrac.arm_setup.plant_chain),
+    ``arm``: the two-link arm, None for a chain (whose plant masses are its arrays: smrac.arm_models.plant_chain),
     which gives its torque ``limits``."""
     scale = float(config.plant_mass_scale)
     cutoff = float(config.sensor_cutoff)

@@ -14,7 +14,8 @@ from collections.abc import Callable
 from typing import Any
 
 from smrac import brake
-from smrac.arm_setup import arm_chain, arm_geometry, chain_probe
+from smrac.arm_models import arm_chain, arm_geometry
+from smrac.chain_setup import chain_probe
 from smrac.config import SimConfig
 from smrac.controllers import certified_partition, certified_walls, sensor_failure, uncovered
 from smrac.errors import ConfigError
@@ -173,7 +174,7 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
 
 
 def _payload_sampled(config: SimConfig) -> tuple[str, ...]:
-    """How a chain's certificate covers the payload's centre of mass (smrac.arm_setup.payload_ball)."""
+    """How a chain's certificate covers the payload's centre of mass (smrac.arm_models.payload_ball)."""
     if not (config.payload_max > 0.0 and config.payload_com_max > 0.0):
         return ()
     return (f"the payload's centre of mass is sampled at the end-effector and at 14 points of the sphere of radius "

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from smrac import forces, sim
-from smrac.arm_setup import arm_geometry
+from smrac.arm_models import arm_geometry
 from smrac.batch import run_batch
 from smrac.config import SimConfig
 from smrac.controllers import FILTER_SINGULAR_CLEARANCE, certified_walls

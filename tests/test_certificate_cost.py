@@ -144,6 +144,6 @@ def _k2d2(config: SimConfig) -> tuple[float, float]:
 
 
 def controllers_arm():  # type: ignore[no-untyped-def]
-    from smrac.arm_setup import arm_geometry
+    from smrac.arm_models import arm_geometry
 
     return arm_geometry(None)

@@ -220,7 +220,7 @@ def test_the_torque_bound_holds_at_every_sampled_state_with_a_self_motion() -> N
 
     system = build(_three_link(force="off", duration=0.01))
     assert system.arm.arrays is not None
-    from smrac.arm_setup import chain_setup
+    from smrac.chain_setup import chain_setup
 
     setup = chain_setup(system.config, system.arm.chain)
     probe = setup.probe(system.config)

@@ -19,13 +19,15 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
+from smrac.chain_setup import chain_setup
 from smrac.config import SimConfig
 from smrac.controller import chain_gains, chain_torque, control_torque
 from smrac.errors import ConfigError
 from smrac.robot import load_chain, resolve_arm
+from smrac.robot.chain import Chain
 from smrac.robot.dynamics import chain_terms
 from smrac.sim import run
-from smrac.system import _build_chain, build
+from smrac.system import System, build
 from smrac.urdf import DEFAULT_URDF
 
 pin = pytest.importorskip("pinocchio")
@@ -34,6 +36,11 @@ Arr = NDArray[np.float64]
 DATA = pathlib.Path(__file__).resolve().parent / "data"
 THREE_LINK = resolve_arm("three_link")
 _SEED = 20261217
+
+
+def _as_chain(config: SimConfig, chain: Chain) -> System:
+    """``config``'s build with ``chain`` set up as a chain (the two-link's URDF, beside its closed forms)."""
+    return build(config, setup=chain_setup(config, chain))
 
 
 def _pin_model(urdf: pathlib.Path, ee: str, gravity: Arr, joints: tuple[str, ...] | None = None
@@ -118,7 +125,7 @@ def test_the_torque_realises_the_task_and_the_posture_in_pinocchio(orient: bool)
 def test_for_a_square_jacobian_the_law_is_the_two_links() -> None:
     closed = build(SimConfig())
     chain = load_chain(DEFAULT_URDF)
-    as_chain = _build_chain(SimConfig(), chain)
+    as_chain = _as_chain(SimConfig(), chain)
     m = as_chain.model
     rng = np.random.default_rng(_SEED)
     for _ in range(20):
@@ -136,7 +143,7 @@ def test_for_a_square_jacobian_the_law_is_the_two_links() -> None:
 def test_the_two_link_arm_as_a_chain_follows_the_closed_form_run() -> None:
     config = SimConfig(duration=3.0)
     closed = run(build(config))
-    chained = run(_build_chain(config, load_chain(DEFAULT_URDF)))
+    chained = run(_as_chain(config, load_chain(DEFAULT_URDF)))
     assert closed.summary.status == chained.summary.status == "ok"
     for name in ("ee_x", "ee_y", "q1", "q2", "tau1", "tau2", "xr_x", "xr_y", "d1_x", "kx1_y"):
         a, b = closed.column(name), chained.column(name)

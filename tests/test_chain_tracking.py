@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from smrac import forces
-from smrac.arm_setup import chain_probe
+from smrac.chain_setup import chain_probe
 from smrac.chain_tracking import ChainBounds
 from smrac.cli import main
 from smrac.config import SimConfig

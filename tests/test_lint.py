@@ -223,7 +223,8 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     # IK, the box's cover and the two-link's singular band against the step's stop MIN_DET_J), the
     # end-effector certificates, the controllers' plans, and the reports on them.
     ("build", frozenset({"smrac.workspace", "smrac.posture", "smrac.tracking", "smrac.chain_tracking",
-                         "smrac.controllers", "smrac.lyapunov", "smrac.admittance_model", "smrac.arm_setup",
+                         "smrac.controllers", "smrac.lyapunov", "smrac.admittance_model", "smrac.arm_models",
+                         "smrac.chain_setup", "smrac.arm_setup",
                          "smrac.system", "smrac.certified", "smrac.safety"})),
     # The loops that run a System: offline, batched, swept, distributed, searched, compared, in real time
     # (with its commands, snapshots, recorder and pacing), on MuJoCo; and what they write.

@@ -22,7 +22,8 @@ import pytest
 from numpy.typing import NDArray
 
 from smrac import _result_cache, forces
-from smrac.arm_setup import chain_probe, payload_ball, plant_chain
+from smrac.arm_models import payload_ball, plant_chain
+from smrac.chain_setup import chain_probe, chain_setup
 from smrac.cli import main
 from smrac.config import SimConfig
 from smrac.controllers import ControllerPlan, uncovered
@@ -30,7 +31,7 @@ from smrac.errors import ConfigError
 from smrac.robot import load_chain, resolve_arm
 from smrac.robot.chain import Chain, mass_matrix
 from smrac.sim import run
-from smrac.system import System, _build_chain, build
+from smrac.system import System, build
 from smrac.urdf import DEFAULT_URDF
 from tests.support.brute_force import worst_of
 
@@ -47,6 +48,11 @@ _RUN_AGREEMENT = 1e-9
 #: The offset payload's effect on the same run [m], so that the agreement above is not vacuous.
 _OFFSET_EFFECT = 1e-4
 OFFSET = (0.12, -0.3, 0.2)  # [m] in the end-effector frame: every component non-zero
+
+
+def _as_chain(config: SimConfig, chain: Chain) -> System:
+    """``config``'s build with ``chain`` set up as a chain (the two-link's URDF, beside its closed forms)."""
+    return build(config, setup=chain_setup(config, chain))
 
 
 def _panda() -> Chain:
@@ -68,7 +74,7 @@ def _rotated_three_link(tmp_path: pathlib.Path) -> pathlib.Path:
 
 
 def _with_plant(chain: Chain, config: SimConfig) -> Chain:
-    """``chain`` with the plant's masses (smrac.arm_setup.plant_chain): what mass_matrix reads."""
+    """``chain`` with the plant's masses (smrac.arm_models.plant_chain): what mass_matrix reads."""
     arrays = plant_chain(config, chain)
     return dataclasses.replace(chain, mass=arrays[4], com=arrays[5], inertia=arrays[6])
 
@@ -169,8 +175,8 @@ def test_mujoco_carries_the_offset_on_the_built_in_two_link() -> None:
     base = SimConfig(duration=1.0, controller="compliant", plane="vertical", payload=0.3, payload_com=(0.6, 0.0))
     theirs = run(build(dataclasses.replace(base, plant="mujoco")), hands=_hand(base))
     assert theirs.system.arm.arrays is None  # the closed forms, with MuJoCo as the plant
-    ours = run(_build_chain(base, load_chain(DEFAULT_URDF)), hands=_hand(base))
-    at_point = run(_build_chain(dataclasses.replace(base, payload_com=(0.0, 0.0)), load_chain(DEFAULT_URDF)),
+    ours = run(_as_chain(base, load_chain(DEFAULT_URDF)), hands=_hand(base))
+    at_point = run(_as_chain(dataclasses.replace(base, payload_com=(0.0, 0.0)), load_chain(DEFAULT_URDF)),
                    hands=_hand(base))
     ee = ours.system.layout.columns("ee")
     assert ours.summary.status == theirs.summary.status == "ok" and np.all(np.isfinite(theirs.log))

@@ -263,10 +263,10 @@ def test_the_chains_own_rotor_inertia_matches_pinocchios_armature(oracles: Oracl
 
 
 def test_articulated_body_algorithm_is_the_mass_matrix_solve_on_the_plants_arrays(oracles: Oracles) -> None:
-    """On a plant's arrays (masses scaled, a payload lumped into the last body: smrac.arm_setup.plant_chain), the
+    """On a plant's arrays (masses scaled, a payload lumped into the last body: smrac.arm_models.plant_chain), the
     ABA's q̈ solves (M + I_a) q̈ = τ + J_vᵀ f − h with M, h, J of chain_terms on the same arrays; and a
     caller's work array, larger than needed and dirty, changes nothing."""
-    from smrac.arm_setup import plant_chain
+    from smrac.arm_models import plant_chain
     from smrac.config import SimConfig
 
     chain = oracles.chain

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from smrac import forces, plant, tracking
-from smrac.arm_setup import arm_geometry
+from smrac.arm_models import arm_geometry
 from smrac.cli import main
 from smrac.config import SimConfig
 from smrac.errors import ConfigError

@@ -13,7 +13,7 @@ import pinocchio as pin
 import pytest
 
 from smrac import arm as dyn
-from smrac.arm_setup import arm_chain
+from smrac.arm_models import arm_chain
 from smrac.config import SimConfig
 from smrac.errors import UrdfError
 from smrac.system import build

@@ -21,7 +21,7 @@ from xml.etree import ElementTree
 import numpy as np
 import pytest
 
-from smrac.arm_setup import home_posture
+from smrac.chain_setup import home_posture
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.robot import load_chain

@@ -168,7 +168,7 @@ def _given_config(args: argparse.Namespace) -> Any:
 
 def _configured(args: argparse.Namespace, q: NDArray[np.float64]) -> Any:
     """The run's SimConfig: x_d where the end-effector stands and the posture's rest at q, unless given."""
-    from smrac.arm_setup import arm_chain
+    from smrac.arm_models import arm_chain
     from smrac.robot.dynamics import forward_kinematics
 
     config = _given_config(args)

@@ -82,7 +82,7 @@ class Chain:
         path: the URDF read.
         notes: what the file holds that is read and not used, one line each, for a run to print.
         rotor: (n,) each joint's rotor inertia I_a [kg m²], reflected through its gear: M(q) + diag(I_a) is the
-            arm's inertia. A URDF has none (zeros); ``rotor_inertia`` declares it (:func:`smrac.arm_setup.with_known`).
+            arm's inertia. A URDF has none (zeros); ``rotor_inertia`` declares it (:func:`smrac.arm_models.with_known`).
     """
 
     jtype: IntArray
