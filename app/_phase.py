@@ -24,7 +24,7 @@ import viser
 import viser.uplot as uplot
 
 from app._plot_inputs import History, PlotLimits
-from smrac.certificate import PartitionCertificate, invariant_set_polygon
+from smrac.certify.partition import PartitionCertificate, invariant_set_polygon
 
 __all__ = ["PHASE_SERIES", "PhasePlane", "certified_polygon", "phase_data", "polygon_chains"]
 

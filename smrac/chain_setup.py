@@ -17,7 +17,7 @@ from smrac import controllers, plant
 from smrac.admittance_model import admittance_fields
 from smrac.arm import GRAVITY
 from smrac.arm_models import arm_chain, payload_ball, plant_chain
-from smrac.chain_tracking import ChainProbe
+from smrac.certify.chain import ChainProbe
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.model import PAD_JOINTS, Model, padded
@@ -44,7 +44,7 @@ DLS_MAX = 0.01
 class ChainSetup:
     """A chain's arm as :func:`build` sets it up before the controller: the initial configuration, the box's
     cover and the Model built for a plan (the certified controller's needs this Model first: its certificate
-    runs the controller's law, smrac.chain_tracking)."""
+    runs the controller's law, smrac.certify.chain)."""
 
     chain: Chain
     n_axes: int
@@ -130,7 +130,7 @@ class ChainSetup:
         )
 
     def probe(self, config: SimConfig) -> ChainProbe:
-        """What the certified controller's certificate needs (smrac.chain_tracking): the Model of the
+        """What the certified controller's certificate needs (smrac.certify.chain): the Model of the
         ``velocity`` plan (the same law; the filter's fields do not enter the certificate's samples)."""
         runs = dataclasses.replace(config, controller="velocity")
         try:
@@ -232,7 +232,7 @@ def _reach(chain: Chain, x_d: tuple[float, ...], limit: float, seed: tuple[float
 
 
 def chain_probe(config: SimConfig) -> ChainProbe | None:
-    """The certified controller's probe of ``config``'s chain (smrac.chain_tracking); None for the two-link arm.
+    """The certified controller's probe of ``config``'s chain (smrac.certify.chain); None for the two-link arm.
 
     Raises:
         ConfigError: the chain cannot be set up as configured (x_d out of reach, the box not covered, ...).

@@ -27,15 +27,16 @@ import math
 from typing import TYPE_CHECKING
 
 from smrac import brake
-from smrac.certificate import PartitionCertificate, derive_partition
-from smrac.chain_tracking import ChainProbe, certify_chain_tracking
+from smrac.certify.chain import ChainProbe, certify_chain_tracking
+from smrac.certify.partition import PartitionCertificate, derive_partition
+from smrac.certify.tracking import TrackingCertificate
+from smrac.certify.two_link import certify_tracking
 
 # re-exported: the faces and smrac.compare read the names here
 from smrac.controller_names import CONTROLLER_NAMES, CONTROLLERS, ControllerName
 from smrac.errors import ConfigError
 from smrac.layout import AXIS_NAMES, N_AXES
 from smrac.reference import Cell, Partition
-from smrac.tracking import TrackingCertificate, certify_tracking
 from smrac.urdf import ArmGeometry
 from smrac.workspace import box_reaches_singular, singular_band
 
@@ -73,7 +74,7 @@ class ControllerPlan:
         accel_cap, speed_cap: the certified controller's caps on |ẍ_r| [m/s²] and |ẋ_r| [m/s] per axis,
             with the acceleration held over each step; None for none.
         certificate: the partition's certificate (velocity, certified), else None.
-        tracking: the end-effector's certificate (certified: smrac.tracking), else None.
+        tracking: the end-effector's certificate (certified: smrac.certify.tracking), else None.
         notes: what the plan changed from the configuration, one line each (shown by every face).
     """
 
@@ -132,7 +133,7 @@ def partition_with_raised_phi(K2: float, D2: float, L: float, phi: float, f_max:
 
 def plan(config: SimConfig, arm: ArmGeometry | ChainProbe | None) -> ControllerPlan:
     """The plan of ``config.controller`` on ``arm``: the two-link arm, a chain's probe (the certified
-    controller's certificate runs on it: smrac.chain_tracking), or None for a chain under any other
+    controller's certificate runs on it: smrac.certify.chain), or None for a chain under any other
     controller. ConfigError when it cannot be run as configured."""
     name = config.controller
     models = tuple(config.models)
@@ -185,8 +186,8 @@ def plan(config: SimConfig, arm: ArmGeometry | ChainProbe | None) -> ControllerP
 
 def certified_walls(config: SimConfig, arm: ArmGeometry | ChainProbe) -> tuple[tuple[tuple[float, float], ...],
                                                                                  TrackingCertificate]:
-    """The certified controller's filter walls and its end-effector certificate (smrac.tracking, or
-    smrac.chain_tracking on a chain's probe), once per set of the fields they depend on (~1 s each: a sweep
+    """The certified controller's filter walls and its end-effector certificate (smrac.certify.tracking, or
+    smrac.certify.chain on a chain's probe), once per set of the fields they depend on (~1 s each: a sweep
     over Γ or the force certifies each once)."""
     key = tuple(getattr(config, f) for f in _TRACKING_FIELDS)
     found = _TRACKING.get(key)

@@ -1,7 +1,7 @@
 """The plant, actuator and sensor side of a configuration: what the controller's model does not know.
 
 :func:`fields` gives the :class:`~smrac.model.Model` fields that :func:`smrac.system.build` and the
-certificate (:mod:`smrac.tracking`) both read, so that the two see the same plant.
+certificate (:mod:`smrac.certify.tracking`) both read, so that the two see the same plant.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ _CHAINS = "(--arm three_link, or a two-joint URDF with rotational inertia, which
 
 def _point_payload_only(config: SimConfig) -> None:
     """ConfigError unless the payload sits at the built-in two-link's tip: its closed forms lump it into m2, and
-    its certificate (smrac.tracking) covers no other; MuJoCo (``--plant mujoco``) carries an offset as it is."""
+    its certificate (smrac.certify.tracking) covers no other; MuJoCo (``--plant mujoco``) carries an offset as it is."""
     if config.payload_com_max > 0.0:
         raise ConfigError("payload_com_max", config.payload_com_max, "the built-in two-link's certificate covers a "
                                                                      "payload at its tip only: certify a chain "
@@ -83,7 +83,7 @@ def _point_payload_only(config: SimConfig) -> None:
 
 def arm_model(config: SimConfig, arm: ArmGeometry) -> Model:
     """A Model that holds the arm, its PD gains, dt, F_max and the plant (no admittance: placeholders), for
-    the kernels that step the arm alone (the certificate's samples, :mod:`smrac.tracking`)."""
+    the kernels that step the arm alone (the certificate's samples, :mod:`smrac.certify.tracking`)."""
     from smrac.arm import GRAVITY
 
     eye = ((1.0, 0.0), (0.0, 1.0))

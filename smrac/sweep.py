@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from smrac import forces
 from smrac.batch import BatchResult, run_batch
-from smrac.certified import certified_here
+from smrac.certify.verdict import certified_here
 from smrac.config import SimConfig
 from smrac.controllers import CONTROLLER_NAMES
 from smrac.errors import ConfigError

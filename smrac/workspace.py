@@ -122,7 +122,7 @@ class BoxCover:
 
     ``configurations`` (rays, CONTINUATION + 1, n) and ``positions`` (rays, CONTINUATION + 1, n_axes): each ray's
     configurations from x_d (its first point, q0) out to the box's sample, in order (the certificate's
-    configurations: smrac.chain_tracking)."""
+    configurations: smrac.certify.chain)."""
 
     samples: int
     sigma_min: float

@@ -119,7 +119,7 @@ def test_chains_of_any_convex_polygon_cover_its_edges(clockwise: bool) -> None:
 
 def test_no_certified_set_without_a_feasible_certificate() -> None:
     from app._phase import certified_polygon
-    from smrac.certificate import derive_partition
+    from smrac.certify.partition import derive_partition
 
     assert certified_polygon(None) is None
     infeasible = derive_partition(20.0, 25.0, 1.0, 0.002, 30.0, 0.001)  # x* = 1.5 m > L

@@ -24,11 +24,11 @@ import pytest
 from smrac import forces, sim
 from smrac.arm_models import arm_geometry
 from smrac.batch import run_batch
+from smrac.certify.tracking import TrackingCertificate
 from smrac.config import SimConfig
 from smrac.controllers import FILTER_SINGULAR_CLEARANCE, certified_walls
 from smrac.errors import ConfigError
 from smrac.system import build
-from smrac.tracking import TrackingCertificate
 from smrac.workspace import singular_band
 
 ARM = arm_geometry(None)

@@ -1,4 +1,4 @@
-"""The velocity-aware partition and its certificate (smrac.certificate, docs/safety.md eqs. C1–C7, D1–D7).
+"""The velocity-aware partition and its certificate (smrac.certify.partition, docs/safety.md eqs. C1–C7, D1–D7).
 
 Oracles: a vectorised stage-by-stage RK4 of the switched reference model, checked
 against smrac.mrac.admittance_rk4 itself; brute force from the boundary and the
@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from smrac.certificate import PartitionCertificate, derive_partition, invariant_set_polygon, rk4_map
+from smrac.certify.partition import PartitionCertificate, derive_partition, invariant_set_polygon, rk4_map
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.mrac import admittance_rk4

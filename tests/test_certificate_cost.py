@@ -19,9 +19,10 @@ import math
 import numpy as np
 import pytest
 
-from smrac import certificate, controllers
-from smrac.certificate import _TOL_VERTEX, derive_partition
-from smrac.certified import certified_here
+from smrac import controllers
+from smrac.certify import partition
+from smrac.certify.partition import _TOL_VERTEX, derive_partition
+from smrac.certify.verdict import certified_here
 from smrac.config import SimConfig
 
 RNG_SEED = 20261217
@@ -50,21 +51,21 @@ def _vertices_pair_by_pair(G: np.ndarray, g: np.ndarray) -> np.ndarray:
 
 def _largest_threshold_inline(K2: float, D2: float, L: float, f_max: float, dt: float) -> float:
     """The bisection as derive_partition ran it inline before (K1 = 5, D1 = 9, the paper's)."""
-    _, lam_f = certificate._real_poles(K2, D2)  # type: ignore[misc]
+    _, lam_f = partition._real_poles(K2, D2)  # type: ignore[misc]
     c, x_star = -1.0 / lam_f, f_max / K2
-    comp = certificate._real_poles(5.0, 9.0)
+    comp = partition._real_poles(5.0, 9.0)
     assert comp is not None
     beta, gamma = -comp[0], -f_max / comp[1]
-    maps = [certificate.rk4_map(np.array([[0.0, 1.0], [-5.0, -9.0]]), dt),
-            certificate.rk4_map(np.array([[0.0, 1.0], [-K2, -D2]]), dt)]
+    maps = [partition.rk4_map(np.array([[0.0, 1.0], [-5.0, -9.0]]), dt),
+            partition.rk4_map(np.array([[0.0, 1.0], [-K2, -D2]]), dt)]
     tol = _TOL_VERTEX * L
     lo, hi, best = 0.0, L, math.nan
-    first = certificate._certify(c, beta, gamma, lo, x_star, f_max, maps)
+    first = partition._certify(c, beta, gamma, lo, x_star, f_max, maps)
     if first is not None and first[1] <= L + tol:
         best = lo
-        for _ in range(certificate._BISECT):
+        for _ in range(partition._BISECT):
             mid = 0.5 * (lo + hi)
-            got = certificate._certify(c, beta, gamma, mid, x_star, f_max, maps)
+            got = partition._certify(c, beta, gamma, mid, x_star, f_max, maps)
             if got is not None and got[1] <= L + tol:
                 lo = best = mid
             else:
@@ -80,16 +81,16 @@ def _random_inputs(rng: np.random.Generator) -> dict[str, float]:
 
 def test_the_batched_vertices_are_the_loops_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
     seen: list[tuple[np.ndarray, np.ndarray]] = []
-    batched = certificate._vertices
+    batched = partition._vertices
 
     def spy(G: np.ndarray, g: np.ndarray) -> np.ndarray:
         seen.append((G.copy(), g.copy()))
         return batched(G, g)
 
-    monkeypatch.setattr(certificate, "_vertices", spy)
+    monkeypatch.setattr(partition, "_vertices", spy)
     rng = np.random.default_rng(RNG_SEED)
     for _ in range(3):  # ~2000 polytopes each
-        certificate._largest_threshold.cache_clear()
+        partition._largest_threshold.cache_clear()
         derive_partition(**_random_inputs(rng))
     assert len(seen) > 500
     for G, g in seen:
@@ -128,7 +129,7 @@ def test_the_column_is_the_per_row_certificate_on_random_samples() -> None:
     fresh = []
     for row in rows:
         controllers._derive.cache_clear()
-        certificate._largest_threshold.cache_clear()
+        partition._largest_threshold.cache_clear()
         cert = derive_partition(*_k2d2(row), row.limit, row.phi, row.f_max, row.dt)
         if not cert.feasible and math.isfinite(cert.recommended_phi) and cert.recommended_phi > row.phi:
             raised = dataclasses.replace(row, phi=cert.recommended_phi * (1.0 + controllers.PHI_SLACK))

@@ -216,7 +216,7 @@ def test_the_torque_bound_holds_at_every_sampled_state_with_a_self_motion() -> N
     at seeded states of the envelope (|ẋ_a| ≤ speed, |N q̇| ≤ null_speed_limit, |a_a| ≤ accel, |F_meas| ≤ F_max)
     never passes the bound the coefficients give there. The law is evaluated directly, not through its
     polarised coefficients; half the states sit on the envelope's faces, where the bound is tightest."""
-    from smrac.chain_tracking import ChainBounds, _command
+    from smrac.certify.chain import ChainBounds, _command
 
     system = build(_three_link(force="off", duration=0.01))
     assert system.arm.arrays is not None

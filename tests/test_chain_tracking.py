@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 from smrac import forces
+from smrac.certify.chain import ChainBounds
 from smrac.chain_setup import chain_probe
-from smrac.chain_tracking import ChainBounds
 from smrac.cli import main
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
@@ -169,7 +169,7 @@ def test_a_spatial_arms_sensor_bias_has_three_axes() -> None:
 
 
 def test_a_sweeps_certified_column_on_a_chain_is_its_certificate() -> None:
-    from smrac.certified import certified_here
+    from smrac.certify.verdict import certified_here
 
     assert certified_here(_config("three_link", f_max=5.0))
     assert not certified_here(_config("three_link", f_max=5.0, torque_rate_limit=1000.0))

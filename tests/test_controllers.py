@@ -49,7 +49,7 @@ _NUMERICAL = 1e-4
 #: integrator (RK4 is exact for it), so only rounding of O(1) numbers remains; observed 0.0.
 _TOL_WALL = 1e-12
 #: [m] the reference model beyond the certificate's bound: the bound is vertex-checked in
-#: float64 with a relative slack of 1e-12 (smrac.certificate._TOL_VERTEX).
+#: float64 with a relative slack of 1e-12 (smrac.certify.partition._TOL_VERTEX).
 _TOL_BOUND = 1e-12
 #: V per step: with hedging stage by stage (smrac.mrac._stage) the error equation H3 holds at
 #: every RK4 stage, so V̇ = −½eᵀQe ≤ 0 and only RK4's local error (O(dt⁵)) and rounding of

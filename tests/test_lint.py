@@ -175,10 +175,10 @@ def test_the_import_graph_sees_every_kind_of_import(tmp_path: pathlib.Path) -> N
                       "if TYPE_CHECKING:\n"
                       "    from smrac.config import SimConfig\n"
                       "def f():\n"
-                      "    from smrac.tracking import _hidden\n", encoding="utf-8")
+                      "    from smrac.certify.tracking import _hidden\n", encoding="utf-8")
     edges = {(target, taken) for target, taken, _ in _import_edges("smrac.probe", source)}
     assert edges == {("smrac.robot.chain", None), ("smrac.brake", None), ("smrac._jit", None),
-                     ("smrac.step", "MIN_DET_J"), ("smrac.config", "SimConfig"), ("smrac.tracking", "_hidden")}
+                     ("smrac.step", "MIN_DET_J"), ("smrac.config", "SimConfig"), ("smrac.certify.tracking", "_hidden")}
 
 
 def test_no_import_cycle_in_the_library() -> None:
@@ -216,16 +216,18 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
                         "smrac.robot.chain",
                         "smrac.robot.dynamics", "smrac.robot.meshes", "smrac._arrangement", "smrac.reference",
                         "smrac.cqlf", "smrac.stability", "smrac.mrac", "smrac.controller", "smrac.brake",
-                        "smrac.certificate", "smrac.hand", "smrac.forces", "smrac.observer"})),
+                        "smrac.certify", "smrac.certify.partition", "smrac.hand", "smrac.forces",
+                        "smrac.observer"})),
     # The configuration, the step and its status, the plant model, and the figures of a log row.
     ("state and step", frozenset({"smrac.config", "smrac.step", "smrac.status", "smrac.plant", "smrac.metrics"})),
     # The build of a System from a configuration and the checks and certificates it runs: the workspace (the
     # IK, the box's cover and the two-link's singular band against the step's stop MIN_DET_J), the
     # end-effector certificates, the controllers' plans, and the reports on them.
-    ("build", frozenset({"smrac.workspace", "smrac.posture", "smrac.tracking", "smrac.chain_tracking",
+    ("build", frozenset({"smrac.workspace", "smrac.posture", "smrac.certify.tracking", "smrac.certify.two_link",
+                         "smrac.certify.chain",
                          "smrac.controllers", "smrac.lyapunov", "smrac.admittance_model", "smrac.arm_models",
                          "smrac.chain_setup", "smrac.arm_setup",
-                         "smrac.system", "smrac.certified", "smrac.safety"})),
+                         "smrac.system", "smrac.certify.verdict", "smrac.certify.report"})),
     # The loops that run a System: offline, batched, swept, distributed, searched, compared, in real time
     # (with its commands, snapshots, recorder and pacing), on MuJoCo; and what they write.
     ("loops", frozenset({"smrac.sim", "smrac.batch", "smrac.sweep", "smrac.distributed", "smrac._dask_worker",
@@ -264,3 +266,49 @@ def test_no_module_imports_a_higher_layer() -> None:
     back = [f"{name} ({LAYERS[LAYER_OF[name]][0]}) → {target} ({LAYERS[LAYER_OF[target]][0]})"
             for name, target in _back_arrows(GRAPH, LAYER_OF)]
     assert back == []
+
+
+#: A module holds one job in at most this many lines (STYLE.md; issue 28).
+MAX_LINES = 400
+
+#: The modules still longer, each with the ceiling it may not pass (its length when the rule came) and what it
+#: holds. Split one and lower its ceiling, or delete its entry once it is within MAX_LINES; no new entry.
+LONG_MODULES = {
+    "smrac/realtime.py": (688, "the live loop's thread, its commands' handling, compile and warm-up"),
+    "smrac/robot/dynamics.py": (633, "a chain's compiled kinematics and dynamics (RNEA, CRBA, ABA) and wrappers"),
+    "smrac/urdf.py": (529, "the URDF reader's checks (tree, physics, names) and the two-link's reader"),
+    "smrac/worst.py": (495, "the worst-force search: its space, the optimiser and the report"),
+    "app/_guard.py": (493, "what the dashboard accepts from a client: every field's check and its message"),
+    "smrac/robot/chain.py": (484, "a chain read from its URDF: the walk, the lumping and the checks"),
+    "smrac/step.py": (463, "the compiled step: force, sensor, admittance, torque, actuators, plant, log"),
+    "smrac/bench.py": (447, "the benchmarks' runners: step speed, pinocchio, the controller object's latency"),
+    "smrac/config.py": (435, "SimConfig: every field with its flag, unit, default and check"),
+    "smrac/sim.py": (431, "the offline run, its summary and the hand-path reader"),
+    "smrac/sweep.py": (423, "a sweep's grid, its runners (threads or Dask) and its table"),
+    "smrac/cli/_commands.py": (405, "run, certify and bench on the command line"),
+}
+
+
+def _lengths() -> dict[str, int]:
+    return {str(path.relative_to(REPO)): len(path.read_text(encoding="utf-8").splitlines())
+            for folder in ("smrac", "app") for path in sorted((REPO / folder).rglob("*.py"))}
+
+
+def _too_long(lengths: dict[str, int], allowed: dict[str, tuple[int, str]]) -> dict[str, int]:
+    return {path: n for path, n in lengths.items() if n > allowed.get(path, (MAX_LINES, ""))[0]}
+
+
+def test_the_length_check_finds_a_long_module() -> None:
+    assert _too_long({"a.py": 401, "b.py": 400, "c.py": 500, "d.py": 501}, {"c.py": (500, ""), "d.py": (500, "")}) == {
+        "a.py": 401, "d.py": 501}
+
+
+def test_no_module_is_longer_than_its_ceiling() -> None:
+    """A module over MAX_LINES lines must be in LONG_MODULES, and none there may grow past its ceiling."""
+    assert _too_long(_lengths(), LONG_MODULES) == {}
+
+
+def test_every_long_module_entry_is_still_needed() -> None:
+    """An entry whose module is now within MAX_LINES (or gone) is deleted, so that the list only shrinks."""
+    lengths = _lengths()
+    assert sorted(path for path in LONG_MODULES if lengths.get(path, 0) <= MAX_LINES) == []

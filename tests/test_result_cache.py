@@ -65,10 +65,10 @@ def test_a_changed_source_file_misses(tmp_path: pathlib.Path) -> None:
     shutil.copytree(pathlib.Path(_result_cache.__file__).parent, sources,
                     ignore=shutil.ignore_patterns("__pycache__"))
     before = _key(SimConfig(), sources=sources)
-    target = sources / "tracking.py"
+    target = sources / "certify" / "tracking.py"  # a module in a subpackage counts
     target.write_bytes(target.read_bytes().replace(b"SAMPLE_FACTOR = ", b"SAMPLE_FACTOR =  ", 1))
     assert _key(SimConfig(), sources=sources) != before
-    (sources / "tracking.py").unlink()  # a file gone is a change too
+    (sources / "certify" / "tracking.py").unlink()  # a file gone is a change too
     assert len({before, _key(SimConfig(), sources=sources)}) == 2
 
 

@@ -85,7 +85,7 @@ def test_a_repeated_certify_loads_neither_numba_nor_cvxpy(tmp_path: pathlib.Path
     assert _absent(modules, ("numba", "llvmlite", "cvxpy", "scipy", *_SCENE_AND_FRIENDS)) == []
 
 
-@pytest.mark.parametrize("package", ["smrac", "smrac.cli", "smrac.system", "smrac.sim", "smrac.safety"])
+@pytest.mark.parametrize("package", ["smrac", "smrac.cli", "smrac.system", "smrac.sim", "smrac.certify.report"])
 def test_importing_the_library_loads_no_numba(package: str) -> None:
     done = subprocess.run([sys.executable, "-c", f"import sys, {package}; print('numba' in sys.modules)"],
                           cwd=_REPO, capture_output=True, text=True, timeout=120, check=True)

@@ -1,4 +1,4 @@
-"""The end-effector certificate (smrac/tracking.py, docs/safety.md section 8) against brute force.
+"""The end-effector certificate (smrac/certify/tracking.py, two_link.py; docs/safety.md section 8) by brute force.
 
 1. The loop's bound (eq. T4) against the recursion it bounds, run on random and on worst-case inputs.
 2. The torque bound (eq. T6) against the controller's own torque at random states of its envelope.
@@ -15,8 +15,9 @@ import math
 import numpy as np
 import pytest
 
-from smrac import forces, plant, tracking
+from smrac import forces, plant
 from smrac.arm_models import arm_geometry
+from smrac.certify import tracking, two_link
 from smrac.cli import main
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
@@ -73,8 +74,8 @@ def test_the_torque_bound_holds_at_random_states_of_its_envelope() -> None:
     config = SimConfig(payload_max=0.3, mass_tolerance=0.1, sensor_error=0.5)
     m = plant.arm_model(config, ARM)
     radii, speed, accel = (0.35, 1.6), 1.2, 14.0
-    bound, _ = tracking.torque_bound(m, radii, 1.0, speed, accel, config.f_max)
-    _, _, found = tracking.sample_residuals([m], radii, 1.0, speed, accel, 0.0, n=20_000)
+    bound, _ = two_link.torque_bound(m, radii, 1.0, speed, accel, config.f_max)
+    _, _, found = two_link.sample_residuals([m], radii, 1.0, speed, accel, 0.0, n=20_000)
     assert np.all(np.asarray(found) <= bound)
     assert np.all(np.asarray(found) > 0.5 * bound)  # and it is not vacuous
 
@@ -153,7 +154,7 @@ def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_pla
 
 def test_the_sweeps_certified_column_is_the_whole_certificate() -> None:
     """A sweep's `certified` column said True wherever the partition held, whatever the gains or dt."""
-    from smrac.certified import certified_here
+    from smrac.certify.verdict import certified_here
 
     assert certified_here(SimConfig())
     assert not certified_here(SimConfig(kp=0.01, kd=0.2))  # the partition holds, the end-effector's does not
@@ -161,7 +162,7 @@ def test_the_sweeps_certified_column_is_the_whole_certificate() -> None:
 
 
 def _walk_in_numpy(bound: np.ndarray, steps: np.ndarray, lim: np.ndarray, c: int) -> tuple[int, int]:
-    """The walk as numpy states it (the code the compiled ``tracking._widest`` replaced): the oracle."""
+    """The walk as numpy states it (the code the compiled ``two_link._widest`` replaced): the oracle."""
     top, step = bound[c].copy(), np.zeros(bound.shape[1])
     if not np.all(top <= lim):
         return -1, -1
@@ -195,7 +196,7 @@ def test_the_compiled_walk_of_the_torque_profile_is_numpys() -> None:
         steps[np.isnan(steps)] = math.inf
         lim = np.nanmax(bound, axis=0) * rng.uniform(0.5, 1.2, joints) if trial % 3 else bound[rng.integers(n)]
         c = int(rng.integers(n))
-        lo, hi = tracking._widest(bound, steps, lim, c)
+        lo, hi = two_link._widest(bound, steps, lim, c)
         assert (lo, hi) == _walk_in_numpy(bound, steps, lim, c)
         if lo >= 0:
             assert np.all(bound[lo:hi + 1].max(axis=0) + (steps[lo:hi].max(axis=0) if hi > lo else 0.0) <= lim)
@@ -223,11 +224,11 @@ def _fixed_points(config: SimConfig, accelerate: bool) -> tuple[tracking.Trackin
         seen.update(calls=calls, asked=asked)
         return original(cfg, bounds, samples, accelerate=accelerate)
 
-    tracking.fixed_point = counted  # type: ignore[assignment]
+    two_link.fixed_point = counted  # type: ignore[assignment]
     try:
-        _, cert = tracking.certify_tracking(config, ARM, singular_band(ARM)[1] + FILTER_SINGULAR_CLEARANCE)
+        _, cert = two_link.certify_tracking(config, ARM, singular_band(ARM)[1] + FILTER_SINGULAR_CLEARANCE)
     finally:
-        tracking.fixed_point = original
+        two_link.fixed_point = original
     return cert, seen["calls"][0], seen["asked"]  # type: ignore[index]
 
 

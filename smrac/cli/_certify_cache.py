@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
+from smrac.certify.report import SafetyReport
 from smrac.config import PAPER_P, SimConfig
 from smrac.lyapunov import cqlf_report_from_dict, cqlf_report_mismatch
 from smrac.reference import as_matrix
-from smrac.safety import SafetyReport
 
 Figures = tuple[Any, ...]
 

@@ -232,9 +232,9 @@ def _certify_figures(config: Any, progress: Any) -> tuple[Any, ...]:
     the code."""
     import numpy as np
 
+    from smrac.certify.report import safety_report
     from smrac.lyapunov import check_partition, lyapunov_matrix, solve_lmi
     from smrac.reference import as_matrix
-    from smrac.safety import safety_report
     from smrac.system import workspace_warnings
 
     warnings = tuple(workspace_warnings(config))

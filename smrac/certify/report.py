@@ -1,7 +1,7 @@
 """What the certified controller guarantees for a configuration, and under which assumptions.
 
 The one place where the pieces of docs/safety.md meet: the switching surface's
-certificate (:mod:`smrac.certificate`), the braking filter's walls (:mod:`smrac.brake`,
+certificate (:mod:`smrac.certify.partition`), the braking filter's walls (:mod:`smrac.brake`,
 :func:`smrac.controllers.filter_walls`) and the inner-loop margin. ``smrac certify``
 prints it; the dashboard shows its verdict.
 """
@@ -83,8 +83,8 @@ class SafetyReport:
         feasible: the partition, the filter and the end-effector certificate all hold here.
         reason: one line: what holds, or which assumption fails and by how much.
         guarantee: what exactly is guaranteed, in words.
-        partition: the certificate of the switching surface (smrac.certificate), as a dict.
-        tracking: the end-effector's certificate (smrac.tracking), as a dict; empty if not reached.
+        partition: the certificate of the switching surface (smrac.certify.partition), as a dict.
+        tracking: the end-effector's certificate (smrac.certify.tracking), as a dict; empty if not reached.
         filter_walls: per axis (lo, hi) of Δ_1 [m]; empty when infeasible.
         inner_margin, brake_decel: the extra margin [m] and the braking deceleration [m/s²].
         largest_box: when it does not hold: the largest L around x_d (same settings) for which it does,

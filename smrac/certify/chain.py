@@ -30,13 +30,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import kernel
+from smrac.certify.tracking import SAMPLES, TrackingCertificate, box_radii, fixed_point
 from smrac.controller import chain_control_work, chain_gains, chain_torque
 from smrac.model import Model
 from smrac.robot.chain import Chain, ChainArrays
 from smrac.robot.dynamics import ABA_COLUMNS, TERMS_COLUMNS, chain_terms
 from smrac.step import chain_rk4
 from smrac.text import printable
-from smrac.tracking import SAMPLES, TrackingCertificate, box_radii, fixed_point
 
 if TYPE_CHECKING:
     from smrac.config import SimConfig
@@ -157,7 +157,7 @@ def torque_coefficients(probe: ChainProbe) -> tuple[Arr, Arr, Arr]:
 
 @dataclasses.dataclass
 class ChainBounds:
-    """A chain's bounds for the fixed point (smrac.tracking.ArmBounds), over the probe's configurations."""
+    """A chain's bounds for the fixed point (smrac.certify.tracking.ArmBounds), over the probe's configurations."""
 
     probe: ChainProbe
     samples: int = SAMPLES
@@ -331,5 +331,5 @@ def _chain_residuals(m: Model, rotors: Arr, ctrl: tuple, plant: tuple, gravity: 
 def certify_chain_tracking(config: SimConfig, probe: ChainProbe) -> tuple[
         tuple[tuple[float, float], ...], TrackingCertificate]:
     """The certified controller's filter walls and the end-effector certificate on a chain (docs/safety.md,
-    section 9): smrac.tracking's fixed point over the probe's configurations."""
+    section 9): smrac.certify.tracking's fixed point over the probe's configurations."""
     return fixed_point(config, ChainBounds(probe), SAMPLES)
