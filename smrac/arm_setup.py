@@ -18,6 +18,7 @@ from smrac import plant
 from smrac.arm import GRAVITY
 from smrac.arm import inverse_kinematics as arm_inverse_kinematics
 from smrac.arm_models import arm_chain, arm_geometry, urdf_path
+from smrac.certify.two_link import TwoLinkTracking
 from smrac.chain_setup import ChainSetup, chain_setup
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
@@ -79,9 +80,9 @@ class TwoLinkSetup:
 
     n_axes = 2
 
-    def plan_arm(self, config: SimConfig) -> ArmGeometry:
-        """What the controller's plan reads of the arm (smrac.controllers.plan): its geometry."""
-        return self.geometry
+    def plan_arm(self, config: SimConfig) -> TwoLinkTracking:
+        """What the controller's plan reads of the arm (smrac.controllers.plan): its certificate in closed form."""
+        return TwoLinkTracking(self.geometry)
 
     def model(self, config: SimConfig, fields: dict[str, Any]) -> Model:
         """The Model of ``config`` with the plan's ``fields``: the closed forms' lengths and masses."""
@@ -90,7 +91,7 @@ class TwoLinkSetup:
             l1=arm.l1, l2=arm.l2, m1=arm.m1, m2=arm.m2,
             g=GRAVITY if config.plane == "vertical" else 0.0,
             xd_x=float(config.x_d[0]), xd_y=float(config.x_d[1]),
-            **fields, **plant.fields(config, arm), plant_external=config.plant == "mujoco",
+            **fields, **plant.two_link_fields(config, arm), plant_external=config.plant == "mujoco",
         )
 
     def arm(self, config: SimConfig, model: Model) -> TwoLinkArm:

@@ -18,6 +18,7 @@ from smrac.admittance_model import admittance_fields
 from smrac.arm import GRAVITY
 from smrac.arm_models import arm_chain, payload_ball, plant_chain
 from smrac.certify.chain import ChainProbe
+from smrac.certify.tracking import TrackingCertificate
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.model import PAD_JOINTS, Model, padded
@@ -29,7 +30,7 @@ from smrac.robot.dynamics import forward_kinematics
 from smrac.text import printable
 from smrac.workspace import BoxCover, check_box, inverse_kinematics, task_axes
 
-__all__ = ["DLS_MAX", "DLS_THRESHOLD", "ChainSetup", "chain_probe", "chain_setup", "home_posture"]
+__all__ = ["DLS_MAX", "DLS_THRESHOLD", "ChainSetup", "ChainTracking", "chain_probe", "chain_setup", "home_posture"]
 
 
 #: [m²/kg] the controller damps Λ below this eigenvalue of J M⁻¹ Jᵀ (smrac.controller.dls_damping), up to
@@ -68,10 +69,10 @@ class ChainSetup:
                 *([f"limit = {self.limit:g} {cover.singular_text()}: only the runtime stop guards it there "
                    "(--singular-box refuse rejects such a box)"] if cover.near_singular else []), *chain.notes)
 
-    def plan_arm(self, config: SimConfig) -> ChainProbe | None:
-        """What the controller's plan reads of the arm (smrac.controllers.plan): the certified controller's
-        probe; nothing for the others."""
-        return self.probe(config) if config.controller == "certified" else None
+    def plan_arm(self, config: SimConfig) -> ChainTracking:
+        """What the controller's plan reads of the arm (smrac.controllers.plan): the certificate, whose probe
+        is sampled only when a plan asks for it (the certified controller's)."""
+        return ChainTracking(self)
 
     def arm(self, config: SimConfig, model: Model) -> ChainArm:
         """The built arm: the controller's chain, the plant's arrays, gravity and q0."""
@@ -120,7 +121,7 @@ class ChainSetup:
         return Model(
             l1=math.nan, l2=math.nan, m1=math.nan, m2=math.nan, g=0.0,
             xd_x=float(x_d[0]), xd_y=float(x_d[1]), xd_z=float(x_d[2]) if self.n_axes == 3 else 0.0,
-            **fields, **plant.fields(config, None, self.limits), plant_external=config.plant == "mujoco",
+            **fields, **plant.fields(config, self.limits), plant_external=config.plant == "mujoco",
             n_joints=self.chain.n, n_axes=self.n_axes,
             posture=padded(list(self.posture), max(PAD_JOINTS, self.chain.n), 0.0),
             posture_kp=float(config.posture_kp), posture_kd=float(config.posture_kd),
@@ -160,6 +161,22 @@ class ChainSetup:
         return ChainProbe(chain=self.chain, model=self.model(config, fields, certified=True), ctrl=self.chain.arrays,
                           vertices=vertices, gravity=self.gravity, x_d=np.asarray(config.x_d, dtype=np.float64),
                           configurations=configurations, positions=positions, limits=self.limits)
+
+
+@dataclasses.dataclass(frozen=True)
+class ChainTracking:
+    """A chain as the controller's plan asks of it (:class:`smrac.certify.tracking.TrackingArm`): its certificate
+    from the probe of its setup, sampled when asked."""
+
+    setup: ChainSetup
+
+    sampled = True
+
+    def certify(self, config: SimConfig) -> tuple[tuple[tuple[float, float], ...], TrackingCertificate]:
+        return self.setup.probe(config).certify(config)
+
+    def singular_radius(self, config: SimConfig) -> float | None:
+        return None
 
 
 def chain_setup(config: SimConfig, chain: Chain) -> ChainSetup:

@@ -27,18 +27,15 @@ import math
 from typing import TYPE_CHECKING
 
 from smrac import brake
-from smrac.certify.chain import ChainProbe, certify_chain_tracking
 from smrac.certify.partition import PartitionCertificate, derive_partition
-from smrac.certify.tracking import TrackingCertificate
-from smrac.certify.two_link import certify_tracking
+from smrac.certify.tracking import TrackingArm, TrackingCertificate
+from smrac.certify.two_link import FILTER_SINGULAR_CLEARANCE
 
 # re-exported: the faces and smrac.compare read the names here
 from smrac.controller_names import CONTROLLER_NAMES, CONTROLLERS, ControllerName
 from smrac.errors import ConfigError
 from smrac.layout import AXIS_NAMES, N_AXES
 from smrac.reference import Cell, Partition
-from smrac.urdf import ArmGeometry
-from smrac.workspace import box_reaches_singular, singular_band
 
 if TYPE_CHECKING:
     from smrac.config import SimConfig
@@ -49,8 +46,6 @@ __all__ = ["CONTROLLERS", "CONTROLLER_NAMES", "FILTER_SINGULAR_CLEARANCE", "Cont
 #: One cell that holds every Δ_m (0·Δ_m1 + 0·Δ_m2 − 1 ≤ 0): no switching.
 #: Relative slack on the certificate's smallest φ, so that the re-derived threshold is strictly inside.
 PHI_SLACK = 1e-4
-#: [m] how far beyond the singular band the filter keeps the arm (as the dashboard keeps the hand).
-FILTER_SINGULAR_CLEARANCE = 0.05
 #: [m] the cbf baseline's margin for the arm's tracking: chosen, not derived (certified derives its own).
 CBF_MARGIN = 0.005
 _EVERYWHERE = Partition(cells=(Cell(rows=((0.0, 0.0, -1.0),), strict=(False,), model=0),))
@@ -131,7 +126,7 @@ def partition_with_raised_phi(K2: float, D2: float, L: float, phi: float, f_max:
     return cert, None
 
 
-def plan(config: SimConfig, arm: ArmGeometry | ChainProbe | None) -> ControllerPlan:
+def plan(config: SimConfig, arm: TrackingArm | None) -> ControllerPlan:
     """The plan of ``config.controller`` on ``arm``: the two-link arm, a chain's probe (the certified
     controller's certificate runs on it: smrac.certify.chain), or None for a chain under any other
     controller. ConfigError when it cannot be run as configured."""
@@ -170,7 +165,7 @@ def plan(config: SimConfig, arm: ArmGeometry | ChainProbe | None) -> ControllerP
         return ControllerPlan(name, models, partition, filter_walls=walls, brake=float(config.brake_decel),
                               hedge=True, accel_cap=float(config.accel_limit), speed_cap=float(config.speed_limit),
                               certificate=cert, tracking=tracking,
-                              notes=(*notes, _tracking_note(walls, tracking, config, isinstance(arm, ChainProbe)),
+                              notes=(*notes, _tracking_note(walls, tracking, config, arm.sampled),
                                      *uncovered(config)))
     fixed = models[1:2] if name == "stiff" else models[:1]
     if name in ("compliant", "stiff"):
@@ -178,14 +173,14 @@ def plan(config: SimConfig, arm: ArmGeometry | ChainProbe | None) -> ControllerP
     if name == "clamp":
         return ControllerPlan(name, fixed, _EVERYWHERE, adaptive=False, clamp_bound=limit)
     if name == "cbf":
-        walls = filter_walls(config, arm if isinstance(arm, ArmGeometry) else None)
+        walls = filter_walls(config, arm)
         return ControllerPlan(name, fixed, _EVERYWHERE, adaptive=False, filter_walls=walls,
                               brake=float(config.brake_decel), notes=(_walls_note(walls, config),))
     raise ConfigError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
 
 
-def certified_walls(config: SimConfig, arm: ArmGeometry | ChainProbe) -> tuple[tuple[tuple[float, float], ...],
-                                                                                 TrackingCertificate]:
+def certified_walls(config: SimConfig, arm: TrackingArm) -> tuple[tuple[tuple[float, float], ...],
+                                                                 TrackingCertificate]:
     """The certified controller's filter walls and its end-effector certificate (smrac.certify.tracking, or
     smrac.certify.chain on a chain's probe), once per set of the fields they depend on (~1 s each: a sweep
     over Γ or the force certifies each once)."""
@@ -194,10 +189,7 @@ def certified_walls(config: SimConfig, arm: ArmGeometry | ChainProbe) -> tuple[t
     if found is None:
         if len(_TRACKING) >= 256:
             _TRACKING.clear()
-        if isinstance(arm, ChainProbe):
-            found = certify_chain_tracking(config, arm)
-        else:
-            found = certify_tracking(config, arm, singular_band(arm)[1] + FILTER_SINGULAR_CLEARANCE)
+        found = arm.certify(config)
         _TRACKING[key] = found
     return found
 
@@ -283,7 +275,7 @@ def _walls_note(walls: tuple[tuple[float, float], ...], config: SimConfig) -> st
             f"(L − {config.inner_margin * 1e3:g} mm; a wall moves in to keep the arm off its singular point)")
 
 
-def filter_walls(config: SimConfig, arm: ArmGeometry | None) -> tuple[tuple[float, float], ...]:
+def filter_walls(config: SimConfig, arm: TrackingArm | None) -> tuple[tuple[float, float], ...]:
     """Per axis (lo, hi) [m] of Δ_1 for the braking filter.
 
     Each is ±b, b = L − inner_margin, so that the end-effector, which follows x_r
@@ -298,10 +290,11 @@ def filter_walls(config: SimConfig, arm: ArmGeometry | None) -> tuple[tuple[floa
     if not b > 0.0:
         raise ConfigError("inner_margin", config.inner_margin, f"leaves no room inside L = {config.limit} m")
     walls = [[-b, b] for _ in range(len(config.x_d))]
-    if arm is not None and box_reaches_singular(config.x_d, config.limit, arm):
+    radius = None if arm is None else arm.singular_radius(config)
+    if radius is not None:
         base = [-float(c) for c in config.x_d]  # the base in Δ coordinates
         a = max(range(N_AXES), key=lambda k: abs(base[k]))
-        keep_off = singular_band(arm)[1] + FILTER_SINGULAR_CLEARANCE + max(float(config.inner_margin), CBF_MARGIN)
+        keep_off = radius + max(float(config.inner_margin), CBF_MARGIN)
         if base[a] < 0.0:
             walls[a][0] = max(walls[a][0], base[a] + keep_off)
         else:

@@ -18,7 +18,7 @@ from smrac.urdf import ArmGeometry
 if TYPE_CHECKING:
     from smrac.config import SimConfig
 
-__all__ = ["arm_model", "fields", "torque_limits"]
+__all__ = ["arm_model", "fields", "torque_limits", "two_link_fields"]
 
 
 def torque_limits(config: SimConfig, effort: tuple[float, ...]) -> tuple[float, ...]:
@@ -34,26 +34,15 @@ def torque_limits(config: SimConfig, effort: tuple[float, ...]) -> tuple[float, 
     return limits
 
 
-def fields(config: SimConfig, arm: ArmGeometry | None, limits: tuple[float, ...] | None = None) -> dict[str, Any]:
-    """The Model's plant, actuator and sensor fields for ``config`` (the defaults: the exact model's plant).
-    ``arm``: the two-link arm, None for a chain (whose plant masses are its arrays: smrac.arm_models.plant_chain),
-    which gives its torque ``limits``."""
-    scale = float(config.plant_mass_scale)
+def fields(config: SimConfig, limits: tuple[float, ...]) -> dict[str, Any]:
+    """The Model's actuator and sensor fields for ``config`` and the joints' torque ``limits`` (the defaults: the
+    exact model's plant), which every arm shares; a chain's plant masses are its arrays (smrac.arm_models.plant_chain),
+    the two-link's are :func:`two_link_fields`."""
     cutoff = float(config.sensor_cutoff)
     bias = tuple(float(v) for v in config.sensor_bias) + (0.0,) * (3 - len(config.sensor_bias))
     sensor_on = (config.sensor_noise > 0.0 or bias != (0.0, 0.0, 0.0) or cutoff > 0.0
                  or config.sensor_deadband > 0.0)
-    if limits is None:
-        limits = torque_limits(config, arm.effort if arm is not None else ())
-    if arm is not None:
-        _point_payload_only(config)
-        for name in ("tool_mass", "rotor_inertia"):
-            if getattr(config, name) > 0.0:
-                raise ConfigError(name, getattr(config, name), "the built-in two-link's closed forms carry no "
-                                                               f"{name.split('_')[0]}: give it on a chain {_CHAINS}")
     return {
-        "pm1": arm.m1 * scale if arm is not None else math.nan,
-        "pm2": arm.m2 * scale + float(config.payload) if arm is not None else math.nan,
         "armature": float(config.armature), "damping": float(config.joint_damping),
         "friction": float(config.joint_friction),
         "tau_max": padded(limits, max(PAD_JOINTS, len(limits)), math.inf), "tau_rate": float(config.torque_rate_limit),
@@ -62,6 +51,20 @@ def fields(config: SimConfig, arm: ArmGeometry | None, limits: tuple[float, ...]
         "sensor_alpha": -math.expm1(-2.0 * math.pi * cutoff * float(config.dt)) if cutoff > 0.0 else 1.0,
         "sensor_deadband": float(config.sensor_deadband), "sensor_seed": int(config.sensor_seed),
     }
+
+
+def two_link_fields(config: SimConfig, arm: ArmGeometry) -> dict[str, Any]:
+    """The Model's fields of the two-link's plant (its tip masses × the plant's scale, the payload lumped into
+    m2) and the shared ones (:func:`fields`) at its URDF's torque limits; ConfigError for what its closed forms
+    cannot carry (a tool, a rotor inertia, a payload off the tip)."""
+    _point_payload_only(config)
+    for name in ("tool_mass", "rotor_inertia"):
+        if getattr(config, name) > 0.0:
+            raise ConfigError(name, getattr(config, name), "the built-in two-link's closed forms carry no "
+                                                           f"{name.split('_')[0]}: give it on a chain {_CHAINS}")
+    scale = float(config.plant_mass_scale)
+    return {**fields(config, torque_limits(config, arm.effort)), "pm1": arm.m1 * scale,
+            "pm2": arm.m2 * scale + float(config.payload)}
 
 
 #: What takes an offset payload where the built-in two-link's closed forms (m2 a point at the tip) cannot.
@@ -94,5 +97,5 @@ def arm_model(config: SimConfig, arm: ArmGeometry) -> Model:
         A=((0.0, 1.0), (0.0, 0.0)), B=(0.0, 1.0), P=eye, A_m=(eye,), Gamma=(eye,), Gamma_inv=(eye,),
         K_star=((0.0, 0.0),), H=((0.0, 0.0, -1.0),), strict=(False,), cell_start=(0, 1), cell_model=(0,),
         force_kind=0, force_a=0.0, force_b=0.0, force_t0=0.0, spring_k=0.0, spring_d=0.0,
-        f_max=float(config.f_max), **fields(config, arm),
+        f_max=float(config.f_max), **two_link_fields(config, arm),
     )

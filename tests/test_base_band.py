@@ -25,8 +25,9 @@ from smrac import forces, sim
 from smrac.arm_models import arm_geometry
 from smrac.batch import run_batch
 from smrac.certify.tracking import TrackingCertificate
+from smrac.certify.two_link import FILTER_SINGULAR_CLEARANCE, TwoLinkTracking
 from smrac.config import SimConfig
-from smrac.controllers import FILTER_SINGULAR_CLEARANCE, certified_walls
+from smrac.controllers import certified_walls
 from smrac.errors import ConfigError
 from smrac.system import build
 from smrac.workspace import singular_band
@@ -55,7 +56,7 @@ def _box(config: SimConfig, walls: tuple[tuple[float, float], ...], margin: floa
 
 
 def _check_region(config: SimConfig) -> tuple[tuple[tuple[float, float], ...], TrackingCertificate]:
-    walls, cert = certified_walls(config, ARM)
+    walls, cert = certified_walls(config, TwoLinkTracking(ARM))
     if cert.holds:
         near, far = _box(config, walls, cert.margin)
         assert cert.radii[0] <= near + _ROUNDING and far <= cert.radii[1] + _ROUNDING, (config, cert.radii, near, far)

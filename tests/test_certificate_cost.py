@@ -146,5 +146,6 @@ def _k2d2(config: SimConfig) -> tuple[float, float]:
 
 def controllers_arm():  # type: ignore[no-untyped-def]
     from smrac.arm_models import arm_geometry
+    from smrac.certify.two_link import TwoLinkTracking
 
-    return arm_geometry(None)
+    return TwoLinkTracking(arm_geometry(None))

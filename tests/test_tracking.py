@@ -205,7 +205,7 @@ def test_the_compiled_walk_of_the_torque_profile_is_numpys() -> None:
 def _fixed_points(config: SimConfig, accelerate: bool) -> tuple[tracking.TrackingCertificate, int, object]:
     """The certificate at ``config`` with or without the secant guess, the residual calls it took, and its
     bounds' residual, uncounted (eq. T7)."""
-    from smrac.controllers import FILTER_SINGULAR_CLEARANCE
+    from smrac.certify.two_link import FILTER_SINGULAR_CLEARANCE
     from smrac.workspace import singular_band
 
     seen: dict[str, object] = {}

@@ -73,6 +73,16 @@ class ChainProbe:
     positions: Arr
     limits: tuple[float, ...]
 
+    sampled = True  # a TrackingArm (smrac.certify.tracking) whose bounds hold on the box's samples
+
+    def certify(self, config: SimConfig) -> tuple[tuple[tuple[float, float], ...], TrackingCertificate]:
+        """:func:`certify_chain_tracking` of this probe."""
+        return certify_chain_tracking(config, self)
+
+    def singular_radius(self, config: SimConfig) -> float | None:
+        """None: a chain's box is checked clear of singular configurations by sampling (smrac.workspace)."""
+        return None
+
 
 def _task_inverse(J: Arr, M: Arr, na: int, orient: bool) -> Arr:
     """(n, na): q̇ = P ẋ with the task's linear rows at ẋ and its angular rows (with the orientation task) at

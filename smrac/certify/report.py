@@ -14,7 +14,8 @@ from collections.abc import Callable
 from typing import Any
 
 from smrac import brake
-from smrac.arm_models import arm_chain, arm_geometry
+from smrac.arm_models import arm_chain
+from smrac.arm_setup import arm_setup
 from smrac.chain_setup import chain_probe
 from smrac.config import SimConfig
 from smrac.controllers import certified_partition, certified_walls, sensor_failure, uncovered
@@ -135,8 +136,8 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
     probe = None
     on_chain = arm_chain(config) is not None
     try:
-        probe = chain_probe(config)
-        walls, tracked = certified_walls(config, arm_geometry(config.urdf) if probe is None else probe)
+        probe = chain_probe(config) if on_chain else None  # for the guarantee's count of samples
+        walls, tracked = certified_walls(config, probe or arm_setup(config).plan_arm(config))
         tracking = dataclasses.asdict(tracked)
         failures.extend(tracked.failures)
         for lo, hi in walls:

@@ -44,8 +44,8 @@ from smrac._jit import kernel
 if TYPE_CHECKING:
     from smrac.config import SimConfig
 
-__all__ = ["SAMPLES", "SAMPLE_FACTOR", "ArmBounds", "TrackingCertificate", "box_radii", "fits", "fixed_point",
-           "interval_distance", "loop_gains", "shrink_far_sides"]
+__all__ = ["SAMPLES", "SAMPLE_FACTOR", "ArmBounds", "TrackingArm", "TrackingCertificate", "box_radii", "fits",
+           "fixed_point", "interval_distance", "loop_gains", "shrink_far_sides"]
 
 #: Seeded samples of the envelope for the plant's one-step residual (eq. T5).
 SAMPLES = 24_000
@@ -189,6 +189,24 @@ def shrink_far_sides(x_d: tuple[float, float], walls: list[list[float]], e: floa
 
 def fits(bound: NDArray[np.float64], limits: tuple[float, ...]) -> bool:
     return bool(np.all(bound <= np.asarray(limits)))
+
+
+class TrackingArm(Protocol):
+    """What the controller's plan asks of an arm for the end-effector certificate: the two-link's closed forms
+    (:class:`smrac.certify.two_link.TwoLinkTracking`) or a chain's samples (:class:`smrac.certify.chain.ChainProbe`,
+    :class:`smrac.chain_setup.ChainTracking`). ``sampled``: its bounds hold on samples of the box, not
+    everywhere (docs/safety.md, section 9)."""
+
+    sampled: bool
+
+    def certify(self, config: SimConfig) -> tuple[tuple[tuple[float, float], ...], TrackingCertificate]:
+        """The certified controller's filter walls and the end-effector certificate at ``config``."""
+        ...
+
+    def singular_radius(self, config: SimConfig) -> float | None:
+        """The distance from the base [m] that a braking filter's wall must keep x_r beyond when the box
+        reaches the arm's singular band (the band and its clearance), None when no wall needs to move."""
+        ...
 
 
 class ArmBounds(Protocol):

@@ -28,12 +28,17 @@ from smrac.controller import control_torque
 from smrac.model import Model
 from smrac.step import arm_rk4
 from smrac.urdf import ArmGeometry
+from smrac.workspace import box_reaches_singular, singular_band
 
 if TYPE_CHECKING:
     from smrac.config import SimConfig
 
-__all__ = ["GRID", "TwoLinkBounds", "certify_tracking", "feasible_radii", "plant_vertices", "sample_residuals",
-           "torque_bound", "torque_profile"]
+#: [m] The braking filter keeps x_r this far outside the two-link's singular band near the base (the runtime
+#: stop's |det J| < MIN_DET_J), where its wall that faces the base moves in.
+FILTER_SINGULAR_CLEARANCE = 0.05
+
+__all__ = ["FILTER_SINGULAR_CLEARANCE", "GRID", "TwoLinkBounds", "TwoLinkTracking", "certify_tracking",
+           "feasible_radii", "plant_vertices", "sample_residuals", "torque_bound", "torque_profile"]
 
 
 #: Points of the q2 grid for the torque bound (eq. T6).
@@ -367,3 +372,22 @@ def certify_tracking(config: SimConfig, arm: ArmGeometry, r_floor: float) -> tup
                             (float(config.x_d[0]), float(config.x_d[1])), float(config.elbow), r_floor,
                             m.joint_limits)
     return fixed_point(config, bounds, SAMPLES)
+
+
+@dataclasses.dataclass(frozen=True)
+class TwoLinkTracking:
+    """The two-link arm as the controller's plan asks of it (:class:`smrac.certify.tracking.TrackingArm`): its
+    certificate in closed form, and its singular band near the base."""
+
+    geometry: ArmGeometry
+
+    sampled = False
+
+    def certify(self, config: SimConfig) -> tuple[tuple[tuple[float, float], ...], TrackingCertificate]:
+        """:func:`certify_tracking`, every radius below the band and its clearance left unbounded."""
+        return certify_tracking(config, self.geometry, singular_band(self.geometry)[1] + FILTER_SINGULAR_CLEARANCE)
+
+    def singular_radius(self, config: SimConfig) -> float | None:
+        if not box_reaches_singular(config.x_d, config.limit, self.geometry):
+            return None
+        return singular_band(self.geometry)[1] + FILTER_SINGULAR_CLEARANCE

@@ -8,8 +8,7 @@ so asking it of every scenario of a sweep costs little more than asking it once.
 
 from __future__ import annotations
 
-from smrac.arm_models import arm_geometry
-from smrac.chain_setup import chain_probe
+from smrac.arm_setup import arm_setup
 from smrac.config import SimConfig
 from smrac.controllers import certified_partition, certified_walls
 from smrac.errors import SmracError
@@ -34,8 +33,7 @@ def certified_here(config: SimConfig) -> bool:
     if not _partition_holds(config):
         return False
     try:
-        probe = chain_probe(config)
-        _, tracking = certified_walls(config, arm_geometry(config.urdf) if probe is None else probe)
+        _, tracking = certified_walls(config, arm_setup(config).plan_arm(config))
     except SmracError:
         return False
     return tracking.holds
