@@ -15,7 +15,6 @@ two colours side by side. The inner, thinner box is the switching threshold (1 �
 
 from __future__ import annotations
 
-import pathlib
 from typing import Protocol
 
 import numpy as np
@@ -24,7 +23,7 @@ import viser
 from viser.extras import ViserUrdf
 from viser.transforms import SO3
 
-from app._robot import COLLISION_GREY, ArmVisual, joint_transform, load_arm_visual, moving_joint_values
+from app._robot import COLLISION_GREY, ArmVisual, joint_transform, moving_joint_values
 
 RGB = tuple[int, int, int]
 
@@ -148,9 +147,8 @@ class SceneView:
 
     Args:
         server: the viser server.
-        arm: the arm's URDF file (loaded by :func:`~app._robot.load_arm_visual`, its actuated joints in q's
-            order), or an :class:`~app._robot.ArmVisual` (a chain's meshes, and its q mapped onto the URDF's
-            joints).
+        arm: what to draw (:func:`~app._robot.dashboard_arm` of a System, or :func:`~app._robot.load_arm_visual`
+            of a URDF): its meshes, and q mapped onto the URDF's joints.
         x_d: desired location (n_axes,) [m].
         limit: safety limit L [m].
         phi: switching margin φ (threshold (1 − φ)L).
@@ -160,7 +158,7 @@ class SceneView:
     def __init__(
         self,
         server: viser.ViserServer,
-        arm: pathlib.Path | ArmVisual,
+        arm: ArmVisual,
         *,
         x_d: npt.ArrayLike,
         limit: float,
@@ -174,8 +172,7 @@ class SceneView:
         # does not create its root frame (docs/viser-notes.md). In viser 1.1.1 its
         # target is the server itself, not server.scene.
         scene.add_frame("/arm", show_axes=False)
-        # A file is loaded as a chain's is (app._robot): meshes only from its own folder, the rest plain
-        self.arm = arm if isinstance(arm, ArmVisual) else load_arm_visual(pathlib.Path(arm))
+        self.arm = arm
         # a collision mesh has no material: one grey for all
         grey = COLLISION_GREY if self.arm.geometry == "collision" else None
         self._urdf = ViserUrdf(server, self.arm.urdf, root_node_name="/arm",

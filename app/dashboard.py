@@ -18,7 +18,6 @@ import collections
 import threading
 import time
 import traceback
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,7 +29,7 @@ from app._gizmo import GizmoSet
 from app._plot_inputs import PlotLimits
 from app._plots import MAX_POINTS, WINDOW_S, PlotPanel
 from app._readout import format_error, format_readout
-from app._robot import ArmVisual
+from app._robot import ArmVisual, dashboard_arm
 from app._scene import SceneView
 from app._server import ShareRefusal, make_server
 from app._torque import TorqueBars
@@ -56,20 +55,20 @@ SPATIAL_CAMERA_OFFSET = (1.05, -1.05, 0.45)  # [m]
 SPATIAL_LOOK_BELOW = 0.1  # [m] the camera looks this far below x_d (the arm's base stays in the picture)
 SPATIAL_GIZMO_SCALE = 0.22  # [m] the Panda's box is ±0.15 m: the two-link's 0.35 m arrows would swamp it
 
-HELP = (
-    "**Drag the handle at the arm's tip** (the arrows or the square) to pull the "
-    "end-effector through a spring, F = sat(k_s (p_hand − x) − d_s ẋ). "
-    "The box is the safety limit ±L around x_d; the inner box is the switching "
-    "threshold (1−φ)L. Each axis's edges turn **green** in the compliant region Ω1 "
-    "and **red** in the stiff region Ω2. The faint sphere is the reference x_r."
-)
-HELP_SPATIAL = (
-    "**Drag the handle at the arm's tip** (the arrows, in x, y and z, or the squares) to pull the "
-    "end-effector through a spring, F = sat(k_s (p_hand − x) − d_s ẋ); the hand's orientation is held. "
-    "The cube is the safety limit ±L around x_d; the inner cube is the switching "
-    "threshold (1−φ)L. The outline of each face turns **green** while its axis (the face's normal) is in "
-    "the compliant region Ω1 and **red** in the stiff region Ω2. The faint sphere is the reference x_r."
-)
+def help_text(n_axes: int) -> str:
+    """The page's help for an arm with ``n_axes`` task axes: a box and its edges (planar), or a cube and its
+    faces (spatial)."""
+    planar = n_axes == 2
+    handle = "the square" if planar else "the squares"
+    axes = "" if planar else ", in x, y and z,"
+    held = "" if planar else "; the hand's orientation is held"
+    shape = "box" if planar else "cube"
+    colour = ("Each axis's edges turn **green** in the compliant region Ω1 and **red** in the stiff region Ω2"
+              if planar else "The outline of each face turns **green** while its axis (the face's normal) is in "
+                             "the compliant region Ω1 and **red** in the stiff region Ω2")
+    return (f"**Drag the handle at the arm's tip** (the arrows{axes} or {handle}) to pull the end-effector through a "
+            f"spring, F = sat(k_s (p_hand − x) − d_s ẋ){held}. The {shape} is the safety limit ±L around x_d; the "
+            f"inner {shape} is the switching threshold (1−φ)L. {colour}. The faint sphere is the reference x_r.")
 
 
 def camera_pose(x_d: Any, n_axes: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
@@ -94,7 +93,8 @@ def compile_estimate(loop: Any) -> str:
     idle and 25 s beside two CPU-burning processes; a chain's family compiles in about 37 s idle (the
     Panda's, the other family beside it in a helper process, smrac.warmup).
     """
-    if getattr(getattr(loop, "system", None), "robot", None) is None:
+    system = getattr(loop, "system", None)
+    if system is None or system.arm.arrays is None:  # the closed forms' step: the smaller compile
         return "about 15 s here, 30 s on a busy machine"
     return "about 40 s here, 90 s on a busy machine"
 
@@ -115,15 +115,14 @@ class Dashboard:
 
     Args:
         loop: a ``smrac.realtime.RealtimeLoop``; the caller starts and stops it.
-        urdf_path: the arm's URDF file (loaded by :func:`~app._robot.load_arm_visual`), or its
-            :class:`~app._robot.ArmVisual` (:func:`~app._robot.dashboard_arm`: meshes loaded, q mapped onto
-            the URDF's joints).
+        arm: what the scene draws (:func:`~app._robot.dashboard_arm` of the loop's System: meshes loaded, q
+            mapped onto the URDF's joints); default: that.
         host: interface to bind; loopback unless the user asked otherwise.
         port: preferred port; viser moves to the next free one if busy.
         allow_origins: further web origins whose pages may open the websocket.
     """
 
-    def __init__(self, loop: Any, urdf_path: Path | ArmVisual, *, host: str = "127.0.0.1", port: int = 8080,
+    def __init__(self, loop: Any, arm: ArmVisual | None = None, *, host: str = "127.0.0.1", port: int = 8080,
                  allow_origins: tuple[str, ...] = ()) -> None:
         self.loop = loop
         snap = loop.snapshot()
@@ -141,7 +140,7 @@ class Dashboard:
         self.server.scene.set_up_direction("+z")
 
         gui = self.server.gui
-        gui.add_markdown(HELP if n_axes == 2 else HELP_SPATIAL)
+        gui.add_markdown(help_text(n_axes))
         with gui.add_folder("Status"):
             self.gui_readout = gui.add_markdown(format_readout(snap))
             self.torques = TorqueBars(gui, snap.tau_max)
@@ -149,8 +148,8 @@ class Dashboard:
         self.controls = ControlPanel(self.server, loop, cfg, snap.scenario)
         self.plots = PlotPanel(self.server, cfg.limit, n_axes=n_axes, n_joints=n_joints)
 
-        self.scene = SceneView(self.server, urdf_path, x_d=cfg.x_d, limit=cfg.limit, phi=cfg.phi,
-                               n_joints=n_joints)
+        self.scene = SceneView(self.server, dashboard_arm(system) if arm is None else arm, x_d=cfg.x_d,
+                               limit=cfg.limit, phi=cfg.phi, n_joints=n_joints)
         # The hand stays a little inside the reach read from the URDF.
         reach = arm_reach(system)
         self.ownership = HandOwnership(self._set_hand, Workspace(r_max=reach - HAND_REACH_MARGIN))

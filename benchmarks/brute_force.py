@@ -1,15 +1,15 @@
 """The skeptic's brute force (issue 24, item 5): seeded random configurations of every arm, certified or refused,
 and on each certified one long runs at F_max on plants at the corners of its declared set.
 
-For each arm (the built-in two-link, ``three_link``, ``panda`` and the planar four-link of
-``benchmarks/data/four_link.urdf``) a configuration is drawn (x_d within reach, L, F_max, the caps ā, a_b and
-v̄_c, the PD gains, dt, Γ, the stiff model, the declared plant set: mass_tolerance, payload_max,
-sensor_error, rotor inertia, damping and friction; with ``--tools``, on the chains, also a known tool and a
-known rotor inertia, both in the model, from a stream of their own so that a seed's other draws stay as they
-were) and built with ``controller="certified"``: a refusal is counted, not run. A certified one is run
-``--per-config`` times (30–60 s each, or ``--duration``), one run per corner of its plant set
-(``plant_mass_scale`` 1 ± mass_tolerance, ``payload`` 0 or payload_max, a sensor bias of exactly sensor_error in
-a random direction), under either
+For each arm (the built-in two-link, ``three_link``, ``panda``, the planar four-link of
+``benchmarks/data/four_link.urdf`` and the prismatic-revolute ``pr_arm``) a configuration is drawn (x_d within
+reach, L, F_max, the caps ā, a_b and v̄_c, the PD gains, dt, Γ, the stiff model, the declared plant set:
+mass_tolerance, payload_max, sensor_error, rotor inertia, damping and friction; with ``--tools``, on the chains,
+also a known tool and a known rotor inertia, both in the model, from a stream of their own so that a seed's other
+draws stay as they were) and built with ``controller="certified"``: a refusal is counted, not run. A certified one
+is run ``--per-config`` times (30–60 s each, or ``--duration``), one run per corner of its plant set
+(``plant_mass_scale`` 1 ± mass_tolerance, ``payload`` 0 or payload_max, a sensor bias of exactly sensor_error in a
+random direction), under either
 
 - **bang-bang**: F_max in a random direction, held 0.05–1 s, switched (as benchmarks/long_pushes.py),
 - **a wall slide**: F_max pushing out through the box's wall that faces the base, its direction swept back
@@ -26,7 +26,7 @@ derived margin ē (``System.plan.tracking.margin``), and no stop but the safety 
 "the monitor fired". Anything else is a **break**, printed
 at once with a line that reproduces it.
 
-    python benchmarks/brute_force.py [--runs 1000] [--arms two_link,three_link,panda,four_link]
+    python benchmarks/brute_force.py [--runs 1000] [--arms two_link,three_link,panda,four_link,pr_arm]
         [--duration S] [--seed 0] [--workers 1] [--per-config 4] [--plant smrac|mujoco] [--time-limit S] [--tools]
     python benchmarks/brute_force.py --replay ARM:CONFIG:RUN [--seed 0] [--duration S] [--tools]
 """
@@ -59,7 +59,7 @@ __all__ = ["ARMS", "FORCES", "FOUR_LINK", "ConfigOutcome", "RunRecord", "bang_ba
            "force_kind", "rotation", "run_one", "wall_slide"]
 
 FOUR_LINK = pathlib.Path(__file__).resolve().parent / "data" / "four_link.urdf"
-ARMS = ("two_link", "three_link", "panda", "four_link")
+ARMS = ("two_link", "three_link", "panda", "four_link", "pr_arm")  # appended: each arm's seeds keep their index
 #: [m] the end-effector may pass L by this: the log's x against x_d ± L in float64 (L ≤ 1 m), nothing more.
 EE_TOLERANCE = 1e-9
 #: |τ|/τ_max and the share of ē may pass 1 by this: float rounding, nothing more.
@@ -146,6 +146,19 @@ def draw(arm: str, rng: np.random.Generator, tools: np.random.Generator | None =
                       dt=float(rng.choice([0.0005, 0.001, 0.002])),
                       payload_max=_choose(rng, 0.5, 0.0, 0.5), mass_tolerance=_choose(rng, 0.4, 0.0, 0.15),
                       sensor_error=_choose(rng, 0.5, 0.0, 0.4))
+        wn_range = (10.0, 40.0)
+    elif arm == "pr_arm":  # the catalog's prismatic-revolute arm: a 150 N carriage, a 0.6 m link on a 60 N m elbow
+        source = resolve_arm(arm)
+        assert source.x_d is not None
+        L = float(rng.uniform(0.05, 0.2))
+        f_max = float(rng.uniform(0.5, 5.0))
+        a_cap = float(rng.uniform(0.5, 6.0))
+        fields = dict(arm=arm, x_d=tuple(float(v) for v in np.asarray(source.x_d) + rng.uniform(-0.1, 0.1, 2)),
+                      limit=L, f_max=f_max, accel_limit=a_cap, speed_limit=float(rng.uniform(0.1, 0.8)),
+                      dt=float(rng.choice([0.0005, 0.001, 0.002])),
+                      payload_max=_choose(rng, 0.4, 0.0, 0.5), mass_tolerance=_choose(rng, 0.4, 0.0, 0.2),
+                      sensor_error=_choose(rng, 0.5, 0.0, 0.4),
+                      plane=str(rng.choice(["horizontal", "vertical"])))
         wn_range = (10.0, 40.0)
     else:
         raise ConfigError("arms", arm, f"is not one of {', '.join(ARMS)}")

@@ -139,7 +139,7 @@ class ChainSetup:
         except ConfigError as exc:
             if exc.field != "controller":
                 raise
-            raise ConfigError("controller", config.controller, exc.reason) from None
+            raise ConfigError("controller", "certified", exc.reason) from None  # the probe is the certified's
         if self.redundant and not (config.posture_kp > 0.0 and config.posture_kd > 0.0):
             field = "posture_kp" if not config.posture_kp > 0.0 else "posture_kd"
             raise ConfigError(field, getattr(config, field), f"leaves {printable(self.chain.name)}'s self-motion "

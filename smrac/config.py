@@ -19,7 +19,7 @@ from smrac.controller_names import CONTROLLERS, ControllerName
 from smrac.errors import ConfigError
 from smrac.forces import ForceTable
 from smrac.reference import Partition, as_matrix
-from smrac.robot.catalog import arm_box
+from smrac.robot.catalog import ARMS, arm_box
 from smrac.stability import check_pd_step
 
 __all__ = ["DEFAULT_LIMIT", "DEFAULT_X_D", "PAPER_MODELS", "PAPER_P", "ForceKind", "Plane", "PlantKind", "SimConfig"]
@@ -95,7 +95,7 @@ class SimConfig:
     """
 
     urdf: str | None = _param(None, "the arm's URDF", default_text="urdf/two_link.urdf")
-    arm: str | None = _param(None, "a named arm: two_link, three_link or panda (instead of --urdf)",
+    arm: str | None = _param(None, f"a named arm: {', '.join(ARMS[:-1])} or {ARMS[-1]} (instead of --urdf)",
                              default_text="two_link")
     ee_frame: str | None = _param(None, "the URDF link taken as the end-effector", default_text="the chain's tip")
     plane: Plane = _param("horizontal", "gravity: horizontal (G = 0) or vertical (g along −y)")

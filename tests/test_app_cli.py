@@ -268,3 +268,18 @@ def test_the_terminal_says_it_compiles_with_the_time_so_far_and_when_the_loop_ru
     so_far = [line for line in err if "s so far" in line]
     assert len(so_far) >= 2 and all(line.startswith("smrac dashboard: compiling, ") for line in so_far)
     assert err[-1] == "smrac dashboard: compiled in 31 s; the loop runs"
+
+
+@pytest.mark.parametrize(("arm", "estimate"), [(None, "about 15 s here, 30 s on a busy machine"),
+                                               ("three_link", "about 40 s here, 90 s on a busy machine")])
+def test_the_compile_estimate_is_the_arms_own(arm: str | None, estimate: str) -> None:
+    """The closed forms' step compiles in about 15 s, a chain's family in about 40 s (app.dashboard's
+    measurements): the estimate asks the loop's arm which it has."""
+    from app.dashboard import compile_estimate
+    from smrac.config import SimConfig
+    from smrac.system import build
+
+    class Loop:
+        system = build(SimConfig(arm=arm, duration=0.0))
+
+    assert compile_estimate(Loop) == estimate

@@ -331,7 +331,6 @@ def test_the_page_answers_while_a_first_run_compiles(monkeypatch: pytest.MonkeyP
 
     from smrac.config import SimConfig
     from smrac.realtime import RealtimeLoop
-    from smrac.urdf import DEFAULT_URDF
     from tests.support.dashboard import free_port
 
     real = RealtimeLoop._warm_up
@@ -343,7 +342,7 @@ def test_the_page_answers_while_a_first_run_compiles(monkeypatch: pytest.MonkeyP
     monkeypatch.setattr(RealtimeLoop, "_warm_up", slow)
     started = time.monotonic()
     loop = RealtimeLoop(SimConfig(), scenario="paper", warm=False)
-    dashboard = Dashboard(loop, DEFAULT_URDF, port=free_port())
+    dashboard = Dashboard(loop, port=free_port())
     try:
         loop.start()
         dashboard.start()

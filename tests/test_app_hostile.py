@@ -258,12 +258,11 @@ def full_dash() -> Iterator[Dashboard]:
     """A dashboard whose loop already holds 30 s of log, so one export is the full ~16 MB."""
     from smrac.config import SimConfig
     from smrac.realtime import RealtimeLoop
-    from smrac.urdf import DEFAULT_URDF
 
     loop = RealtimeLoop(SimConfig(), scenario="paper", realtime=False, stop_at=31.0)
     loop.start()
     assert loop.wait_until(31.0, 60.0)
-    dashboard = Dashboard(loop, DEFAULT_URDF, port=free_port())
+    dashboard = Dashboard(loop, port=free_port())
     dashboard.start()
     yield dashboard
     dashboard.stop()

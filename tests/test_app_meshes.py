@@ -150,7 +150,7 @@ def test_no_client_receives_the_secret_mesh(tmp_path: pathlib.Path, secret: path
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     client = None
     try:
-        SceneView(server, path, x_d=(0.0, 0.9), limit=0.4, phi=0.2, n_joints=3)
+        SceneView(server, load_arm_visual(path), x_d=(0.0, 0.9), limit=0.4, phi=0.2, n_joints=3)
         client = StandInClient(server.get_port())
         poll(lambda: len(client.messages("GlbMessage")) >= 8, TIMEOUT)  # the three-link's primitives
         time.sleep(0.5)  # a late message would come now

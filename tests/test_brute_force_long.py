@@ -1,15 +1,14 @@
 """The suite's short copy of benchmarks/brute_force.py (issue 24, item 5): what the skeptic did, on every arm.
 
-For each arm (the built-in two-link, the three-link, the Panda and the planar four-link of
-benchmarks/data/four_link.urdf) the first two configurations of the benchmark's seeded stream that the
-certificate accepts, from a known start, are each run for 20 s at F_max under each of the benchmark's three
-forces (bang-bang, a slide along the box's base-facing wall, a steady rotation), on plants at the corners of
-the declared set (between the two configurations, every corner). Run by run: the
-end-effector stays in the box, the commanded torque within τ_max, the tracking error |x_k − x_r,k+1| within
-the certificate's derived margin ē, and the run does not stop singular. A safety stop (the joint-range or the
-torque monitor) is allowed, and its status must say so: the figures up to it must hold all the same, so
-the stop is the first and only thing the run did wrong.
-"""
+For each arm (the built-in two-link, the three-link, the Panda, the planar four-link of
+benchmarks/data/four_link.urdf and the prismatic-revolute pr_arm) the first two configurations of the benchmark's
+seeded stream that the certificate accepts, from a known start, are each run for 20 s at F_max under each of the
+benchmark's three forces (bang-bang, a slide along the box's base-facing wall, a steady rotation), on plants at the
+corners of the declared set (between the two configurations, every corner). Run by run: the end-effector stays in
+the box, the commanded torque within τ_max, the tracking error |x_k − x_r,k+1| within the certificate's derived
+margin ē, and the run does not stop singular. A safety stop (the joint-range or the torque monitor) is allowed, and
+its status must say so: the figures up to it must hold all the same, so the stop is the first and only thing the
+run did wrong. """
 
 from __future__ import annotations
 
@@ -22,7 +21,7 @@ DURATION = 20.0  # [s] per run
 #: Per arm, two configurations of the stream at SEED that the certificate accepted when this was written (a
 #: refusal costs 1–10 s on a chain, so the test does not walk the stream from its start). One that is refused
 #: now is replaced by the next certified one after the second, within TRIES more draws.
-CONFIGS = {"two_link": (0, 1), "three_link": (1, 4), "panda": (2, 5), "four_link": (20, 130)}
+CONFIGS = {"two_link": (0, 1), "three_link": (1, 4), "panda": (2, 5), "four_link": (20, 130), "pr_arm": (5, 6)}
 TRIES = 6  # draws per arm beyond CONFIGS before the test gives up: it then tests too little, and says so
 
 

@@ -40,6 +40,8 @@ def _config(arm: str, **fields: object) -> SimConfig:
 @pytest.mark.parametrize(("arm", "fields"), [
     ("three_link", dict(f_max=5.0, payload_max=0.3, mass_tolerance=0.1, sensor_error=0.5)),
     ("panda", dict(f_max=1.5, limit=0.1, accel_limit=3.0, brake_decel=3.0, speed_limit=0.5, payload_max=0.5)),
+    ("pr_arm", dict(f_max=2.0, accel_limit=5.0, brake_decel=5.0, speed_limit=0.5, payload_max=0.3,
+                    mass_tolerance=0.1, sensor_error=0.2)),
 ])
 def test_the_torque_bound_holds_at_random_states_of_its_envelope(arm: str, fields: dict[str, object]) -> None:
     """Eq. T9 against the compiled law's torque at 24 000 random states of the envelope (speeds, commands,
@@ -73,12 +75,17 @@ def _random(arm: str, rng: np.random.Generator) -> SimConfig | None:
     source = resolve_arm(arm)
     assert source.x_d is not None and source.limit is not None
     spatial = len(source.x_d) == 3
-    # the planar three-link's posture rest folds beyond L ≈ 0.35 m, which the certified controller refuses
-    L = float(rng.uniform(0.05, 0.12) if spatial else rng.uniform(0.12, 0.3))
+    # (L, ẍ_r cap, F_max) ranges [m, m/s², N]: the planar three-link's posture rest folds beyond L ≈ 0.35 m,
+    # which the certified controller refuses; the prismatic-revolute arm's 150 N carriage and 60 N m elbow
+    # follow a few m/s² only
+    L_range, a_range, f_range = {"panda": ((0.05, 0.12), (1.0, 3.0), (1.0, 6.0)),
+                                 "pr_arm": ((0.05, 0.15), (1.0, 6.0), (0.5, 4.0))}.get(
+        arm, ((0.12, 0.3), (2.0, 12.0), (2.0, 15.0)))
+    L = float(rng.uniform(*L_range))
     x_d = tuple(float(v) for v in np.asarray(source.x_d) + rng.uniform(-0.05, 0.05, len(source.x_d)))
     wn, zeta = rng.uniform(10.0, 40.0), rng.uniform(0.7, 1.3)
-    a_cap = float(rng.uniform(1.0, 3.0) if spatial else rng.uniform(2.0, 12.0))
-    f_max = float(rng.uniform(1.0, 6.0) if spatial else rng.uniform(2.0, 15.0))
+    a_cap = float(rng.uniform(*a_range))
+    f_max = float(rng.uniform(*f_range))
     K2 = max(f_max / L * 1.3, 20.0)
     try:
         return SimConfig(arm=arm, controller="certified", x_d=x_d, limit=L, kp=wn * wn, kd=2.0 * zeta * wn,
@@ -100,7 +107,7 @@ def _random(arm: str, rng: np.random.Generator) -> SimConfig | None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("arm", "draws", "seed"), [("three_link", 10, 5), ("panda", 8, 7)])
+@pytest.mark.parametrize(("arm", "draws", "seed"), [("three_link", 10, 5), ("panda", 8, 7), ("pr_arm", 16, 9)])
 def test_what_the_certificate_accepts_stays_in_the_box_on_the_corners_of_its_plant_set(
         arm: str, draws: int, seed: int) -> None:
     """The brute force: seeded random configurations (x_d, L, gains, dt, caps, F_max, the declared plant set);

@@ -202,7 +202,7 @@ def test_what_the_caller_gives_is_kept(panda: None) -> None:
 def test_an_unknown_arm_is_refused_where_it_is_named() -> None:
     with pytest.raises(ConfigError) as caught:
         SimConfig(arm="scara")
-    assert str(caught.value) == "arm = 'scara': is not a known arm (known: two_link, three_link, panda)"
+    assert str(caught.value) == "arm = 'scara': is not a known arm (known: two_link, three_link, pr_arm, panda)"
 
 
 # --- 4. the example ------------------------------------------------------------------------------------------

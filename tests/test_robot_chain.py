@@ -277,8 +277,8 @@ def test_refuses_a_branch_before_the_tip_without_ee_frame(write: Write) -> None:
 
 
 def test_catalog_names_the_project_arms() -> None:
-    assert ARMS == ("two_link", "three_link", "panda")
-    for name in ("two_link", "three_link"):
+    assert ARMS == ("two_link", "three_link", "pr_arm", "panda")
+    for name in ("two_link", "three_link", "pr_arm"):
         source = resolve_arm(name)
         assert (source.urdf, source.ee_frame, source.package_dirs) == (REPO / "urdf" / f"{name}.urdf", "ee_link", ())
         assert isinstance(load_chain(source.urdf, source.ee_frame), Chain)
@@ -287,7 +287,7 @@ def test_catalog_names_the_project_arms() -> None:
 def test_catalog_refuses_an_unknown_arm() -> None:
     with pytest.raises(ConfigError) as refused:
         resolve_arm("ur5")
-    assert str(refused.value) == "arm = 'ur5': is not a known arm (known: two_link, three_link, panda)"
+    assert str(refused.value) == "arm = 'ur5': is not a known arm (known: two_link, three_link, pr_arm, panda)"
 
 
 def test_catalog_says_how_to_install_the_panda(monkeypatch: pytest.MonkeyPatch) -> None:

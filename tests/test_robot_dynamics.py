@@ -11,6 +11,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import pathlib
+from collections.abc import Callable
 from typing import Any
 from xml.etree import ElementTree
 
@@ -31,6 +32,7 @@ from smrac.robot import (
     mass_matrix,
     resolve_arm,
 )
+from smrac.robot.catalog import ARMS as CATALOGUED
 from smrac.robot.dynamics import ABA_COLUMNS, chain_aba
 from smrac.urdf import load_arm
 
@@ -68,11 +70,18 @@ def _panda() -> tuple[pathlib.Path, str]:
     return source.urdf, source.ee_frame
 
 
-ARMS = {
-    "two_link": lambda: (pathlib.Path(resolve_arm("two_link").urdf), "ee_link"),
-    "three_link": lambda: (pathlib.Path(resolve_arm("three_link").urdf), "ee_link"),
+def _catalogued(name: str) -> Callable[[], tuple[pathlib.Path, str]]:
+    def source() -> tuple[pathlib.Path, str]:
+        found = resolve_arm(name)
+        return pathlib.Path(found.urdf), found.ee_frame
+    return source
+
+
+#: Every arm of the catalog (a new one is checked against the oracles with no change here), and a twisted
+#: chain whose joint axes and origins are rotated every way.
+ARMS: dict[str, Callable[[], tuple[pathlib.Path, str]]] = {
+    **{name: _panda if name == "panda" else _catalogued(name) for name in CATALOGUED},
     "twisted": lambda: (DATA / "twisted_chain.urdf", "tool"),
-    "panda": _panda,
 }
 
 

@@ -143,7 +143,8 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
         for lo, hi in walls:
             brake.validate(lo, hi, float(config.brake_decel), float(config.dt))
     except ConfigError as exc:
-        failures.append(f"the filter cannot be built: {exc}")
+        if cert.feasible or exc.field != "controller":  # on a chain a failed partition fails the probe too: said
+            failures.append(f"the filter cannot be built: {exc}")
     feasible = not failures
     guarantee = "none"
     if feasible and tracked is not None:

@@ -29,6 +29,7 @@ from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, fail, forma
 from smrac.cli._sweep import add_sweep_arguments, cmd_sweep
 from smrac.cli._worst import add_worst_arguments, cmd_worst
 from smrac.errors import ClusterError, ConfigError, SimulationError, SmracError
+from smrac.robot.catalog import ARMS
 
 __all__ = [
     "EXIT_CLUSTER",
@@ -100,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="µs per step of the closed loop, compiled vs numpy (--sweep: of a sweep)")
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--repeats", type=int, default=5)
-    bench.add_argument("--arm", default=None, help="time this arm's closed loop (two_link, three_link, panda) beside "
+    bench.add_argument("--arm", default=None, help=f"time this arm's closed loop ({', '.join(ARMS)}) beside "
                                                    "pinocchio's dynamics terms on the same states")
     bench.add_argument("--urdf", default=None, help="time the arm of this URDF (with --ee-frame)")
     bench.add_argument("--ee-frame", dest="ee_frame", default=None, help="the URDF's end-effector link")
