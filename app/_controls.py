@@ -28,9 +28,9 @@ import viser
 
 from app._guard import DownloadGate
 from smrac.controllers import CONTROLLER_NAMES, CONTROLLERS
+from smrac.csv_log import write_csv
 from smrac.errors import ConfigError
 from smrac.realtime import SCENARIOS
-from smrac.sim import write_csv
 
 
 @dataclasses.dataclass(frozen=True)

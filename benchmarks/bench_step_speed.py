@@ -59,7 +59,8 @@ else:
     config = config_from_args(build_parser().parse_args(["run", "--arm", arm]))
     system = build(dataclasses.replace(config, duration=steps * float(config.dt)))
     lay = system.layout
-    hands, log, extra = np.full((1, lay.n_axes), np.nan), np.empty((steps, len(lay.LOG_COLUMNS))), (system.arm.arrays,)
+    arrays = system.robot if hasattr(system, "robot") else system.arm.arrays  # a tree before the arm interface
+    hands, log, extra = np.full((1, lay.n_axes), np.nan), np.empty((steps, len(lay.LOG_COLUMNS))), (arrays,)
 simulate(system.model, system.table, system.initial_state(), hands, log[:10], *extra)
 print(json.dumps({"ready": smrac.__file__}), flush=True)
 for line in sys.stdin:

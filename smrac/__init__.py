@@ -10,10 +10,11 @@ The public names, by layer (each module's docstring gives its equations):
 """
 
 from smrac.config import PAPER_MODELS, PAPER_P, SimConfig
+from smrac.csv_log import read_hand_csv, write_csv
 from smrac.errors import ConfigError, CqlfError, SimulationError, SmracError, UrdfError
 from smrac.realtime import RealtimeLoop, Snapshot
 from smrac.reference import Cell, Partition
-from smrac.sim import RunResult, Summary, read_hand_csv, run, write_csv
+from smrac.sim import RunResult, Summary, run
 from smrac.system import System, build
 from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
 

@@ -2,7 +2,7 @@
 (for a spatial arm's 3-D point, the spherical shell of the same radii).
 
 One implementation, :func:`clamp_hands`, serves both: the dashboard's drag
-(``app._drag``, one point at a time) and :func:`smrac.sim.read_hand_csv` (a
+(``app._drag``, one point at a time) and :func:`smrac.csv_log.read_hand_csv` (a
 whole recording at once), so a replay sees the hand the live loop would have.
 """
 

@@ -23,9 +23,9 @@ from typing import TextIO
 import numpy as np
 from numpy.typing import NDArray
 
+from smrac.csv_log import write_csv
 from smrac.errors import ConfigError, SmracError
 from smrac.layout import CSV_COLUMNS, PLANAR_TWO_LINK, Layout
-from smrac.sim import write_csv
 
 __all__ = ["FLUSH_EVERY", "CsvRecorder", "keep_whole_rows", "open_csv"]
 

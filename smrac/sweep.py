@@ -332,7 +332,7 @@ def _with(base: SimConfig, values: dict[str, Any]) -> SimConfig:
 def _force_table(source: str, duration: float, dt: float, f_max: float) -> ForceTable | None:
     """One table per (source, duration, dt, F_max): every scenario that shares them shares it."""
     if source.startswith(FILE_SOURCE):
-        from smrac.sim import read_force_csv
+        from smrac.csv_log import read_force_csv
 
         return read_force_csv(source[len(FILE_SOURCE):])
     make = FORCE_SOURCES[source]

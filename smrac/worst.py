@@ -45,8 +45,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import pathlib
 import threading
 import time
 from collections.abc import Callable
@@ -61,13 +59,13 @@ from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.forces import ForceTable
 from smrac.model import FORCE_TABLE, table
-from smrac.sim import CSV_FORMAT, RunResult, run
+from smrac.sim import RunResult, run
 from smrac.status import RunStatus
 from smrac.system import System, build
 
 __all__ = ["COMPASS", "COMPASS_3D", "FIGURE", "MAX_POPSIZE", "MAX_SEGMENTS", "MIN_POPSIZE", "VIOLATION", "Budget",
            "Excursion", "ForceSpace", "PiecewiseConstant", "WorstForce", "base_system", "excursion", "replay", "score",
-           "search", "within", "write_force_csv"]
+           "search", "within"]
 
 Arr = NDArray[np.float64]
 #: The figure the search maximises (smrac.metrics.FIGURES), and the violation it reports.
@@ -268,7 +266,7 @@ class WorstForce:
         controller: the controller searched (SimConfig.controller).
         violation_mm: the violation ``ee_beyond_mm`` [mm] of the candidate with the largest excursion
             ``ee_max_mm`` among the runs that reached the horizon (ties: the first found).
-        force: that candidate's force as a table (the ``--force-from`` CSV of :func:`write_force_csv`).
+        force: that candidate's force as a table (the ``--force-from`` CSV of :func:`smrac.csv_log.write_force_csv`).
         z: its decision vector (space.dimension,).
         figures: its run's :data:`smrac.metrics.FIGURES`; status: how its run ended (ok, or what stopped it).
         evaluations: runs made; generations: generations evaluated, the first one included.
@@ -465,31 +463,3 @@ def excursion(result: RunResult) -> Excursion:
     value = float(offsets[row, a])
     return Excursion(lay.AXES[a], 1 if value >= 0.0 else -1, float(result.log[row, lay.COL["t"]]),
                      1e3 * (abs(value) - limit))
-
-
-def write_force_csv(path: str, force: ForceTable) -> None:
-    """``force`` as a ``--force-from`` CSV (header ``t,f_x,f_y[,f_z]``), 17 significant digits: it reads back
-    exactly.
-
-    Written beside ``path`` and renamed into place (as a sweep's table is), so that a write that fails leaves
-    an earlier file whole; a ``path`` that is there and is not a regular file (``/dev/stdout``, a pipe) is
-    written directly, and a link to a file has the file replaced, not the link.
-    """
-    header = "t,f_x,f_y" + (",f_z" if force.f.shape[1] == 3 else "")
-
-    def write(target: pathlib.Path) -> None:
-        with open(target, "w", encoding="ascii", newline="\n") as fh:
-            np.savetxt(fh, np.column_stack([force.t, force.f]), fmt=CSV_FORMAT, delimiter=",",
-                       header=header, comments="")
-
-    target = pathlib.Path(path)
-    if target.exists() and not target.is_file():
-        write(target)
-        return
-    target = target.resolve()
-    tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
-    try:
-        write(tmp)
-        os.replace(tmp, target)
-    finally:
-        tmp.unlink(missing_ok=True)

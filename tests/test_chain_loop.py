@@ -235,7 +235,7 @@ def test_the_worst_force_space_on_the_sphere_keeps_every_force_within_f_max() ->
 
 def test_a_force_file_with_f_z_pushes_a_spatial_arm_along_z(tmp_path: pathlib.Path) -> None:
     _need_panda()
-    from smrac.sim import read_force_csv
+    from smrac.csv_log import read_force_csv
 
     path = tmp_path / "up.csv"
     path.write_text("t,f_x,f_y,f_z\n0,0,0,15\n1,0,0,0\n", encoding="ascii")

@@ -13,8 +13,9 @@ import pytest
 
 from smrac import cli
 from smrac.config import SimConfig
+from smrac.csv_log import read_hand_csv, write_csv
 from smrac.layout import C_T, CSV_COLUMNS
-from smrac.sim import read_hand_csv, run, write_csv
+from smrac.sim import run
 from smrac.system import build
 
 REPO = pathlib.Path(__file__).resolve().parent.parent

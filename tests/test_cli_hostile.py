@@ -24,13 +24,14 @@ import pytest
 
 from smrac import cli
 from smrac.config import SimConfig
+from smrac.csv_log import read_hand_csv, write_csv
 from smrac.errors import ConfigError, SmracError
 from smrac.hand import HandWorkspace, clamp_hands
 from smrac.layout import COL, CSV_COLUMNS
 from smrac.realtime import MAX_LIVE_DURATION, RealtimeLoop, check_live_run
 from smrac.recorder import CsvRecorder
 from smrac.reference import Cell, Partition
-from smrac.sim import read_hand_csv, run, write_csv
+from smrac.sim import run
 from smrac.status import RunStatus
 from smrac.system import build, offline_steps
 

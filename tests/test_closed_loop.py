@@ -24,8 +24,9 @@ from scipy.integrate import solve_ivp
 from smrac import arm as dyn
 from smrac.config import SimConfig
 from smrac.controller import control_torque
+from smrac.csv_log import read_hand_csv, write_csv
 from smrac.layout import ARM, DM1, GAINS, Q2, QD, Q, T, axis_slot, d_slice, dm_slice, gain_vector
-from smrac.sim import RunResult, read_hand_csv, run, write_csv
+from smrac.sim import RunResult, run
 from smrac.step import COL, CSV_COLUMNS, LOG_COLUMNS, OK, external_force, simulate
 from smrac.system import System, build
 from smrac.urdf import DEFAULT_URDF

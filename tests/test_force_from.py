@@ -18,9 +18,10 @@ import pytest
 from smrac import cli
 from smrac.config import SimConfig
 from smrac.controllers import ControllerName
+from smrac.csv_log import read_force_csv, write_csv
 from smrac.forces import ForceTable
 from smrac.layout import COL, CSV_COLUMNS
-from smrac.sim import read_force_csv, run, write_csv
+from smrac.sim import run
 from smrac.system import build
 
 _SEED = 29

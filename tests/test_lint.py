@@ -230,7 +230,8 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
                          "smrac.system", "smrac.certify.verdict", "smrac.certify.report"})),
     # The loops that run a System: offline, batched, swept, distributed, searched, compared, in real time
     # (with its commands, snapshots, recorder and pacing), on MuJoCo; and what they write.
-    ("loops", frozenset({"smrac.sim", "smrac.batch", "smrac.sweep", "smrac.distributed", "smrac._dask_worker",
+    ("loops", frozenset({"smrac.sim", "smrac.csv_log", "smrac.batch", "smrac.sweep", "smrac.distributed",
+                         "smrac._dask_worker",
                          "smrac.memory", "smrac.results", "smrac.maps", "smrac.compare", "smrac.worst",
                          "smrac.figures", "smrac.bench", "smrac.mujoco_plant", "smrac.realtime",
                          "smrac.realtime_controller", "smrac._realtime_bound", "smrac.commands", "smrac.snapshot",
@@ -241,7 +242,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("faces", frozenset({"smrac", "smrac.__main__", "smrac.faces", "smrac.cli", "smrac.cli._axes",
                          "smrac.cli._certify_cache", "smrac.cli._commands", "smrac.cli._compare",
                          "smrac.cli._dashboard", "smrac.cli._flags", "smrac.cli._output", "smrac.cli._sweep",
-                         "smrac.cli._worst", "smrac.cli._franka", "smrac.cli._franka_sim",
+                         "smrac.cli._worst", "smrac.cli._paths", "smrac.cli._franka", "smrac.cli._franka_sim",
                          "smrac.cli._identify"})),
 )
 LAYER_OF = {module: rank for rank, (_, members) in enumerate(LAYERS) for module in members}
@@ -277,15 +278,13 @@ LONG_MODULES = {
     "smrac/realtime.py": (688, "the live loop's thread, its commands' handling, compile and warm-up"),
     "smrac/robot/dynamics.py": (633, "a chain's compiled kinematics and dynamics (RNEA, CRBA, ABA) and wrappers"),
     "smrac/urdf.py": (529, "the URDF reader's checks (tree, physics, names) and the two-link's reader"),
-    "smrac/worst.py": (495, "the worst-force search: its space, the optimiser and the report"),
+    "smrac/worst.py": (465, "the worst-force search: its space, the optimiser and the report"),
     "app/_guard.py": (493, "what the dashboard accepts from a client: every field's check and its message"),
     "smrac/robot/chain.py": (484, "a chain read from its URDF: the walk, the lumping and the checks"),
     "smrac/step.py": (463, "the compiled step: force, sensor, admittance, torque, actuators, plant, log"),
     "smrac/bench.py": (447, "the benchmarks' runners: step speed, pinocchio, the controller object's latency"),
     "smrac/config.py": (435, "SimConfig: every field with its flag, unit, default and check"),
-    "smrac/sim.py": (431, "the offline run, its summary and the hand-path reader"),
     "smrac/sweep.py": (423, "a sweep's grid, its runners (threads or Dask) and its table"),
-    "smrac/cli/_commands.py": (405, "run, certify and bench on the command line"),
 }
 
 

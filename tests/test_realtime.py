@@ -12,10 +12,11 @@ import pytest
 
 from smrac.commands import SwapSystem
 from smrac.config import SimConfig
+from smrac.csv_log import read_hand_csv, write_csv
 from smrac.errors import ConfigError
 from smrac.layout import T
 from smrac.realtime import RealtimeLoop, run_headless
-from smrac.sim import read_hand_csv, run, write_csv
+from smrac.sim import run
 from smrac.status import RunStatus
 from smrac.step import COL, CSV_COLUMNS, NOT_FINITE, OK, STATUS, simulate
 from smrac.system import build

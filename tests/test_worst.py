@@ -21,8 +21,9 @@ import pytest
 
 from smrac import cli
 from smrac.config import SimConfig
+from smrac.csv_log import read_force_csv
 from smrac.forces import ForceTable
-from smrac.sim import read_force_csv, run
+from smrac.sim import run
 from smrac.system import build
 from smrac.worst import (
     COMPASS,
@@ -331,7 +332,7 @@ def test_an_existing_out_survives_a_search_that_does_not_finish(
 def test_writing_the_force_csv_replaces_the_file_whole(tmp_path: pathlib.Path,
                                                        monkeypatch: pytest.MonkeyPatch) -> None:
     """A write that fails half-way leaves the earlier file as it was (written beside it, then renamed)."""
-    from smrac import worst
+    from smrac import csv_log
 
     csv = tmp_path / "worst.csv"
     csv.write_text("earlier\n")
@@ -341,11 +342,11 @@ def test_writing_the_force_csv_replaces_the_file_whole(tmp_path: pathlib.Path,
         fh.write("t,f_x")  # type: ignore[attr-defined]
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(worst.np, "savetxt", fails)
+    monkeypatch.setattr(csv_log.np, "savetxt", fails)
     with pytest.raises(OSError, match="No space left"):
-        worst.write_force_csv(str(csv), table)
+        csv_log.write_force_csv(str(csv), table)
     assert csv.read_text() == "earlier\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["worst.csv"]
     monkeypatch.undo()
-    worst.write_force_csv(str(csv), table)
+    csv_log.write_force_csv(str(csv), table)
     assert read_force_csv(csv).f.tolist() == table.f.tolist()

@@ -186,8 +186,8 @@ def _configured(args: argparse.Namespace, q: NDArray[np.float64]) -> Any:
 
 def cmd_franka(args: argparse.Namespace) -> int:
     franka = _load_pylibfranka(args.robot)
+    from smrac.csv_log import read_force_csv, write_csv
     from smrac.realtime_controller import Controller, RobotConventions, observer_gain
-    from smrac.sim import read_force_csv, write_csv
 
     if not args.duration > 0.0:
         raise ConfigError("duration", args.duration, "must be > 0 s")

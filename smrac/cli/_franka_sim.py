@@ -121,7 +121,7 @@ def server_arguments(args: argparse.Namespace) -> list[str]:
 def cmd_franka_sim(args: argparse.Namespace) -> int:
     arguments = server_arguments(args)
     if args.force_from:  # checked as every command reads one; the server reads it again at each torque start
-        from smrac.sim import read_force_csv
+        from smrac.csv_log import read_force_csv
 
         read_force_csv(args.force_from)
         arguments += ["--force-from", str(pathlib.Path(args.force_from).resolve())]

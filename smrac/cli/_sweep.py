@@ -13,9 +13,9 @@ import time
 from typing import Any
 
 from smrac.cli._axes import parse_grid, parse_random
-from smrac.cli._commands import probe_directory, probe_out
 from smrac.cli._flags import config_from_args, number
 from smrac.cli._output import EXIT_CLUSTER, EXIT_USAGE, ProgressBar, finite_json
+from smrac.cli._paths import probe_directory, probe_out
 from smrac.controller_names import CONTROLLER_NAMES
 from smrac.errors import ConfigError
 from smrac.metrics import FIGURES, NUMERICAL

@@ -17,9 +17,10 @@ import shlex
 import sys
 from typing import TYPE_CHECKING, Any
 
-from smrac.cli._commands import EXIT_FAILED, check_output_paths, probe_directory, probe_out
+from smrac.cli._commands import EXIT_FAILED
 from smrac.cli._flags import config_fields, config_from_args, flag_of, number
 from smrac.cli._output import ProgressBar, finite_json, json_default
+from smrac.cli._paths import check_output_paths, probe_directory, probe_out
 from smrac.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -57,9 +58,10 @@ def figure_name(controller: str) -> str:
 
 def cmd_worst(args: argparse.Namespace) -> int:
     from smrac.batch import default_threads
+    from smrac.csv_log import write_force_csv
     from smrac.figures import write_worst
     from smrac.system import offline_steps
-    from smrac.worst import Budget, PiecewiseConstant, base_system, excursion, replay, search, write_force_csv
+    from smrac.worst import Budget, PiecewiseConstant, base_system, excursion, replay, search
 
     if args.seed < 0:
         raise ConfigError("seed", args.seed, "must be a whole number >= 0")
@@ -185,7 +187,7 @@ def _as_dict(result: WorstForce, where: Excursion, replay_mm: float, threads: in
 
 
 def _probe_beside(out: str) -> pathlib.Path | None:
-    """Where to probe ``--out`` (smrac.worst.write_force_csv writes there and renames): beside the file it
+    """Where to probe ``--out`` (smrac.csv_log.write_force_csv writes there and renames): beside the file it
     names, or, for a ``out`` that is there and is not a regular file (``/dev/stdout``), ``out`` itself."""
     path = pathlib.Path(out)
     if path.exists() and not path.is_file():
