@@ -14,9 +14,10 @@ from smrac.csv_log import read_hand_csv, write_csv
 from smrac.errors import ConfigError, CqlfError, SimulationError, SmracError, UrdfError
 from smrac.realtime import RealtimeLoop, Snapshot
 from smrac.reference import Cell, Partition
+from smrac.robot.two_link import ArmGeometry, load_arm
 from smrac.sim import RunResult, Summary, run
 from smrac.system import System, build
-from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
+from smrac.urdf import DEFAULT_URDF
 
 __all__ = [
     "DEFAULT_URDF",

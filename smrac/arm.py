@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac._jit import kernel
-from smrac.urdf import ArmGeometry
+from smrac.robot.two_link import ArmGeometry
 
 __all__ = [
     "GRAVITY",

@@ -21,7 +21,8 @@ from smrac.model import ChainArrays
 from smrac.robot.arms import chain_outer_reach
 from smrac.robot.catalog import resolve_arm
 from smrac.robot.chain import Chain, load_chain
-from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
+from smrac.robot.two_link import ArmGeometry, two_link_geometry
+from smrac.urdf import DEFAULT_URDF
 
 __all__ = [
     "arm_chain",
@@ -38,8 +39,8 @@ __all__ = [
 def arm_chain(config: SimConfig) -> Chain | None:
     """The chain of ``config``'s arm, or None for the paper's two-link arm, which runs its closed forms.
 
-    The closed forms serve a URDF that :func:`smrac.urdf.load_arm` accepts as the paper's point-mass
-    arm, with negligible rotational inertia (≤ 1e-9 kg m²): anything else, a two-joint arm with
+    The closed forms serve a URDF whose chain :func:`smrac.robot.two_link.two_link_geometry` accepts as the
+    paper's point-mass arm, with negligible rotational inertia (≤ 1e-9 kg m²): anything else, a two-joint arm with
     distributed inertia too, is a chain.
     """
     if config.arm is None and config.urdf is None:
@@ -55,8 +56,8 @@ def arm_chain(config: SimConfig) -> Chain | None:
     chain = with_known(_chain_cached(path, ee_frame), config)
     if chain.n == 2 and float(np.abs(chain.inertia).max()) <= 1e-9:
         try:
-            arm = arm_geometry(path)
-        except UrdfError:
+            arm = _arm_cached(path)
+        except UrdfError:  # not the closed forms' arm: a chain
             return chain
         if ee_frame in (None, arm.ee_link):
             return None
@@ -134,7 +135,7 @@ def payload_ball(radius: float) -> tuple[tuple[float, float, float], ...]:
 
 @functools.lru_cache(maxsize=8)
 def _arm_cached(path: str) -> ArmGeometry:
-    return load_arm(path)
+    return two_link_geometry(_chain_cached(path, None))
 
 
 def arm_geometry(urdf: str | None) -> ArmGeometry:

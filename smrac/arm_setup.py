@@ -24,8 +24,8 @@ from smrac.config import SimConfig
 from smrac.errors import ConfigError
 from smrac.model import Model
 from smrac.robot.arms import TwoLinkArm
+from smrac.robot.two_link import ArmGeometry
 from smrac.step import MIN_DET_J
-from smrac.urdf import ArmGeometry
 from smrac.workspace import box_reaches_singular, singular_band
 
 __all__ = ["XD_SINGULAR_CLEARANCE", "TwoLinkSetup", "arm_setup"]

@@ -13,7 +13,7 @@ import numpy as np
 
 from smrac.errors import ConfigError
 from smrac.model import PAD_JOINTS, Model, padded
-from smrac.urdf import ArmGeometry
+from smrac.robot.two_link import ArmGeometry
 
 if TYPE_CHECKING:
     from smrac.config import SimConfig

@@ -124,7 +124,7 @@ def offline_steps(duration: float, dt: float, field: str = "duration", value: ob
 def build(config: SimConfig, setup: TwoLinkSetup | ChainSetup | None = None) -> System:
     """Check ``config`` against the arm and the LMIs, and compile its Model.
 
-    The paper's two-link arm (a URDF of two point masses, :func:`smrac.urdf.load_arm`) runs its closed
+    The paper's two-link arm (a URDF of two point masses, :func:`smrac.robot.two_link.load_arm`) runs its closed
     forms; any other serial arm (:mod:`smrac.robot`) runs as a chain. ``setup``: the arm set up otherwise
     than ``config`` names it (the two-link's URDF as a chain, :func:`smrac.chain_setup.chain_setup`, to compare
     it with its closed forms); default :func:`smrac.arm_setup.arm_setup`.

@@ -29,8 +29,8 @@ from smrac.controller import orientation_error
 from smrac.errors import ConfigError
 from smrac.robot.chain import Chain
 from smrac.robot.dynamics import forward_kinematics, jacobian
+from smrac.robot.two_link import ArmGeometry
 from smrac.step import MIN_DET_J
-from smrac.urdf import ArmGeometry
 
 __all__ = ["BoxCover", "box_reaches_singular", "check_box", "inverse_kinematics", "singular_band", "task_axes",
            "task_error"]

@@ -11,9 +11,9 @@ import pytest
 os.environ["SMRAC_NO_RESULT_CACHE"] = "1"
 
 from smrac.config import SimConfig
+from smrac.robot.two_link import ArmGeometry, load_arm
 from smrac.sim import RunResult, run
 from smrac.system import build
-from smrac.urdf import ArmGeometry, load_arm
 
 
 @pytest.fixture(scope="session")

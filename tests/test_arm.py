@@ -13,7 +13,8 @@ import pinocchio as pin
 import pytest
 
 from smrac import arm as dyn
-from smrac.urdf import DEFAULT_URDF, ArmGeometry
+from smrac.robot.two_link import ArmGeometry
+from smrac.urdf import DEFAULT_URDF
 from tests.support.oracles import cartesian_dynamics
 
 _TOL_PIN = 1e-9  # both sides are exact formulas in float64 (the URDF's 1e-12 kg m² inertias included)

@@ -213,7 +213,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     # stability checks, the adaptation law, the torque law, the braking filter, the partition's certificate,
     # where the hand may be, the recorded forces.
     ("math", frozenset({"smrac.urdf", "smrac.arm", "smrac.robot", "smrac.robot.arms", "smrac.robot.catalog",
-                        "smrac.robot.chain",
+                        "smrac.robot.chain", "smrac.robot.two_link",
                         "smrac.robot.dynamics", "smrac.robot.meshes", "smrac._arrangement", "smrac.reference",
                         "smrac.cqlf", "smrac.stability", "smrac.mrac", "smrac.controller", "smrac.brake",
                         "smrac.certify", "smrac.certify.partition", "smrac.hand", "smrac.forces",
@@ -277,7 +277,6 @@ MAX_LINES = 400
 LONG_MODULES = {
     "smrac/realtime.py": (688, "the live loop's thread, its commands' handling, compile and warm-up"),
     "smrac/robot/dynamics.py": (633, "a chain's compiled kinematics and dynamics (RNEA, CRBA, ABA) and wrappers"),
-    "smrac/urdf.py": (529, "the URDF reader's checks (tree, physics, names) and the two-link's reader"),
     "smrac/worst.py": (465, "the worst-force search: its space, the optimiser and the report"),
     "app/_guard.py": (493, "what the dashboard accepts from a client: every field's check and its message"),
     "smrac/robot/chain.py": (484, "a chain read from its URDF: the walk, the lumping and the checks"),

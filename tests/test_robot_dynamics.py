@@ -34,7 +34,7 @@ from smrac.robot import (
 )
 from smrac.robot.catalog import ARMS as CATALOGUED
 from smrac.robot.dynamics import ABA_COLUMNS, chain_aba
-from smrac.urdf import load_arm
+from smrac.robot.two_link import load_arm
 
 pin = pytest.importorskip("pinocchio")
 mujoco = pytest.importorskip("mujoco")

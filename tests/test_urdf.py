@@ -1,4 +1,4 @@
-"""urdf/two_link.urdf and smrac.urdf.load_arm: the single source of l1, l2, m1, m2, and its errors."""
+"""urdf/two_link.urdf and smrac.robot.two_link.load_arm: the single source of l1, l2, m1, m2, and its errors."""
 
 from __future__ import annotations
 
@@ -6,7 +6,6 @@ import math
 import pathlib
 import re
 import xml.etree.ElementTree as ET
-from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -16,8 +15,9 @@ from smrac import arm as dyn
 from smrac.arm_models import arm_chain
 from smrac.config import SimConfig
 from smrac.errors import UrdfError
+from smrac.robot.two_link import ArmGeometry, load_arm
 from smrac.system import build
-from smrac.urdf import DEFAULT_URDF, ArmGeometry, load_arm
+from smrac.urdf import DEFAULT_URDF
 from tests.support.oracles import load_arm_yourdfpy
 
 _TOL_PIN = 1e-9  # both sides are exact formulas in float64
@@ -164,16 +164,22 @@ def test_malformed_xml_is_reported_as_unparseable(
     assert "\n" not in str(info.value)
 
 
-_JOINT3 = '''  <joint name="joint3" type="revolute">
+_JOINT3 = """  <joint name="joint3" type="revolute">
     <parent link="link2"/>
     <child link="link3"/>
     <origin xyz="0.85 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-1" upper="1" effort="1" velocity="1"/>
   </joint>
-  <link name="link3"/>
+  <link name="link3">
+    <inertial>
+      <origin xyz="0.3 0 0" rpy="0 0 0"/>
+      <mass value="0.5"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+    </inertial>
+  </link>
   <joint name="ee_joint" type="fixed">
-    <parent link="link3"/>'''
+    <parent link="link3"/>"""
 
 
 _NOT_THE_CHAIN = [
@@ -191,14 +197,14 @@ _NOT_THE_CHAIN = [
         "inertial_off_tip",
         ('      <origin xyz="0.85 0 0" rpy="0 0 0"/>\n      <mass value="1.0"/>',
          '      <origin xyz="0.425 0 0" rpy="0 0 0"/>\n      <mass value="1.0"/>'),
-        "urdf link link2 inertial origin",
+        "urdf joint joint2 body centre of mass",
         "must sit at the link end (0.85, 0, 0) for the point-mass model",
         id="inertial_off_tip",
     ),
     pytest.param(
-        "axis_x",
-        ('<axis xyz="0 0 1"/>', '<axis xyz="1 0 0"/>'),
-        "urdf joint joint1 axis", "must be z (planar arm)", id="axis_x",
+        "axis_minus_z",  # the closed forms turn about +z: about −z the arm is the mirror image, a chain
+        ('<axis xyz="0 0 1"/>', '<axis xyz="0 0 -1"/>'),
+        "urdf joint joint1 axis", "must be +z (planar arm)", id="axis_minus_z",
     ),
 ]
 
@@ -210,27 +216,29 @@ def test_a_urdf_that_is_not_the_planar_two_link_chain_is_rejected(
     path = _write(tmp_path, f"{case}.urdf", _replace_once(_SOURCE, *edit))
     values = {
         "urdf": f"'{path}'",
-        "urdf link link2 inertial origin": "[0.425, 0.0, 0.0]",
-        "urdf joint joint1 axis": "[1.0, 0.0, 0.0]",
+        "urdf joint joint2 body centre of mass": "[0.425, 0.0, 0.0]",
+        "urdf joint joint1 axis": "[0.0, 0.0, -1.0]",
     }
     expected = f"{field} = {values[field]}: {reason}"
     with pytest.raises(UrdfError, match=f"^{re.escape(expected)}$") as info:
         load_arm(path)
     assert info.value.field == field
-    # build runs any other serial arm as a chain (smrac.robot), not through the closed forms; the chain
-    # reader refuses, in one line, what a chain cannot be (here: three_joints' link3 has no mass)
-    try:
-        chain = arm_chain(SimConfig(urdf=str(path)))
-    except UrdfError as exc:
-        if case == "axis_x":  # both point masses on joint 1's axis at q = 0: nothing resists joint 1 there
-            assert "its mass matrix M(q) is singular or ill-conditioned at q = (0, 0)" in str(exc)
-        else:
-            assert case == "three_joints" and "link 'link3' (joint 'joint3') has no <inertial>" in str(exc)
-    else:
-        assert chain is not None and case not in ("three_joints", "axis_x")
+    # build runs any other serial arm as a chain (smrac.robot), not through the closed forms
+    chain = arm_chain(SimConfig(urdf=str(path)))
+    assert chain is not None and chain.n == (3 if case == "three_joints" else 2)
 
 
-# --- the two readers: xml.etree (load_arm, every command) and yourdfpy (the dashboard's scene) ---------
+def test_an_axis_along_x_is_refused_by_the_one_reader(tmp_path: pathlib.Path) -> None:
+    """Both point masses on joint 1's axis at q = 0: nothing resists joint 1 there, so the chain reader refuses
+    the file before the two-link's checks see it."""
+    path = _write(tmp_path, "axis_x.urdf", _replace_once(_SOURCE, '<axis xyz="0 0 1"/>', '<axis xyz="1 0 0"/>'))
+    for read in (load_arm, lambda p: arm_chain(SimConfig(urdf=str(p)))):
+        with pytest.raises(UrdfError, match=re.escape("its mass matrix M(q) is singular or ill-conditioned at "
+                                                      "q = (0, 0)")):
+            read(path)
+
+
+# --- one reader (smrac.robot.chain, every command), held to a second (yourdfpy, the dashboard's scene) ----
 
 _LINK2_MASS = '      <mass value="1.0"/>'
 _J1_ORIGIN = '<origin xyz="0 0 0" rpy="0 0 0"/>\n    <axis'
@@ -245,65 +253,73 @@ def _edit(*edits: tuple[str, str]) -> str:
     return text
 
 
-_VARIANTS = [
-    ("two_link", _SOURCE),
-    ("changed_arm", _changed_arm()),
-    *[(f"malformed_{case}", text) for case, text in _MALFORMED],
-    *[(f"not_the_chain_{p.values[0]}", _edit(p.values[1])) for p in _NOT_THE_CHAIN],
-    # read, or refused, by both in the same words
-    ("no_effort", _edit((' effort="150"', ""))),
-    ("zero_effort", _edit(('effort="330"', 'effort="0"'))),
-    ("no_limit", _edit(('    <limit lower="-6.2832" upper="6.2832" effort="150" velocity="20"/>\n', ""))),
-    ("continuous", _edit(('<joint name="joint2" type="revolute">', '<joint name="joint2" type="continuous">'))),
+#: (case, text, what load_arm says: None when it reads the arm, else a piece of its one-line refusal)
+_VARIANTS: list[tuple[str, str, str | None]] = [
+    ("two_link", _SOURCE, None),
+    ("changed_arm", _changed_arm(), None),
+    *[(f"malformed_{case}", text, "cannot be parsed (not well-formed XML") for case, text in _MALFORMED],
+    *[(f"not_the_chain_{p.values[0]}", _edit(p.values[1]), str(p.values[3])) for p in _NOT_THE_CHAIN],
+    ("no_effort", _edit((' effort="150"', "")), None),
+    ("zero_effort", _edit(('effort="330"', 'effort="0"')), None),
+    ("no_limit", _edit(('    <limit lower="-6.2832" upper="6.2832" effort="150" velocity="20"/>\n', "")), None),
+    ("continuous", _edit(('<joint name="joint2" type="revolute">', '<joint name="joint2" type="continuous">')),
+     None),
     ("a_comment_and_a_namespace", _edit(("<robot ", '<robot xmlns:x="urn:x" '),
-                                        ('<link name="link1">', '<link name="link1"><!-- upper arm --><x:note/>'))),
-    ("bad_effort", _edit(('effort="330"', 'effort="a lot"'))),
-    ("bad_inertia", _edit(('ixx="1e-12"', 'ixx="tiny"'))),
-    ("bad_colour", _edit(('rgba="0.35 0.35 0.38 1"', 'rgba="grey"'))),
-    ("unknown_geometry", _edit(('<sphere radius="0.045"/>', '<capsule radius="0.045"/>'))),
-    ("empty_geometry", _edit((_TIP_GEOMETRY, "<geometry/>"))),
-    ("no_geometry", _edit((_TIP_GEOMETRY, ""))),
-    ("nameless_robot", _edit(('<robot name="smrac_two_link">', "<robot>"))),
-    ("nameless_link", _edit(('<link name="ee_link">', "<link>"))),
-    ("no_parent", _edit(('    <parent link="link1"/>\n', ""))),
-    ("undeclared_child", _edit(('<link name="link2">', '<link name="link2b">'))),
-    ("no_mass", _edit((_LINK2_MASS + "\n", ""))),
-    ("massless", _edit((_LINK2_MASS, "      <mass/>"))),
-    ("rotated", _edit((_J2_ORIGIN, _J2_ORIGIN.replace('rpy="0 0 0"', 'rpy="0 0 0.1"')))),
-    ("one_number_origin", _edit((_J1_ORIGIN, '<origin xyz="0"/>\n    <axis'))),
-    ("short_rpy", _edit((_J1_ORIGIN, '<origin rpy="0 0"/>\n    <axis'))),
-    ("offset_base", _edit((_J1_ORIGIN, '<origin xyz="0 0.1 0"/>\n    <axis'))),
-    ("two_number_axis", _edit(('<axis xyz="0 0 1"/>', '<axis xyz="0 1"/>'))),
-    ("no_axis", _edit(('    <axis xyz="0 0 1"/>\n', ""))),
-    ("two_roots", _edit(('<parent link="link1"/>', '<parent link="elsewhere"/>'))),
+                                        ('<link name="link1">', '<link name="link1"><!-- upper arm --><x:note/>')),
+     None),
+    ("bad_effort", _edit(('effort="330"', 'effort="a lot"')), "<limit effort='a lot'>: not a number"),
+    ("bad_inertia", _edit(('ixx="1e-12"', 'ixx="tiny"')), "<inertia ixx='tiny'>: not a number"),
+    # what the arm's reader does not read (colours, geometry, the robot's name): yourdfpy fails on these, and
+    # the dashboard draws the arm bare (app._robot)
+    ("bad_colour", _edit(('rgba="0.35 0.35 0.38 1"', 'rgba="grey"')), None),
+    ("unknown_geometry", _edit(('<sphere radius="0.045"/>', '<capsule radius="0.045"/>')), None),
+    ("empty_geometry", _edit((_TIP_GEOMETRY, "<geometry/>")), None),
+    ("no_geometry", _edit((_TIP_GEOMETRY, "")), None),
+    ("nameless_robot", _edit(('<robot name="smrac_two_link">', "<robot>")), None),
+    ("nameless_link", _edit(('<link name="ee_link">', "<link>")), "has a <link> without a name"),
+    ("no_parent", _edit(('    <parent link="link1"/>\n', "")), "needs <parent link> and <child link>"),
+    ("undeclared_child", _edit(('<link name="link2">', '<link name="link2b">')),
+     "names link 'link2', which is not a <link>"),
+    ("no_mass", _edit((_LINK2_MASS + "\n", "")), "link 'link2' <inertial> has no <mass value>"),
+    ("massless", _edit((_LINK2_MASS, "      <mass/>")), "link 'link2' <inertial> has no <mass value>"),
+    ("rotated", _edit((_J2_ORIGIN, _J2_ORIGIN.replace('rpy="0 0 0"', 'rpy="0 0 0.1"'))), "must be unrotated"),
+    ("one_number_origin", _edit((_J1_ORIGIN, '<origin xyz="0"/>\n    <axis')), "<origin xyz='0'>: needs 3 numbers"),
+    ("short_rpy", _edit((_J1_ORIGIN, '<origin rpy="0 0"/>\n    <axis')), "<origin rpy='0 0'>: needs 3 numbers"),
+    ("offset_base", _edit((_J1_ORIGIN, '<origin xyz="0 0.1 0"/>\n    <axis')),
+     "the base joint must sit at the base origin"),
+    ("two_number_axis", _edit(('<axis xyz="0 0 1"/>', '<axis xyz="0 1"/>')), "<axis xyz='0 1'>: needs 3 numbers"),
+    ("no_axis", _edit(('    <axis xyz="0 0 1"/>\n', "")), "mass matrix M(q) is singular or ill-conditioned"),
+    ("two_roots", _edit(('<parent link="link1"/>', '<parent link="elsewhere"/>')),
+     "names link 'elsewhere', which is not a <link>"),
 ]
+#: The variants yourdfpy fails on as given (what the dashboard then draws bare).
+_YOURDFPY_FAILS = {"bad_colour", "unknown_geometry", "empty_geometry", "no_geometry", "nameless_robot"}
 
 
-def _outcome(read: Callable[[pathlib.Path], ArmGeometry], path: pathlib.Path) -> tuple[object, ...]:
-    try:
-        arm = read(path)
-    except UrdfError as exc:
-        return ("refused", exc.field, str(exc))
-    return ("arm", arm.l1, arm.l2, arm.m1, arm.m2, arm.joint_names, arm.ee_link, arm.effort)
+def _geometry(arm: ArmGeometry) -> tuple[object, ...]:
+    return (arm.l1, arm.l2, arm.m1, arm.m2, arm.joint_names, arm.ee_link, arm.effort)
 
 
-@pytest.mark.parametrize(("case", "text"), [pytest.param(case, text, id=case) for case, text in _VARIANTS])
-def test_the_stdlib_reader_and_yourdfpy_read_the_same_arm(tmp_path: pathlib.Path, case: str, text: str) -> None:
-    """load_arm reads the URDF with xml.etree (no trimesh: see tests/test_startup.py), the dashboard's scene
-    with yourdfpy: both give the same lengths, masses, joint names, end-effector link and efforts, or refuse
-    the file with the same message (yourdfpy's "cannot be parsed (KeyError)" included)."""
+@pytest.mark.parametrize(("case", "text", "refusal"),
+                         [pytest.param(case, text, refusal, id=case) for case, text, refusal in _VARIANTS])
+def test_the_one_reader_reads_what_yourdfpy_reads(tmp_path: pathlib.Path, case: str, text: str,
+                                                   refusal: str | None) -> None:
+    """load_arm reads the URDF through the chain reader (xml.etree, no trimesh: see tests/test_startup.py); a
+    file it reads, yourdfpy reads to the same lengths, masses, joint names, end-effector link and efforts (or
+    fails on, for what the arm's reader does not read); a file it refuses gets one line naming the reason."""
     path = _write(tmp_path, f"{case}.urdf", text)
-    ours, theirs = _outcome(load_arm, path), _outcome(load_arm_yourdfpy, path)
-    assert ours == theirs
+    if refusal is not None:
+        with pytest.raises(UrdfError) as info:
+            load_arm(path)
+        assert refusal in str(info.value) and "\n" not in str(info.value)
+        return
+    ours = _geometry(load_arm(path))
+    if case in _YOURDFPY_FAILS:
+        with pytest.raises(Exception):  # noqa: B017 - yourdfpy raises a different kind for each
+            load_arm_yourdfpy(path)
+    else:
+        assert ours == _geometry(load_arm_yourdfpy(path))
     if case == "two_link":
-        assert ours == ("arm", 0.85, 0.85, 1.5, 1.0, ("joint1", "joint2"), "ee_link", (330.0, 150.0))
+        assert ours == (0.85, 0.85, 1.5, 1.0, ("joint1", "joint2"), "ee_link", (330.0, 150.0))
     if case == "no_effort":
         assert ours[-1] == (330.0, math.inf)
-
-
-def test_the_variants_are_not_all_refused(tmp_path: pathlib.Path) -> None:
-    """The comparison above sees arms read as well as files refused, and refusals of several kinds."""
-    kinds = {case: _outcome(load_arm, _write(tmp_path, f"{case}.urdf", text)) for case, text in _VARIANTS}
-    assert sum(o[0] == "arm" for o in kinds.values()) >= 6
-    reasons = {str(o[2]).split(": ", 1)[-1].split(" (")[0] for o in kinds.values() if o[0] == "refused"}
-    assert len(reasons) >= 8

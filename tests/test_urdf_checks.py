@@ -19,9 +19,10 @@ from smrac.config import SimConfig
 from smrac.errors import ConfigError, UrdfError
 from smrac.robot import load_chain
 from smrac.robot.arms import ChainArm
+from smrac.robot.two_link import load_arm
 from smrac.sim import run
 from smrac.system import build
-from smrac.urdf import DEFAULT_URDF, load_arm
+from smrac.urdf import DEFAULT_URDF
 
 _SECONDS = 5  # a reader that has not answered by then is walking a loop (it grew 30-90 MB/s)
 

@@ -9,9 +9,9 @@ import pytest
 
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
+from smrac.robot.two_link import ArmGeometry
 from smrac.step import MIN_DET_J
 from smrac.system import build
-from smrac.urdf import ArmGeometry
 from smrac.workspace import box_reaches_singular, singular_band
 
 

@@ -26,8 +26,8 @@ from smrac.certify.tracking import (
 )
 from smrac.controller import control_torque
 from smrac.model import Model
+from smrac.robot.two_link import ArmGeometry
 from smrac.step import arm_rk4
-from smrac.urdf import ArmGeometry
 from smrac.workspace import box_reaches_singular, singular_band
 
 if TYPE_CHECKING:

@@ -30,7 +30,7 @@ from smrac.model import Arm as StepArrays
 from smrac.model import ChainArrays
 from smrac.robot.chain import PRISMATIC, Chain, load_chain
 from smrac.robot.dynamics import forward_kinematics, jacobian
-from smrac.urdf import ArmGeometry
+from smrac.robot.two_link import ArmGeometry
 
 __all__ = ["ChainArm", "RobotArm", "TwoLinkArm", "chain_outer_reach"]
 

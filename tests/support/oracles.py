@@ -4,7 +4,7 @@ Each was once a function of the library that no command used (issue 28, item 4);
 so they live here. They build on the library's public names only.
 
 - :func:`status_text`: a run's status in words, as the step wrote it before :class:`smrac.status.RunStatus`;
-- :func:`load_arm_yourdfpy`: :func:`smrac.urdf.load_arm` through yourdfpy, the dashboard scene's reader;
+- :func:`load_arm_yourdfpy`: the two-link's geometry read a second time, by yourdfpy (the dashboard scene's reader);
 - :func:`cartesian_dynamics`: M_x, C_x, G_x of eq. `cart` from the joint-space terms;
 - :func:`admittance_rhs`: d/dt (Δ_m, Δ, K_x,i) of one admittance axis, from eqs. `delm`, `sys`, `ctrl`, `upd`;
 - :func:`pd_step_radius`: the spectral radius of the sampled PD loop's one-step map.
@@ -12,17 +12,18 @@ so they live here. They build on the library's public names only.
 
 from __future__ import annotations
 
+import math
 import pathlib
 
 import numpy as np
 from numpy.typing import NDArray
 
 from smrac import arm as dyn
-from smrac.errors import UrdfError
 from smrac.model import Model
+from smrac.robot.two_link import ArmGeometry
 from smrac.stability import pd_step_matrix
 from smrac.step import OK, STATUS
-from smrac.urdf import DEFAULT_URDF, ArmGeometry, geometry_of, parse_xml
+from smrac.urdf import DEFAULT_URDF
 
 __all__ = ["admittance_rhs", "cartesian_dynamics", "load_arm_yourdfpy", "pd_step_radius", "status_text"]
 
@@ -35,20 +36,34 @@ def status_text(code: int, steps: int, dt: float) -> str:
 
 
 def load_arm_yourdfpy(path: str | pathlib.Path = DEFAULT_URDF) -> ArmGeometry:
-    """:func:`smrac.urdf.load_arm` through yourdfpy (the reader of the dashboard's scene): the reference
-    tests/test_urdf.py holds the stdlib reader to. Slow to import (trimesh)."""
+    """The two-link geometry of a URDF that :func:`smrac.robot.two_link.load_arm` accepts, read a second time by
+    yourdfpy (the dashboard scene's reader) and worked out here from its robot: the lengths from the joint
+    origins along the chain, the masses from the links' inertials, the efforts from the limits. A reader to
+    hold the library's to, not a checker: it assumes the file is the paper's arm. Slow to import (trimesh)."""
     import yourdfpy  # deferred: it pulls in trimesh
 
-    path = pathlib.Path(path)
-    parse_xml(path)  # the same refusals of a missing, unreadable or malformed file; yourdfpy falls back to a
-    # recovering parser that accepts broken XML, so it is refused first
-    try:
-        urdf = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
-    except Exception as exc:  # yourdfpy raises many kinds on bad XML
-        raise UrdfError("urdf", str(path), f"cannot be parsed ({type(exc).__name__})") from exc
-    if urdf is None or urdf.robot is None:
-        raise UrdfError("urdf", str(path), "cannot be parsed")
-    return geometry_of(urdf.robot, str(path))
+    urdf = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
+    joints = {j.parent: j for j in urdf.robot.joints}
+    base = ({j.parent for j in urdf.robot.joints} - {j.child for j in urdf.robot.joints}).pop()
+    chain, link = [], base
+    while link in joints:
+        chain.append(joints[link])
+        link = joints[link].child
+    moving = [j for j in chain if j.type != "fixed"]
+    tip = chain[-1]
+    links = {link.name: link for link in urdf.robot.links}
+
+    def offset(joint: object) -> float:
+        origin = getattr(joint, "origin", None)
+        return 0.0 if origin is None else float(np.asarray(origin)[0, 3])
+
+    def effort(joint: object) -> float:
+        value = getattr(getattr(joint, "limit", None), "effort", None)
+        return math.inf if value in (None, 0.0) else float(value)
+
+    masses = [float(links[j.child].inertial.mass) for j in moving]
+    return ArmGeometry(l1=offset(moving[1]), l2=offset(tip), m1=masses[0], m2=masses[1], ee_link=tip.child,
+                       joint_names=(moving[0].name, moving[1].name), effort=(effort(moving[0]), effort(moving[1])))
 
 
 def cartesian_dynamics(arm: ArmGeometry, q: Arr, qd: Arr, g: float | None = None) -> tuple[Arr, Arr, Arr]:
