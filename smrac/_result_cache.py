@@ -33,7 +33,6 @@ would (encoded and decoded), so that both print the same.
 
 from __future__ import annotations
 
-import contextlib
 import errno
 import hashlib
 import importlib.metadata
@@ -44,9 +43,10 @@ import pickle
 import platform
 import stat
 import sys
-import tempfile
 from collections.abc import Callable, Iterable
 from typing import Any, TypeVar
+
+from smrac.files import write_atomically
 
 T = TypeVar("T")
 
@@ -230,15 +230,8 @@ def cached(kind: str, compute: Callable[[], T], inputs: object, files: Iterable[
 
 def _store(path: pathlib.Path, text: str) -> None:
     """Write ``text`` beside ``path`` and rename it into place; skipped silently if it cannot be written."""
-    name: str | None = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=path.parent, prefix=".tmp-",
-                                         delete=False) as out:
-            name = out.name
-            out.write(text)
-        os.replace(name, path)
+        write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     except OSError:  # a read-only or full disk: the result is still right, only not kept
-        if name is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(name)
+        pass

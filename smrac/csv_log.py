@@ -5,7 +5,6 @@ what it should be is a ConfigError naming the flag's field, never a traceback.""
 
 from __future__ import annotations
 
-import os
 import pathlib
 from typing import Any, TextIO
 
@@ -13,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from smrac.errors import ConfigError
+from smrac.files import write_atomically
 from smrac.forces import ForceTable
 from smrac.hand import HandWorkspace
 from smrac.layout import PLANAR_TWO_LINK, Layout
@@ -176,10 +176,4 @@ def write_force_csv(path: str, force: ForceTable) -> None:
     if target.exists() and not target.is_file():
         write(target)
         return
-    target = target.resolve()
-    tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
-    try:
-        write(tmp)
-        os.replace(tmp, target)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_atomically(target.resolve(), write)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
 import pathlib
 import shutil
 from collections.abc import Callable, Iterator, Sequence
@@ -28,6 +27,7 @@ import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 
 from smrac.errors import ConfigError
+from smrac.files import write_atomically
 from smrac.metrics import FIGURES
 from smrac.sweep import Columns, Sweep, iter_chunks
 
@@ -65,15 +65,6 @@ def _arrow(columns: Columns, sweep: Sweep) -> pa.Table:
     return pa.table(data, schema=schema(sweep))
 
 
-def _atomic(path: pathlib.Path, write: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 class TableWriter:
     """The parts of one sweep's table (see the module docstring)."""
 
@@ -102,7 +93,7 @@ class TableWriter:
         else:
             self.parts.mkdir()
             text = json.dumps({"digest": sweep.digest(), "sweep": sweep.describe()}, indent=1, default=str)
-            _atomic(stamp, lambda p: p.write_text(text, encoding="utf-8"))
+            write_atomically(stamp, lambda p: p.write_text(text, encoding="utf-8"))
 
     def _part(self, k: int) -> pathlib.Path:
         return self.parts / f"part-{k:06d}.parquet"
@@ -152,7 +143,7 @@ class TableWriter:
     def write(self, k: int, columns: Columns) -> None:
         """Chunk ``k``'s rows, whole or not at all."""
         table = _arrow(columns, self.sweep)
-        _atomic(self._part(k), lambda p: pq.write_table(table, p))
+        write_atomically(self._part(k), lambda p: pq.write_table(table, p))
         self._done.add(k)
 
     def finish(self) -> pa.Table:
@@ -163,9 +154,9 @@ class TableWriter:
             raise ConfigError("out", str(self.out), f"misses chunk {missing[0]} of {n}")
         table = pa.concat_tables([pq.read_table(self._part(k), schema=schema(self.sweep)) for k in range(n)])
         if self.format == "csv":
-            _atomic(self.out, lambda p: pa_csv.write_csv(table, p))
+            write_atomically(self.out, lambda p: pa_csv.write_csv(table, p))
         else:
-            _atomic(self.out, lambda p: pq.write_table(table, p))
+            write_atomically(self.out, lambda p: pq.write_table(table, p))
         shutil.rmtree(self.parts)
         return table
 

@@ -204,11 +204,12 @@ def test_no_module_imports_a_private_name_of_another() -> None:
 #: The layers of smrac/, lowest first. A module may import its own layer (the cycle check keeps that one
 #: way) or a lower one, never a higher one. A new module is given its layer here.
 LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
-    # What every layer reads: errors, text, the compile helper, the state's index arithmetic, the names of
-    # the controllers, and the compiled step's fixed parameters (smrac.model: a NamedTuple of numbers and
-    # arrays that the math kernels take as their argument, as MuJoCo's functions take an MjModel).
+    # What every layer reads: errors, text, files written whole, the compile helper, the state's index
+    # arithmetic, the names of the controllers, and the compiled step's fixed parameters (smrac.model: a
+    # NamedTuple of numbers and arrays that the math kernels take as their argument, as MuJoCo's functions
+    # take an MjModel).
     ("foundations", frozenset({"smrac.errors", "smrac.text", "smrac._jit", "smrac.layout", "smrac.model",
-                               "smrac.controller_names", "smrac._result_cache"})),
+                               "smrac.controller_names", "smrac._result_cache", "smrac.files"})),
     # Pure math: the arm and its URDF, a chain's dynamics, the reference models and partition, the CQLF, the
     # stability checks, the adaptation law, the torque law, the braking filter, the partition's certificate,
     # where the hand may be, the recorded forces.
