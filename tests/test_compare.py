@@ -184,3 +184,35 @@ def test_headless_dashboard_command_runs(capsys: pytest.CaptureFixture[str]) -> 
     assert _main(_DASHBOARD) == 0
     out = capsys.readouterr().out
     assert "2000 steps" in out and "status: ok" in out
+
+
+def _row(controller: str, case: str, status: Any) -> Metrics:
+    values = {f.name: 0.0 for f in dataclasses.fields(Metrics)}
+    return Metrics(**{**values, "controller": controller, "case": case, "kind": "force",  # type: ignore[arg-type]
+                      "status": status})
+
+
+def test_the_table_tells_each_cause_once_and_explains_its_columns() -> None:
+    """A cause of a stop is a long sentence: the rows and the verdicts name it by a number, and it is told once
+    under the table; every column of the rows is explained there too."""
+    from smrac.cli._compare import COLUMNS, format_table
+    from smrac.status import RunStatus
+    from smrac.step import SINGULAR, STATUS
+
+    singular = STATUS[SINGULAR]
+    rows = [_row("paper", "step x", RunStatus.stopped(singular, 0.303)),
+            _row("paper", "chirp", RunStatus.stopped(singular, 12.5)),
+            _row("stiff", "step x", RunStatus.refused("no partition here")),
+            _row("stiff", "chirp", RunStatus())]
+    text = format_table(rows)
+    assert text.count(singular) == 1 and text.count("no partition here") == 1
+    lines = text.splitlines()
+    assert [line.split("  ")[-1].strip() for line in lines[2:6]] == [
+        "stopped (1) at t = 0.303 s", "stopped (1) at t = 12.500 s", "refused (2)", "ok"]
+    assert f"  (1) {singular}" in lines and "  (2) no partition here" in lines
+    head = lines[0]
+    for name, meaning in COLUMNS:
+        assert name in head and any(line.startswith(f"  {name} ") and meaning in line for line in lines)
+    verdict = next(line for line in lines if line.startswith("paper ") and "NO" in line)
+    assert verdict.endswith("some runs stopped: (1) (0.00 mm is not safe when the run ends early)")
+    assert max(len(line) for line in lines[:6]) <= 140  # was about 200 with the cause on every row

@@ -14,6 +14,7 @@ from smrac.cli._output import ProgressBar, finite_json, json_default
 from smrac.compare import BATTERY, Metrics, compare, verdicts
 from smrac.controller_names import CONTROLLER_NAMES, ControllerName
 from smrac.errors import ConfigError
+from smrac.status import RunStatus
 
 __all__ = ["add_compare_arguments", "cmd_compare", "format_table"]
 
@@ -38,8 +39,51 @@ def _mm(value: float) -> str:
     return "—" if math.isnan(value) else f"{value:.2f}"
 
 
+#: What each column of the table holds, printed once under it.
+COLUMNS: tuple[tuple[str, str], ...] = (
+    ("x_r>L mm", "how far the reference x_r went beyond the box's half-width L"),
+    ("ee>box mm", "how far the end-effector went beyond the box"),
+    ("out s", "how long the end-effector was outside the box (by more than 0.1 mm)"),
+    ("max|τ|", "the largest commanded joint torque [N·m]"),
+    ("|τ|/τmax", "its largest ratio to the joint's limit (above 1 the actuator saturated)"),
+    ("% sat", "the share of steps on which the actuators could not apply the command"),
+    ("max|ẍ_r|", "the reference's largest acceleration [m/s²]"),
+    ("filt rms", "the braking filter's RMS change of that acceleration [m/s²] (0.00: it never acted)"),
+    ("effort N", "the RMS human force on the hand-driven inputs, the hand within 0.8 L (—: a force input)"),
+)
+
+
+class _Notes:
+    """What stopped or refused runs, each told once: a row or a verdict names it by its number."""
+
+    def __init__(self) -> None:
+        self.causes: list[str] = []
+
+    def mark(self, cause: str) -> str:
+        if cause not in self.causes:
+            self.causes.append(cause)
+        return f"({self.causes.index(cause) + 1})"
+
+    def status(self, status: RunStatus) -> str:
+        if status.ok:
+            return "ok"
+        if status.kind == "stopped":
+            return f"stopped {self.mark(status.detail)} at t = {status.time:.3f} s"
+        return f"{status.kind} {self.mark(status.detail)}"
+
+    def why(self, text: str) -> str:
+        for cause in self.causes:
+            text = text.replace(cause, self.mark(cause))
+        return text
+
+    def lines(self) -> list[str]:
+        return [f"  ({k}) {cause}" for k, cause in enumerate(self.causes, 1)]
+
+
 def format_table(rows: Sequence[Metrics]) -> str:
-    """The comparison as a text table, then one verdict line per controller (and why it is unsafe)."""
+    """The comparison as a text table with its columns explained, one verdict line per controller (and why it
+    is unsafe), and what stopped a run, told once."""
+    notes = _Notes()
     head = (f"{'controller':<10} {'input':<18} {'x_r>L mm':>9} {'ee>box mm':>9} {'out s':>6} {'max|τ|':>8} "
             f"{'|τ|/τmax':>8} {'% sat':>6} {'max|ẍ_r|':>9} {'filt rms':>8} {'effort N':>8}  status")
     lines = [head, "-" * len(head)]
@@ -47,7 +91,9 @@ def format_table(rows: Sequence[Metrics]) -> str:
         lines.append(f"{r.controller:<10} {r.case:<18} {_mm(r.xr_beyond_mm):>9} {_mm(r.ee_beyond_mm):>9} "
                      f"{_mm(r.time_outside_s):>6} {r.max_tau:>8.4g} {r.max_torque_ratio:>8.3f} "
                      f"{100.0 * r.saturated_fraction:>6.1f} {r.max_xr_acc:>9.4g} {_mm(r.filter_rms):>8} "
-                     f"{_mm(r.effort_rms):>8}  {r.status}")
+                     f"{_mm(r.effort_rms):>8}  {notes.status(r.status)}")
+    width = max(len(name) for name, _ in COLUMNS)
+    lines += ["", "columns:", *(f"  {name:<{width}}  {meaning}" for name, meaning in COLUMNS)]
     lines += ["", f"{'controller':<10} {'safe on every force':>20} {'worst ee>box mm':>16} {'max |τ|/τmax':>13} "
                   f"{'% steps saturated':>18} {'effort on circles vs compliant':>31} {'passivity deficit J':>20}"
                   "  why unsafe"]
@@ -57,7 +103,9 @@ def format_table(rows: Sequence[Metrics]) -> str:
         lines.append(f"{name:<10} {'yes' if v['safe_on_every_force'] else 'NO':>20} "
                      f"{_mm(float(v['worst_ee_beyond_mm'])):>16} {float(v['max_torque_ratio']):>13.3f} "
                      f"{float(v['saturated_percent']):>18.1f} {effort:>31} {float(v['passivity_deficit_J']):>20.3g}"
-                     f"  {v['why_unsafe']}")
+                     f"  {notes.why(str(v['why_unsafe']))}".rstrip())
+    if notes.causes:
+        lines += ["", "what stopped or refused a run:", *notes.lines()]
     return "\n".join(lines)
 
 
