@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import pathlib
+import re
 import subprocess
 import sys
 
@@ -180,6 +181,36 @@ def test_certify_reports_no_cqlf(tmp_path: pathlib.Path, capsys: pytest.CaptureF
     assert data["feasible"] is False
     assert data["solved"]["margin"] > 0
     assert "no CQLF exists for models 1, 2" in data["solved"]["message"]
+
+
+def test_certify_says_its_verdict_first_and_its_assumptions_on_request(tmp_path: pathlib.Path,
+                                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    """The first line is the verdict in words and the exit status; the assumptions (14 lines of the docs'
+    equation names) are counted, and listed with --details; a figure that was not computed is not printed
+    as nan."""
+    assert _main(["certify"]) == 0
+    out = capsys.readouterr().out
+    first = out.splitlines()[0]
+    assert first.startswith("smrac certify: holds (exit 0): for every human force |F| ≤ 20 N, --controller "
+                            "certified keeps the end-effector inside the box ±1 m around x_d")
+    assert first.endswith("the configured controller, paper, has no such guarantee")
+    said = re.search(r"it rests on (\d+) assumptions: smrac certify --details lists them", out)
+    assert said is not None and "assuming:" not in out
+    assert _main(["certify", "--details", "--controller", "certified"]) == 0
+    detailed = capsys.readouterr().out
+    assert "has no such guarantee" not in detailed.splitlines()[0]
+    listed = detailed.split("  assuming:\n", 1)[1].splitlines()
+    assert sum(line.startswith("    - ") for line in listed) == int(said.group(1))
+    assert _main(["certify", "--dt", "0.01", "--kp", "25", "--kd", "10"]) == 4
+    assert capsys.readouterr().out.startswith("smrac certify: the certified controller's guarantee does NOT hold "
+                                              "here (exit 4): ")
+    assert _main(["certify", "--arm", "panda"]) == 4  # the partition fails first: no overshoot to tell
+    out = capsys.readouterr().out
+    assert "F_max/K2 = 1 m > L = 0.15 m" in out.splitlines()[0] and "nan" not in out
+    cfg = _toml(tmp_path, "models = [[[0, 1], [-1, -0.1]], [[0, 1], [-100, -0.1]]]")
+    assert _main(["certify", "--config", cfg]) == 1
+    assert capsys.readouterr().out.startswith("smrac certify: does NOT hold: no common Lyapunov function P for "
+                                              "the models; every run would refuse (exit 1)")
 
 
 def test_run_refuses_models_without_cqlf(tmp_path: pathlib.Path,

@@ -141,7 +141,7 @@ def test_a_new_configuration_on_solved_models_does_not_import_cvxpy(cache_on: pa
                            cwd=_REPO, timeout=900).stdout for phi in ("0.2", "0.25")]
     assert outs[0].rstrip().endswith("cvxpy imported: True")
     assert outs[1].rstrip().endswith("cvxpy imported: False")
-    lmi = [next(line for line in out.splitlines() if line.startswith("cvxpy:")) for out in outs]
+    lmi = [next(line for line in out.splitlines() if line.strip().startswith("cvxpy:")) for out in outs]
     assert lmi[0] == lmi[1] and "found a CQLF" in lmi[0]
     assert any(p.name.startswith("cqlf-") for p in cache_on.iterdir())
 

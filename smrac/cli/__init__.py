@@ -84,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     cert = sub.add_parser("certify", help="check the models and P; solve for a CQLF with cvxpy")
     cert.add_argument("--json", action="store_true")
+    cert.add_argument("--details", action="store_true",
+                      help="list every assumption the guarantee rests on, what is sampled and what a run checks")
     add_config_arguments(cert)
 
     comp = sub.add_parser("compare", help="every controller on one battery of human inputs, side by side")

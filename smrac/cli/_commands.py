@@ -157,22 +157,47 @@ def cmd_certify(args: argparse.Namespace) -> int:
         "warnings": list(warnings),
         "safety": safety.as_dict(),
     }
+    if not (used.feasible and partition_report["valid"]):
+        code = EXIT_FAILED
+    else:
+        code = 0 if safety.feasible else EXIT_NOT_CERTIFIED
     if args.json:
         print(json.dumps(finite_json(data), allow_nan=False, default=json_default))
-    else:
-        print(f"models: {len(hurwitz)}, Hurwitz: {', '.join(map(str, hurwitz))}")
-        print(f"P ({source}): {used.message}")
-        print(f"cvxpy: {solved.message}")
-        verdict = "a run would use" if used.feasible else "fails; a run would refuse"
-        print(f"P ({verdict}): {np.array2string(used.P, precision=4)}")
-        verdict = "valid" if partition_report["valid"] else "invalid; a run would refuse"
-        print(f"partition ({verdict}): {partition_report['message']}")
-        for warning in warnings:
-            print(f"warning: {warning}")
-        _print_safety(safety)
-    if not (used.feasible and partition_report["valid"]):
-        return EXIT_FAILED
-    return 0 if safety.feasible else EXIT_NOT_CERTIFIED
+        return code
+    print(_headline(config, used.feasible, partition_report["valid"], safety, code))
+    print(f"stability (every controller): {len(hurwitz)} models, Hurwitz: {', '.join(map(str, hurwitz))}")
+    print(f"  P ({source}): {used.message}")
+    print(f"  cvxpy: {solved.message}")
+    verdict = "a run would use" if used.feasible else "fails; a run would refuse"
+    print(f"  P ({verdict}): {np.round(used.P, 4).tolist()}")
+    verdict = "valid" if partition_report["valid"] else "invalid; a run would refuse"
+    print(f"  partition ({verdict}): {partition_report['message']}")
+    for warning in warnings:
+        print(f"warning: {warning}")
+    _print_safety(safety, args.details)
+    return code
+
+
+def _headline(config: Any, p_holds: bool, partition_valid: bool, safety: Any, code: int) -> str:
+    """``smrac certify``'s first line: the verdict in plain words, and its exit status."""
+    if not p_holds or not partition_valid:
+        why = "no common Lyapunov function P for the models" if not p_holds else "the partition is not valid"
+        return f"smrac certify: does NOT hold: {why}; every run would refuse (exit {code})"
+    t = safety.tracking
+    if not safety.feasible:
+        line = f"smrac certify: the certified controller's guarantee does NOT hold here (exit {code})"
+        return line + (f": {safety.failures[0]}" if safety.failures else "")
+    ratio = max((b / lim for b, lim in zip(t["torque_bound"], t["torque_limit"], strict=True) if lim > 0),
+                default=math.nan) if t else math.nan
+    where = " on sampled configurations" if safety.sampled else ""
+    line = (f"smrac certify: holds{where} (exit {code}): for every human force |F| ≤ {config.f_max:g} N, "
+            f"--controller certified keeps the end-effector inside the box ±{config.limit:g} m around x_d (the "
+            f"reference within its walls, the arm within {t['margin'] * 1e3:.4g} mm of it)")
+    if math.isfinite(ratio):
+        line += f" and every torque within {ratio:.3g} of its limit"
+    if config.controller != "certified":
+        line += f"; the configured controller, {config.controller}, has no such guarantee"
+    return line
 
 
 def _certify_figures(config: Any, progress: Any) -> tuple[Any, ...]:
@@ -202,16 +227,19 @@ def _certify_figures(config: Any, progress: Any) -> tuple[Any, ...]:
     return warnings, safety, partition_report, hurwitz, used, source, solved
 
 
-def _print_safety(report: Any) -> None:
-    """The certified controller's section of ``smrac certify``."""
+def _print_safety(report: Any, details: bool) -> None:
+    """The certified controller's section of ``smrac certify``; ``details``: its assumptions too, what is
+    sampled and what the run checks."""
     p, t = report.partition, report.tracking
     verdict = ("holds on sampled configurations" if report.sampled else "holds") if report.feasible else "does NOT hold"
     print(f"safety (controller certified, F_max = {p['f_max']:g} N, dt = {p['dt']:g} s): {verdict}")
     for line in report.uncovered:
         print(f"  not covered: {line}")
-    print(f"  partition: velocity gain c = 1/|λ_f| = {p['velocity_gain']:.6g} s, x* = F_max/K_2 = "
-          f"{p['x_star']:.6g} m, threshold {p['threshold']:.6g} m, one-step overshoot "
-          f"{p['overshoot'] * 1e3:.4g} mm, reference bound {p['position_bound']:.7g} m")
+    line = (f"  partition: velocity gain c = 1/|λ_f| = {p['velocity_gain']:.6g} s, x* = F_max/K_2 = "
+            f"{p['x_star']:.6g} m, threshold {p['threshold']:.6g} m")
+    if math.isfinite(p["overshoot"]) and math.isfinite(p["position_bound"]):
+        line += f", one-step overshoot {p['overshoot'] * 1e3:.4g} mm, reference bound {p['position_bound']:.7g} m"
+    print(line)
     if report.filter_walls:
         walls = ", ".join(f"[{lo:+.4g}, {hi:+.4g}] m" for lo, hi in report.filter_walls)
         print(f"  filter: walls of Δ_1 per axis {walls}; a_b = {report.brake_decel:g} m/s²; "
@@ -238,6 +266,14 @@ def _print_safety(report: Any) -> None:
             print("  no smaller box was searched: the end-effector certificate could not be evaluated here")
         else:
             print("  no box around x_d holds with these settings (lower accel_limit or speed_limit, or raise K_p)")
+    if not details:
+        counts = [f"{len(report.assumptions)} assumptions"]
+        if report.sampled:
+            counts.append(f"{len(report.sampled)} things sampled, not proven")
+        if report.checked:
+            counts.append(f"{len(report.checked)} checked at run time")
+        print(f"  it rests on {', '.join(counts)}: smrac certify --details lists them (docs/safety.md)")
+        return
     print("  assuming:")
     for assumption in report.assumptions:
         print(f"    - {assumption}")
