@@ -146,10 +146,12 @@ def test_run_json_summary_and_csv(tmp_path: pathlib.Path, capsys: pytest.Capture
     assert summary["max_abs_d1"][1] == pytest.approx(np.abs(data[:, CSV_COLUMNS.index("d1_y")]).max())
 
 
-def test_figures_are_pngs(tmp_path: pathlib.Path) -> None:
-    assert _main(["run", "--duration", "1", "--figures", str(tmp_path / "figs")]) == 0
+def test_figures_are_pngs(tmp_path: pathlib.Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert _main(["run", "--duration", "1", "--figures", f"{tmp_path / 'figs'}/"]) == 0
     names = sorted(p.name for p in (tmp_path / "figs").iterdir())
     assert names == ["admittance.png", "gains.png", "path.png", "torques.png"]
+    # the files it names, in the folder as given (it said "wrote 4 figures to figs//")
+    assert f"  wrote {', '.join(names)} to {tmp_path / 'figs'}/\n" in capsys.readouterr().out
     for name in names:
         blob = (tmp_path / "figs" / name).read_bytes()
         assert blob[:8] == b"\x89PNG\r\n\x1a\n" and len(blob) > 10_000

@@ -82,7 +82,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         result = run(system, hands=hands, progress=progress, raise_on_failure=False)
         if progress is not None:
             progress.close()
-        failure = _write_outputs(result, out, args.figures)
+        failure, wrote = _write_outputs(result, out, args.figures)
     finally:
         if out is not None and out.is_open:
             out.close()
@@ -97,30 +97,32 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f"  warning: {warning}")
         if args.out and failure is None:
             print(f"  wrote {args.out} ({result.log.shape[0]} rows)")
-        if args.figures and failure is None:
-            print(f"  wrote 4 figures to {args.figures}/")
+        if wrote is not None:
+            print(f"  {wrote}")
     if failure is not None:  # the run itself went through: its summary is above, the error on stderr
         print(f"smrac: error: {failure}", file=sys.stderr)
         return EXIT_FAILED
     return 0 if result.status.ok else EXIT_FAILED
 
 
-def _write_outputs(result: RunResult, out: CsvRecorder | None, figures: str | None) -> str | None:
-    """Write the log into the open ``out`` recorder and the figures; the one-line failure, or None."""
+def _write_outputs(result: RunResult, out: CsvRecorder | None, figures: str | None) -> tuple[str | None, str | None]:
+    """Write the log into the open ``out`` recorder and the figures: (the one-line failure or None, the line
+    that says which figures were written or None)."""
     if out is not None:
         try:
             out.write(result.log)
             out.close()
         except SmracError as exc:  # the disk filled up: whole rows kept
-            return str(exc)
+            return str(exc), None
     if figures:
         from smrac.figures import write_figures
 
         try:
-            write_figures(result, figures)
+            written = write_figures(result, figures)
         except OSError as exc:
-            return f"figures = {figures!r}: writing failed ({exc.strerror or exc})"
-    return None
+            return f"figures = {figures!r}: writing failed ({exc.strerror or exc})", None
+        return None, f"wrote {', '.join(p.name for p in written)} to {pathlib.Path(figures)}/"
+    return None, None
 
 
 def cmd_certify(args: argparse.Namespace) -> int:
