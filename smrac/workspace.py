@@ -140,6 +140,21 @@ class BoxCover:
                 f"< {BOX_SIGMA_MIN} m, sampled)")
 
 
+#: Random configurations tried before a point the continuation missed is called out of reach.
+REACH_SEEDS = 32
+
+
+def _reached_elsewhere(chain: Chain, target: Arr, R_target: Arr | None, rng: np.random.Generator) -> bool:
+    """Whether IK reaches ``target`` from any of REACH_SEEDS random configurations in the joints' ranges."""
+    lower = np.where(np.isfinite(chain.lower), chain.lower, -math.pi)
+    upper = np.where(np.isfinite(chain.upper), chain.upper, math.pi)
+    for _ in range(REACH_SEEDS):
+        seed = rng.uniform(np.minimum(lower, upper), np.maximum(lower, upper))
+        if inverse_kinematics(chain, target, seed, R_target) is not None:
+            return True
+    return False
+
+
 def check_box(chain: Chain, q0: Arr, x_d: Arr, limit: float, R_target: Arr | None = None,
               seed: int = 0) -> BoxCover:
     """Reach the box |x − x_d| ≤ L by continuation from q0 (straight lines from x_d), sampled.
@@ -164,8 +179,12 @@ def check_box(chain: Chain, q0: Arr, x_d: Arr, limit: float, R_target: Arr | Non
             found = inverse_kinematics(chain, target, q, R_target)
             if found is None:
                 shown = ", ".join(f"{v:.3g}" for v in target)
+                if _reached_elsewhere(chain, target, R_target, rng):
+                    raise ConfigError("limit", limit, f"puts ({shown}) m of the safety box off the initial "
+                                                      "configuration's branch: the arm reaches it, but not by "
+                                                      "continuation from x_d (sampled)")
                 raise ConfigError("limit", limit, f"puts ({shown}) m of the safety box out of the arm's reach "
-                                                  "from its initial configuration (sampled)")
+                                                  "(sampled)")
             q = configurations[i, k] = found
             positions[i, k] = target
             sigma = sigma_min(chain, q, na)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+from typing import Any
 
 import numpy as np
 import pytest
@@ -273,3 +274,37 @@ def test_smrac_certify_on_a_chain_where_the_partition_fails_guarantees_nothing(
     out = capsys.readouterr().out
     assert "does NOT hold" in out and "F_max/K2 = 1 m > L = 0.25 m" in out
     assert "guaranteed:" not in out
+
+
+def test_a_box_point_the_continuation_misses_is_told_apart_from_one_out_of_reach(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The box's check walks rays from x_d on the initial configuration's branch. Where the walk fails, a point
+    that IK reaches from other configurations is "off the initial configuration's branch" (a newcomer's
+    reachable point had been called out of reach); one it reaches from none is out of reach. The walk is made
+    to miss here (its first try at (0, 0.7), which the three-link's walk never misses); the rest is real IK."""
+    from smrac import workspace
+    from smrac.robot import load_chain
+    from smrac.robot.catalog import resolve_arm
+
+    source = resolve_arm("three_link")
+    chain = load_chain(source.urdf, source.ee_frame)
+    x_d = np.array([0.0, 0.9])
+    q0 = workspace.inverse_kinematics(chain, x_d, np.array([0.3, 0.6, 0.3]))
+    assert q0 is not None
+    real = workspace.inverse_kinematics
+    tried: list[bool] = []
+
+    def first_try_misses(chain: Any, target: np.ndarray, seed: np.ndarray, R: Any = None) -> Any:
+        if np.allclose(target, (0.0, 0.7)) and not tried:
+            tried.append(True)
+            return None
+        return real(chain, target, seed, R)
+
+    monkeypatch.setattr(workspace, "inverse_kinematics", first_try_misses)
+    with pytest.raises(ConfigError, match=r"^limit = 0\.2: puts \(0, 0\.7\) m of the safety box off the initial "
+                                          r"configuration's branch: the arm reaches it, but not by continuation"):
+        workspace.check_box(chain, q0, x_d, 0.2)
+    assert tried == [True]
+    with pytest.raises(ConfigError, match=r"^limit = 2\.0: puts \(-2, -1\.1\) m of the safety box out of the "
+                                          r"arm's reach \(sampled\)$"):
+        workspace.check_box(chain, q0, x_d, 2.0)
