@@ -157,9 +157,12 @@ def test_a_rate_limit_that_a_jumping_force_breaks_is_refused() -> None:
 def test_certify_on_a_chain_says_what_is_sampled(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["certify", "--arm", "three_link", "--f-max", "5"]) == 0
     out = capsys.readouterr().out
-    assert "holds on sampled configurations" in out
-    assert "sampled, not proven" in out and "the dynamically consistent inverse" in out
+    assert out.startswith("smrac certify: holds on sampled configurations (exit 0)")
+    assert "; 4 of its parts are sampled, not proven; 3 are checked at run time: smrac certify --details" in out
     assert "torque (eq. T9, sampled configurations)" in out
+    assert main(["certify", "--arm", "three_link", "--f-max", "5", "--details"]) == 0
+    out = capsys.readouterr().out
+    assert "sampled, not proven (a chain" in out and "the dynamically consistent inverse" in out
 
 
 def test_run_certified_on_a_chain(capsys: pytest.CaptureFixture[str]) -> None:

@@ -269,12 +269,12 @@ def _print_safety(report: Any, details: bool) -> None:
         else:
             print("  no box around x_d holds with these settings (lower accel_limit or speed_limit, or raise K_p)")
     if not details:
-        counts = [f"{len(report.assumptions)} assumptions"]
+        counts = [f"it rests on {len(report.assumptions)} assumptions"]
         if report.sampled:
-            counts.append(f"{len(report.sampled)} things sampled, not proven")
+            counts.append(f"{len(report.sampled)} of its parts are sampled, not proven")
         if report.checked:
-            counts.append(f"{len(report.checked)} checked at run time")
-        print(f"  it rests on {', '.join(counts)}: smrac certify --details lists them (docs/safety.md)")
+            counts.append(f"{len(report.checked)} are checked at run time")
+        print(f"  {'; '.join(counts)}: smrac certify --details lists them (docs/safety.md)")
         return
     print("  assuming:")
     for assumption in report.assumptions:
