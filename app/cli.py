@@ -21,22 +21,31 @@ __all__ = ["build_parser", "main", "serve"]
 
 
 def _say_when_compiled(loop: Any) -> None:
-    """In the terminal: that the controller compiles (when it takes more than a moment), and when it is done."""
+    """In the terminal: that the controller compiles (when it takes more than a moment) or only loads (a busy
+    machine reading numba's cache), and when the loop runs."""
     from app.dashboard import compile_estimate
+
+    def say(line: str) -> None:
+        print(f"smrac dashboard: {line}", file=sys.stderr, flush=True)
 
     def watch() -> None:
         if not loop.compiling.wait(0.0) or _cleared(loop.compiling, 1.5):
-            return  # warm: loaded within a moment, nothing to say
-        print(f"smrac dashboard: compiling the controller (first run on this machine, {compile_estimate(loop)}); "
-              "the page already answers", file=sys.stderr, flush=True)
+            say("the loop runs (its controller was compiled before)")
+            return
+        while loop.compiling.is_set() and getattr(loop, "from_cache", False) is None:
+            time.sleep(0.05)  # a load or a compile: known once numba has looked in its cache
+        loading = bool(getattr(loop, "from_cache", False))
+        say("loading the compiled controller (slow: the machine is busy); the page already answers" if loading
+            else f"compiling the controller (first run on this machine, {compile_estimate(loop)}); the page "
+                 "already answers")
         said = time.monotonic()
         while loop.compiling.is_set():
             time.sleep(0.2)
             if time.monotonic() - said >= 10.0 and loop.compile_started is not None:
                 said = time.monotonic()
-                print(f"smrac dashboard: compiling, {time.perf_counter() - loop.compile_started:.0f} s so far",
-                      file=sys.stderr, flush=True)
-        print(f"smrac dashboard: compiled in {loop.compile_seconds:.0f} s; the loop runs", file=sys.stderr, flush=True)
+                say(f"{'loading' if loading else 'compiling'}, {time.perf_counter() - loop.compile_started:.0f} s "
+                    "so far")
+        say(f"{'loaded' if loading else 'compiled'} in {loop.compile_seconds:.0f} s; the loop runs")
 
     threading.Thread(target=watch, name="smrac-compile-watch", daemon=True).start()
 

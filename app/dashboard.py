@@ -106,8 +106,14 @@ def format_compiling(loop: Any) -> str | None:
         return None
     started = getattr(loop, "compile_started", None)
     so_far = "" if started is None else f" {time.perf_counter() - started:.0f} s so far."
+    after = "The arm starts moving when it is done; the page works meanwhile"
+    cached = getattr(loop, "from_cache", False)
+    if cached is None:  # numba is still looking in its cache
+        return f"**⏳ Getting the controller ready.**{so_far}  \n{after}."
+    if cached:
+        return f"**⏳ Loading the compiled controller** (slow: the machine is busy).{so_far}  \n{after}."
     return (f"**⏳ Compiling the controller** (first run on this machine, {compile_estimate(loop)}).{so_far}  \n"
-            "The arm starts moving when it is done; the page works meanwhile, and later starts take a second.")
+            f"{after}, and later starts take a second.")
 
 
 class Dashboard:

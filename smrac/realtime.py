@@ -150,6 +150,8 @@ class RealtimeLoop:
         self.compile_started: float | None = None
         self.compile_seconds: float | None = None
         """How long that took [s], once done."""
+        self.from_cache: bool | None = None
+        """Whether the loop's own kernels were in numba's disk cache then (a load, not a compile); None: not yet."""
         self._helpers: dict[tuple[int, int, int], Helper] = {}  # model family -> its compiling helper
         if warm:
             self._warm_up()
@@ -328,18 +330,16 @@ class RealtimeLoop:
     def _warm_up(self) -> None:
         """Load (or compile) the step kernel now, so that the paced loop starts on time.
 
-        For every model family a switch of controller can reach (:func:`smrac.batch.model_family`),
-        since the Model's tuples make each family a type of its own: a first switch would otherwise
-        compile for seconds (10–40 s on a fresh machine) while someone drags the arm. The seven
-        controllers share one family (:data:`smrac.model.FAMILY`), so there is only the loop's own;
-        a custom partition or set of models gives the switched ones another.
-
-        On a machine where they are not compiled yet, the other family compiles in a helper process
-        (:mod:`smrac.warmup`) on the other core while this thread compiles its own. In the loop's
+        For every model family a switch of controller can reach (:func:`smrac.batch.model_family`; each is
+        a type of its own, whose first switch would compile for 10–40 s while someone drags the arm). The
+        seven controllers share one (:data:`smrac.model.FAMILY`); a custom partition or set of models gives
+        the switched ones another. Where they are not compiled yet, the other family compiles in a helper
+        process (:mod:`smrac.warmup`) on the other core while this thread compiles its own. In the loop's
         thread (``warm=False``) the loop then starts when its own is ready, and a first switch to the
         other family waits for the helper (:meth:`_await_family`) and loads its kernels from the cache;
         from the constructor (``warm=True``) both are waited for here.
         """
+        self.from_cache = is_compiled(self._system)
         others: list[System] = []
         for name in FAMILY_REPRESENTATIVES:
             try:

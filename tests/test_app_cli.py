@@ -270,6 +270,49 @@ def test_the_terminal_says_it_compiles_with_the_time_so_far_and_when_the_loop_ru
     assert err[-1] == "smrac dashboard: compiled in 31 s; the loop runs"
 
 
+def test_a_warm_start_says_it_loads_or_that_the_loop_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    """A warm start is not called a first run: a load from numba's cache that outlasts the 1.5 s grace (a busy
+    machine) says it loads, and one within it says that the loop runs (a newcomer saw "first run on this
+    machine … compiled in 4 s" on a warm start, and nothing at all on a quick one)."""
+    import time as real_time
+
+    from app import cli
+    from app.dashboard import format_compiling
+
+    class Slow:
+        system = None
+        compiling = threading.Event()
+        compile_started = real_time.perf_counter()
+        compile_seconds: float | None = None
+        from_cache: bool | None = None
+
+    Slow.compiling.set()
+    assert format_compiling(Slow).startswith("**⏳ Getting the controller ready.**")
+    cli._say_when_compiled(Slow)
+    real_time.sleep(2.0)  # past the grace, numba still looking
+    assert capsys.readouterr().err == ""
+    Slow.from_cache = True
+    assert format_compiling(Slow).startswith("**⏳ Loading the compiled controller** (slow: the machine is busy).")
+    real_time.sleep(0.3)
+    Slow.compile_seconds = 2.4
+    Slow.compiling.clear()
+    real_time.sleep(0.5)
+    assert capsys.readouterr().err.splitlines() == [
+        "smrac dashboard: loading the compiled controller (slow: the machine is busy); the page already answers",
+        "smrac dashboard: loaded in 2 s; the loop runs"]
+    assert format_compiling(Slow) is None
+
+    class Quick:
+        compiling = threading.Event()
+
+    Quick.compiling.set()
+    cli._say_when_compiled(Quick)
+    real_time.sleep(0.2)
+    Quick.compiling.clear()
+    real_time.sleep(0.5)
+    assert capsys.readouterr().err == "smrac dashboard: the loop runs (its controller was compiled before)\n"
+
+
 @pytest.mark.parametrize(("arm", "estimate"), [(None, "about 15 s here, 30 s on a busy machine"),
                                                ("three_link", "about 40 s here, 90 s on a busy machine")])
 def test_the_compile_estimate_is_the_arms_own(arm: str | None, estimate: str) -> None:

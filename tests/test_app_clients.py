@@ -336,6 +336,7 @@ def test_the_page_answers_while_a_first_run_compiles(monkeypatch: pytest.MonkeyP
     real = RealtimeLoop._warm_up
 
     def slow(self: RealtimeLoop) -> None:
+        self.from_cache = False  # as numba says on a cold cache, before it compiles
         time.sleep(6.0)
         real(self)
 

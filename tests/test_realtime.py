@@ -358,3 +358,11 @@ def test_the_live_summary_is_the_whole_log_folded_at_once() -> None:
     once.add(log)
     want = once.summary(live.wall_time, sim_time=live.sim_time).as_dict()
     assert live.as_dict() == want
+
+
+def test_the_loop_says_whether_its_kernels_came_from_the_cache() -> None:
+    """A second loop of one configuration loads the kernels the first compiled (or loaded): from_cache is True,
+    so the faces say "loading", not "first run on this machine"."""
+    RealtimeLoop(SimConfig(duration=1.0), scenario="paper", realtime=False)
+    again = RealtimeLoop(SimConfig(duration=1.0), scenario="paper", realtime=False)
+    assert again.from_cache is True
