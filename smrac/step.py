@@ -260,11 +260,12 @@ def chain_workspace(m: Model) -> tuple:
     allocates nothing. In order: p (3,), R (3, 3), J (6, n), J̇q̇ (6,), M (n, n), h (n,) of the controller's
     terms; the per-joint scratch of chain_terms and chain_aba (n, ABA_COLUMNS); the plant's RK4 stages
     (9, n); the controller's scratch (:func:`smrac.controller.chain_control_work`); τ and the applied τ
-    (2, n); the measured and the true force (2, 3); and the Gram matrix of :func:`_singular` (n_a, n_a)."""
+    (2, n); the measured and the true force (2, 3); the Gram matrix of :func:`_singular` (n_a, n_a); x_r, ẋ_r, ẍ_r
+    after the step per axis (3, 3), for every arm."""
     n = m.n_joints
     return (np.empty(3), np.empty((3, 3)), np.empty((6, n)), np.empty(6), np.empty((n, n)), np.empty(n),
             np.empty((n, max(ABA_COLUMNS, TERMS_COLUMNS))), np.empty((9, n)), chain_control_work(m, n),
-            np.empty((2, n)), np.empty((2, 3)), np.empty((m.n_axes, m.n_axes)))
+            np.empty((2, n)), np.empty((2, 3)), np.empty((m.n_axes, m.n_axes)), np.empty((3, 3)))
 
 
 @inline_kernel
@@ -290,7 +291,7 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     ``arm``: None for the two-link closed form (numba compiles that case as its own step), else the
     chain's arrays (:data:`smrac.model.Arm`). ``hand_x, hand_y, hand_z`` [m]: the hand point coupled by
     the spring, NaN for none (``hand_z`` is read with 3 axes only). ``s`` and ``out`` may not alias.
-    ``ws``: a chain's work arrays (:func:`chain_workspace`), overwritten; None: allocated in the step.
+    ``ws``: the step's work arrays (:func:`chain_workspace`), overwritten; None: allocated in the step.
     Status: OK, NO_REGION, NOT_FINITE, SINGULAR, LEFT_RANGE, OVER_LIMIT or NULL_SPEED.
     """
     n = len(m.A_m)
@@ -311,7 +312,7 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
         ctrl, plant, gravity = arm
         q, qd = s[Q0:Q0 + nj], s[qd0:qd0 + nj]
         w = chain_workspace(m) if ws is None else ws
-        p, R, J, jdqd, M, h, W, V, cw, taus, forces, G = w
+        p, R, J, jdqd, M, h, W, V, cw, taus, forces, G, xr_next = w
         chain_terms(ctrl, q, qd, gravity, p, R, J, jdqd, M, h, W)
         if _singular(J, na, G):
             return SINGULAR
@@ -330,7 +331,7 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
     for k in range(n_fixed, out.shape[0]):
         out[k] = s[k]  # gains of inactive models stay as they are
     # 2. the admittance, per axis, region held over the step
-    xr_next = np.empty((3, 3))  # per axis: position, velocity, acceleration of x_r after the step
+    xr0 = xr1 = xr2 = (0.0, 0.0, 0.0)  # per axis: x_r, ẋ_r, ẍ_r after the step (in registers, no array)
     for a in range(na):
         r = fmx if a == 0 else (fmy if a == 1 else fmz)
         x_d = m.xd_x if a == 0 else (m.xd_y if a == 1 else m.xd_z)
@@ -371,19 +372,15 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
         # 3. x_r = x_d + Δ_1, ẋ_r = Δ_2, ẍ_r = Δ̇_2 = (A Δ + B U)_2 with U = K_x,i Δ + r
         # (held: the plant's acceleration is the filter's, not K_x Δ + r)
         U = u_f if held else nk1 * nd1 + nk2 * nd2 + r
-        xr_next[a, 0] = x_d + nd1
-        xr_next[a, 1] = nd2
-        xr_next[a, 2] = m.A[1][0] * nd1 + m.A[1][1] * nd2 + m.B[1] * U
+        xr = (x_d + nd1, nd2, m.A[1][0] * nd1 + m.A[1][1] * nd2 + m.B[1] * U)
         if m.clamp_on and abs(nd1) > m.clamp_bound:  # the industrial clamp: x_r stops at the box
-            xr_next[a, 0] = x_d + math.copysign(m.clamp_bound, nd1)
-            xr_next[a, 1] = 0.0
-            xr_next[a, 2] = 0.0
+            xr = (x_d + math.copysign(m.clamp_bound, nd1), 0.0, 0.0)
+        xr0, xr1, xr2 = (xr, xr1, xr2) if a == 0 else ((xr0, xr, xr2) if a == 1 else (xr0, xr1, xr))
     # 4. τ, held over the step: commanded from the controller's model and the measured force, then
     # what the actuators can apply of it; 5. the arm, under the true force (or left for another
     # plant: smrac.mujoco_plant)
     if arm is None:
-        tau1, tau2 = control_torque(m, q1, q2, qd1, qd2, xr_next[0, 0], xr_next[1, 0], xr_next[0, 1],
-                                    xr_next[1, 1], xr_next[0, 2], xr_next[1, 2], fmx, fmy)
+        tau1, tau2 = control_torque(m, q1, q2, qd1, qd2, xr0[0], xr1[0], xr0[1], xr1[1], xr0[2], xr1[2], fmx, fmy)
         if not (math.isfinite(tau1) and math.isfinite(tau2)):
             return NOT_FINITE  # before the clip, which would hide it
         ta1, ta2 = actuate(m, s[act0], 0, tau1), actuate(m, s[act0 + 1], 1, tau2)
@@ -399,6 +396,8 @@ def step(m: Model, table: Table, arm: Arm, s: NDArray[np.float64], hand_x: float
         fm, f = forces[0], forces[1]
         fm[0], fm[1], fm[2] = fmx, fmy, fmz
         gains = chain_gains(m)
+        for k in range(3):
+            xr_next[0, k], xr_next[1, k], xr_next[2, k] = xr0[k], xr1[k], xr2[k]
         tau = chain_torque(gains, q, qd, p, R, J, jdqd, M, h, xr_next, fm, cw, taus[0])
         if m.null_speed_max < math.inf and chain_null_speed(gains, qd, J, cw) > m.null_speed_max:
             return NULL_SPEED  # the certified controller's monitor on a redundant arm: docs/safety.md, section 9
@@ -444,9 +443,8 @@ def simulate(m: Model, table: Table, state: NDArray[np.float64], hands: NDArray[
     ``hands``: (n, n_axes) hand points [m] (NaN: no hand) or (1, n_axes) for one point held
     throughout (2 columns are enough for 2 axes); ``log``: (n, len(LOG_COLUMNS)); ``arm``: a chain's
     arrays, None for the two-link arm. Returns (steps done, status); on a failure ``state`` is left at
-    the last good state. A chain's work arrays are allocated once here, not per step (for the two-link
-    arm too, unused: one call of :func:`step`, where a branch on ``arm`` here had numba compile two).
-    """
+    the last good state. The step's work arrays are allocated once here, not per step (a chain's too for the
+    two-link, unused: a branch on ``arm`` here had numba compile two)."""
     n = log.shape[0]
     buf = np.empty_like(state)
     ws = chain_workspace(m)

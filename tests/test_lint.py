@@ -281,7 +281,7 @@ LONG_MODULES = {
     "smrac/worst.py": (465, "the worst-force search: its space, the optimiser and the report"),
     "app/_guard.py": (493, "what the dashboard accepts from a client: every field's check and its message"),
     "smrac/robot/chain.py": (484, "a chain read from its URDF: the walk, the lumping and the checks"),
-    "smrac/step.py": (463, "the compiled step: force, sensor, admittance, torque, actuators, plant, log"),
+    "smrac/step.py": (461, "the compiled step: force, sensor, admittance, torque, actuators, plant, log"),
     "smrac/bench.py": (447, "the benchmarks' runners: step speed, pinocchio, the controller object's latency"),
     "smrac/config.py": (435, "SimConfig: every field with its flag, unit, default and check"),
     "smrac/sweep.py": (423, "a sweep's grid, its runners (threads or Dask) and its table"),

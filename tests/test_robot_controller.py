@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import gc
 import math
+import os
 import pathlib
+import subprocess
 import sys
 from collections.abc import Callable
 
@@ -147,6 +149,46 @@ def test_a_thousand_calls_allocate_no_python_block(panda: Controller) -> None:
              for calls in (1000, 10_000)}
     assert panda.command.ok
     assert extra[1000] <= 2 and extra[10_000] <= extra[1000], extra
+
+
+_NRT_PROBE = """
+import numpy as np
+from numba.core.runtime import rtsys
+from smrac.bench import robot_controller
+from smrac.config import SimConfig
+from smrac.step import simulate
+from smrac.system import build
+
+def allocations(run):
+    before = rtsys.get_allocation_stats().alloc
+    run()
+    return rtsys.get_allocation_stats().alloc - before
+
+system = build(SimConfig(duration=1.0))
+state, hands = system.initial_state(), np.full((1, 3), np.nan)
+warm = np.empty((1, len(system.layout.LOG_COLUMNS)))
+simulate(system.model, system.table, state.copy(), hands, warm, system.arm.arrays)  # numba's runtime starts
+for steps in (1, 1000, 4000):
+    log = np.empty((steps, len(system.layout.LOG_COLUMNS)))
+    print(allocations(lambda: simulate(system.model, system.table, state.copy(), hands, log, system.arm.arrays)))
+c = robot_controller("two_link")
+q, dq, f = c.command.state[c.layout.Q].copy(), np.zeros(2), np.zeros(6)
+c.update(q, dq, f, 1e-3)
+print(allocations(lambda: [c.update(q, dq, f, 1e-3) for _ in range(1000)]))
+"""
+
+
+def test_the_compiled_step_allocates_nothing_per_step() -> None:
+    """numba's own allocator, counted (NUMBA_NRT_STATS=1, in a process of its own): ``simulate`` allocates its
+    work arrays once per call, whatever its length (the step's next x_r had been a new array every step: 1 022
+    allocations in 1 000 steps), and a Controller.update no more than numba's wrappers of its three input
+    arrays (it was four: the step's array too). The Python-block count above cannot see these."""
+    env = {**os.environ, "NUMBA_NRT_STATS": "1", "PYTHONPATH": str(pathlib.Path(__file__).resolve().parents[1])}
+    proc = subprocess.run([sys.executable, "-c", _NRT_PROBE], capture_output=True, text=True, env=env, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    one, thousand, four_thousand, calls = (int(v) for v in proc.stdout.split())
+    assert one == thousand == four_thousand, (one, thousand, four_thousand)
+    assert calls <= 3 * 1000, calls
 
 
 def test_the_first_command_is_zero_then_ramped_at_the_rate_limit(panda: Controller) -> None:
