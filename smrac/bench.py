@@ -351,20 +351,17 @@ def time_calls(c: Any, calls: int, rest: bool = False) -> np.ndarray:
     ``rest``: a pause of _REST_S every _REST_EVERY calls (under SCHED_FIFO)."""
     import gc
 
+    from smrac.plant_step import plant_rk4
     from smrac.robot.dynamics import ABA_COLUMNS
-    from smrac.step import arm_rk4, chain_rk4, plant_joints
 
     m, lay = c.system.model, c.layout
     c.reset()
     q, qd = c.command.state[lay.Q].copy(), c.command.state[lay.QD].copy()
     f, f_true = np.zeros(6), np.zeros(3)
     f_cols = lay.columns("f")
-    chain = c.system.arm.arrays
-    if chain is not None:
-        _, plant, gravity = chain
-        joints = plant_joints(m)
-        q_next, qd_next = np.empty_like(q), np.empty_like(qd)
-        work, stages = np.empty((lay.n_joints, ABA_COLUMNS)), np.empty((9, lay.n_joints))
+    arm = c.system.arm.arrays
+    q_next, qd_next = np.empty_like(q), np.empty_like(qd)
+    work, stages = np.empty((lay.n_joints, ABA_COLUMNS)), np.empty((9, lay.n_joints))
     ns = np.empty(calls, dtype=np.int64)
     clock, update, dt = time.perf_counter_ns, c.update, m.dt
     a, w = m.force_a, m.force_b
@@ -382,13 +379,9 @@ def time_calls(c: Any, calls: int, rest: bool = False) -> np.ndarray:
             if not command.ok:
                 raise RuntimeError(f"{command.status_text()} at call {k}")
             applied = command.torque + command.gravity  # the robot adds g(q) to what it is sent
-            if chain is None:
-                q[0], q[1], qd[0], qd[1] = arm_rk4(m, applied[0], applied[1], command.row[f_cols[0]],
-                                                     command.row[f_cols[1]], q[0], q[1], qd[0], qd[1])
-            else:
-                f_true[: len(f_cols)] = command.row[f_cols]
-                chain_rk4(dt, joints, plant, gravity, applied, f_true, q, qd, q_next, qd_next, work, stages)
-                q[:], qd[:] = q_next, qd_next
+            f_true[: len(f_cols)] = command.row[f_cols]
+            plant_rk4(m, arm, applied, f_true, q, qd, q_next, qd_next, work, stages)
+            q[:], qd[:] = q_next, qd_next
     finally:
         if gc_was:
             gc.enable()

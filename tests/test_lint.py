@@ -220,7 +220,8 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
                         "smrac.certify", "smrac.certify.partition", "smrac.hand", "smrac.forces",
                         "smrac.observer"})),
     # The configuration, the step and its status, the plant model, and the figures of a log row.
-    ("state and step", frozenset({"smrac.config", "smrac.step", "smrac.status", "smrac.plant", "smrac.metrics"})),
+    ("state and step", frozenset({"smrac.config", "smrac.step", "smrac.status", "smrac.plant", "smrac.metrics",
+                                  "smrac.plant_step"})),
     # The build of a System from a configuration and the checks and certificates it runs: the workspace (the
     # IK, the box's cover and the two-link's singular band against the step's stop MIN_DET_J), the
     # end-effector certificates, the controllers' plans, and the reports on them.

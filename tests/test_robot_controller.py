@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from smrac.cli import build_parser, config_from_args, main
 from smrac.config import SimConfig
 from smrac.errors import ConfigError
+from smrac.plant_step import plant_rk4
 from smrac.realtime_controller import (
     CLOCK_JUMP,
     EVENT_CAUGHT_UP,
@@ -38,7 +39,7 @@ from smrac.realtime_controller import (
     RobotConventions,
     uncovered,
 )
-from smrac.step import OK, OVER_LIMIT, arm_rk4, chain_rk4, plant_joints
+from smrac.step import OK, OVER_LIMIT
 
 Arr = NDArray[np.float64]
 
@@ -77,23 +78,15 @@ def _drive(c: Controller, steps: int) -> Arr:
     f, f_true = np.zeros(3), np.zeros(3)
     f_cols = lay.columns("f")
     rows = np.empty((steps, len(lay.CSV_COLUMNS)))
-    if c.system.arm.arrays is not None:
-        _, plant, gravity = c.system.arm.arrays
-        joints = plant_joints(m)
-        q_next, qd_next = np.empty_like(q), np.empty_like(qd)
+    q_next, qd_next = np.empty_like(q), np.empty_like(qd)
     for k in range(steps):
         force(k * m.dt, f)
         command = c.update(q, qd, f, m.dt)
         assert command.ok, command.status_text()
         rows[k] = command.row[: rows.shape[1]]
-        if c.system.arm.arrays is None:
-            fx, fy = command.row[f_cols[0]], command.row[f_cols[1]]
-            q[0], q[1], qd[0], qd[1] = arm_rk4(m, command.torque[0], command.torque[1], fx, fy,
-                                                 q[0], q[1], qd[0], qd[1])
-        else:
-            f_true[: len(f_cols)] = command.row[f_cols]
-            chain_rk4(m.dt, joints, plant, gravity, command.torque, f_true, q, qd, q_next, qd_next)
-            q[:], qd[:] = q_next, qd_next
+        f_true[: len(f_cols)] = command.row[f_cols]
+        plant_rk4(m, c.system.arm.arrays, command.torque, f_true, q, qd, q_next, qd_next)
+        q[:], qd[:] = q_next, qd_next
     return rows
 
 
