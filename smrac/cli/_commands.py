@@ -189,8 +189,8 @@ def _headline(config: Any, p_holds: bool, partition_valid: bool, safety: Any, co
     if not safety.feasible:
         line = f"smrac certify: the certified controller's guarantee does NOT hold here (exit {code})"
         return line + (f": {safety.failures[0]}" if safety.failures else "")
-    ratio = max((b / lim for b, lim in zip(t["torque_bound"], t["torque_limit"], strict=True) if lim > 0),
-                default=math.nan) if t else math.nan
+    ratio = max((b / lim for b, lim in zip(t["torque_bound"], t["torque_limit"], strict=True)
+                 if 0.0 < lim < math.inf), default=math.nan) if t else math.nan  # no finite limit: nothing to say
     where = " on sampled configurations" if safety.sampled else ""
     line = (f"smrac certify: holds{where} (exit {code}): for every human force |F| ≤ {config.f_max:g} N, "
             f"--controller certified keeps the end-effector inside the box ±{config.limit:g} m around x_d (the "
