@@ -95,5 +95,6 @@ def serve(args: argparse.Namespace, config: SimConfig) -> int:
             dashboard.stop()
         loop.stop()
     if args.duration is not None:
-        print(format_summary(loop.summary(), scenario=scenario, controller=config.controller))
+        print(format_summary(loop.summary(), scenario=scenario, controller=config.controller,
+                             units=loop.system.arm.effort_units))
     return 0

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -184,3 +185,23 @@ def test_a_sweeps_certified_column_on_a_chain_is_its_certificate() -> None:
     assert certified_here(_config("three_link", f_max=5.0))
     assert not certified_here(_config("three_link", f_max=5.0, torque_rate_limit=1000.0))
     assert not certified_here(_config("three_link"))  # F_max = 20 N: the partition itself fails at L = 0.25 m
+
+
+def test_a_prismatic_joints_effort_is_a_force_in_newtons(capsys: pytest.CaptureFixture[str]) -> None:
+    """The prismatic-revolute arm's first joint pushes with a force: the run's summary, certify's torque line and
+    its guarantee give it in N and the revolute joint's in N·m (all were N·m); the two-link's stay one N·m."""
+    from smrac.robot.arms import effort_units
+
+    assert build(SimConfig(arm="pr_arm", duration=0.01)).arm.effort_units == ("N", "N·m")
+    assert build(SimConfig(duration=0.01)).arm.effort_units == ("N·m", "N·m")
+    assert effort_units(None) == ("N·m", "N·m")
+    assert main(["run", "--arm", "pr_arm", "--duration", "0.2"]) == 0
+    line = next(s for s in capsys.readouterr().out.splitlines() if s.startswith("  max |τ|: "))
+    assert re.match(r"^  max \|τ\|: \d+\.\d\d N, \d+\.\d\d N·m commanded, ", line), line
+    assert main(["certify", "--arm", "pr_arm", "--f-max", "2", "--accel-limit", "5", "--brake-decel", "5",
+                 "--speed-limit", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"bound/limit per joint [\d.]+/150 N, [\d.]+/60 N·m \(largest", out), out
+    assert "the commanded torque within the limits (150 N, 60 N·m; bound" in out
+    assert main(["run", "--duration", "0.2"]) == 0
+    assert re.search(r"  max \|τ\|: \d+\.\d\d, \d+\.\d\d N·m commanded", capsys.readouterr().out)

@@ -33,7 +33,8 @@ from smrac._jit import kernel
 from smrac.certify.tracking import SAMPLES, TrackingCertificate, box_radii, fixed_point
 from smrac.controller import chain_control_work, chain_gains, chain_torque
 from smrac.model import Model
-from smrac.robot.chain import PRISMATIC, Chain, ChainArrays
+from smrac.robot.arms import effort_units
+from smrac.robot.chain import Chain, ChainArrays
 from smrac.robot.dynamics import ABA_COLUMNS, TERMS_COLUMNS, chain_terms
 from smrac.step import chain_rk4
 from smrac.text import printable
@@ -217,7 +218,7 @@ class ChainBounds:
         """No wall is moved on a chain: the torque must fit over the whole box."""
         bound, _ = self.torque(region, speed, accel, f_meas)
         j = int(np.argmax(bound / np.asarray(self.limits)))
-        unit = "N" if int(self.probe.chain.jtype[j]) == PRISMATIC else "N·m"  # a prismatic joint's effort is a force
+        unit = effort_units(self.probe.chain)[j]  # a prismatic joint's effort is a force
         return None, (f"joint {j + 1} of {printable(self.probe.chain.name)} may need {bound[j]:.4g} {unit}, beyond "
                       f"its limit {self.limits[j]:g} {unit}, to follow commands of {accel:.3g} m/s² at {speed:.3g} m/s "
                       "over the box (sampled configurations; a smaller accel_limit, F_max or box may fit)")

@@ -20,6 +20,7 @@ from smrac.chain_setup import chain_probe
 from smrac.config import SimConfig
 from smrac.controllers import certified_partition, certified_walls, sensor_failure, uncovered
 from smrac.errors import ConfigError
+from smrac.robot.arms import effort_units
 from smrac.text import printable
 
 __all__ = ["CHAIN_ASSUMPTIONS", "FILTER_ASSUMPTIONS", "SafetyReport", "safety_report"]
@@ -149,11 +150,13 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
     guarantee = "none"
     if feasible and tracked is not None:
         box = ", ".join(f"{lo:+.4g} ≤ Δ_1{ax} ≤ {hi:+.4g} m" for ax, (lo, hi) in zip("xyz", walls, strict=False))
-        limits = ", ".join(f"{t:g}" for t in tracked.torque_limit)
+        units = effort_units(probe.chain if probe is not None else None)
+        limits = (", ".join(f"{t:g}" for t in tracked.torque_limit) + f" {units[0]}" if len(set(units)) == 1 else
+                  ", ".join(f"{t:g} {unit}" for t, unit in zip(tracked.torque_limit, units, strict=True)))
         guarantee = (f"for every human force with |F| ≤ {config.f_max:g} N and every plant within the declared "
                      f"uncertainty: x_r stays in {box} at every step (exact), the end-effector within "
                      f"{tracked.margin * 1e3:.4g} mm of it (eq. T4), so within ±L = ±{config.limit:g} m of x_d, and "
-                     f"the commanded torque within the limits ({limits} N·m; bound {tracked.torque_ratio:.3f} of "
+                     f"the commanded torque within the limits ({limits}; bound {tracked.torque_ratio:.3f} of "
                      f"τ_max); the reference model switches on |Δ_m1 + {cert.velocity_gain:.4g} s·Δ_m2| = "
                      f"{cert.threshold:.5g} m{phi_note} and stays within {cert.position_bound:.6g} m while the "
                      "filter is idle")

@@ -90,7 +90,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(summary_json(result.summary, scenario=scenario, P_source=system.P_source,
                            warnings=list(system.warnings), controller=config.controller, notes=list(system.notes)))
     else:
-        print(format_summary(result.summary, scenario=scenario, controller=config.controller))
+        print(format_summary(result.summary, scenario=scenario, controller=config.controller,
+                             units=system.arm.effort_units))
         for note in system.notes:
             print(f"  note: {note}")
         for warning in system.warnings:
@@ -176,7 +177,10 @@ def cmd_certify(args: argparse.Namespace) -> int:
     print(f"  partition ({verdict}): {partition_report['message']}")
     for warning in warnings:
         print(f"warning: {warning}")
-    _print_safety(safety, args.details)
+    from smrac.arm_models import arm_chain
+    from smrac.robot.arms import effort_units
+
+    _print_safety(safety, args.details, effort_units(arm_chain(config)))
     return code
 
 
@@ -229,9 +233,9 @@ def _certify_figures(config: Any, progress: Any) -> tuple[Any, ...]:
     return warnings, safety, partition_report, hurwitz, used, source, solved
 
 
-def _print_safety(report: Any, details: bool) -> None:
+def _print_safety(report: Any, details: bool, units: tuple[str, ...]) -> None:
     """The certified controller's section of ``smrac certify``; ``details``: its assumptions too, what is
-    sampled and what the run checks."""
+    sampled and what the run checks; ``units``: each joint's unit of effort."""
     p, t = report.partition, report.tracking
     verdict = ("holds on sampled configurations" if report.sampled else "holds") if report.feasible else "does NOT hold"
     print(f"safety (controller certified, F_max = {p['f_max']:g} N, dt = {p['dt']:g} s): {verdict}")
@@ -251,12 +255,15 @@ def _print_safety(report: Any, details: bool) -> None:
               f"{t['velocity_margin']:.4g} m/s), from |ẍ_r| ≤ {t['accel_limit']:g} m/s² (loop TV gain "
               f"{t['tv_gain'][0] * 1e3:.4g} mm per m/s²) and the plant's residual per step "
               f"{t['residual'][0] * 1e6:.3g} µm, {t['residual'][1] * 1e3:.3g} mm/s (sampled, {t['samples']} samples)")
-        bounds = ", ".join(f"{b:.4g}/{lim:g}" for b, lim in zip(t["torque_bound"], t["torque_limit"], strict=True))
+        one = len(set(units)) == 1
+        bounds = ", ".join(f"{b:.4g}/{lim:g}" + ("" if one else f" {unit}")
+                           for b, lim, unit in zip(t["torque_bound"], t["torque_limit"], units, strict=True))
         found = ", ".join(f"{f:.4g}" for f in t["torque_found"])
         eq = "T9, sampled configurations" if report.sampled else "T6"
-        print(f"  torque (eq. {eq}): bound/limit per joint {bounds} N·m (largest found in the samples: {found}); "
-              f"|x| from {t['radii'][0]:.3g} to {t['radii'][1]:.3g} m, |ẋ| ≤ {t['speed_bound']:.3g} m/s, PD command "
-              f"≤ {t['command_accel']:.4g} m/s²; rate up to {t['rate_bound']:.3g} N·m/s")
+        print(f"  torque (eq. {eq}): bound/limit per joint {bounds}{f' {units[0]}' if one else ''} (largest found "
+              f"in the samples: {found}); |x| from {t['radii'][0]:.3g} to {t['radii'][1]:.3g} m, |ẋ| ≤ "
+              f"{t['speed_bound']:.3g} m/s, PD command ≤ {t['command_accel']:.4g} m/s²; rate up to "
+              f"{t['rate_bound']:.3g} {'/s or '.join(sorted(set(units)))}/s")
     if report.feasible:
         print(f"  guaranteed: {report.guarantee}")
     else:

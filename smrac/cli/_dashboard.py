@@ -155,5 +155,9 @@ def _headless(args: argparse.Namespace, config: SimConfig) -> int:
     except SmracError as err:
         print(f"{PROG}: {err}", file=sys.stderr)
         return EXIT_FAILED
-    print(format_summary(summary, scenario=scenario, controller=config.controller))
+    from smrac.arm_models import arm_chain
+    from smrac.robot.arms import effort_units
+
+    print(format_summary(summary, scenario=scenario, controller=config.controller,
+                         units=effort_units(arm_chain(config))))
     return 0

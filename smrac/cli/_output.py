@@ -6,12 +6,13 @@ import json
 import math
 import sys
 import time
+from collections.abc import Sequence
 from typing import Any
 
 from smrac.text import one_line
 
-__all__ = ["EXIT_CLUSTER", "EXIT_USAGE", "ProgressBar", "fail", "finite_json", "format_summary", "json_default",
-           "summary_json"]
+__all__ = ["EXIT_CLUSTER", "EXIT_USAGE", "ProgressBar", "efforts", "fail", "finite_json", "format_summary",
+           "json_default", "summary_json"]
 
 EXIT_USAGE = 2
 #: A Dask cluster failed under a sweep (its scheduler lost, a chunk given up): the parts done are kept.
@@ -92,9 +93,10 @@ def _what(scenario: str, controller: str) -> str:
     return f" ({shown})" if shown else ""
 
 
-def format_summary(summary: Any, scenario: str = "", controller: str = "") -> str:
+def format_summary(summary: Any, scenario: str = "", controller: str = "", units: tuple[str, ...] = ("N·m",)) -> str:
     """The run summary as a short table for a person. Its first line names the controller and the force (the
-    scenario), so that "paper" reads as what it is."""
+    scenario), so that "paper" reads as what it is. ``units``: each joint's unit of effort (the arm's
+    ``effort_units``; one for all)."""
     s = summary
     pace = (f"real-time factor {s.realtime_factor:.3g}" if s.steps and math.isfinite(s.realtime_factor)
             else "no step simulated, no real-time factor")
@@ -119,7 +121,7 @@ def format_summary(summary: Any, scenario: str = "", controller: str = "") -> st
         f"  end-effector beyond the safety box:  {s.ee_violation * 1e3:.2f} mm",
         f"  max tracking error |x_r(t) − x(t)|: {s.max_tracking_error * 1e3:.3f} mm at the same instant "
         f"(the arm leads x_r by one step; against its command x_r(t+dt): {s.max_command_error * 1e3:.3f} mm)",
-        f"  max |τ|: {', '.join(f'{v:.2f}' for v in s.max_abs_tau)} N·m commanded, {s.max_torque_ratio:.3f} of the "
+        f"  max |τ|: {efforts(s.max_abs_tau, units)} commanded, {s.max_torque_ratio:.3f} of the "
         f"limit at most, saturated on {100.0 * s.saturated_fraction:.1f} % of the steps;  "
         f"max |F_ext|: {s.max_abs_force:.2f} N",
         f"  the human port: {s.energy_in:.4g} J delivered, passivity deficit {s.passivity_deficit:.3g} J "
@@ -153,3 +155,8 @@ def json_default(value: Any) -> Any:
     raise TypeError(type(value).__name__)
 
 
+def efforts(values: Sequence[float], units: tuple[str, ...]) -> str:
+    """Per-joint efforts with their units: "25.39, 32.39 N·m" when they share one, else "0.52 N, 3.10 N·m"."""
+    if len(set(units)) <= 1:
+        return f"{', '.join(f'{v:.2f}' for v in values)} {units[0] if units else 'N·m'}"
+    return ", ".join(f"{v:.2f} {unit}" for v, unit in zip(values, units, strict=True))

@@ -9,9 +9,9 @@ Two kinds implement it:
   controller's and the plant's arrays and the gravity vector.
 
 Both answer the same questions: the URDF and the frame the force acts at, the joints, the initial
-configuration, the reach, the task-space kinematics at q, the arrays the compiled step takes (None for the
-closed forms) and a key that identifies them. Code outside :mod:`smrac.robot` asks the arm; it does not test
-which kind it has.
+configuration, the reach, each joint's unit of effort, the task-space kinematics at q, the arrays the
+compiled step takes (None for the closed forms) and a key that identifies them. Code outside
+:mod:`smrac.robot` asks the arm; it does not test which kind it has.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from smrac.robot.chain import PRISMATIC, Chain, load_chain
 from smrac.robot.dynamics import forward_kinematics, jacobian
 from smrac.robot.two_link import ArmGeometry
 
-__all__ = ["ChainArm", "RobotArm", "TwoLinkArm", "chain_outer_reach"]
+__all__ = ["ChainArm", "RobotArm", "TwoLinkArm", "chain_outer_reach", "effort_units"]
 
 Arr = NDArray[np.float64]
 
@@ -42,6 +42,14 @@ def chain_outer_reach(chain: Chain) -> float:
     plus its prismatic joints' largest travel."""
     travel = np.where(chain.jtype == PRISMATIC, np.maximum(np.abs(chain.lower), np.abs(chain.upper)), 0.0)
     return chain_reach(chain.origin_p, chain.ee_p, travel)
+
+
+def effort_units(chain: Chain | None) -> tuple[str, ...]:
+    """The unit of each joint's effort (torque or force): N·m for a revolute joint, N for a prismatic one; the
+    two-link's closed forms (``chain`` None) have two revolute joints."""
+    if chain is None:
+        return ("N·m", "N·m")
+    return tuple("N" if kind == PRISMATIC else "N·m" for kind in chain.jtype)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -77,6 +85,10 @@ class TwoLinkArm:
     @property
     def reach(self) -> float:
         return float(self.geometry.reach)
+
+    @property
+    def effort_units(self) -> tuple[str, ...]:
+        return effort_units(None)
 
     @property
     def arrays(self) -> StepArrays:
@@ -139,6 +151,10 @@ class ChainArm:
     @property
     def reach(self) -> float:
         return chain_outer_reach(self.chain)
+
+    @property
+    def effort_units(self) -> tuple[str, ...]:
+        return effort_units(self.chain)
 
     @property
     def arrays(self) -> StepArrays:
