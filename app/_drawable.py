@@ -43,6 +43,8 @@ def drawable(root: ElementTree.Element, urdf_dir: pathlib.Path, package_dirs: Se
         joint_names: the loop's joints (their ``<mimic>`` is dropped); None: none.
     """
     root = copy.deepcopy(root)
+    if root.get("name") is None:  # yourdfpy needs the robot's name (KeyError); the run's reader does not
+        root.set("name", "robot")
     notes = _mimics(root, set(joint_names or ()))
     visual = [fixed for e, link in _elements(root, "visual") if (fixed := _fix(e, link, "visual", urdf_dir,
                                                                                package_dirs))]

@@ -232,6 +232,6 @@ def _store(path: pathlib.Path, text: str) -> None:
     """Write ``text`` beside ``path`` and rename it into place; skipped silently if it cannot be written."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+        write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), mode=0o600)  # the user's own
     except OSError:  # a read-only or full disk: the result is still right, only not kept
         pass

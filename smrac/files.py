@@ -15,16 +15,25 @@ from collections.abc import Callable
 __all__ = ["write_atomically"]
 
 
-def write_atomically(path: str | pathlib.Path, write: Callable[[pathlib.Path], object]) -> None:
-    """Call ``write`` on a temporary file beside ``path``, then rename it onto ``path``.
+def write_atomically(path: str | pathlib.Path, write: Callable[[pathlib.Path], object], mode: int = 0o666) -> None:
+    """Call ``write`` on a new file beside ``path``, then rename it onto ``path``.
 
-    The temporary name holds the process and the thread, so that two writers of one path never share it; it is
-    removed if ``write`` or the rename fails, and the error propagates. A link at ``path`` is replaced, not
-    followed (resolve it first to replace its file).
+    The temporary file is created first, exclusively and without following a link (``mode``, less the umask),
+    so that ``write`` writes into a regular file of its own even where something else had taken its name; the
+    name holds the process and the thread, so that two writers of one path never share it. It is removed if
+    ``write`` or the rename fails, and the error propagates. A link at ``path`` is replaced, not followed
+    (resolve it first to replace its file).
     """
     path = pathlib.Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{threading.get_ident()}")
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
     try:
+        try:
+            fd = os.open(tmp, flags, mode)
+        except FileExistsError:  # left by a writer of this process and thread that died: not ours to trust
+            tmp.unlink()
+            fd = os.open(tmp, flags, mode)
+        os.close(fd)
         write(tmp)
         os.replace(tmp, path)
     finally:

@@ -335,10 +335,9 @@ class RealtimeLoop:
         seven controllers share one (:data:`smrac.model.FAMILY`); a custom partition or set of models gives
         the switched ones another. Where they are not compiled yet, the other family compiles in a helper
         process (:mod:`smrac.warmup`) on the other core while this thread compiles its own. In the loop's
-        thread (``warm=False``) the loop then starts when its own is ready, and a first switch to the
-        other family waits for the helper (:meth:`_await_family`) and loads its kernels from the cache;
-        from the constructor (``warm=True``) both are waited for here.
-        """
+        thread (``warm=False``) the loop then starts when its own is ready, and a first switch to the other
+        family waits for the helper (:meth:`_await_family`) and loads its kernels from the cache; from the
+        constructor (``warm=True``) both are waited for here. ``from_cache``: no compile in this thread."""
         self.from_cache = is_compiled(self._system)
         others: list[System] = []
         for name in FAMILY_REPRESENTATIVES:
@@ -357,6 +356,7 @@ class RealtimeLoop:
                 try:
                     self._helpers[model_family(other)] = start_helper(other.config)
                 except (OSError, pickle.PicklingError):  # no helper here: this thread compiles it below
+                    self.from_cache = False
                     continue
                 if self._thread is not None and not self._running.is_set():
                     return  # stopped meanwhile (the finally stops the helper)
@@ -389,7 +389,7 @@ class RealtimeLoop:
             return False
         slow = self._thread is not None and (not helper.done() or helper.failure() is not None)
         if slow:
-            self.compile_started = time.perf_counter()
+            self.compile_started, self.from_cache = time.perf_counter(), False  # the helper compiles it
             self.compiling.set()
             self._publish()
         deadline = time.monotonic() + HELPER_TIMEOUT

@@ -301,6 +301,9 @@ def test_certify_and_run_agree_on_a_given_p(tmp_path: pathlib.Path, capsys: pyte
     assert data["feasible"] is False and data["P_source"] == "given"
     assert data["P"] == [[1.0, 0.0], [0.0, 1.0]]
     assert data["solved"]["feasible"] is True  # a CQLF exists, just not this P
+    assert _main(["certify", "--config", cfg]) == 1  # and the verdict's first line says which
+    assert capsys.readouterr().out.startswith("smrac certify: does NOT hold: the given P is not a common Lyapunov "
+                                              "function for the models; every run would refuse (exit 1)")
     assert _main(["run", "--duration", "0", "--config", cfg]) == 2
     assert "P fails the LMI for model 1" in capsys.readouterr().err
 

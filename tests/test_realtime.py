@@ -360,9 +360,15 @@ def test_the_live_summary_is_the_whole_log_folded_at_once() -> None:
     assert live.as_dict() == want
 
 
-def test_the_loop_says_whether_its_kernels_came_from_the_cache() -> None:
+def test_the_loop_says_whether_its_kernels_came_from_the_cache(monkeypatch: pytest.MonkeyPatch) -> None:
     """A second loop of one configuration loads the kernels the first compiled (or loaded): from_cache is True,
-    so the faces say "loading", not "first run on this machine"."""
+    so the faces say "loading", not "first run on this machine". Where numba finds nothing in its cache (made
+    to here: the kernels then load all the same), it is False, and the faces say that it compiles."""
+    import smrac.realtime
+
     RealtimeLoop(SimConfig(duration=1.0), scenario="paper", realtime=False)
     again = RealtimeLoop(SimConfig(duration=1.0), scenario="paper", realtime=False)
     assert again.from_cache is True
+    monkeypatch.setattr(smrac.realtime, "is_compiled", lambda system: False)
+    cold = RealtimeLoop(SimConfig(duration=1.0), scenario="paper", realtime=False)
+    assert cold.from_cache is False

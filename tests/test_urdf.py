@@ -186,7 +186,7 @@ _NOT_THE_CHAIN = [
     pytest.param(
         "three_joints",
         ('  <joint name="ee_joint" type="fixed">\n    <parent link="link2"/>', _JOINT3),
-        "urdf", "has 3 revolute joints, needs exactly 2", id="three_joints",
+        "urdf", "has 3 moving joints (3 revolute), needs exactly 2 revolute ones", id="three_joints",
     ),
     pytest.param(
         "prismatic",
@@ -314,6 +314,9 @@ def test_the_one_reader_reads_what_yourdfpy_reads(tmp_path: pathlib.Path, case: 
         assert refusal in str(info.value) and "\n" not in str(info.value)
         return
     ours = _geometry(load_arm(path))
+    from app._robot import load_arm_visual
+
+    assert load_arm_visual(path).urdf is not None  # the dashboard draws every arm a run reads (bare if it must)
     if case in _YOURDFPY_FAILS:
         with pytest.raises(Exception):  # noqa: B017 - yourdfpy raises a different kind for each
             load_arm_yourdfpy(path)
@@ -323,3 +326,18 @@ def test_the_one_reader_reads_what_yourdfpy_reads(tmp_path: pathlib.Path, case: 
         assert ours == (0.85, 0.85, 1.5, 1.0, ("joint1", "joint2"), "ee_link", (330.0, 150.0))
     if case == "no_effort":
         assert ours[-1] == (330.0, math.inf)
+
+
+def test_a_mass_on_the_end_effector_link_is_part_of_the_tip_mass(tmp_path: pathlib.Path) -> None:
+    """Body 2 is everything joint 2 moves (the chain reader's rule): a point mass on the end-effector link, at the
+    tip, adds to m2 (the old two-link reader read link2's mass alone and dropped it); one off the tip moves the
+    body's centre of mass off the link's end, and the closed forms refuse the file, which runs as a chain."""
+    tip = '<link name="ee_link">'
+    at_tip = tip + '\n    <inertial><origin xyz="0 0 0"/><mass value="0.25"/>' \
+        '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial>'
+    arm = load_arm(_write(tmp_path, "tip.urdf", _replace_once(_SOURCE, tip, at_tip)))
+    assert (arm.l1, arm.l2, arm.m1, arm.m2) == (0.85, 0.85, 1.5, 1.25)
+    off = _write(tmp_path, "off.urdf", _replace_once(_SOURCE, tip, at_tip.replace('xyz="0 0 0"', 'xyz="0.1 0 0"')))
+    with pytest.raises(UrdfError, match=r"^urdf joint joint2 body centre of mass = \[0\.87, 0\.0, 0\.0\]: must sit "):
+        load_arm(off)
+    assert arm_chain(SimConfig(urdf=str(off), x_d=(0.0, 0.7), limit=0.3)) is not None

@@ -163,7 +163,7 @@ def safety_report(config: SimConfig, *, search_box: bool = True,
         if probe is not None:
             guarantee += (f"; on {printable(probe.chain.name)} the torque and the residual are bounded over "
                           f"{probe.configurations.shape[0] * probe.configurations.shape[1]} sampled configurations "
-                          "of the box (see 'sampled, not proven')")
+                          "of the box (what is sampled: smrac certify --details)")
     searched = search_box and not on_chain
     largest = float(config.limit) if feasible else (_largest_box(config, progress) if searched else math.nan)
     held = "holds on sampled configurations (docs/safety.md, section 9)" if on_chain else "holds"

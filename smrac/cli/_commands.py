@@ -186,12 +186,12 @@ def cmd_certify(args: argparse.Namespace) -> int:
 
 def _headline(config: Any, p_holds: bool, partition_valid: bool, safety: Any, code: int) -> str:
     """``smrac certify``'s first line: the verdict in plain words, and its exit status."""
-    if not p_holds or not partition_valid:
-        why = "no common Lyapunov function P for the models" if not p_holds else "the partition is not valid"
+    if not p_holds or not partition_valid:  # a P given in the configuration is checked, not solved for
+        why = ("the partition is not valid" if p_holds else "the given P is not a common Lyapunov function for the "
+               "models" if config.P is not None else "no common Lyapunov function P for the models")
         return f"smrac certify: does NOT hold: {why}; every run would refuse (exit {code})"
-    t = safety.tracking
+    t, line = safety.tracking, f"smrac certify: the certified controller's guarantee does NOT hold here (exit {code})"
     if not safety.feasible:
-        line = f"smrac certify: the certified controller's guarantee does NOT hold here (exit {code})"
         return line + (f": {safety.failures[0]}" if safety.failures else "")
     ratio = max((b / lim for b, lim in zip(t["torque_bound"], t["torque_limit"], strict=True)
                  if 0.0 < lim < math.inf), default=math.nan) if t else math.nan  # no finite limit: nothing to say

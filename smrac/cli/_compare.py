@@ -44,7 +44,7 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("x_r>L mm", "how far the reference x_r went beyond the box's half-width L"),
     ("ee>box mm", "how far the end-effector went beyond the box"),
     ("out s", "how long the end-effector was outside the box (by more than 0.1 mm)"),
-    ("max|τ|", "the largest commanded joint torque [N·m]"),
+    ("max|τ|", "the largest commanded joint torque [N·m; N for a prismatic joint's force]"),
     ("|τ|/τmax", "its largest ratio to the joint's limit (above 1 the actuator saturated)"),
     ("% sat", "the share of steps on which the actuators could not apply the command"),
     ("max|ẍ_r|", "the reference's largest acceleration [m/s²]"),

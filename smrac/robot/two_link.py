@@ -73,7 +73,10 @@ def two_link_geometry(chain: Chain) -> ArmGeometry:
     (the module docstring lists what is checked)."""
     where = str(chain.path)
     revolute = int(np.count_nonzero(chain.jtype == REVOLUTE))
-    if chain.n != 2 or revolute != 2:
+    if chain.n != 2:
+        raise UrdfError("urdf", where, f"has {chain.n} moving joints ({revolute} revolute), needs exactly 2 "
+                                       "revolute ones")
+    if revolute != 2:
         raise UrdfError("urdf", where, f"has {revolute} revolute joints, needs exactly 2")
     for name, axis in zip(chain.joint_names, chain.axis, strict=True):
         if not np.allclose(axis, (0.0, 0.0, 1.0)):
@@ -83,7 +86,7 @@ def two_link_geometry(chain: Chain) -> ArmGeometry:
         if not np.allclose(R, np.eye(3)):
             raise UrdfError(f"urdf frame {_cut(name)} origin", "rpy", "must be unrotated")
     if np.linalg.norm(chain.origin_p[0]) > _POSITION_TOL:
-        raise UrdfError(f"urdf joint {_cut(frames[0])} origin", chain.origin_p[0].tolist(),
+        raise UrdfError(f"urdf joint {_cut(frames[0])} origin", _shown(chain.origin_p[0]),
                         "the base joint must sit at the base origin")
     if not np.any(chain.ee_p):
         raise UrdfError("urdf", where, f"needs an end-effector frame beyond joint {quoted(frames[1])}, at the tip "
@@ -91,15 +94,20 @@ def two_link_geometry(chain: Chain) -> ArmGeometry:
     lengths = []
     for name, offset in ((frames[1], chain.origin_p[1]), (frames[2], chain.ee_p)):
         if abs(offset[1]) > _POSITION_TOL or abs(offset[2]) > _POSITION_TOL or offset[0] <= 0:
-            raise UrdfError(f"urdf frame {_cut(name)} origin", offset.tolist(), "must lie on the parent link's +x axis")
+            raise UrdfError(f"urdf frame {_cut(name)} origin", _shown(offset), "must lie on the parent link's +x axis")
         lengths.append(float(offset[0]))
     for i, length in enumerate(lengths):
         if np.linalg.norm(chain.com[i] - (length, 0.0, 0.0)) > _POSITION_TOL:
-            raise UrdfError(f"urdf joint {_cut(frames[i])} body centre of mass", chain.com[i].tolist(),
+            raise UrdfError(f"urdf joint {_cut(frames[i])} body centre of mass", _shown(chain.com[i]),
                             f"must sit at the link end ({length}, 0, 0) for the point-mass model")
     return ArmGeometry(l1=lengths[0], l2=lengths[1], m1=float(chain.mass[0]), m2=float(chain.mass[1]),
                        ee_link=chain.ee_frame, joint_names=(frames[0], frames[1]),
                        effort=(float(chain.effort[0]), float(chain.effort[1])))
+
+
+def _shown(v: np.ndarray) -> list[float]:
+    """A vector for a message, to 9 significant digits (a lumped centre of mass reads 0.87, not 0.8699999999999999)."""
+    return [float(f"{x:.9g}") for x in v]
 
 
 def _cut(name: object) -> str:
