@@ -156,10 +156,14 @@ def test_certified_on_franka_sim_holds_the_box_under_a_push(franka_sim: str, pus
     force, out = tmp_path / "push.csv", tmp_path / "franka.csv"
     _push(force)
     _push(push)
+    scheduling = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
     code = main(["franka", "--robot", franka_sim, "--ignore-realtime", "--move-home",
                  *PANDA.split(), "--duration", "4", "--force-from", str(force), "--out", str(out)])
     text = capsys.readouterr()
     assert code == 0, text.err
+    # libfranka raised this thread to SCHED_FIFO 99 (as root, kIgnore too): given back, or every process the
+    # worker starts after (a browser) runs at real-time priority and starves the machine
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == scheduling
     lines = text.out.splitlines()
     assert lines[-1].startswith("smrac franka: done: 4 s after "), text.out
     assert [line for line in lines if "not covered: " in line and "rate limit of 1000 N·m/s" in line], text.out

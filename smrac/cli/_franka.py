@@ -30,8 +30,10 @@ pylibfranka is the optional extra ``franka`` (``pip install -e '.[franka]'``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
+import os
 import signal
 import sys
 import time
@@ -104,15 +106,21 @@ def _load_pylibfranka(host: str) -> Any:
 
 
 class _StopRequest:
-    """SIGINT and SIGTERM set a flag that the loop reads once a cycle (the handlers restored afterwards)."""
+    """SIGINT and SIGTERM set a flag that the loop reads once a cycle. On exit the handlers are restored, and so
+    is the calling thread's scheduling: libfranka raises it to SCHED_FIFO at priority 99 wherever it may (as
+    root, with kIgnore too), and a process that went on (a test's worker) ran everything it started after,
+    browsers included, at real-time priority, starving the machine."""
 
     def __init__(self) -> None:
         self.reason: str | None = None
         self._saved: dict[int, Any] = {}
+        self._scheduling: tuple[int, Any] | None = None
 
     def __enter__(self) -> _StopRequest:
         for sig in (signal.SIGINT, signal.SIGTERM):
             self._saved[sig] = signal.signal(sig, self._handle)
+        if hasattr(os, "sched_getscheduler"):
+            self._scheduling = (os.sched_getscheduler(0), os.sched_getparam(0))
         return self
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
@@ -121,6 +129,9 @@ class _StopRequest:
     def __exit__(self, *exc: object) -> None:
         for sig, handler in self._saved.items():
             signal.signal(sig, handler)
+        if self._scheduling is not None:
+            with contextlib.suppress(OSError):  # lowering one's own priority is always allowed; if not, leave it
+                os.sched_setscheduler(0, *self._scheduling)
 
 
 def _move_home(franka: Any, robot: Any, home: NDArray[np.float64], stop: _StopRequest, seconds: float = 4.0,
