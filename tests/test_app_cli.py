@@ -296,8 +296,16 @@ def test_a_warm_start_says_it_loads_or_that_the_loop_runs(capsys: pytest.Capture
     real_time.sleep(0.3)
     Slow.compile_seconds = 2.4
     Slow.compiling.clear()
-    real_time.sleep(0.5)
-    assert capsys.readouterr().err.splitlines() == [
+
+    def said(lines: int) -> list[str]:  # the watcher's lines, waited for (a loaded machine runs it late)
+        err: list[str] = []
+        deadline = real_time.monotonic() + 30.0
+        while len(err) < lines and real_time.monotonic() < deadline:
+            real_time.sleep(0.05)
+            err += capsys.readouterr().err.splitlines()
+        return err
+
+    assert said(2) == [
         "smrac dashboard: loading the compiled controller (slow: the machine is busy); the page already answers",
         "smrac dashboard: loaded in 2 s; the loop runs"]
     assert format_compiling(Slow) is None
@@ -309,8 +317,7 @@ def test_a_warm_start_says_it_loads_or_that_the_loop_runs(capsys: pytest.Capture
     cli._say_when_compiled(Quick)
     real_time.sleep(0.2)
     Quick.compiling.clear()
-    real_time.sleep(0.5)
-    assert capsys.readouterr().err == "smrac dashboard: the loop runs (its controller was compiled before)\n"
+    assert said(1) == ["smrac dashboard: the loop runs (its controller was compiled before)"]
 
 
 @pytest.mark.parametrize(("arm", "estimate"), [(None, "about 15 s here, 30 s on a busy machine"),
