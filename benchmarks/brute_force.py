@@ -96,6 +96,26 @@ def _choose(rng: np.random.Generator, p_zero: float, low: float, high: float) ->
     return 0.0 if rng.uniform() < p_zero else float(rng.uniform(low, high))
 
 
+def _around_home(rng: np.random.Generator, arm: str, limit: tuple[float, float], f_max: tuple[float, float],
+                 accel: tuple[float, float], spread: float, speed: tuple[float, float], payload: tuple[float, float],
+                 mass: float, sensor: float, planes: bool) -> dict[str, object]:
+    """A catalogued arm's draw around its own x_d (±``spread`` per axis): L, F_max and the caps uniform in their
+    ranges, then dt, a payload of at most ``payload[1]`` kg (none with probability ``payload[0]``), a mass
+    tolerance up to ``mass``, a sensor error up to ``sensor`` N, and the plane if ``planes``; in that order."""
+    source = resolve_arm(arm)
+    assert source.x_d is not None
+    L, f, a = float(rng.uniform(*limit)), float(rng.uniform(*f_max)), float(rng.uniform(*accel))
+    x_d = np.asarray(source.x_d) + rng.uniform(-spread, spread, len(source.x_d))
+    fields: dict[str, object] = dict(
+        arm=arm, x_d=tuple(float(v) for v in x_d), limit=L, f_max=f, accel_limit=a,
+        speed_limit=float(rng.uniform(*speed)), dt=float(rng.choice([0.0005, 0.001, 0.002])),
+        payload_max=_choose(rng, payload[0], 0.0, payload[1]), mass_tolerance=_choose(rng, 0.4, 0.0, mass),
+        sensor_error=_choose(rng, 0.5, 0.0, sensor))
+    if planes:
+        fields["plane"] = str(rng.choice(["horizontal", "vertical"]))
+    return fields
+
+
 def draw(arm: str, rng: np.random.Generator, tools: np.random.Generator | None = None) -> SimConfig:
     """A random certified-controller configuration of ``arm`` (one of :data:`ARMS`); with ``tools`` (a generator
     of its own), on a chain also a known tool (``tool_mass``, ``tool_com``) and ``rotor_inertia``, each present
@@ -136,36 +156,20 @@ def draw(arm: str, rng: np.random.Generator, tools: np.random.Generator | None =
             fields["urdf"] = str(FOUR_LINK)
         wn_range = (10.0, 40.0)
     elif arm == "panda":
-        source = resolve_arm(arm)
-        assert source.x_d is not None
-        L = float(rng.uniform(0.04, 0.13))
-        f_max = float(rng.uniform(0.5, 4.0))
-        a_cap = float(rng.uniform(0.5, 3.0))
-        fields = dict(arm=arm, x_d=tuple(float(v) for v in np.asarray(source.x_d) + rng.uniform(-0.06, 0.06, 3)),
-                      limit=L, f_max=f_max, accel_limit=a_cap, speed_limit=float(rng.uniform(0.1, 0.4)),
-                      dt=float(rng.choice([0.0005, 0.001, 0.002])),
-                      payload_max=_choose(rng, 0.5, 0.0, 0.5), mass_tolerance=_choose(rng, 0.4, 0.0, 0.15),
-                      sensor_error=_choose(rng, 0.5, 0.0, 0.4))
+        fields = _around_home(rng, arm, (0.04, 0.13), (0.5, 4.0), (0.5, 3.0), 0.06, (0.1, 0.4),
+                              (0.5, 0.5), 0.15, 0.4, planes=False)
         wn_range = (10.0, 40.0)
     elif arm == "pr_arm":  # the catalog's prismatic-revolute arm: a 150 N carriage, a 0.6 m link on a 60 N m elbow
-        source = resolve_arm(arm)
-        assert source.x_d is not None
-        L = float(rng.uniform(0.05, 0.2))
-        f_max = float(rng.uniform(0.5, 5.0))
-        a_cap = float(rng.uniform(0.5, 6.0))
-        fields = dict(arm=arm, x_d=tuple(float(v) for v in np.asarray(source.x_d) + rng.uniform(-0.1, 0.1, 2)),
-                      limit=L, f_max=f_max, accel_limit=a_cap, speed_limit=float(rng.uniform(0.1, 0.8)),
-                      dt=float(rng.choice([0.0005, 0.001, 0.002])),
-                      payload_max=_choose(rng, 0.4, 0.0, 0.5), mass_tolerance=_choose(rng, 0.4, 0.0, 0.2),
-                      sensor_error=_choose(rng, 0.5, 0.0, 0.4),
-                      plane=str(rng.choice(["horizontal", "vertical"])))
+        fields = _around_home(rng, arm, (0.05, 0.2), (0.5, 5.0), (0.5, 6.0), 0.1, (0.1, 0.8),
+                              (0.4, 0.5), 0.2, 0.4, planes=True)
         wn_range = (10.0, 40.0)
     else:
         raise ConfigError("arms", arm, f"is not one of {', '.join(ARMS)}")
     wn, zeta = float(rng.uniform(*wn_range)), float(rng.uniform(0.7, 1.3))
     fields.update(controller="certified", kp=wn * wn, kd=2.0 * zeta * wn,
-                  brake_decel=float(rng.uniform(0.5, 1.0)) * a_cap,
-                  models=_stiff_models(f_max, L, float(rng.uniform(1.3, 2.0))),
+                  brake_decel=float(rng.uniform(0.5, 1.0)) * float(fields["accel_limit"]),  # type: ignore[arg-type]
+                  models=_stiff_models(float(fields["f_max"]), float(fields["limit"]),  # type: ignore[arg-type]
+                                       float(rng.uniform(1.3, 2.0))),
                   gamma1=float(rng.uniform(10.0, 2000.0)), gamma2=float(rng.uniform(50.0, 5000.0)),
                   armature=_choose(rng, 0.6, 0.0, 0.05), joint_damping=_choose(rng, 0.6, 0.0, 0.5),
                   joint_friction=_choose(rng, 0.6, 0.0, 0.3))
